@@ -1,0 +1,1 @@
+"""Controllers: fuzzy task-space control, backstepping platform control, task/null-space laws."""

@@ -1,0 +1,40 @@
+"""Exception hierarchy of mobman_pin.
+
+Every error the package raises on purpose derives from :class:`MobmanError`, so a
+user can catch everything from this library with one ``except`` clause.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "ConfigError",
+    "InputError",
+    "InfeasibleError",
+    "MobmanError",
+    "ModelError",
+    "SimulationError",
+]
+
+
+class MobmanError(Exception):
+    """Root of every exception raised by mobman_pin."""
+
+
+class ModelError(MobmanError):
+    """A robot description cannot be used: missing file, missing joint, wrong root joint."""
+
+
+class InputError(MobmanError, ValueError):
+    """An array argument has the wrong shape, dtype or contains non-finite numbers."""
+
+
+class ConfigError(MobmanError, ValueError):
+    """A scenario, controller or command-line option has an invalid value or name."""
+
+
+class SimulationError(MobmanError, RuntimeError):
+    """A simulation could not go on (for example the state became non-finite)."""
+
+
+class InfeasibleError(SimulationError):
+    """A torque-limited command has no admissible solution (limits below the bias forces)."""
