@@ -35,7 +35,7 @@ from ._validation import as_vector
 from .constraints import DiffDriveGeometry, wheel_geometry_from_model
 from .errors import ModelError
 
-__all__ = ["Dynamics", "MobileManipulator", "UnconstrainedDynamics"]
+__all__ = ["Dynamics", "DynamicsRates", "MobileManipulator", "UnconstrainedDynamics"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -60,6 +60,18 @@ class Dynamics(NamedTuple):
     Jdot_dz: np.ndarray
     S: np.ndarray
     x_ee: np.ndarray
+
+
+class DynamicsRates(NamedTuple):
+    """Time derivatives of ``M`` and ``J`` along the motion, for ``d/dt`` of a pseudo-inverse.
+
+    Attributes:
+        Mdot: ``Ṁ = S_pinᵀ (C_pin + C_pinᵀ) S_pin``, (h, h), with Pinocchio's Coriolis matrix.
+        Jdot: ``J̇``, (2, h); ``Jdot @ dz`` equals :attr:`Dynamics.Jdot_dz`.
+    """
+
+    Mdot: np.ndarray
+    Jdot: np.ndarray
 
 
 class UnconstrainedDynamics(NamedTuple):
@@ -338,6 +350,33 @@ class MobileManipulator:
             f"r={g.r:.4g} m, b={g.half_track:.4g} m)"
         )
 
+    def with_payload(self, mass: float) -> MobileManipulator:
+        """A copy of the robot with a point mass ``mass`` [kg] at the end-effector frame.
+
+        The mass is added to the inertia of the body that carries the end-effector frame.
+        """
+        if not (np.isfinite(mass) and mass >= 0):
+            raise ModelError(f"payload mass must be a finite number ≥ 0 [kg], got {mass!r}")
+        model = pin.Model(self.model)
+        frame = model.frames[self._ee_id]
+        jid = frame.parentJoint
+        model.inertias[jid] = model.inertias[jid] + pin.Inertia(
+            float(mass), frame.placement.translation, np.zeros((3, 3))
+        )
+        g = self.geometry
+        return MobileManipulator(
+            model,
+            right_wheel=self.right_wheel,
+            left_wheel=self.left_wheel,
+            ee_frame=self.ee_frame,
+            arm_joints=self.arm_joints,
+            wheel_radius=g.r,
+            half_track=g.half_track,
+            visual_model=self.visual_model,
+            collision_model=self.collision_model,
+            name=f"{self.name} + {mass:g} kg payload" if mass else self.name,
+        )
+
     # ------------------------------------------------------------------ coordinates
     @property
     def coordinate_names(self) -> tuple[str, ...]:
@@ -483,6 +522,22 @@ class MobileManipulator:
             InputError: On a wrong shape or a non-finite entry.
         """
         return self._dynamics(self._check_q(q), self._check_dz(dz))
+
+    def _rates(self, q: np.ndarray, dz: np.ndarray) -> DynamicsRates:
+        m, d, Sp = self.model, self._data, self._S_pin
+        qp, v = self._q_pin(q), Sp @ dz
+        Cor = pin.computeCoriolisMatrix(m, d, qp, v)
+        pin.computeJointJacobiansTimeVariation(m, d, qp, v)
+        Jd = pin.getFrameJacobianTimeVariation(m, d, self._ee_id, _LWA)[:2]
+        return DynamicsRates(Mdot=Sp.T @ (Cor + Cor.T) @ Sp, Jdot=Jd @ Sp)
+
+    def rates(self, q, dz) -> DynamicsRates:
+        """``Ṁ`` and ``J̇`` at ``(q, ż)`` (exact, from Pinocchio's Coriolis matrix and ``J̇``).
+
+        Needed for ``d/dt J̄`` in eq. 17. ``S_pin`` is constant, so ``Ṁ = S_pinᵀ Ḣ_pin S_pin``
+        and ``Ḣ_pin = C_pin + C_pinᵀ`` (Pinocchio's Coriolis matrix is skew-consistent).
+        """
+        return self._rates(self._check_q(q), self._check_dz(dz))
 
     def unconstrained_dynamics(self, q, dq) -> UnconstrainedDynamics:
         """``H, V, g, A, E`` of eq. 1 in the paper's coordinates, from Pinocchio's CRBA and RNEA.

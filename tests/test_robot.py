@@ -344,3 +344,18 @@ def test_locked_arm_joint_reduces_the_model():
 def test_tiago_locked_configuration_validation():
     with pytest.raises(ModelError, match=r"cannot lock \['arm_1_joint'\]: they are wheel or arm joints"):
         mobman_pin.load_tiago(locked_configuration={"arm_1_joint": 0.3}, load_geometry=False)
+
+
+def test_rates_by_finite_differences(any_robot):
+    """Ṁ and J̇ from Pinocchio's Coriolis matrix and Jacobian time variation, against differences."""
+    rng = np.random.default_rng(11)
+    eps = 1e-6
+    for _ in range(10):
+        q, dz = random_state(any_robot, rng)
+        d = any_robot.dynamics(q, dz)
+        r = any_robot.rates(q, dz)
+        dq = d.S @ dz
+        dp, dm = any_robot.dynamics(q + eps * dq, dz), any_robot.dynamics(q - eps * dq, dz)
+        np.testing.assert_allclose(r.Mdot, (dp.M - dm.M) / (2 * eps), atol=1e-7 * max(1, np.abs(r.Mdot).max()))
+        np.testing.assert_allclose(r.Jdot, (dp.J - dm.J) / (2 * eps), atol=1e-7 * max(1, np.abs(r.Jdot).max()))
+        np.testing.assert_allclose(r.Jdot @ dz, d.Jdot_dz, atol=1e-12 * max(1, np.abs(d.Jdot_dz).max()))

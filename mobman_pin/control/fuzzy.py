@@ -31,23 +31,35 @@ non-decreasing along both axes and antisymmetric, ``rule(−e, −ė) = −rule(
   output): a uniform partition of unity with nodes at multiples of 1/3 — the end trapezoids
   are flat on ``[2/3, 1]`` and fall to 0 at 1/3 (mirrored on the negative side), the inner
   triangles peak at ``−1/3, 0, 1/3`` with feet one third away.
-* The output universe of the scikit-fuzzy reference is sampled every 1/150 so that every
-  breakpoint and every crossing of two sets lies on a sample: scikit-fuzzy's piecewise-linear
-  centroid (which adds the cut points of each clipped set) is then the exact centroid.
+* The universes of the scikit-fuzzy reference are sampled every 1/150, so that every
+  breakpoint and every crossing of two sets is a sample (scikit-fuzzy fuzzifies by linear
+  interpolation of the sampled sets and integrates the aggregated set piecewise-linearly).
 
-Three evaluators are offered, all giving the *same* Mamdani inference:
+Three evaluators are offered, all computing the same Mamdani inference:
 
 * :meth:`FuzzyController.evaluate_reference` — the scikit-fuzzy ``ControlSystemSimulation``
-  of :func:`build_control_system`, about 10 ms per point (0.3 ms per point for array inputs);
-* :meth:`FuzzyController.evaluate_exact` — an exact vectorized NumPy Mamdani inference;
-* :meth:`FuzzyController.__call__` (scalars, a few µs, for the 1 kHz loop) and
-  :meth:`FuzzyController.evaluate` (arrays) — bilinear interpolation in a lookup table built
-  once per process from the exact evaluator (:func:`lookup_table`).
+  of :func:`build_control_system`, 10-20 ms per scalar call, ~0.3 ms per point for arrays;
+* :meth:`FuzzyController.evaluate_exact` — an exact vectorized NumPy inference (~2 µs per
+  point in bulk): the aggregated set is piecewise linear and its kinks are computed, so its
+  centroid is exact; scikit-fuzzy's differs from it by its sampling (≲ 2e-5 of the range);
+* :meth:`FuzzyController.__call__` (scalars, < 1 µs, for the 1 kHz loop) and
+  :meth:`FuzzyController.evaluate` (arrays) — piecewise-linear interpolation in a lookup
+  table built once per process from the exact evaluator (:func:`lookup_table`).
 
-Near the origin the controller is a PD law, ``fuzzy(e, ė) ≈ k_p e + k_d ė``; the equivalent
-gains (:attr:`FuzzyController.small_signal_gains`) are ≈ 1.5 ``u_max/e_max`` [1/s²] and
-≈ 1.5 ``u_max/de_max`` [1/s].  Centroid defuzzification never reaches ``±u_max``: the output
-range is ≈ ±0.741 ``u_max`` (:attr:`FuzzyController.output_range`).
+**Properties of the surface** (Table 1 with :data:`MEMBERSHIP_PARAMS`):
+
+* antisymmetric, ``fuzzy(−e, −ė) = −fuzzy(e, ė)``; saturated beyond ``e_max``, ``de_max``;
+* along the axes ``e = 0`` and ``ė = 0`` it is non-decreasing, but *not everywhere*: where two
+  neighbouring rows (or columns) of the table give the same output set, max aggregation of the
+  two rules lets that set's firing dip to 0.5 between the two set peaks, so the output can
+  fall by up to ≈ 0.046 ``u_max`` while ``e`` (or ``ė``) grows — a property of min-max
+  Mamdani inference itself, which scikit-fuzzy reproduces;
+* small-signal gains (:attr:`FuzzyController.small_signal_gains`): ``∂fuzzy/∂e = 1.5 u_max/e_max``
+  [1/s²] and ``∂fuzzy/∂ė = 1.5 u_max/de_max`` [1/s] at the origin. It acts as the PD law
+  ``k_p e + k_d ė`` when ``e·ė < 0`` and as ``max(k_p e, k_d ė)`` (``min`` for negative errors)
+  when ``e·ė > 0``;
+* centroid defuzzification never reaches ``±u_max``: the range is ±20/27 ``u_max`` ≈ ±0.741
+  ``u_max`` (a lone end trapezoid, :attr:`FuzzyController.output_range`).
 """
 
 from __future__ import annotations
@@ -72,6 +84,8 @@ __all__ = [
     "DEFAULT_RESOLUTION",
     "DEFAULT_U_MAX",
     "MEMBERSHIP_PARAMS",
+    "MF_BIG",
+    "MF_SMALL",
     "OUTPUT_TERMS",
     "PAPER_RULE_TABLE",
     "POSITION_ERROR_TERMS",
@@ -80,6 +94,7 @@ __all__ = [
     "FuzzyController",
     "FuzzyScaling",
     "FuzzyTaskSpaceController",
+    "RuleTable",
     "build_control_system",
     "lookup_table",
     "normalized_universe",
@@ -304,28 +319,39 @@ def _knots(params: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
 _SETS = tuple(_knots(p) for p in MEMBERSHIP_PARAMS)
 
 
-def _memberships(x: np.ndarray) -> np.ndarray:
-    """Memberships of the five sets at ``x`` (any shape), stacked on a new last axis."""
-    return np.stack([np.interp(x, xp, fp) for xp, fp in _SETS], axis=-1)
+def _memberships(x: np.ndarray) -> list[np.ndarray]:
+    """Memberships of the five sets at ``x`` (any shape), one array per set."""
+    return [np.interp(x, xp, fp) for xp, fp in _SETS]
 
 
-def _sloped_pieces() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Every non-flat linear piece of the output sets: set index, x0, f0, slope dx/df."""
-    k_, x0_, f0_, s_ = [], [], [], []
-    for k, (xp, fp) in enumerate(_SETS):
+def _support(k: int) -> tuple[float, float]:
+    xp, fp = _SETS[k]
+    return (-1.0 if fp[0] > 0 else float(xp[0])), (1.0 if fp[-1] > 0 else float(xp[-1]))
+
+
+def _cut_crossings() -> tuple[tuple[int, float, float, float], ...]:
+    """``(cut set k, x0, f0, dx/df)`` for every sloped piece of an output set and every set ``k``
+    whose support overlaps it: the piece reaches the clipping level of set ``k`` at
+    ``x0 + (cut_k − f0)·dx/df`` (for its own set this is the clipping corner, for a neighbour
+    the crossing with the neighbour's clipped plateau)."""
+    out = []
+    for xp, fp in _SETS:
         for m in range(len(xp) - 1):
-            if fp[m + 1] != fp[m]:
-                k_.append(k)
-                x0_.append(xp[m])
-                f0_.append(fp[m])
-                s_.append((xp[m + 1] - xp[m]) / (fp[m + 1] - fp[m]))
-    return np.asarray(k_), np.asarray(x0_), np.asarray(f0_), np.asarray(s_)
+            if fp[m + 1] == fp[m]:
+                continue
+            x0, x1 = float(xp[m]), float(xp[m + 1])
+            slope = (x1 - x0) / float(fp[m + 1] - fp[m])
+            for k in range(len(_SETS)):
+                lo, hi = _support(k)
+                if max(lo, x0) < min(hi, x1):
+                    out.append((k, x0, float(fp[m]), slope))
+    return tuple(out)
 
 
 def _structural_nodes() -> np.ndarray:
     """Breakpoints of the output sets and crossings of any two of their linear pieces in [-1, 1].
 
-    Between these nodes and the cut points of the clipped sets, the aggregated output membership
+    Between these nodes and the :func:`_cut_crossings` points, the aggregated output membership
     ``max_k min(cut_k, μ_k(u))`` is linear, so the trapezoid-exact centroid on those nodes is exact.
     """
     nodes = {-1.0, 1.0}
@@ -353,7 +379,7 @@ def _structural_nodes() -> np.ndarray:
 
 
 _NODES = _structural_nodes()
-_PIECE_SET, _PIECE_X0, _PIECE_F0, _PIECE_SLOPE = _sloped_pieces()
+_CROSSINGS = _cut_crossings()
 
 
 def _table_indices(table: RuleTable) -> np.ndarray:
@@ -364,23 +390,27 @@ def _table_indices(table: RuleTable) -> np.ndarray:
 def _mamdani_block(x: np.ndarray, y: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """Normalized Mamdani inference for 1-D blocks of clipped normalized inputs ``x``, ``y``."""
     n = x.shape[0]
-    mu_e = _memberships(x)  # (n, 5)
-    mu_d = _memberships(y)  # (n, 5)
-    firing = np.minimum(mu_e[:, :, None], mu_d[:, None, :])  # (n, 5, 5): AND = min
-    cuts = np.zeros((n, len(OUTPUT_TERMS)))
-    for k in range(len(OUTPUT_TERMS)):
-        mask = idx == k
-        if mask.any():
-            cuts[:, k] = firing[:, mask].max(axis=1)  # aggregation = max
-    # Nodes: structural ones plus where each sloped piece of set k reaches its cut level.
-    cut_points = _PIECE_X0 + (cuts[:, _PIECE_SET] - _PIECE_F0) * _PIECE_SLOPE  # (n, pieces)
-    u = np.sort(np.concatenate([np.broadcast_to(_NODES, (n, _NODES.size)), cut_points], axis=1), axis=1)
-    mu = np.max(np.minimum(cuts[:, None, :], _memberships(u)), axis=2)  # (n, nodes) clipped + max
-    # Centroid of the piecewise-linear membership, same formula as skfuzzy.defuzzify.centroid.
-    du = np.diff(u, axis=1)
-    y1, y2 = mu[:, :-1], mu[:, 1:]
-    area = (0.5 * du * (y1 + y2)).sum(axis=1)
-    moment = (du * (u[:, :-1] * (y1 + y2) * 0.5 + du * (2.0 * y2 + y1) / 6.0)).sum(axis=1)
+    mu_e = _memberships(x)
+    mu_d = _memberships(y)
+    cuts = [np.zeros(n) for _ in OUTPUT_TERMS]
+    for (i, j), k in np.ndenumerate(idx):
+        if k >= 0:  # AND = min, aggregation of the rules of one output set = max
+            np.maximum(cuts[k], np.minimum(mu_e[i], mu_d[j]), out=cuts[k])
+    # Nodes of the piecewise-linear aggregated membership: structural + clipping crossings.
+    m0 = _NODES.size
+    u = np.empty((n, m0 + len(_CROSSINGS)))
+    u[:, :m0] = _NODES
+    for c, (k, x0, f0, slope) in enumerate(_CROSSINGS):
+        u[:, m0 + c] = x0 + (cuts[k] - f0) * slope
+    u.sort(axis=1)
+    mu = np.zeros_like(u)  # clipped output sets, aggregated with max
+    for k, (xp, fp) in enumerate(_SETS):
+        np.maximum(mu, np.minimum(np.interp(u, xp, fp), cuts[k][:, None]), out=mu)
+    # Centroid of the piecewise-linear membership (the formula of skfuzzy.defuzzify.centroid).
+    du = u[:, 1:] - u[:, :-1]
+    ysum = mu[:, :-1] + mu[:, 1:]
+    area = (du * ysum).sum(axis=1) * 0.5
+    moment = (du * (u[:, :-1] * ysum * 0.5 + du * (mu[:, 1:] + ysum) * (1.0 / 6.0))).sum(axis=1)
     out = np.zeros(n)
     fired = area > 0.0
     out[fired] = moment[fired] / area[fired]  # no rule fired: no action, output 0
@@ -415,39 +445,68 @@ def _validate_resolution(resolution: object) -> int:
     return int(resolution)
 
 
-def _grid(resolution: int) -> np.ndarray:
-    """Lookup-table nodes on [-1, 1], exactly symmetric: ``(2i − (R−1)) / (R−1)``."""
+def _grid(resolution: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lookup-table nodes on [-1, 1] and cell centres, exactly symmetric about 0.
+
+    Returns:
+        ``(nodes, centres)`` of shapes ``(R,)`` and ``(R−1,)``: ``(2i − (R−1))/(R−1)`` and the
+        midpoints ``(2i + 1 − (R−1))/(R−1)``.
+    """
     r1 = resolution - 1
-    return (2.0 * np.arange(resolution) - r1) / r1
+    nodes = (2.0 * np.arange(resolution) - r1) / r1
+    centres = (2.0 * np.arange(r1) + 1.0 - r1) / r1
+    return nodes, centres
+
+
+@dataclass(frozen=True)
+class _Table:
+    """Normalized output at the grid nodes ``(R, R)`` and the cell centres ``(R−1, R−1)``."""
+
+    nodes: np.ndarray
+    centres: np.ndarray
+    flat_nodes: tuple[float, ...]
+    flat_centres: tuple[float, ...]
 
 
 @functools.lru_cache(maxsize=8)
-def _cached_table(resolution: int, table: RuleTable) -> tuple[np.ndarray, tuple[float, ...]]:
-    g = _grid(resolution)
-    ex, dex = np.meshgrid(g, g, indexing="ij")
-    values = _mamdani_normalized(ex, dex, _table_indices(table))
-    values.setflags(write=False)
-    return values, tuple(values.ravel().tolist())
+def _cached_table(resolution: int, table: RuleTable) -> _Table:
+    g, gc = _grid(resolution)
+    idx = _table_indices(table)
+    nodes = _mamdani_normalized(*np.meshgrid(g, g, indexing="ij"), idx)
+    centres = _mamdani_normalized(*np.meshgrid(gc, gc, indexing="ij"), idx)
+    nodes.setflags(write=False)
+    centres.setflags(write=False)
+    return _Table(nodes, centres, tuple(nodes.ravel().tolist()), tuple(centres.ravel().tolist()))
 
 
 def lookup_table(
     resolution: int = DEFAULT_RESOLUTION, rule_table: Sequence[Sequence[str | None]] = PAPER_RULE_TABLE
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """The normalized lookup table of the compiled evaluator (built once per process, cached).
+
+    The compiled evaluator interpolates linearly on the four triangles that the two diagonals
+    cut each cell into (the "union-jack" triangulation, a node at each cell centre). The kinks
+    of the Mamdani surface lie on grid lines and on the diagonals ``e ± ė = k/3`` (where the
+    ``min`` of two memberships switches), which this triangulation follows exactly, whereas
+    bilinear interpolation would smear them (an error proportional to the cell size).
 
     Args:
         resolution: Nodes per axis ``R``; node ``i`` is at ``−1 + 2i/(R−1)`` of the normalized
-            universe. ``R − 1`` a multiple of 6 puts every breakpoint on a node.
+            universe. With ``R − 1`` a multiple of 12 every breakpoint, set crossing and kink
+            line passes through nodes.
         rule_table: 5×5 rule table (default: Table 1).
 
     Returns:
-        Read-only array of shape ``(R, R)``: ``table[i, j] = fuzzy(e_i, ė_j) / u_max`` from the
-        exact Mamdani inference, rows position error, columns velocity error.
+        Read-only arrays ``(nodes, centres)`` of shapes ``(R, R)`` and ``(R−1, R−1)``:
+        ``nodes[i, j] = fuzzy(e_i, ė_j) / u_max`` at the grid nodes and ``centres[i, j]`` at the
+        centre of cell ``(i, j)``, from the exact Mamdani inference; rows position error,
+        columns velocity error.
 
     Raises:
         ConfigError: For an invalid resolution or table.
     """
-    return _cached_table(_validate_resolution(resolution), _validate_rule_table(rule_table))[0]
+    t = _cached_table(_validate_resolution(resolution), _validate_rule_table(rule_table))
+    return t.nodes, t.centres
 
 
 # --------------------------------------------------------------------------------------------
@@ -455,7 +514,7 @@ def lookup_table(
 # --------------------------------------------------------------------------------------------
 
 
-def _check_scalar(e: float, de: float) -> None:
+def _raise_non_finite(e: float, de: float) -> None:
     raise InputError(f"fuzzy controller inputs must be finite numbers, got e={e!r}, de={de!r}")
 
 
@@ -471,8 +530,8 @@ class FuzzyController:
         e_max: Position-error scaling [m] (finite, > 0).
         de_max: Velocity-error scaling [m/s] (finite, > 0).
         u_max: Output scaling [m/s²] (finite, > 0).
-        resolution: Lookup-table nodes per axis (see :func:`lookup_table`); 301 gives a
-            disagreement with scikit-fuzzy below 1e-4 of the output range.
+        resolution: Lookup-table nodes per axis (see :func:`lookup_table`); the default 301
+            stays within ≈2e-4 of the output range ``2·u_max`` of the exact inference.
         rule_table: 5×5 rule table, rows position error, columns velocity error (default:
             Table 1 of the paper, :data:`PAPER_RULE_TABLE`).
 
@@ -493,7 +552,9 @@ class FuzzyController:
         self._resolution = _validate_resolution(resolution)
         self._rule_table = _validate_rule_table(rule_table)
         self._rule_idx = _table_indices(self._rule_table)
-        self._values, self._flat = _cached_table(self._resolution, self._rule_table)
+        self._table = _cached_table(self._resolution, self._rule_table)
+        self._flat_nodes = self._table.flat_nodes
+        self._flat_centres = self._table.flat_centres
         # Hot-path constants as plain Python floats.
         self._inv_e = 1.0 / self._scaling.e_max
         self._inv_de = 1.0 / self._scaling.de_max
@@ -537,18 +598,24 @@ class FuzzyController:
     def small_signal_gains(self) -> tuple[float, float]:
         """Equivalent PD gains at the origin, ``(k_p [1/s²], k_d [1/s])``.
 
-        ``k_p = ∂fuzzy/∂e`` and ``k_d = ∂fuzzy/∂ė`` at ``(0, 0)``, from central differences
-        (step 1e-6 of the universe) of the exact inference, so that near the origin
-        ``fuzzy(e, ė) ≈ k_p e + k_d ė``. For Table 1 and :data:`MEMBERSHIP_PARAMS` they are
-        ≈ 1.5 ``u_max/e_max`` and ≈ 1.5 ``u_max/de_max``.
+        ``k_p = ∂fuzzy/∂e`` at ``(0, 0)`` along the ``e`` axis and ``k_d = ∂fuzzy/∂ė`` along the
+        ``ė`` axis, from central differences (steps 1e-6 and 2e-6 of the universe, Richardson
+        extrapolated) of the exact inference. For Table 1 and :data:`MEMBERSHIP_PARAMS` they
+        are 1.5 ``u_max/e_max`` and 1.5 ``u_max/de_max``.
+
+        The surface is not differentiable at the origin: where ``e`` and ``ė`` have opposite
+        signs (the error is shrinking) ``fuzzy ≈ k_p e + k_d ė``, a PD law; where they have the
+        same sign, max aggregation of the three rules that share the output set RS (or LS)
+        gives ``fuzzy ≈ max(k_p e, k_d ė)`` (or ``min``) instead of the sum.
         """
         h = 1e-6
-        x = np.array([h, -h, 0.0, 0.0])
-        y = np.array([0.0, 0.0, h, -h])
+        x = np.array([h, -h, 2 * h, -2 * h, 0.0, 0.0, 0.0, 0.0])
+        y = np.array([0.0, 0.0, 0.0, 0.0, h, -h, 2 * h, -2 * h])
         v = _mamdani_normalized(x, y, self._rule_idx)
+        d1 = (v[0::2] - v[1::2]) / np.array([2 * h, 4 * h, 2 * h, 4 * h])
+        g_e = 2.0 * d1[0] - d1[1]  # Richardson: removes the O(h) term of the one-sided curvature
+        g_de = 2.0 * d1[2] - d1[3]
         s = self._scaling
-        g_e = (v[0] - v[1]) / (2.0 * h)
-        g_de = (v[2] - v[3]) / (2.0 * h)
         return float(g_e * s.u_max / s.e_max), float(g_de * s.u_max / s.de_max)
 
     @property
@@ -558,12 +625,19 @@ class FuzzyController:
         With end trapezoids, centroid defuzzification never reaches ``±u_max``: the extreme
         is the centroid of a lone end trapezoid, 20/27 ≈ 0.741 ``u_max`` for the default sets.
         """
-        return float(self._values.min()) * self._u_max, float(self._values.max()) * self._u_max
+        t = self._table
+        lo = min(float(t.nodes.min()), float(t.centres.min()))
+        hi = max(float(t.nodes.max()), float(t.centres.max()))
+        return lo * self._u_max, hi * self._u_max
 
     # ---- compiled evaluators ---------------------------------------------------------------
 
     def __call__(self, e: float, de: float) -> float:
-        """Fuzzy output for scalars, by bilinear interpolation in the lookup table (hot path).
+        """Fuzzy output for scalars, interpolated in the lookup table (the 1 kHz hot path).
+
+        Plain Python floats, no NumPy per call: the inputs are normalized and clipped to
+        ``[-1, 1]``, then the value is linear on the triangle of the union-jack triangulation
+        of the table cell (see :func:`lookup_table`).
 
         Args:
             e: Position error ``x_d − x`` [m].
@@ -576,7 +650,7 @@ class FuzzyController:
             InputError: If ``e`` or ``de`` is not finite.
         """
         if not (math.isfinite(e) and math.isfinite(de)):
-            _check_scalar(e, de)
+            _raise_non_finite(e, de)
         x = float(e) * self._inv_e
         y = float(de) * self._inv_de
         if x > 1.0:
@@ -595,19 +669,33 @@ class FuzzyController:
             i = self._last_cell
         if j > self._last_cell:
             j = self._last_cell
-        fx = tx - i
-        fy = ty - j
+        p = tx - i - 0.5  # position in the cell, relative to its centre, in [-1/2, 1/2]
+        q = ty - j - 0.5
         r = self._resolution
         k = i * r + j
-        t = self._flat
-        a = t[k]
-        lo = a + (t[k + 1] - a) * fy
-        c = t[k + r]
-        hi = c + (t[k + r + 1] - c) * fy
-        return (lo + (hi - lo) * fx) * self._u_max
+        t = self._flat_nodes
+        m = self._flat_centres[k - i]  # centre of cell (i, j): index i·(R−1) + j
+        if p >= q:
+            if p >= -q:  # triangle towards node row i+1
+                c = t[k + r]
+                d = t[k + r + 1]
+                v = m + (c + d - 2.0 * m) * p + (d - c) * q
+            else:  # triangle towards node column j
+                a = t[k]
+                c = t[k + r]
+                v = m + (c - a) * p + (2.0 * m - a - c) * q
+        elif p >= -q:  # triangle towards node column j+1
+            b = t[k + 1]
+            d = t[k + r + 1]
+            v = m + (d - b) * p + (b + d - 2.0 * m) * q
+        else:  # triangle towards node row i
+            a = t[k]
+            b = t[k + 1]
+            v = m + (2.0 * m - a - b) * p + (b - a) * q
+        return v * self._u_max
 
     def evaluate(self, e: np.ndarray | float, de: np.ndarray | float) -> np.ndarray:
-        """Vectorized compiled evaluator (same bilinear interpolation as :meth:`__call__`).
+        """Vectorized compiled evaluator (the same interpolation as :meth:`__call__`).
 
         Args:
             e: Position errors [m], any shape broadcastable with ``de``.
@@ -620,17 +708,31 @@ class FuzzyController:
             InputError: If an entry is not finite or the shapes do not broadcast.
         """
         x, y = self._normalized_arrays(e, de)
-        h = self._half_cells
-        tx = (x + 1.0) * h
-        ty = (y + 1.0) * h
+        tx = (x + 1.0) * self._half_cells
+        ty = (y + 1.0) * self._half_cells
         i = np.minimum(tx.astype(np.intp), self._last_cell)
         j = np.minimum(ty.astype(np.intp), self._last_cell)
-        fx = tx - i
-        fy = ty - j
-        v = self._values
-        lo = v[i, j] + (v[i, j + 1] - v[i, j]) * fy
-        hi = v[i + 1, j] + (v[i + 1, j + 1] - v[i + 1, j]) * fy
-        return (lo + (hi - lo) * fx) * self._u_max
+        p = tx - i - 0.5
+        q = ty - j - 0.5
+        t = self._table.nodes
+        a, b, c, d = t[i, j], t[i, j + 1], t[i + 1, j], t[i + 1, j + 1]
+        m = self._table.centres[i, j]
+        upper = p >= q
+        right = p >= -q
+        v = np.where(
+            upper,
+            np.where(
+                right,
+                m + (c + d - 2.0 * m) * p + (d - c) * q,
+                m + (c - a) * p + (2.0 * m - a - c) * q,
+            ),
+            np.where(
+                right,
+                m + (d - b) * p + (b + d - 2.0 * m) * q,
+                m + (2.0 * m - a - b) * p + (b - a) * q,
+            ),
+        )
+        return v * self._u_max
 
     def task_acceleration(self, ddx_d: float, e: float, de: float) -> float:
         """Task-space control law of one axis, ``u_T = ẍ_d + fuzzy(e, ė)`` [m/s²] (eq. 18).
@@ -696,11 +798,15 @@ class FuzzyController:
         x, y = self._normalized_arrays(e, de)
         if scalar:
             return self._reference_scalar(float(x), float(y)) * self._u_max
+        if x.size == 0:
+            return np.zeros(x.shape)
         out = None
         if all(any(lab == k for row in self._rule_table for lab in row) for k in OUTPUT_TERMS):
             out = self._reference_array(x, y)  # array mode needs every output set in some rule
         if out is None:
-            out = np.array([self._reference_scalar(a, b) for a, b in zip(x.ravel(), y.ravel())])
+            out = np.array(
+                [self._reference_scalar(float(a), float(b)) for a, b in zip(x.flat, y.flat, strict=True)]
+            )
         return out.reshape(x.shape) * self._u_max
 
     def _reference_scalar(self, x: float, y: float) -> float:

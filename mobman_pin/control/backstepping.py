@@ -1,0 +1,115 @@
+"""Backstepping trajectory tracking of the platform (paper Sec. 3.2, eqs. 20-22).
+
+Kanayama's kinematic tracking law gives velocity commands from the pose error (eqs. 20-21)
+
+.. code-block:: text
+
+    ⎡e_1⎤   ⎡ cos φ  sin φ  0⎤ ⎡x_p^d − x_p⎤
+    ⎢e_2⎥ = ⎢−sin φ  cos φ  0⎥ ⎢y_p^d − y_p⎥          e_3 wrapped to (−π, π]      (eq. 21)
+    ⎣e_3⎦   ⎣   0      0    1⎦ ⎣ φ^d − φ   ⎦
+
+    v_c = v_d cos e_3 + k_1 e_1,     w_c = w_d + k_2 v_d e_2 + k_3 v_d sin e_3     (eq. 20)
+
+and a velocity loop turns them into wheel accelerations, the null-space command (eq. 22)
+
+.. code-block:: text
+
+    u_N = [θ̈_R, θ̈_L] = R [K_pv (v_c − v),  K_pw (w_c − w)]ᵀ,
+
+with ``R`` the map from the platform's (linear, angular) accelerations to wheel
+accelerations, the inverse of ``[v, ω] = [[r/2, r/2], [r/(2b), −r/(2b)]] [θ̇_R, θ̇_L]``
+(``R = (1/r) [[1, b], [1, −b]]`` on the paper's robot; the general form comes from
+:meth:`mobman_pin.constraints.DiffDriveGeometry.body_twist_map`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .._validation import positive
+from ..constraints import DiffDriveGeometry
+from ..trajectory import PlatformReference
+
+__all__ = ["BacksteppingController", "BacksteppingGains", "PlatformCommand", "wrap_angle"]
+
+
+def wrap_angle(a: float) -> float:
+    """``a`` wrapped to (−π, π] [rad]."""
+    w = math.remainder(a, 2.0 * math.pi)  # in [−π, π]
+    return math.pi if w == -math.pi else w
+
+
+@dataclass(frozen=True)
+class BacksteppingGains:
+    """Gains of eqs. 20 and 22 (the paper gives none; these defaults are documented choices).
+
+    Attributes:
+        k1: Along-track gain [1/s].
+        k2: Cross-track gain [1/m²] (multiplies v_d e_2).
+        k3: Heading gain [1/m] (multiplies v_d sin e_3).
+        K_pv: Linear-velocity loop gain [1/s].
+        K_pw: Angular-velocity loop gain [1/s].
+    """
+
+    k1: float = 1.0
+    k2: float = 25.0
+    k3: float = 10.0
+    K_pv: float = 10.0
+    K_pw: float = 10.0
+
+    def __post_init__(self) -> None:
+        units = {"k1": "1/s", "k2": "1/m²", "k3": "1/m", "K_pv": "1/s", "K_pw": "1/s"}
+        for name, unit in units.items():
+            positive(getattr(self, name), f"backstepping gain {name}", unit)
+
+
+class PlatformCommand(NamedTuple):
+    """Output of the platform controller at one step.
+
+    Attributes:
+        u_wheels: Wheel acceleration command ``u_N`` of eq. 22, (2,) [rad/s²].
+        e: Tracking errors ``(e_1, e_2, e_3)`` of eq. 21 [m, m, rad].
+        v_c: Commanded linear velocity [m/s].
+        w_c: Commanded angular velocity [rad/s].
+    """
+
+    u_wheels: np.ndarray
+    e: tuple[float, float, float]
+    v_c: float
+    w_c: float
+
+
+class BacksteppingController:
+    """The platform's tracking controller of eqs. 20-22.
+
+    Args:
+        geometry: Wheel geometry (radius, track) of the robot.
+        gains: Gains ``k1, k2, k3, K_pv, K_pw``.
+    """
+
+    def __init__(self, geometry: DiffDriveGeometry, gains: BacksteppingGains | None = None) -> None:
+        self.gains = gains or BacksteppingGains()
+        B = geometry.body_twist_map()
+        self._vw_of_wheels = B[[0, 2]]  # [v, ω] = this @ [θ̇_R, θ̇_L]
+        self.R = np.linalg.inv(self._vw_of_wheels)
+
+    def errors(self, pose: np.ndarray, ref: PlatformReference) -> tuple[float, float, float]:
+        """``(e_1, e_2, e_3)`` of eq. 21 for the pose ``(x, y, φ)``."""
+        x, y, phi = float(pose[0]), float(pose[1]), float(pose[2])
+        c, s = math.cos(phi), math.sin(phi)
+        dx, dy = ref.x - x, ref.y - y
+        return c * dx + s * dy, -s * dx + c * dy, wrap_angle(ref.phi - phi)
+
+    def __call__(self, pose: np.ndarray, wheel_rates: np.ndarray, ref: PlatformReference) -> PlatformCommand:
+        """Wheel accelerations ``u_N`` (eq. 22) for the pose ``(x, y, φ)`` and ``[θ̇_R, θ̇_L]``."""
+        g = self.gains
+        e1, e2, e3 = self.errors(pose, ref)
+        v_c = ref.v * math.cos(e3) + g.k1 * e1
+        w_c = ref.w + g.k2 * ref.v * e2 + g.k3 * ref.v * math.sin(e3)
+        v, w = self._vw_of_wheels @ wheel_rates
+        u = self.R @ np.array([g.K_pv * (v_c - v), g.K_pw * (w_c - w)])
+        return PlatformCommand(u, (e1, e2, e3), v_c, w_c)
