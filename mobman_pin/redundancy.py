@@ -50,6 +50,7 @@ __all__ = [
     "Resolution",
     "Weighting",
     "coupling",
+    "damped_inverse",
     "pseudo_inverse",
     "resolve",
     "torque_normalization",
@@ -100,7 +101,8 @@ def torque_normalization(tau_limits) -> np.ndarray:
     return np.diag(lim)
 
 
-def _damped_inverse(W: np.ndarray, threshold: float) -> tuple[np.ndarray, float]:
+def damped_inverse(W: np.ndarray, threshold: float = DEFAULT_DAMPING_THRESHOLD) -> tuple[np.ndarray, float]:
+    """``W⁻¹``, or ``(W + λ² I)⁻¹`` near a singularity (module docstring); returns it and ``λ²``."""
     sv = np.linalg.svd(W, compute_uv=False)
     smax, smin = float(sv[0]), float(sv[-1])
     if not np.isfinite(smax) or smax <= 0.0:
@@ -122,7 +124,7 @@ def weighted_pseudo_inverse(
         damping_threshold: ``ε`` of the module docstring.
     """
     QJt = Qinv @ J.T
-    Lam, lam2 = _damped_inverse(J @ QJt, damping_threshold)
+    Lam, lam2 = damped_inverse(J @ QJt, damping_threshold)
     Jbar = QJt @ Lam
     Nbar = np.eye(J.shape[1]) - Jbar @ J
     return Resolution(Jbar=Jbar, Nbar=Nbar, Qinv=Qinv, Lambda=Lam, damping=lam2)

@@ -16,13 +16,18 @@ from dataclasses import dataclass
 
 from ._validation import choice, positive
 from .control.backstepping import BacksteppingGains
-from .control.fuzzy import DEFAULT_DE_MAX, DEFAULT_E_MAX, DEFAULT_RESOLUTION, DEFAULT_U_MAX, FuzzyScaling
+from .control.fuzzy import DEFAULT_RESOLUTION, FuzzyScaling
 from .control.task_space import CONTROL_LAWS
 from .errors import ConfigError
 from .redundancy import DEFAULT_DAMPING_THRESHOLD, WEIGHTINGS
 from .trajectory import PaperTrajectory
 
 __all__ = ["LIMIT_MECHANISMS", "ROBOTS", "Scenario", "paper_scenario"]
+
+#: Fuzzy scalings of the paper scenario: chosen so that the paper's claim (b) — initial torques of
+#: about 32 and 15 N·m on joints 1 and 2 with the inertia weighting — holds approximately
+#: (measured 32.6 and 13.5 N·m; docs/reproduction.md). e_max [m], de_max [m/s], u_max [m/s²].
+PAPER_FUZZY_SCALING = FuzzyScaling(e_max=0.4, de_max=1.0, u_max=72.5)
 
 #: Robots a scenario can name (they are loaded by name in each process, so scenarios pickle).
 ROBOTS: tuple[str, ...] = ("paper", "tiago")
@@ -44,7 +49,10 @@ class Scenario:
         plant_substeps: RK4 steps of the plant per control period.
         tau_limits: Torque limits [N·m]: ``None`` (the URDF's, 10 N·m), a number for all
             joints, or one per joint (h,). They define ``L`` of eq. 10.
-        limits: Torque-limit mechanism: ``None``, ``"qp"`` or ``"scale"`` (hard limits).
+        limits: Torque-limit mechanism: ``None``, ``"qp"`` or ``"scale"`` (hard limits,
+            :mod:`mobman_pin.limits`).
+        limits_fallback: What ``scale`` does when the bias forces alone exceed a limit:
+            ``"raise"`` (stop with InfeasibleError) or ``"clip"`` (saturate).
         k1, k2, k3, K_pv, K_pw: Backstepping gains of eqs. 20 and 22 [1/s, 1/m², 1/m, 1/s, 1/s].
         fuzzy_e_max: Position-error scaling of the fuzzy controller [m].
         fuzzy_de_max: Velocity-error scaling [m/s].
@@ -69,14 +77,15 @@ class Scenario:
     plant_substeps: int = 1
     tau_limits: float | tuple[float, ...] | None = None
     limits: str | None = None
+    limits_fallback: str = "raise"
     k1: float = BacksteppingGains.k1
     k2: float = BacksteppingGains.k2
     k3: float = BacksteppingGains.k3
     K_pv: float = BacksteppingGains.K_pv
     K_pw: float = BacksteppingGains.K_pw
-    fuzzy_e_max: float = DEFAULT_E_MAX
-    fuzzy_de_max: float = DEFAULT_DE_MAX
-    fuzzy_u_max: float = DEFAULT_U_MAX
+    fuzzy_e_max: float = PAPER_FUZZY_SCALING.e_max
+    fuzzy_de_max: float = PAPER_FUZZY_SCALING.de_max
+    fuzzy_u_max: float = PAPER_FUZZY_SCALING.u_max
     fuzzy_resolution: int = DEFAULT_RESOLUTION
     arm_damping: float = 0.0
     damping_threshold: float = DEFAULT_DAMPING_THRESHOLD
@@ -99,6 +108,7 @@ class Scenario:
             raise ConfigError(
                 f"unknown limits {self.limits!r}; valid choices: None, 'qp', 'scale'"
             )
+        choice(self.limits_fallback, ("raise", "clip"), "limits_fallback")
         positive(self.duration, "duration", "s")
         positive(self.dt, "dt", "s")
         if self.dt > self.duration:

@@ -288,10 +288,17 @@ def simulate(
 
         bar = tqdm(total=n, unit="step", desc=f"{scenario.robot}/{scenario.weighting}", leave=False, mininterval=0.5)
     start = time.perf_counter()
+    # Divergence is detected below and reported with its time; numpy's overflow warnings on
+    # the way there would only add noise.
+    errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
+    errstate.__enter__()
     try:
         for i in range(n):
             t = float(t_arr[i])
-            out = controller(t, q, dz)
+            try:
+                out = controller(t, q, dz)
+            except np.linalg.LinAlgError as exc:
+                raise SimulationError(f"the controller failed at t = {t:.4f} s: {exc} (the state diverged?)") from exc
             tau = out.tau
             if not math.isfinite(float(tau.sum())):
                 raise SimulationError(f"the controller's torque became non-finite at t = {t:.4f} s")
@@ -312,6 +319,7 @@ def simulate(
             if bar is not None and i % 500 == 0:
                 bar.update(500 if i else 1)
     finally:
+        errstate.__exit__(None, None, None)
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - start

@@ -7,11 +7,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..redundancy import Resolution, Weighting, resolve
+from ..redundancy import Resolution, Weighting, resolve, weight_matrix
 from ..robot import Dynamics, MobileManipulator
 from .backstepping import BacksteppingController
 from .fuzzy import FuzzyController
-from .task_space import ControlLaw, jbar_dot, torque_acceleration, torque_eq17
+from .task_space import ControlLaw, jbar_dot, law_terms
 
 __all__ = ["ControlOutput", "PaperController"]
 
@@ -76,7 +76,7 @@ class PaperController:
         if scenario.limits is not None:
             from ..limits import TorqueLimiter
 
-            self.limiter = TorqueLimiter(scenario.limits, self.tau_limits)
+            self.limiter = TorqueLimiter(scenario.limits, self.tau_limits, scenario.limits_fallback)
 
     def __call__(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
         """Torques at time ``t`` [s] for the state ``(q, ż)``."""
@@ -92,7 +92,8 @@ class PaperController:
         e = ref.x - dyn.x_ee
         de = ref.dx - xdot
         fx, fy = self.fuzzy
-        u_T = ref.ddx + np.array([fx(e[0], de[0]), fy(e[1], de[1])])
+        fb = np.array([fx(e[0], de[0]), fy(e[1], de[1])])
+        u_T = ref.ddx + fb
 
         cmd = self.platform(q[:3], dz[:2], self.trajectory.platform(t))
         u_N = np.concatenate([cmd.u_wheels, -sc.arm_damping * dz[2:]])
@@ -101,14 +102,14 @@ class PaperController:
         if sc.jbar_dot and self.law is ControlLaw.EQ17:
             rates = robot._rates(q, dz)
             Jbd_X = jbar_dot(self.weighting, res, J, rates.Jdot, Minv, rates.Mdot, self.tau_limits) @ xdot
-        if self.law is ControlLaw.EQ17:
-            tau = torque_eq17(M, CG, J, dyn.Jdot_dz, Minv, res, u_T, u_N, Jbd_X)
-        else:
-            tau = torque_acceleration(M, CG, dyn.Jdot_dz, res, u_T, u_N, Jbd_X)
+        W = res.Lambda if self.weighting is Weighting.INERTIA else None
+        terms = law_terms(self.law, M, CG, J, dyn.Jdot_dz, Minv, res, Jbd_X, W)
+        tau = terms.torque(u_T, u_N)
 
         tau_applied, active = tau, False
         if self.limiter is not None:
-            tau_applied, active = self.limiter(tau, M, CG, J, dyn.Jdot_dz, Minv, res, u_T, u_N)
+            Q = weight_matrix(self.weighting, M, self.tau_limits)
+            tau_applied, active = self.limiter(tau, terms, ref.ddx, fb, u_N, M, CG, J, dyn.Jdot_dz, Minv, Q, t)
         # The task acceleration the applied torques produce, against the command.
         ddz = Minv @ (tau_applied - CG)
         task_error = float(np.linalg.norm(J @ ddz + dyn.Jdot_dz - u_T))

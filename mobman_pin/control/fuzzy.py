@@ -64,10 +64,12 @@ Three evaluators are offered, all computing the same Mamdani inference:
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import numbers
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -233,7 +235,12 @@ def normalized_universe() -> np.ndarray:
 
 
 def _validate_rule_table(rule_table: Sequence[Sequence[str | None]]) -> RuleTable:
-    rows = tuple(tuple(row) for row in rule_table)
+    try:
+        rows = tuple(tuple(row) for row in rule_table)
+    except TypeError as exc:
+        raise ConfigError(
+            f"rule_table must be a 5×5 nested sequence of set names, got {rule_table!r}"
+        ) from exc
     if len(rows) != len(POSITION_ERROR_TERMS) or any(len(r) != len(VELOCITY_ERROR_TERMS) for r in rows):
         raise ConfigError(
             f"rule_table must be {len(POSITION_ERROR_TERMS)}×{len(VELOCITY_ERROR_TERMS)} "
@@ -295,6 +302,17 @@ def build_control_system(rule_table: Sequence[Sequence[str | None]] = PAPER_RULE
     if not rules:
         raise ConfigError("rule_table must contain at least one rule (all entries are None)")
     return ctrl.ControlSystem(rules)
+
+
+@contextlib.contextmanager
+def _quiet_skfuzzy() -> Iterator[None]:
+    """Silence scikit-fuzzy 0.5.0's NumPy 2 deprecation warning (``np.maximum(a, b, out)`` with
+    ``out`` positional), emitted thousands of times per array evaluation."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", message="Passing more than 2 positional arguments", category=DeprecationWarning
+        )
+        yield
 
 
 # --------------------------------------------------------------------------------------------
@@ -486,9 +504,11 @@ def lookup_table(
 
     The compiled evaluator interpolates linearly on the four triangles that the two diagonals
     cut each cell into (the "union-jack" triangulation, a node at each cell centre). The kinks
-    of the Mamdani surface lie on grid lines and on the diagonals ``e ± ė = k/3`` (where the
-    ``min`` of two memberships switches), which this triangulation follows exactly, whereas
-    bilinear interpolation would smear them (an error proportional to the cell size).
+    of the Mamdani surface lie on lines ``e = const``, ``ė = const`` and on diagonals
+    ``e ± ė = k/3`` (normalized; where the ``min`` of two memberships switches); with ``R − 1``
+    a multiple of 12 they all run along cell edges or cell diagonals, which this triangulation
+    follows, so the error falls as the square of the cell size (bilinear interpolation smears
+    the diagonal kinks: error proportional to the cell size, 1.7e-3 of the range at R = 301).
 
     Args:
         resolution: Nodes per axis ``R``; node ``i`` is at ``−1 + 2i/(R−1)`` of the normalized
@@ -819,7 +839,8 @@ class FuzzyController:
         sim = self._sim
         sim.input["e"] = x
         sim.input["de"] = y
-        sim.compute()
+        with _quiet_skfuzzy():
+            sim.compute()
         return float(sim.output.get("u", 0.0))  # key missing <=> no rule fired
 
     def _reference_array(self, x: np.ndarray, y: np.ndarray) -> np.ndarray | None:
@@ -830,7 +851,8 @@ class FuzzyController:
         sim.input["e"] = np.ascontiguousarray(x, dtype=float)
         sim.input["de"] = np.ascontiguousarray(y, dtype=float)
         try:
-            sim.compute()
+            with _quiet_skfuzzy():
+                sim.compute()
         except EmptyMembershipError:  # some point fires no rule: caller falls back to scalars
             return None
         return np.asarray(sim.output["u"], dtype=float)

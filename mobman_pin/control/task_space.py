@@ -26,12 +26,21 @@ command never moves the task. For ``Q = M`` it equals eq. 17 without the ``J̄̇
 from __future__ import annotations
 
 from enum import Enum
+from typing import NamedTuple
 
 import numpy as np
 
-from ..redundancy import Resolution, Weighting
+from ..redundancy import Resolution, Weighting, damped_inverse
 
-__all__ = ["CONTROL_LAWS", "ControlLaw", "jbar_dot", "torque_acceleration", "torque_eq17"]
+__all__ = [
+    "CONTROL_LAWS",
+    "ControlLaw",
+    "LawTerms",
+    "jbar_dot",
+    "law_terms",
+    "torque_acceleration",
+    "torque_eq17",
+]
 
 
 class ControlLaw(str, Enum):
@@ -86,6 +95,64 @@ def jbar_dot(
     return dQi @ J.T @ Lam + Qi @ Jdot.T @ Lam + Qi @ J.T @ dLam
 
 
+class LawTerms(NamedTuple):
+    """The control law as an affine map: ``τ = b + A_T u_T + A_N u_N``.
+
+    Every law here is affine in the task and null-space commands; the limit mechanisms
+    (:mod:`mobman_pin.limits`) scale its parts.
+
+    Attributes:
+        A_T: Map of the task command (h, m): ``Jᵀ W`` (eq. 17) or ``M J̄``.
+        A_N: Map of the null-space command (h, h): ``N̄ᵀ M`` (eq. 17) or ``M N̄``.
+        b: Bias (h,) [N·m]: ``C + G − A_T J̇ż + A_N J̄̇Ẋ``.
+    """
+
+    A_T: np.ndarray
+    A_N: np.ndarray
+    b: np.ndarray
+
+    def torque(self, u_T: np.ndarray, u_N: np.ndarray) -> np.ndarray:
+        """``τ = b + A_T u_T + A_N u_N`` [N·m]."""
+        return self.b + self.A_T @ u_T + self.A_N @ u_N
+
+
+def law_terms(
+    law: ControlLaw | str,
+    M: np.ndarray,
+    CG: np.ndarray,
+    J: np.ndarray,
+    Jdot_dz: np.ndarray,
+    Minv: np.ndarray,
+    res: Resolution,
+    Jbar_dot_X: np.ndarray | None = None,
+    W: np.ndarray | None = None,
+) -> LawTerms:
+    """The affine terms of a control law (see :class:`LawTerms`).
+
+    Args:
+        law: ``"eq17"`` or ``"acceleration"``.
+        M: Reduced inertia (h, h).
+        CG: ``C + G`` (h,) [N·m].
+        J: Task Jacobian (m, h).
+        Jdot_dz: ``J̇ ż`` (m,) [m/s²].
+        Minv: ``M⁻¹`` (h, h).
+        res: Weighted pseudo-inverse ``J̄`` and projector ``N̄`` (eq. 13).
+        Jbar_dot_X: ``J̄̇ Ẋ`` (h,) [rad/s²] added to the null-space command, or ``None``.
+        W: ``(J M⁻¹ Jᵀ)⁻¹`` for eq. 17 if already known (``res.Lambda`` of the inertia
+            weighting); otherwise computed, damped near singularities like the pseudo-inverses.
+    """
+    if ControlLaw(law) is ControlLaw.EQ17:
+        if W is None:
+            W = damped_inverse(J @ Minv @ J.T)[0]
+        A_T, A_N = J.T @ W, res.Nbar.T @ M
+    else:
+        A_T, A_N = M @ res.Jbar, M @ res.Nbar
+    b = CG - A_T @ Jdot_dz
+    if Jbar_dot_X is not None:
+        b = b + A_N @ Jbar_dot_X
+    return LawTerms(A_T, A_N, b)
+
+
 def torque_eq17(
     M: np.ndarray,
     CG: np.ndarray,
@@ -96,23 +163,15 @@ def torque_eq17(
     u_T: np.ndarray,
     u_N: np.ndarray,
     Jbar_dot_X: np.ndarray | None = None,
+    W: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Torques of eq. 17, (h,) [N·m].
+    """Torques of eq. 17, (h,) [N·m]; arguments as :func:`law_terms`.
 
     Args:
-        M: Reduced inertia (h, h).
-        CG: ``C + G`` (h,) [N·m].
-        J: Task Jacobian (m, h).
-        Jdot_dz: ``J̇ ż`` (m,) [m/s²].
-        Minv: ``M⁻¹`` (h, h).
-        res: Weighted pseudo-inverse ``J̄`` and projector ``N̄`` (eq. 13).
         u_T: Task acceleration command (m,) [m/s²].
         u_N: Null-space acceleration command (h,) [rad/s²].
-        Jbar_dot_X: ``J̄̇ Ẋ`` (h,) [rad/s²], or ``None`` for zero.
     """
-    W = np.linalg.inv(J @ Minv @ J.T)
-    uN = u_N if Jbar_dot_X is None else u_N + Jbar_dot_X
-    return J.T @ (W @ (u_T - Jdot_dz)) + res.Nbar.T @ (M @ uN) + CG
+    return law_terms(ControlLaw.EQ17, M, CG, J, Jdot_dz, Minv, res, Jbar_dot_X, W).torque(u_T, u_N)
 
 
 def torque_acceleration(
@@ -126,7 +185,7 @@ def torque_acceleration(
 ) -> np.ndarray:
     """Torques of the acceleration-resolved law ``M [J̄ (u_T − J̇ż) + N̄ u_N] + C + G``, (h,) [N·m].
 
-    Args as :func:`torque_eq17`; ``Jbar_dot_X`` is added inside the null-space term when given.
+    Args as :func:`law_terms`; ``Jbar_dot_X`` is added inside the null-space term when given.
     """
     uN = u_N if Jbar_dot_X is None else u_N + Jbar_dot_X
     return M @ (res.Jbar @ (u_T - Jdot_dz) + res.Nbar @ uN) + CG

@@ -1,0 +1,243 @@
+"""Hard actuator limits on top of the prioritized control law: ``|τ_i| ≤ τ_i^lim``, always.
+
+A weighted pseudo-inverse (eq. 13) can only make large torques less likely; these mechanisms
+guarantee the bound and report what it cost in tracking. Both work with every weighting and
+both control laws, because every law is affine in its commands (:class:`LawTerms`):
+
+.. code-block:: text
+
+    τ = b + A_T (ẍ_d + f) + A_N u_N          f: feedback part of the task command (fuzzy)
+
+``scale`` — closed form, no solver. When the law's torque is admissible it is applied as is.
+Otherwise the null-space command is scaled first, ``τ = τ_ff + τ_fb + s_N τ_N`` with the
+largest ``s_N ∈ [0, 1]`` that keeps every bound; if ``s_N = 0`` is not enough, the task
+feedback is scaled, ``τ = τ_ff + s_T τ_fb`` with the largest admissible ``s_T ∈ [0, 1]``; if
+even ``τ_ff = b + A_T ẍ_d`` violates a bound, the whole acceleration part is scaled,
+``τ = C + G + s (τ_ff − C − G)``. If ``C + G`` alone violates a bound the limits are too small
+to hold the bias forces: the fallback ``"raise"`` (default) stops with
+:class:`~mobman_pin.errors.InfeasibleError`; ``"clip"`` saturates each torque at its bound
+(and counts the step as limited).
+
+``qp`` — two small QPs per limited step, strict priority. The reduced system is fully
+actuated (``z̈ = M⁻¹ (τ − C − G)``), so the QPs are written in the torques, where the limits
+are a box and every admissible torque is reachable (the QPs are always feasible):
+
+.. code-block:: text
+
+    level 1:  τ₁ = argmin ‖J z̈(τ) + J̇ż − u_T‖² + ε ‖τ − τ_law‖²_P     s.t. |τ| ≤ τ^lim
+    level 2:  τ  = argmin ‖τ − τ_law‖²_P                               s.t. |τ| ≤ τ^lim, J z̈(τ) = J z̈(τ₁)
+
+``‖τ − τ_law‖²_P = ‖z̈ − z̈*‖²_Q`` is the distance to the law's own acceleration in the
+weighting's metric ``Q`` (symmetric part, scaled); ``ε = 1e-9`` (relative) only makes level 1
+strictly convex. Level 2 keeps the best achievable task acceleration and, among the torques
+that achieve it, takes the one closest to the law's null-space behaviour.
+
+Solver (``qp_solver``): ``quadprog`` (Goldfarb-Idnani dual active set, exact, the default) or
+``proxsuite`` (ProxQP dense, warm-started from the previous step, at most 2000 iterations).
+Measured on the paper scenario: both agree where both converge; ProxQP, warm-started, is
+about 2× faster per QP on well-conditioned steps, but on the ill-conditioned steps of the
+diverging ``torque`` weighting it failed to converge and spent 4-11 s per step, where quadprog
+stays at tens of µs — hence the default. A QP that fails falls back to the closed form of
+``scale`` for that step (counted in ``TorqueLimiter.fallbacks``). The applied torque is finally clipped to the box, which removes
+the solver's tolerance (< 1e-9 relative). When the law's torque is admissible no QP is solved
+and it is applied unchanged.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from typing import NamedTuple
+
+import numpy as np
+
+from ._validation import choice
+from .control.task_space import LawTerms
+from .errors import InfeasibleError
+
+__all__ = ["FALLBACKS", "LimitMechanism", "LimitResult", "TorqueLimiter", "largest_admissible_scale"]
+
+#: QP solvers of the ``qp`` mechanism (docs/performance.md compares them).
+QP_SOLVERS: tuple[str, ...] = ("quadprog", "proxsuite")
+
+#: What ``scale`` does when the bias forces alone exceed a limit.
+FALLBACKS: tuple[str, ...] = ("raise", "clip")
+
+
+class LimitMechanism(str, Enum):
+    """Hard torque-limit mechanisms."""
+
+    QP = "qp"
+    SCALE = "scale"
+
+
+class LimitResult(NamedTuple):
+    """Output of a limiter at one step.
+
+    Attributes:
+        tau: Admissible torque (h,) [N·m].
+        active: Whether the mechanism changed the law's torque.
+    """
+
+    tau: np.ndarray
+    active: bool
+
+
+def largest_admissible_scale(a: np.ndarray, d: np.ndarray, lim: np.ndarray) -> float:
+    """Largest ``s ∈ [0, 1]`` with ``|a + s d| ≤ lim`` componentwise, given ``|a| ≤ lim``."""
+    s = 1.0
+    for ai, di, li in zip(a, d, lim):
+        if di > 0.0:
+            s = min(s, (li - ai) / di)
+        elif di < 0.0:
+            s = min(s, (-li - ai) / di)
+    return max(0.0, s)
+
+
+def _new_qp(proxsuite, n: int, n_eq: int, n_in: int):
+    qp = proxsuite.proxqp.dense.QP(n, n_eq, n_in)
+    qp.settings.eps_abs = 1e-9
+    qp.settings.eps_rel = 0.0
+    qp.settings.max_iter = 2000
+    qp.settings.max_iter_in = 200
+    qp.settings.verbose = False
+    qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    return qp
+
+
+def _admissible(tau: np.ndarray, lim: np.ndarray) -> bool:
+    return bool(np.all(np.abs(tau) <= lim))
+
+
+class TorqueLimiter:
+    """Applies a hard torque-limit mechanism to the control law's torque.
+
+    Args:
+        mechanism: ``"qp"`` or ``"scale"``.
+        tau_limits: ``τ^lim`` (h,) [N·m].
+        fallback: For ``scale`` when ``C + G`` alone is not admissible: ``"raise"`` or ``"clip"``.
+        qp_solver: ``"quadprog"`` (default) or ``"proxsuite"`` (ProxQP, warm-started).
+    """
+
+    def __init__(
+        self, mechanism: str, tau_limits: np.ndarray, fallback: str = "raise", qp_solver: str = "quadprog"
+    ) -> None:
+        self.mechanism = LimitMechanism(choice(mechanism, [m.value for m in LimitMechanism], "limits"))
+        self.fallback = choice(fallback, FALLBACKS, "limits_fallback")
+        self.lim = np.asarray(tau_limits, dtype=float)
+        self.solver = choice(qp_solver, QP_SOLVERS, "qp_solver")
+        self._qps: dict = {}
+        self._eye = np.eye(self.lim.size)
+        #: Steps at which a QP did not converge and the closed form (or level 1) was used.
+        self.fallbacks = 0
+
+    # ------------------------------------------------------------------ scale
+    def _scale(self, terms: LawTerms, ddx_d, fb, u_N, CG, t: float) -> LimitResult:
+        lim = self.lim
+        tau_ff = terms.b + terms.A_T @ ddx_d
+        tau_fb = terms.A_T @ fb
+        tau_N = terms.A_N @ u_N
+        base = tau_ff + tau_fb
+        if _admissible(base, lim):
+            s = largest_admissible_scale(base, tau_N, lim)
+            return LimitResult(np.clip(base + s * tau_N, -lim, lim), True)
+        if _admissible(tau_ff, lim):
+            s = largest_admissible_scale(tau_ff, tau_fb, lim)
+            return LimitResult(np.clip(tau_ff + s * tau_fb, -lim, lim), True)
+        if _admissible(CG, lim):
+            s = largest_admissible_scale(CG, tau_ff - CG, lim)
+            return LimitResult(np.clip(CG + s * (tau_ff - CG), -lim, lim), True)
+        if self.fallback == "clip":
+            return LimitResult(np.clip(CG, -lim, lim), True)
+        k = int(np.argmax(np.abs(CG) / lim))
+        raise InfeasibleError(
+            f"torque limits too small to hold the bias forces at t = {t:.4f} s: |C + G| = {abs(CG[k]):.4g} N·m "
+            f"on joint {k} exceeds its limit {lim[k]:.4g} N·m (use limits='qp', larger tau_limits, or "
+            "limits_fallback='clip')"
+        )
+
+    # ------------------------------------------------------------------ qp
+    def _qp(self, tau_law, terms, ddx_d, fb, u_N, M, CG, J, Jdot_dz, Minv, Q, u_T, t) -> LimitResult:
+        h, m = M.shape[0], J.shape[0]
+        lim = self.lim
+        # In torque coordinates: z̈ = M⁻¹ (τ − C − G); the bounds are a box on τ.
+        JMi = J @ Minv
+        b = u_T - Jdot_dz + JMi @ CG  # J z̈ + J̇ż = u_T  ⇔  J M⁻¹ τ = b
+        P = Minv.T @ (0.5 * (Q + Q.T)) @ Minv  # ‖z̈ − z̈*‖²_Q = ‖τ − τ_law‖²_P
+        P = P * (h / np.trace(P))
+        H1 = JMi.T @ JMi
+        eps = 1e-9 * np.trace(H1) / h
+        tau1 = self._solve(1, H1 + eps * P, JMi.T @ b + eps * (P @ tau_law), None, None, tau_law)
+        if tau1 is None:
+            self.fallbacks += 1
+            return self._scale(terms, ddx_d, fb, u_N, CG, t)
+        tau1 = np.clip(tau1, -lim, lim)  # the solver's tolerance, so that level 2 is exactly feasible
+        tau2 = self._solve(2, P, P @ tau_law, JMi, JMi @ tau1, tau_law)
+        if tau2 is None:
+            self.fallbacks += 1
+            tau2 = tau1
+        return LimitResult(np.clip(tau2, -lim, lim), True)
+
+    def _solve(self, level, H, f, A, a, x0):
+        """argmin ½ τᵀHτ − fᵀτ s.t. A τ = a (if given), |τ| ≤ τ^lim; None if the solver fails."""
+        lim = self.lim
+        if self.solver == "quadprog":
+            import quadprog
+
+            eye = self._eye
+            if A is None:
+                C, bb, meq = np.hstack([eye, -eye]), np.concatenate([-lim, -lim]), 0
+            else:
+                C, bb, meq = np.hstack([A.T, eye, -eye]), np.concatenate([a, -lim, -lim]), A.shape[0]
+            try:
+                x = quadprog.solve_qp(0.5 * (H + H.T), f, C, bb, meq)[0]
+            except ValueError:  # "constraints are inconsistent", "not positive definite"
+                return None
+        else:
+            import proxsuite
+
+            qp = self._qps.get(level)
+            n_eq = 0 if A is None else A.shape[0]
+            if qp is None:
+                qp = self._qps[level] = _new_qp(proxsuite, lim.size, n_eq, lim.size)
+                qp.init(H, -f, A, a, self._eye, -lim, lim)
+            else:
+                qp.update(H=H, g=-f, A=A, b=a)
+            qp.solve()
+            if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+                return None
+            x = qp.results.x
+        return x if np.all(np.isfinite(x)) else None
+
+    # ------------------------------------------------------------------ entry
+    def __call__(
+        self,
+        tau_law: np.ndarray,
+        terms: LawTerms,
+        ddx_d: np.ndarray,
+        fb: np.ndarray,
+        u_N: np.ndarray,
+        M: np.ndarray,
+        CG: np.ndarray,
+        J: np.ndarray,
+        Jdot_dz: np.ndarray,
+        Minv: np.ndarray,
+        Q: np.ndarray,
+        t: float = 0.0,
+    ) -> LimitResult:
+        """An admissible torque; the law's own torque when it already is admissible.
+
+        Args:
+            tau_law: The law's torque (h,) [N·m].
+            terms: The law's affine terms.
+            ddx_d: Feedforward part of the task command ``ẍ_d`` (m,) [m/s²].
+            fb: Feedback part of the task command (m,) [m/s²].
+            u_N: Null-space command (h,) [rad/s²].
+            M, CG, J, Jdot_dz, Minv: The dynamics at this state.
+            Q: The weighting's metric (h, h) (for the QP's secondary objective).
+            t: Time [s] (for error messages).
+        """
+        if _admissible(tau_law, self.lim):
+            return LimitResult(tau_law, False)
+        if self.mechanism is LimitMechanism.SCALE:
+            return self._scale(terms, ddx_d, fb, u_N, CG, t)
+        return self._qp(tau_law, terms, ddx_d, fb, u_N, M, CG, J, Jdot_dz, Minv, Q, ddx_d + fb, t)

@@ -1,0 +1,187 @@
+"""Figures like the paper's Figs. 7-11, as PNG files (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+from .errors import InputError  # noqa: E402
+from .robot import MobileManipulator  # noqa: E402
+
+__all__ = [
+    "plot_ee_errors",
+    "plot_paths",
+    "plot_platform_errors",
+    "plot_result",
+    "plot_torque_comparison",
+    "plot_torques",
+]
+
+_JOINT_LABELS = ("right wheel", "left wheel", "joint 1", "joint 2")
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    if not path.parent.is_dir():
+        plt.close(fig)
+        raise InputError(f"cannot write {str(path)!r}: folder {str(path.parent)!r} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
+    return path
+
+
+def _joint_labels(result, robot: MobileManipulator | None) -> list[str]:
+    h = result.tau.shape[1]
+    if robot is not None:
+        return list(robot.coordinate_names[3:])
+    return list(_JOINT_LABELS) if h == 4 else [f"τ_{k}" for k in range(h)]
+
+
+def robot_outline(robot: MobileManipulator, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Top-view outline of the robot at ``q``: platform rectangle (5, 2) and arm polyline (n + 2, 2) [m]."""
+    m = robot.model
+    data = m.createData()
+    pin.forwardKinematics(m, data, robot.to_pinocchio(q))
+    pin.updateFramePlacements(m, data)
+    x, y, phi = q[:3]
+    g = robot.geometry
+    c, s = np.cos(phi), np.sin(phi)
+    half_l = max(1.5 * g.half_track, 0.1)
+    corners = np.array([[half_l, g.y_left], [-half_l, g.y_left], [-half_l, g.y_right], [half_l, g.y_right]])
+    corners = np.vstack([corners, corners[:1]])
+    rect = np.column_stack([x + c * corners[:, 0] - s * corners[:, 1], y + s * corners[:, 0] + c * corners[:, 1]])
+    pts = [data.oMi[m.getJointId(n)].translation[:2] for n in robot.arm_joints]
+    pts.append(data.oMf[m.getFrameId(robot.ee_frame)].translation[:2])
+    arm = np.vstack([[x, y], *pts])
+    return rect, arm
+
+
+def plot_paths(result, path, robot: MobileManipulator | None = None, snapshots: int = 5, title: str = "") -> Path:
+    """Paths in the plane (like Fig. 7): end effector and platform, desired and actual,
+    with the robot drawn at a few instants."""
+    fig, ax = plt.subplots(figsize=(8, 4.8))
+    ax.plot(result.ee_desired[:, 0], result.ee_desired[:, 1], "--", color="tab:red", lw=1.2, label="end effector, desired")
+    ax.plot(result.ee[:, 0], result.ee[:, 1], "-", color="tab:red", lw=1.8, alpha=0.8, label="end effector, actual")
+    pd = result.q[:, :2] + result.platform_error
+    ax.plot(pd[:, 0], pd[:, 1], "--", color="tab:blue", lw=1.2, label="platform, desired")
+    ax.plot(result.q[:, 0], result.q[:, 1], "-", color="tab:blue", lw=1.8, alpha=0.8, label="platform, actual")
+    if robot is not None and snapshots > 0:
+        idx = np.linspace(0, len(result.t) - 1, snapshots).round().astype(int)
+        for k, i in enumerate(idx):
+            rect, arm = robot_outline(robot, result.q[i])
+            a = 0.35 + 0.65 * k / max(1, snapshots - 1)
+            ax.plot(rect[:, 0], rect[:, 1], color="0.25", lw=1.0, alpha=a)
+            ax.plot(arm[:, 0], arm[:, 1], "o-", color="tab:orange", lw=2.2, ms=3, alpha=a)
+            ax.annotate(f"{result.t[i]:.0f} s", arm[-1], textcoords="offset points", xytext=(4, 4), fontsize=7)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title(title or "Tracking the prescribed trajectories (cf. Fig. 7)")
+    return _save(fig, path)
+
+
+def _plot_xy_errors(t, err, path, title, ylabel) -> Path:
+    fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+    for k, (ax, lab) in enumerate(zip(axes, ("x", "y"))):
+        ax.plot(t, err[:, k], color="tab:purple")
+        ax.axhline(0, color="0.5", lw=0.8)
+        ax.set_ylabel(f"{ylabel} {lab} [m]")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title(title)
+    return _save(fig, path)
+
+
+def plot_ee_errors(result, path, title: str = "") -> Path:
+    """End-effector tracking errors x and y (like Fig. 8)."""
+    return _plot_xy_errors(result.t, result.ee_error, path, title or "End-effector tracking errors (cf. Fig. 8)", "e")
+
+
+def plot_platform_errors(result, path, title: str = "") -> Path:
+    """Platform tracking errors x and y (like Fig. 9)."""
+    return _plot_xy_errors(
+        result.t, result.platform_error, path, title or "Platform tracking errors (cf. Fig. 9)", "e_P"
+    )
+
+
+def plot_torques(result, path, robot: MobileManipulator | None = None, title: str = "", zoom: float | None = None) -> Path:
+    """Torques of all actuators with the ±limit lines (like Figs. 10-11).
+
+    Args:
+        zoom: If given, also draw an inset-free second column over ``[0, zoom]`` seconds.
+    """
+    h = result.tau.shape[1]
+    labels = _joint_labels(result, robot)
+    cols = 2 if zoom else 1
+    fig, axes = plt.subplots(h, cols, figsize=(7 * cols, 1.6 * h + 0.6), sharex="col", squeeze=False)
+    for k in range(h):
+        for c in range(cols):
+            ax = axes[k, c]
+            sel = slice(None) if c == 0 else result.t <= zoom
+            ax.plot(result.t[sel], result.tau[sel, k], color="tab:green", lw=1.2)
+            lim = result.tau_limits[k]
+            ax.axhline(lim, color="tab:red", ls="--", lw=0.9)
+            ax.axhline(-lim, color="tab:red", ls="--", lw=0.9)
+            ax.grid(alpha=0.3)
+            if c == 0:
+                ax.set_ylabel(f"{labels[k]}\n[N·m]", fontsize=8)
+    for c in range(cols):
+        axes[-1, c].set_xlabel("t [s]")
+    axes[0, 0].set_title(title or "Actuator torques with ±limits (cf. Figs. 10-11)")
+    if zoom:
+        axes[0, 1].set_title(f"first {zoom:g} s")
+    return _save(fig, path)
+
+
+def plot_torque_comparison(results: Mapping[str, object], path, joints=(2, 3), zoom: float = 2.0, title: str = "") -> Path:
+    """Torques of the arm joints for several runs on one figure (Fig. 10 vs Fig. 11)."""
+    fig, axes = plt.subplots(len(joints), 1, figsize=(7.5, 2.2 * len(joints) + 0.6), sharex=True, squeeze=False)
+    for r, (name, res) in enumerate(results.items()):
+        sel = res.t <= zoom
+        for a, k in enumerate(joints):
+            axes[a, 0].plot(res.t[sel], res.tau[sel, k], lw=1.3, label=name, color=f"C{r}")
+    for a, k in enumerate(joints):
+        lim = next(iter(results.values())).tau_limits[k]
+        ax = axes[a, 0]
+        ax.axhline(lim, color="tab:red", ls="--", lw=0.9)
+        ax.axhline(-lim, color="tab:red", ls="--", lw=0.9)
+        ax.set_ylabel(f"τ_{k - 1} [N·m]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[0, 0].set_title(title or f"Arm torques, first {zoom:g} s, by weighting")
+    return _save(fig, path)
+
+
+def plot_result(result, out_dir, robot: MobileManipulator | None = None, prefix: str = "") -> dict[str, Path]:
+    """Write the four figures of one run into ``out_dir``; returns their paths by kind."""
+    out = Path(out_dir)
+    tag = f" — {prefix}" if prefix else ""
+    p = f"{prefix}_" if prefix else ""
+    return {
+        "paths": plot_paths(result, out / f"{p}paths.png", robot, title=f"Paths in the plane (cf. Fig. 7){tag}"),
+        "ee_errors": plot_ee_errors(result, out / f"{p}ee_errors.png", title=f"End-effector errors (cf. Fig. 8){tag}"),
+        "platform_errors": plot_platform_errors(
+            result, out / f"{p}platform_errors.png", title=f"Platform errors (cf. Fig. 9){tag}"
+        ),
+        "torques": plot_torques(result, out / f"{p}torques.png", robot, title=f"Torques (cf. Figs. 10-11){tag}", zoom=1.0),
+    }

@@ -1,0 +1,72 @@
+"""Scenarios: defaults of the paper, overrides by name, validation, pickling."""
+
+from __future__ import annotations
+
+import math
+import pickle
+
+import pytest
+
+import mobman_pin
+from mobman_pin import ConfigError
+from mobman_pin.scenario import Scenario, paper_scenario
+
+
+def test_paper_defaults():
+    s = paper_scenario()
+    assert s.duration == 20.0 and s.dt == 1e-3 and s.weighting == "inertia"
+    assert s.initial_pose == (0.0, 0.0, math.pi / 2)
+    assert s.initial_arm == (math.pi / 4, -math.pi / 2)
+    assert s.n_steps == 20000
+
+
+def test_overrides_by_name():
+    s = paper_scenario("torque", duration=5.0, dt=2e-3, tau_limits=8.0, k1=3.0, fuzzy_u_max=10.0)
+    assert (s.weighting, s.duration, s.dt, s.tau_limits, s.k1, s.fuzzy_u_max) == ("torque", 5.0, 2e-3, 8.0, 3.0, 10.0)
+    assert s.n_steps == 2500
+    assert s.replace(duration=1.0).duration == 1.0
+
+
+def test_unknown_option_lists_valid_names():
+    with pytest.raises(ConfigError, match=r"unknown scenario option\(s\) \['durration'\].*duration"):
+        paper_scenario(durration=3)
+    with pytest.raises(ConfigError, match="unknown scenario option"):
+        paper_scenario().replace(gain=1)
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"weighting": "mass"}, r"unknown weighting 'mass'; valid choices: 'identity', 'inertia', 'paper', 'torque'"),
+        ({"control_law": "pd"}, r"unknown control_law 'pd'; valid choices: 'eq17', 'acceleration'"),
+        ({"robot": "pr2"}, "unknown robot 'pr2'"),
+        ({"limits": "clip"}, "unknown limits 'clip'; valid choices: None, 'qp', 'scale'"),
+        ({"duration": 0.0}, "duration must be a positive"),
+        ({"duration": -1.0}, "duration must be a positive"),
+        ({"dt": 0.0}, "dt must be a positive"),
+        ({"dt": float("nan")}, "dt must be a positive"),
+        ({"dt": 2.0, "duration": 1.0}, "must not exceed duration"),
+        ({"tau_limits": 0.0}, "tau_limits must be a positive"),
+        ({"tau_limits": (10.0, -1.0, 10.0, 10.0)}, "tau_limits must be a positive"),
+        ({"k2": -1.0}, "backstepping gain k2"),
+        ({"fuzzy_u_max": 0.0}, "u_max"),
+        ({"plant_substeps": 0}, "plant_substeps"),
+        ({"payload": -1.0}, "payload"),
+        ({"initial_pose": (0.0, 0.0)}, "initial_pose"),
+    ],
+)
+def test_invalid_values(kw, match):
+    with pytest.raises(ConfigError, match=match):
+        paper_scenario(**kw)
+
+
+def test_config_errors_are_package_errors():
+    with pytest.raises(mobman_pin.MobmanError):
+        paper_scenario(dt=-1)
+
+
+def test_pickle_and_json_round_trip():
+    s = paper_scenario("paper", tau_limits=(10.0, 10.0, 5.0, 5.0), duration=3.0)
+    assert pickle.loads(pickle.dumps(s)) == s
+    assert Scenario.from_json(s.to_json()) == s
+    assert hash(s) == hash(Scenario.from_json(s.to_json()))
