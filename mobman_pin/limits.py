@@ -85,7 +85,7 @@ class LimitResult(NamedTuple):
 def largest_admissible_scale(a: np.ndarray, d: np.ndarray, lim: np.ndarray) -> float:
     """Largest ``s ∈ [0, 1]`` with ``|a + s d| ≤ lim`` componentwise, given ``|a| ≤ lim``."""
     s = 1.0
-    for ai, di, li in zip(a, d, lim):
+    for ai, di, li in zip(np.asarray(a).tolist(), np.asarray(d).tolist(), np.asarray(lim).tolist()):
         if di > 0.0:
             s = min(s, (li - ai) / di)
         elif di < 0.0:

@@ -1,0 +1,221 @@
+"""The ``mobman-pin`` command line: simulate, reproduce the paper, sweep parameters, inspect robots."""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .errors import MobmanError
+from .redundancy import WEIGHTINGS
+
+__all__ = ["main"]
+
+_LIMITS = ("none", "qp", "scale")
+#: Built-in studies of ``mobman-pin sweep`` (the keys of :data:`mobman_pin.sweep.STUDIES`).
+STUDY_NAMES = ("payload", "speed", "torque_limits")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (and the exit status 2)."""
+
+    def error(self, message: str):  # noqa: D102
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _fmt(prog):
+    return argparse.ArgumentDefaultsHelpFormatter(prog, max_help_position=32)
+
+
+def _out_dir(path: str) -> Path:
+    """Create the output folder, or fail with one clear line."""
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        probe = p / ".mobman-pin-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise MobmanError(f"cannot write into output folder {str(p)!r}: {exc.strerror or exc}") from exc
+    return p
+
+
+def _parse_set(items: Sequence[str]) -> dict:
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise MobmanError(f"--set takes NAME=VALUE, got {item!r}")
+        name, value = item.split("=", 1)
+        try:
+            out[name.strip()] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[name.strip()] = value
+    return out
+
+
+def _add_common_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="simulated time [s] (default: the paper's 20 s)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars or messages")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="mobman-pin",
+        description=(
+            "Dynamics and control of nonholonomic mobile manipulators (Pinocchio). Reproduces "
+            "'A Fuzzy Backstepping Control of a Mobile Manipulator with Torque Limits Avoidance'."
+        ),
+        formatter_class=_fmt,
+    )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"mobman-pin {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    s = sub.add_parser("simulate", help="run one scenario and write its result and figures",
+                       formatter_class=_fmt, description="Run one closed-loop simulation of the paper's scenario.")
+    s.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
+    s.add_argument("--robot", choices=("paper", "tiago"), default="paper", help="robot model")
+    s.add_argument("--weighting", choices=WEIGHTINGS, default="inertia",
+                   help="pseudo-inverse weighting of eq. 13: identity (J#), inertia (Q=M), paper (Q=ML⁻²), "
+                        "torque (Q=ML⁻²M)")
+    s.add_argument("--law", choices=("eq17", "acceleration"), default="eq17",
+                   help="control law: the paper's eq. 17, or τ = M[J̄(u_T − J̇ż) + N̄u_N] + C + G")
+    s.add_argument("--limits", choices=_LIMITS, default="none",
+                   help="hard torque-limit mechanism (none: the paper's, torques unbounded)")
+    s.add_argument("--dt", type=float, default=None, metavar="S", help="control period [s] (default 0.001)")
+    s.add_argument("--tau-limit", type=float, default=None, metavar="NM",
+                   help="torque limit of every joint [N·m] (default: the URDF's, 10)")
+    s.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="any scenario field, e.g. --set k1=2.0 --set fuzzy_u_max=20 (repeatable)")
+    s.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True,
+                   help="write the PNG figures (paths, errors, torques)")
+    s.add_argument("--html", action="store_true", help="write DIR/animation.html (meshcat, one offline file)")
+    s.add_argument("--csv", action="store_true", help="also write DIR/result.csv")
+    _add_common_run_options(s)
+
+    r = sub.add_parser("reproduce", help="run every weighting of the paper's scenario; figures, claims, animations",
+                       formatter_class=_fmt,
+                       description="Reproduce the paper's Sec. 4: every weighting and control law, the hard-limit "
+                                   "mechanisms, the claims table (Markdown and CSV), figures and HTML animations.")
+    r.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
+    r.add_argument("--html", action=argparse.BooleanOptionalAction, default=True, help="write the HTML animations")
+    r.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True, help="write the PNG figures")
+    _add_common_run_options(r)
+
+    i = sub.add_parser("info", help="print a robot model's summary", formatter_class=_fmt)
+    i.add_argument("--robot", choices=("paper", "tiago"), default="paper", help="robot model")
+
+    w = sub.add_parser("sweep", help="run a built-in parameter study", formatter_class=_fmt,
+                       description="Run a built-in parameter study locally (process pool) or on a Dask cluster.")
+    w.add_argument("study", choices=STUDY_NAMES, help="the study")
+    w.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
+    w.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="address of an existing Dask scheduler (default: a local process pool)")
+    w.add_argument("--workers", type=int, default=None, metavar="N", help="local worker processes (default: all cores)")
+    _add_common_run_options(w)
+    return parser
+
+
+def _info(args) -> int:
+    from .robots import load_paper_robot, load_tiago
+
+    robot = load_paper_robot() if args.robot == "paper" else load_tiago()
+    g = robot.geometry
+    print(robot)
+    print(f"  coordinates q ({robot.nq}): {', '.join(robot.coordinate_names)}")
+    print(f"  feasible velocities ż ({robot.h}): {', '.join(robot.coordinate_names[3:])}")
+    print(f"  wheel radius r = {g.r:.4g} m, half-track b = {g.half_track:.4g} m")
+    print(f"  torque limits [N·m]: {robot.tau_limits.tolist()}")
+    return 0
+
+
+def _simulate(args) -> int:
+    from .scenario import paper_scenario
+    from .simulation import load_robot, simulate
+
+    over = _parse_set(args.set)
+    over["robot"] = args.robot
+    over["control_law"] = args.law
+    over["limits"] = None if args.limits == "none" else args.limits
+    for name, value in (("duration", args.duration), ("dt", args.dt), ("tau_limits", args.tau_limit)):
+        if value is not None:
+            over[name] = value
+    if args.robot == "tiago" and "initial_arm" not in over:
+        over["initial_arm"] = None
+    scenario = paper_scenario(args.weighting, **over)
+    out = _out_dir(args.out)
+    result = simulate(scenario, progress=not args.quiet)
+    result.save(out / "result.npz")
+    written = ["result.npz"]
+    robot = load_robot(scenario.robot, scenario.payload)
+    if args.csv:
+        result.to_csv(out / "result.csv", robot.coordinate_names)
+        written.append("result.csv")
+    if args.plots:
+        from .plots import plot_result
+
+        written += [p.name for p in plot_result(result, out, robot).values()]
+    if args.html:
+        from .viz import animate_result
+
+        animate_result(result, out / "animation.html")
+        written.append("animation.html")
+    if not args.quiet:
+        m = result.metrics()
+        print(
+            f"{scenario.weighting}/{scenario.control_law}: max |τ| {m['max_abs_tau']:.3g} N·m "
+            f"({m['max_torque_ratio']:.3g}× limit), final end-effector error {m['ee_final_error']:.2e} m, "
+            f"platform {m['platform_final_error']:.2e} m; {result.wall_time:.1f} s"
+        )
+        print(f"wrote {', '.join(written)} in {out}")
+    return 0
+
+
+def _reproduce(args) -> int:
+    from .reproduce import default_runs, reproduce
+
+    out = _out_dir(args.out)
+    log = None if args.quiet else (lambda line: print(line, flush=True))
+    metrics = reproduce(out, runs=default_runs(args.duration), html=args.html, plots=args.plots,
+                        progress=not args.quiet, log=log)
+    if not args.quiet:
+        print((out / "claims.md").read_text(encoding="utf-8"))
+        print(f"wrote {len(metrics)} runs, claims.md, claims.csv and metrics.csv in {out}")
+    return 0
+
+
+def _sweep(args) -> int:
+    from .sweep import run_study
+
+    out = _out_dir(args.out)
+    table = run_study(args.study, out, scheduler=args.scheduler, workers=args.workers, duration=args.duration,
+                      progress=not args.quiet)
+    if not args.quiet:
+        print(f"{len(table)} runs; wrote {args.study}.csv and {args.study}.png in {out}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``mobman-pin``; returns the exit status."""
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    handler = {"info": _info, "simulate": _simulate, "reproduce": _reproduce, "sweep": _sweep}[args.command]
+    try:
+        return handler(args)
+    except MobmanError as exc:
+        print(f"mobman-pin {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"mobman-pin {args.command}: interrupted; files are written whole or not at all", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

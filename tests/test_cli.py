@@ -1,0 +1,115 @@
+"""The mobman-pin command line: options, outputs, bad input (one line, no traceback)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mobman_pin import SimulationResult
+from mobman_pin.cli import main
+
+
+def run_cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    """Run the installed entry point's module in a subprocess (as a user would)."""
+    return subprocess.run(
+        [sys.executable, "-m", "mobman_pin.cli", *args], capture_output=True, text=True, timeout=timeout
+    )
+
+
+def test_help_lists_units_and_defaults():
+    p = run_cli("simulate", "--help")
+    assert p.returncode == 0
+    for text in ("--weighting", "identity", "torque", "--duration", "[s]", "--dt", "--limits", "--html", "default"):
+        assert text in p.stdout
+
+
+def test_top_level_help_lists_commands():
+    p = run_cli("--help")
+    assert p.returncode == 0
+    for cmd in ("simulate", "reproduce", "sweep", "info"):
+        assert cmd in p.stdout
+
+
+def test_simulate_writes_result_and_figures(tmp_path):
+    out = tmp_path / "run"
+    p = run_cli("simulate", "--weighting", "torque", "--duration", "0.3", "--out", str(out), "--quiet", "--csv")
+    assert p.returncode == 0, p.stderr
+    r = SimulationResult.load(out / "result.npz")
+    assert r.scenario.weighting == "torque" and r.t[-1] == pytest.approx(0.3)
+    for name in ("paths.png", "ee_errors.png", "platform_errors.png", "torques.png", "result.csv"):
+        assert (out / name).stat().st_size > 1000
+    assert not list(out.glob(".*"))  # no temporary files left
+
+
+def test_simulate_html_and_set(tmp_path):
+    out = tmp_path / "run"
+    code = main(["simulate", "--duration", "0.2", "--out", str(out), "--no-plots", "--html", "--quiet",
+                 "--set", "k1=2.5", "--set", "fuzzy_u_max=30", "--limits", "scale"])
+    assert code == 0
+    r = SimulationResult.load(out / "result.npz")
+    assert (r.scenario.k1, r.scenario.fuzzy_u_max, r.scenario.limits) == (2.5, 30, "scale")
+    html = (out / "animation.html").read_text()
+    assert html.lstrip().lower().startswith("<!doctype html")
+    assert not (out / "paths.png").exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["simulate", "--weighting", "mass", "--out", "X"], "invalid choice: 'mass'"),
+        (["simulate", "--duration", "-1", "--out", "X"], "duration must be a positive"),
+        (["simulate", "--duration", "0", "--out", "X"], "duration must be a positive"),
+        (["simulate", "--dt", "abc", "--out", "X"], "invalid float value: 'abc'"),
+        (["simulate", "--set", "gain=3", "--out", "X"], "unknown scenario option(s) ['gain']"),
+        (["simulate", "--limits", "clip", "--out", "X"], "invalid choice: 'clip'"),
+        (["simulate"], "the following arguments are required: --out"),
+        (["frobnicate"], "invalid choice: 'frobnicate'"),
+    ],
+)
+def test_bad_input_is_one_line_without_traceback(tmp_path, args, message):
+    args = [a.replace("X", str(tmp_path / "o")) for a in args]
+    p = run_cli(*args)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, p.stderr
+    assert message in lines[0]
+
+
+def test_unwritable_output_folder(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    p = run_cli("simulate", "--duration", "0.1", "--out", str(blocker / "sub"))
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "cannot write into output folder" in p.stderr
+
+
+def test_diverging_run_writes_no_result(tmp_path):
+    out = tmp_path / "run"
+    p = run_cli("simulate", "--duration", "3", "--dt", "0.1", "--out", str(out), "--quiet")
+    assert p.returncode == 2 and "became non-finite at t =" in p.stderr and "Traceback" not in p.stderr
+    assert not (out / "result.npz").exists()
+    assert not list(out.glob("*.npz")) and not list(out.glob(".*"))
+
+
+def test_info(capsys):
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert "h=4" in out and "r = 0.0508 m" in out and "b = 0.182 m" in out
+
+
+def test_reproduce_short(tmp_path, capsys):
+    """The main job, shortened: every run, the claims table and the figures."""
+    out = tmp_path / "repro"
+    assert main(["reproduce", "--out", str(out), "--duration", "0.3", "--no-html", "--quiet"]) == 0
+    claims = (out / "claims.md").read_text()
+    assert "(a)" in claims and "(b)" in claims and "(c)" in claims
+    assert (out / "claims.csv").read_text().startswith("claim,paper,measured,verdict")
+    assert (out / "torques_by_weighting.png").exists()
+    assert (out / "inertia_eq17" / "result.npz").exists()
+    r = SimulationResult.load(out / "paper_eq17" / "result.npz")
+    r2 = SimulationResult.load(out / "inertia_eq17" / "result.npz")
+    np.testing.assert_allclose(r.tau, r2.tau, atol=1e-8)  # eq. 13 with uniform limits = eq. 8
