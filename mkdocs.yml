@@ -104,7 +104,7 @@ plugins:
             docstring_style: google
             docstring_section_style: table
             members_order: source
-            filters: ["!^_"]
+            filters: ["!^_[^_]"]   # public names and documented dunders (__call__)
             show_root_heading: true
             show_root_full_path: true
             show_root_toc_entry: true

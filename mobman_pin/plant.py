@@ -2,6 +2,11 @@
 
 State ``(q, ż)`` with ``q̇ = S(q) ż`` (eq. 3) and ``z̈ = M⁻¹ (τ − C − G)`` (eq. 6); the torque
 is held constant over the step (zero-order hold of the controller's output).
+
+The plant's accelerations come from Pinocchio's KKT constrained dynamics on the unreduced
+model (``pin.forwardDynamics`` with the constraint Jacobian), not from the reduction the
+controller uses: the two agree to rounding (tests/test_robot.py), the KKT call is one C++
+call per stage, and the simulated "truth" does not share the controller's code path.
 """
 
 from __future__ import annotations
@@ -14,8 +19,7 @@ __all__ = ["rk4_step"]
 
 
 def _derivative(robot: MobileManipulator, q: np.ndarray, dz: np.ndarray, tau: np.ndarray):
-    M, CG = robot._mass_bias(robot._q_pin(q), robot._S_pin @ dz)
-    return robot._S(q[2]) @ dz, np.linalg.solve(M, tau - CG)
+    return robot._qdot(q, dz), robot._constrained_acceleration(q, dz, tau)
 
 
 def rk4_step(
@@ -43,7 +47,7 @@ def rk4_step(
     if ddz0 is None:
         k1q, k1z = _derivative(robot, q, dz, tau)
     else:
-        k1q, k1z = robot._S(q[2]) @ dz, ddz0
+        k1q, k1z = robot._qdot(q, dz), ddz0
     k2q, k2z = _derivative(robot, q + 0.5 * h * k1q, dz + 0.5 * h * k1z, tau)
     k3q, k3z = _derivative(robot, q + 0.5 * h * k2q, dz + 0.5 * h * k2z, tau)
     k4q, k4z = _derivative(robot, q + h * k3q, dz + h * k3z, tau)

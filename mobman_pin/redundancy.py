@@ -37,6 +37,8 @@ finite; ``Resolution.damping`` reports ``λ²``.
 
 from __future__ import annotations
 
+import functools
+import math
 from enum import Enum
 from typing import NamedTuple
 
@@ -101,11 +103,37 @@ def torque_normalization(tau_limits) -> np.ndarray:
     return np.diag(lim)
 
 
+@functools.lru_cache(maxsize=16)
+def _identity(n: int) -> np.ndarray:
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
+
+
+def _eye(n: int) -> np.ndarray:
+    return _identity(n)
+
+
 def damped_inverse(W: np.ndarray, threshold: float = DEFAULT_DAMPING_THRESHOLD) -> tuple[np.ndarray, float]:
     """``W⁻¹``, or ``(W + λ² I)⁻¹`` near a singularity (module docstring); returns it and ``λ²``."""
+    if W.shape == (2, 2):  # closed form (the planar task): σ² are the eigenvalues of WᵀW
+        a, b, c, d = float(W[0, 0]), float(W[0, 1]), float(W[1, 0]), float(W[1, 1])
+        s1 = a * a + b * b + c * c + d * d
+        det = abs(a * d - b * c)
+        smax = math.sqrt(0.5 * (s1 + math.sqrt(max(s1 * s1 - 4.0 * det * det, 0.0))))
+        smin = det / smax if smax > 0.0 else 0.0
+        if not (math.isfinite(smax) and smax > 0.0):
+            raise InputError("J Q⁻¹ Jᵀ is zero or not finite: the task Jacobian has no rank")
+        lam2 = threshold * smax - smin
+        if lam2 <= 0.0:
+            lam2 = 0.0
+        else:
+            a, d = a + lam2, d + lam2
+        det = a * d - b * c
+        return np.array([[d / det, -b / det], [-c / det, a / det]]), lam2
     sv = np.linalg.svd(W, compute_uv=False)
     smax, smin = float(sv[0]), float(sv[-1])
-    if not np.isfinite(smax) or smax <= 0.0:
+    if not np.isfinite(smax) or smax <= 0:
         raise InputError("J Q⁻¹ Jᵀ is zero or not finite: the task Jacobian has no rank")
     lam2 = threshold * smax - smin
     if lam2 <= 0.0:
@@ -126,7 +154,7 @@ def weighted_pseudo_inverse(
     QJt = Qinv @ J.T
     Lam, lam2 = damped_inverse(J @ QJt, damping_threshold)
     Jbar = QJt @ Lam
-    Nbar = np.eye(J.shape[1]) - Jbar @ J
+    Nbar = _eye(J.shape[1]) - Jbar @ J
     return Resolution(Jbar=Jbar, Nbar=Nbar, Qinv=Qinv, Lambda=Lam, damping=lam2)
 
 
@@ -148,7 +176,7 @@ def weight_inverse(weighting: Weighting | str, Minv: np.ndarray, tau_limits: np.
     w = Weighting(choice(Weighting(weighting).value if isinstance(weighting, Weighting) else weighting,
                          WEIGHTINGS, "weighting"))
     if w is Weighting.IDENTITY:
-        return np.eye(Minv.shape[0])
+        return _eye(Minv.shape[0])
     if w is Weighting.INERTIA:
         return Minv
     L2 = np.asarray(tau_limits, dtype=float) ** 2

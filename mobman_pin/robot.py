@@ -24,6 +24,7 @@ coordinates the velocity is written in. See ``docs/model.md``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -226,9 +227,16 @@ class MobileManipulator:
         A_pin[:, self._pv : self._pv + 3] = A_small[:, :3]
         A_pin[:, self._iv[:2]] = A_small[:, 3:]
         self._A_pin = A_pin
+        self._tau_pin = np.zeros(m.nv)
+        self._g0 = np.zeros(3)
         self._data = m.createData()
         self._a0 = np.zeros(m.nv)
         self._q_template = pin.neutral(m)
+        # Pinocchio 4's Python crba returns the full matrix; older versions only the upper part.
+        H0 = pin.crba(m, self._data, pin.neutral(m))
+        self._crba_full = bool(np.allclose(H0, H0.T))
+        self._ub_any, self._b_any = bool(self._ub_iq.size), bool(self._b_iq.size)
+        self._Bx, self._By, self._Bw = (B[0, 0], B[0, 1]), (B[1, 0], B[1, 1]), (B[2, 0], B[2, 1])
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -407,15 +415,27 @@ class MobileManipulator:
     def _q_pin(self, q: np.ndarray) -> np.ndarray:
         qp = self._q_template.copy()
         p = self._pq
-        phi = q[2]
-        qp[p : p + 4] = q[0], q[1], np.cos(phi), np.sin(phi)
-        if self._ub_iq.size:
+        phi = float(q[2])
+        qp[p : p + 4] = q[0], q[1], math.cos(phi), math.sin(phi)
+        if self._ub_any:
             ang = q[self._ub_k]
             qp[self._ub_iq] = np.cos(ang)
             qp[self._ub_iq + 1] = np.sin(ang)
-        if self._b_iq.size:
+        if self._b_any:
             qp[self._b_iq] = q[self._b_k]
         return qp
+
+    def _qdot(self, q: np.ndarray, dz: np.ndarray) -> np.ndarray:
+        """``q̇ = S(q) ż`` without forming S (the RK4 hot path)."""
+        wr, wl = float(dz[0]), float(dz[1])
+        Bx, By, Bw = self._Bx, self._By, self._Bw
+        vx, vy = Bx[0] * wr + Bx[1] * wl, By[0] * wr + By[1] * wl
+        phi = float(q[2])
+        c, s = math.cos(phi), math.sin(phi)
+        dq = np.empty(self.nq)
+        dq[0], dq[1], dq[2] = c * vx - s * vy, s * vx + c * vy, Bw[0] * wr + Bw[1] * wl
+        dq[3:] = dz
+        return dq
 
     def to_pinocchio(self, q) -> np.ndarray:
         """Pinocchio configuration (model.nq,) of the paper coordinates ``q`` (5 + n,)."""
@@ -483,9 +503,41 @@ class MobileManipulator:
     def _mass_bias(self, qp: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reduced ``M`` and ``C + G`` from CRBA and RNEA (``nonLinearEffects``)."""
         m, d, Sp = self.model, self._data, self._S_pin
-        H = _symmetrize_upper(pin.crba(m, d, qp))
+        H = pin.crba(m, d, qp)
+        if not self._crba_full:
+            H = _symmetrize_upper(H)
         nle = pin.nonLinearEffects(m, d, qp, v)
-        return Sp.T @ H @ Sp, Sp.T @ nle
+        return Sp.T @ (H @ Sp), Sp.T @ nle
+
+    def _constrained_acceleration(self, q: np.ndarray, dz: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``z̈`` from Pinocchio's KKT constrained dynamics on the unreduced model (the plant's path).
+
+        ``pin.forwardDynamics`` solves ``H a + nle = τ_pin + A_pinᵀ λ``, ``A_pin a = 0`` (``A_pin``
+        constant, so no drift term); the feasible accelerations are the wheel and arm entries
+        of ``a`` (``a = S_pin z̈``). One C++ call: cheaper than CRBA + RNEA + a numpy solve.
+        """
+        tp = self._tau_pin
+        tp[self._iv] = tau
+        a = pin.forwardDynamics(self.model, self._data, self._q_pin(q), self._S_pin @ dz, tp, self._A_pin, self._g0)
+        return a[self._iv]
+
+    def _control_terms(self, q: np.ndarray, dz: np.ndarray):
+        """``M, C + G, J, J̇ż, x_ee`` for the controller: one CRBA, one RNEA, one kinematics pass.
+
+        The same as :meth:`dynamics` without splitting ``G`` from ``C`` (the control laws only
+        use ``C + G``) and without forming ``S``.
+        """
+        m, d, Sp = self.model, self._data, self._S_pin
+        qp = self._q_pin(q)
+        v = Sp @ dz
+        M, CG = self._mass_bias(qp, v)
+        pin.forwardKinematics(m, d, qp, v, self._a0)
+        pin.computeJointJacobians(m, d)
+        fid = self._ee_id
+        J = pin.getFrameJacobian(m, d, fid, _LWA)[:2] @ Sp
+        Jdot_dz = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear[:2]
+        x_ee = pin.updateFramePlacement(m, d, fid).translation[:2]
+        return M, CG, J, Jdot_dz, x_ee
 
     def _dynamics(self, q: np.ndarray, dz: np.ndarray) -> Dynamics:
         m, d, Sp = self.model, self._data, self._S_pin

@@ -9,7 +9,7 @@ from pathlib import Path
 from .errors import ModelError
 from .robot import MobileManipulator
 
-__all__ = ["example_robot_data_share", "load_paper_robot", "load_tiago", "paper_urdf_path"]
+__all__ = ["example_robot_data_share", "load_paper_robot", "load_tiago", "paper_urdf_path", "planar_chain_robot"]
 
 #: Arm joints of TIAGo kept by :func:`load_tiago`; every other joint but the wheels is locked.
 TIAGO_ARM_JOINTS = tuple(f"arm_{i}_joint" for i in range(1, 8))
@@ -88,4 +88,45 @@ def load_tiago(
         add_planar_root=True,
         load_geometry=load_geometry,
         name="TIAGo",
+    )
+
+
+def planar_chain_robot(n: int, *, link_length: float = 0.3, link_mass: float = 1.0) -> MobileManipulator:
+    """A synthetic robot: the paper's platform carrying an ``n``-link planar arm (h = 2 + n).
+
+    Built directly with Pinocchio's model API (no URDF), for scaling studies: equal links of
+    ``link_length`` [m] and ``link_mass`` [kg] (slender rods), vertical revolute joints, the
+    end effector at the tip of the last link, 10 N·m effort limits.
+    """
+    import numpy as np
+    import pinocchio as pin
+
+    if not isinstance(n, int) or n < 1:
+        raise ModelError(f"n must be a positive integer number of arm links, got {n!r}")
+    r, b = 0.0508, 0.182
+    model = pin.Model()
+    model.name = f"planar chain n={n}"
+    root = model.addJoint(0, pin.JointModelPlanar(), pin.SE3.Identity(), "platform_joint")
+    chassis = pin.Inertia(17.25, np.array([0.0, 0.0, r]), np.diag([0.15, 0.2, 0.297]))
+    model.appendBodyToJoint(root, chassis, pin.SE3.Identity())
+    wheel_inertia = pin.Inertia(0.159, np.zeros(3), np.diag([0.159 * r * r / 4, 0.0002, 0.159 * r * r / 4]))
+    for name, y in (("right_wheel_joint", -b), ("left_wheel_joint", b)):
+        j = model.addJoint(root, pin.JointModelRUBY(), pin.SE3(np.eye(3), np.array([0.0, y, r])), name)
+        model.appendBodyToJoint(j, wheel_inertia, pin.SE3.Identity())
+    parent, placement = root, pin.SE3(np.eye(3), np.array([0.1, 0.0, r + 0.15]))
+    rod = link_mass * link_length**2 / 12
+    arm = []
+    for k in range(1, n + 1):
+        name = f"arm_joint_{k}"
+        parent = model.addJoint(parent, pin.JointModelRZ(), placement, name)
+        model.appendBodyToJoint(
+            parent, pin.Inertia(link_mass, np.array([link_length / 2, 0, 0]), np.diag([1e-4, rod, rod])), pin.SE3.Identity()
+        )
+        arm.append(name)
+        placement = pin.SE3(np.eye(3), np.array([link_length, 0.0, 0.0]))
+    model.addFrame(pin.Frame("ee", parent, placement, pin.FrameType.OP_FRAME))
+    model.effortLimit = np.full(model.nv, 10.0)
+    return MobileManipulator(
+        model, right_wheel="right_wheel_joint", left_wheel="left_wheel_joint", ee_frame="ee", arm_joints=arm,
+        name=model.name,
     )

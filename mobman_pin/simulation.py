@@ -303,14 +303,13 @@ def simulate(
             if not math.isfinite(float(tau.sum())):
                 raise SimulationError(f"the controller's torque became non-finite at t = {t:.4f} s")
             rec["q"][i], rec["dz"][i], rec["tau"][i], rec["tau_unlimited"][i] = q, dz, tau, out.tau_unlimited
-            rec["ee"][i], rec["ee_error"][i], rec["u_T"][i] = out.dyn.x_ee, out.ee_error, out.u_T
+            rec["ee"][i], rec["ee_error"][i], rec["u_T"][i] = out.ee, out.ee_error, out.u_T
             rec["heading_error"][i], rec["damping"][i] = out.platform_e[2], out.damping
             rec["limit_active"][i], rec["task_error"][i] = out.limit_active, out.task_error
             if i == n - 1:
                 break
-            ddz0 = np.linalg.solve(out.dyn.M, tau - out.dyn.C - out.dyn.G)
             for k in range(sub):
-                q, dz = rk4_step(robot, q, dz, tau, h, ddz0 if k == 0 else None)
+                q, dz = rk4_step(robot, q, dz, tau, h, out.ddz if k == 0 else None)
             if not math.isfinite(float(q.sum() + dz.sum())):
                 raise SimulationError(
                     f"the state became non-finite at t = {t + dt:.4f} s (step {i + 1} of {n - 1}); "

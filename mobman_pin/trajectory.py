@@ -98,6 +98,16 @@ class PaperTrajectory:
         ddx = np.stack([0.0 * one, -a * w * w * s], axis=-1)
         return TaskReference(x, dx, ddx)
 
+    def task_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`task` at one time ``t`` [s], with scalar arithmetic (the control loop's path)."""
+        w, a = self.ee_omega, self.ee_amplitude
+        s, c = math.sin(w * t), math.cos(w * t)
+        return (
+            np.array([self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s]),
+            np.array([self.ee_speed, a * w * c]),
+            np.array([0.0, -a * w * w * s]),
+        )
+
     def platform(self, t: float) -> PlatformReference:
         """Desired platform pose and velocities at ``t`` [s] (heading along the line)."""
         return PlatformReference(self.platform_speed * t, self.platform_y, 0.0, self.platform_speed, 0.0)

@@ -96,6 +96,8 @@ class BacksteppingController:
         B = geometry.body_twist_map()
         self._vw_of_wheels = B[[0, 2]]  # [v, ω] = this @ [θ̇_R, θ̇_L]
         self.R = np.linalg.inv(self._vw_of_wheels)
+        self._vw = tuple(tuple(float(x) for x in row) for row in self._vw_of_wheels)
+        self._R = tuple(tuple(float(x) for x in row) for row in self.R)
 
     def errors(self, pose: np.ndarray, ref: PlatformReference) -> tuple[float, float, float]:
         """``(e_1, e_2, e_3)`` of eq. 21 for the pose ``(x, y, φ)``."""
@@ -105,11 +107,19 @@ class BacksteppingController:
         return c * dx + s * dy, -s * dx + c * dy, wrap_angle(ref.phi - phi)
 
     def __call__(self, pose: np.ndarray, wheel_rates: np.ndarray, ref: PlatformReference) -> PlatformCommand:
-        """Wheel accelerations ``u_N`` (eq. 22) for the pose ``(x, y, φ)`` and ``[θ̇_R, θ̇_L]``."""
+        """Wheel accelerations ``u_N`` (eq. 22) for the pose ``(x, y, φ)`` and ``[θ̇_R, θ̇_L]``.
+
+        Args:
+            pose: ``(x, y, φ, …)``: the first three entries are used [m, m, rad].
+            wheel_rates: ``(θ̇_R, θ̇_L, …)``: the first two entries are used [rad/s].
+            ref: The platform reference at this time.
+        """
         g = self.gains
         e1, e2, e3 = self.errors(pose, ref)
         v_c = ref.v * math.cos(e3) + g.k1 * e1
         w_c = ref.w + g.k2 * ref.v * e2 + g.k3 * ref.v * math.sin(e3)
-        v, w = self._vw_of_wheels @ wheel_rates
-        u = self.R @ np.array([g.K_pv * (v_c - v), g.K_pw * (w_c - w)])
+        (a, b), (c, d) = self._vw, self._R
+        wr, wl = float(wheel_rates[0]), float(wheel_rates[1])
+        dv, dw = g.K_pv * (v_c - (a[0] * wr + a[1] * wl)), g.K_pw * (w_c - (b[0] * wr + b[1] * wl))
+        u = np.array([c[0] * dv + c[1] * dw, d[0] * dv + d[1] * dw])
         return PlatformCommand(u, (e1, e2, e3), v_c, w_c)

@@ -3,12 +3,13 @@ weighted redundancy resolution and the prioritized control law, at one control s
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 from ..redundancy import Resolution, Weighting, resolve, weight_matrix
-from ..robot import Dynamics, MobileManipulator
+from ..robot import MobileManipulator
 from .backstepping import BacksteppingController
 from .fuzzy import FuzzyController
 from .task_space import ControlLaw, jbar_dot, law_terms
@@ -24,26 +25,29 @@ class ControlOutput(NamedTuple):
         tau_unlimited: Torques of the control law before any limit mechanism (h,) [N·m].
         u_T: Task acceleration command (2,) [m/s²].
         u_N: Null-space acceleration command (h,) [rad/s²].
+        ee: End-effector position (2,) [m].
         ee_error: ``x_d − x_ee`` (2,) [m].
         ee_rate_error: ``ẋ_d − J ż`` (2,) [m/s].
         platform_e: Errors ``(e_1, e_2, e_3)`` of eq. 21 [m, m, rad].
         damping: ``λ²`` of the damped pseudo-inverse (0 away from singularities).
         limit_active: Whether the limit mechanism changed the torques.
         task_error: ``‖J z̈ + J̇ż − u_T‖`` implied by the applied torques [m/s²].
-        dyn: The dynamics at this state (reused by the plant's first RK4 stage).
+        ddz: The feasible accelerations the applied torques produce, ``M⁻¹ (τ − C − G)`` (h,)
+            [rad/s²] (the plant's first RK4 stage reuses them).
     """
 
     tau: np.ndarray
     tau_unlimited: np.ndarray
     u_T: np.ndarray
     u_N: np.ndarray
+    ee: np.ndarray
     ee_error: np.ndarray
     ee_rate_error: np.ndarray
     platform_e: tuple[float, float, float]
     damping: float
     limit_active: bool
     task_error: float
-    dyn: Dynamics
+    ddz: np.ndarray
 
 
 class PaperController:
@@ -72,6 +76,8 @@ class PaperController:
             FuzzyController(s.e_max, s.de_max, s.u_max, resolution=scenario.fuzzy_resolution) for _ in range(2)
         )
         self.platform = BacksteppingController(robot.geometry, scenario.gains())
+        self._arm_damping = float(scenario.arm_damping)
+        self._jbar_dot = bool(scenario.jbar_dot) and self.law is ControlLaw.EQ17
         self.limiter = None
         if scenario.limits is not None:
             from ..limits import TorqueLimiter
@@ -81,48 +87,51 @@ class PaperController:
     def __call__(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
         """Torques at time ``t`` [s] for the state ``(q, ż)``."""
         sc, robot = self.scenario, self.robot
-        dyn = robot._dynamics(q, dz)
-        M, J = dyn.M, dyn.J
-        CG = dyn.C + dyn.G
+        M, CG, J, Jdot_dz, x_ee = robot._control_terms(q, dz)
         Minv = np.linalg.inv(M)
         res: Resolution = resolve(self.weighting, J, Minv, self.tau_limits, sc.damping_threshold)
 
-        ref = self.trajectory.task(t)
+        x_d, dx_d, ddx_d = self.trajectory.task_at(t)
         xdot = J @ dz
-        e = ref.x - dyn.x_ee
-        de = ref.dx - xdot
+        e = x_d - x_ee
+        de = dx_d - xdot
+        (ex, ey), (dex, dey) = e.tolist(), de.tolist()
         fx, fy = self.fuzzy
-        fb = np.array([fx(e[0], de[0]), fy(e[1], de[1])])
-        u_T = ref.ddx + fb
+        fb = np.array([fx(ex, dex), fy(ey, dey)])
+        u_T = ddx_d + fb
 
-        cmd = self.platform(q[:3], dz[:2], self.trajectory.platform(t))
-        u_N = np.concatenate([cmd.u_wheels, -sc.arm_damping * dz[2:]])
+        cmd = self.platform(q, dz, self.trajectory.platform(t))
+        u_N = np.zeros(robot.h)
+        u_N[:2] = cmd.u_wheels
+        if self._arm_damping:
+            u_N[2:] = -self._arm_damping * dz[2:]
 
         Jbd_X = None
-        if sc.jbar_dot and self.law is ControlLaw.EQ17:
+        if self._jbar_dot:
             rates = robot._rates(q, dz)
             Jbd_X = jbar_dot(self.weighting, res, J, rates.Jdot, Minv, rates.Mdot, self.tau_limits) @ xdot
         W = res.Lambda if self.weighting is Weighting.INERTIA else None
-        terms = law_terms(self.law, M, CG, J, dyn.Jdot_dz, Minv, res, Jbd_X, W)
+        terms = law_terms(self.law, M, CG, J, Jdot_dz, Minv, res, Jbd_X, W)
         tau = terms.torque(u_T, u_N)
 
         tau_applied, active = tau, False
         if self.limiter is not None:
             Q = weight_matrix(self.weighting, M, self.tau_limits)
-            tau_applied, active = self.limiter(tau, terms, ref.ddx, fb, u_N, M, CG, J, dyn.Jdot_dz, Minv, Q, t)
+            tau_applied, active = self.limiter(tau, terms, ddx_d, fb, u_N, M, CG, J, Jdot_dz, Minv, Q, t)
         # The task acceleration the applied torques produce, against the command.
         ddz = Minv @ (tau_applied - CG)
-        task_error = float(np.linalg.norm(J @ ddz + dyn.Jdot_dz - u_T))
+        r = J @ ddz + Jdot_dz - u_T
         return ControlOutput(
             tau=tau_applied,
             tau_unlimited=tau,
             u_T=u_T,
             u_N=u_N,
+            ee=x_ee,
             ee_error=e,
             ee_rate_error=de,
             platform_e=cmd.e,
             damping=res.damping,
             limit_active=active,
-            task_error=task_error,
-            dyn=dyn,
+            task_error=math.hypot(float(r[0]), float(r[1])),
+            ddz=ddz,
         )

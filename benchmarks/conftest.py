@@ -1,0 +1,88 @@
+"""Benchmark fixtures, and the targets of the performance issue read as ratios within one run.
+
+Run: ``pytest benchmarks --benchmark-only`` (a summary of ratios against the targets is printed
+at the end). ``MOBMAN_BENCH_STRICT=1`` makes a missed target fail the run; by default the
+ratios are reported, since these machines are noisy.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+import mobman_pin
+from mobman_pin.control.controller import PaperController
+from mobman_pin.simulation import initial_state, load_robot, tau_limits_of
+
+#: (description, numerator benchmark, denominator benchmark, bound, "<=" or ">=")
+TARGETS = [
+    ("closed-loop step (controller + RK4 plant) / floor", "test_closed_loop_step[paper]", "test_floor_step", 1.2, "<="),
+    ("scikit-fuzzy simulation / compiled fuzzy", "test_fuzzy_skfuzzy", "test_fuzzy_compiled", 1000.0, ">="),
+    ("TIAGo step / paper robot step", "test_closed_loop_step[tiago]", "test_closed_loop_step[paper]", 2.5, "<="),
+    ("scale step (active) / unconstrained step", "test_limited_step[scale]", "test_limited_step[none]", 1.1, "<="),
+    ("qp step (active) / unconstrained step", "test_limited_step[qp]", "test_limited_step[none]", 2.0, "<="),
+]
+
+
+class StepRig:
+    """A controller and a state to benchmark one closed-loop step on."""
+
+    def __init__(self, robot_name: str, **overrides):
+        if robot_name == "tiago":
+            overrides.setdefault("initial_arm", None)
+        overrides.setdefault("control_law", "acceleration")
+        self.scenario = mobman_pin.paper_scenario(robot=robot_name, **overrides)
+        self.robot = load_robot(robot_name)
+        self.controller = PaperController(self.robot, self.scenario, tau_limits_of(self.scenario, self.robot))
+        q, dz = initial_state(self.scenario, self.robot)
+        rng = np.random.default_rng(0)
+        self.q, self.dz = q, dz + 0.2 * rng.standard_normal(dz.shape)
+        self.t = 0.0
+
+
+@pytest.fixture(scope="session")
+def paper_robot():
+    return load_robot("paper")
+
+
+@pytest.fixture(scope="session")
+def tiago():
+    return load_robot("tiago")
+
+
+@pytest.fixture(scope="session")
+def rig_factory():
+    return StepRig
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    bs = getattr(config, "_benchmarksession", None)
+    if bs is None or getattr(bs, "disabled", False) or not getattr(bs, "benchmarks", None):
+        return
+    med = {b.name: b.stats.median for b in bs.benchmarks if getattr(b, "stats", None)}
+    tr = terminalreporter
+    tr.section("mobman_pin performance targets (medians, ratios in this run)")
+    missed = 0
+    for what, num, den, bound, op in TARGETS:
+        if num not in med or den not in med:
+            tr.write_line(f"  {what}: not measured in this run")
+            continue
+        ratio = med[num] / med[den]
+        ok = ratio <= bound if op == "<=" else ratio >= bound
+        missed += not ok
+        tr.write_line(
+            f"  {what}: {ratio:.3g} (target {op} {bound:g}) {'met' if ok else 'MISSED'}"
+            f"   [{med[num] * 1e6:.1f} µs / {med[den] * 1e6:.1f} µs]"
+        )
+    if missed and os.environ.get("MOBMAN_BENCH_STRICT") == "1":
+        tr.write_line(f"  {missed} target(s) missed and MOBMAN_BENCH_STRICT=1")
+        config._mobman_bench_failed = True
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if getattr(session.config, "_mobman_bench_failed", False) and exitstatus == 0:
+        session.exitstatus = 1
+
