@@ -86,9 +86,9 @@ theme:
     - search.highlight
 
 plugins:
+  # Search works when the site is served (mkdocs serve, any web server). Material's "offline"
+  # plugin would make it work from file:// too, but it loads a shim from a CDN: not used.
   - search
-  # Makes the built site work from file:// (search included), without a web server.
-  - offline
   # Runs the Python blocks marked exec="on" at build time (docs/cli.md, docs/api.md): the CLI
   # reference and the list of the public API are generated from the code, never copied.
   - markdown-exec

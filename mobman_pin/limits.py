@@ -105,7 +105,7 @@ def _new_qp(proxsuite, n: int, n_eq: int, n_in: int):
 
 
 def _admissible(tau: np.ndarray, lim: np.ndarray) -> bool:
-    return bool(np.all(np.abs(tau) <= lim))
+    return bool((np.abs(tau) <= lim).all())
 
 
 class TorqueLimiter:
@@ -116,14 +116,21 @@ class TorqueLimiter:
         tau_limits: ``τ^lim`` (h,) [N·m].
         fallback: For ``scale`` when ``C + G`` alone is not admissible: ``"raise"`` or ``"clip"``.
         qp_solver: ``"quadprog"`` (default) or ``"proxsuite"`` (ProxQP, warm-started).
+        joint_names: Names of the joints, for error messages.
     """
 
     def __init__(
-        self, mechanism: str, tau_limits: np.ndarray, fallback: str = "raise", qp_solver: str = "quadprog"
+        self,
+        mechanism: str,
+        tau_limits: np.ndarray,
+        fallback: str = "raise",
+        qp_solver: str = "quadprog",
+        joint_names: tuple[str, ...] | None = None,
     ) -> None:
         self.mechanism = LimitMechanism(choice(mechanism, [m.value for m in LimitMechanism], "limits"))
         self.fallback = choice(fallback, FALLBACKS, "limits_fallback")
         self.lim = np.asarray(tau_limits, dtype=float)
+        self.joint_names = joint_names or tuple(f"joint {k}" for k in range(self.lim.size))
         self.solver = choice(qp_solver, QP_SOLVERS, "qp_solver")
         self._qps: dict = {}
         self._eye = np.eye(self.lim.size)
@@ -151,7 +158,7 @@ class TorqueLimiter:
         k = int(np.argmax(np.abs(CG) / lim))
         raise InfeasibleError(
             f"torque limits too small to hold the bias forces at t = {t:.4f} s: |C + G| = {abs(CG[k]):.4g} N·m "
-            f"on joint {k} exceeds its limit {lim[k]:.4g} N·m (use limits='qp', larger tau_limits, or "
+            f"on {self.joint_names[k]} exceeds its limit {lim[k]:.4g} N·m (use limits='qp', larger tau_limits, or "
             "limits_fallback='clip')"
         )
 
@@ -233,7 +240,7 @@ class TorqueLimiter:
             fb: Feedback part of the task command (m,) [m/s²].
             u_N: Null-space command (h,) [rad/s²].
             M, CG, J, Jdot_dz, Minv: The dynamics at this state.
-            Q: The weighting's metric (h, h) (for the QP's secondary objective).
+            Q: The weighting's metric (h, h) (the QP's secondary objective; unused by ``scale``).
             t: Time [s] (for error messages).
         """
         if _admissible(tau_law, self.lim):

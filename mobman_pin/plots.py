@@ -19,6 +19,7 @@ from .robot import MobileManipulator  # noqa: E402
 
 __all__ = [
     "plot_ee_errors",
+    "plot_overview",
     "plot_paths",
     "plot_platform_errors",
     "plot_result",
@@ -155,10 +156,11 @@ def plot_torques(result, path, robot: MobileManipulator | None = None, title: st
 def plot_torque_comparison(results: Mapping[str, object], path, joints=(2, 3), zoom: float = 2.0, title: str = "") -> Path:
     """Torques of the arm joints for several runs on one figure (Fig. 10 vs Fig. 11)."""
     fig, axes = plt.subplots(len(joints), 1, figsize=(7.5, 2.2 * len(joints) + 0.6), sharex=True, squeeze=False)
+    styles = ("-", "--", ":", "-.")
     for r, (name, res) in enumerate(results.items()):
         sel = res.t <= zoom
         for a, k in enumerate(joints):
-            axes[a, 0].plot(res.t[sel], res.tau[sel, k], lw=1.3, label=name, color=f"C{r}")
+            axes[a, 0].plot(res.t[sel], res.tau[sel, k], lw=1.6, ls=styles[r % 4], label=name, color=f"C{r}")
     for a, k in enumerate(joints):
         lim = next(iter(results.values())).tau_limits[k]
         ax = axes[a, 0]
@@ -169,6 +171,49 @@ def plot_torque_comparison(results: Mapping[str, object], path, joints=(2, 3), z
     axes[0, 0].legend(fontsize=8)
     axes[-1, 0].set_xlabel("t [s]")
     axes[0, 0].set_title(title or f"Arm torques, first {zoom:g} s, by weighting")
+    return _save(fig, path)
+
+
+def plot_overview(paths_result, torque_results: Mapping[str, object], path, robot: MobileManipulator | None = None,
+                  zoom: float = 0.15) -> Path:
+    """One figure for the README: the paths of a run (top) and the arm torques of several runs (bottom)."""
+    fig = plt.figure(figsize=(9, 6.2))
+    gs = fig.add_gridspec(2, 2, height_ratios=(1.1, 1.0))
+    ax = fig.add_subplot(gs[0, :])
+    r = paths_result
+    ax.plot(r.ee_desired[:, 0], r.ee_desired[:, 1], "--", color="tab:red", lw=1.1, label="end effector, desired")
+    ax.plot(r.ee[:, 0], r.ee[:, 1], color="tab:red", lw=1.6, alpha=0.8, label="end effector, actual")
+    pd = r.q[:, :2] + r.platform_error
+    ax.plot(pd[:, 0], pd[:, 1], "--", color="tab:blue", lw=1.1, label="platform, desired")
+    ax.plot(r.q[:, 0], r.q[:, 1], color="tab:blue", lw=1.6, alpha=0.8, label="platform, actual")
+    if robot is not None:
+        for k, i in enumerate(np.linspace(0, len(r.t) - 1, 5).round().astype(int)):
+            rect, arm = robot_outline(robot, r.q[i])
+            ax.plot(rect[:, 0], rect[:, 1], color="0.3", lw=0.9)
+            ax.plot(arm[:, 0], arm[:, 1], "o-", color="tab:orange", lw=2, ms=3)
+            ax.annotate(f"{r.t[i]:.0f} s", arm[-1], textcoords="offset points", xytext=(4, 4), fontsize=7)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right", ncol=2)
+    ax.set_title(f"Paper scenario (eq. 23), weighting {r.scenario.weighting}, law {r.scenario.control_law}", fontsize=10)
+    styles = ("-", "--", ":", "-.")
+    for a, k in enumerate((2, 3)):
+        axk = fig.add_subplot(gs[1, a])
+        for j, (name, res) in enumerate(torque_results.items()):
+            sel = res.t <= zoom
+            axk.plot(res.t[sel], res.tau[sel, k], ls=styles[j % 4], lw=1.5, label=name, color=f"C{j}")
+        lim = next(iter(torque_results.values())).tau_limits[k]
+        axk.axhline(lim, color="tab:red", ls="--", lw=0.8)
+        axk.axhline(-lim, color="tab:red", ls="--", lw=0.8)
+        axk.set_xlabel("t [s]")
+        axk.set_ylabel(f"τ_{k - 1} [N·m]")
+        axk.grid(alpha=0.3)
+        axk.set_title(f"joint {k - 1}, first {zoom:g} s", fontsize=9)
+        if a == 1:
+            axk.legend(fontsize=7)
+    fig.tight_layout()
     return _save(fig, path)
 
 

@@ -173,8 +173,7 @@ def weight_inverse(weighting: Weighting | str, Minv: np.ndarray, tau_limits: np.
         Minv: ``M⁻¹`` (h, h).
         tau_limits: Diagonal of ``L`` (h,) [N·m].
     """
-    w = Weighting(choice(Weighting(weighting).value if isinstance(weighting, Weighting) else weighting,
-                         WEIGHTINGS, "weighting"))
+    w = weighting if isinstance(weighting, Weighting) else Weighting(choice(weighting, WEIGHTINGS, "weighting"))
     if w is Weighting.IDENTITY:
         return _eye(Minv.shape[0])
     if w is Weighting.INERTIA:
@@ -186,15 +185,14 @@ def weight_inverse(weighting: Weighting | str, Minv: np.ndarray, tau_limits: np.
 
 
 def weight_matrix(weighting: Weighting | str, M: np.ndarray, tau_limits: np.ndarray) -> np.ndarray:
-    """``Q`` itself (for reports and tests): ``I``, ``M``, ``M L⁻²`` or ``M L⁻² M``."""
-    w = Weighting(weighting)
-    Linv2 = 1.0 / np.asarray(tau_limits, dtype=float) ** 2
-    return {
-        Weighting.IDENTITY: np.eye(M.shape[0]),
-        Weighting.INERTIA: M,
-        Weighting.PAPER: M * Linv2[None, :],
-        Weighting.TORQUE: (M * Linv2[None, :]) @ M,
-    }[w]
+    """``Q`` itself (for reports, tests and the QP limits): ``I``, ``M``, ``M L⁻²`` or ``M L⁻² M``."""
+    w = weighting if isinstance(weighting, Weighting) else Weighting(choice(weighting, WEIGHTINGS, "weighting"))
+    if w is Weighting.IDENTITY:
+        return _eye(M.shape[0])
+    if w is Weighting.INERTIA:
+        return M
+    ML = M * (1.0 / np.asarray(tau_limits, dtype=float) ** 2)[None, :]
+    return ML if w is Weighting.PAPER else ML @ M
 
 
 def resolve(

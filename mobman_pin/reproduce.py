@@ -246,15 +246,26 @@ def reproduce(
     if plots:
         from .plots import plot_torque_comparison
 
+        from .plots import plot_overview
+
         sel = {k: v for k, v in results.items() if k in ("inertia/eq17", "paper/eq17", "torque/eq17")}
         if sel:
-            plot_torque_comparison(sel, out / "torques_by_weighting.png", zoom=1.0,
-                                   title="Arm torques, first second: inertia (Fig. 10) vs eq. 13 (Fig. 11)")
+            plot_torque_comparison(sel, out / "torques_by_weighting.png", zoom=0.15,
+                                   title="Arm torques: inertia (Fig. 10) vs eq. 13 (Fig. 11); paper = inertia exactly")
         sel = {k: v for k, v in results.items() if k.count("/") == 2 or k == "inertia/acceleration"}
         if sel:
-            plot_torque_comparison(sel, out / "torques_with_limits.png", zoom=2.0,
+            plot_torque_comparison(sel, out / "torques_with_limits.png", zoom=0.3,
                                    title="Arm torques with hard limits (this package)")
+        if "inertia/eq17" in results:
+            sel = {k: results[k] for k in ("inertia/eq17", "paper/eq17", "torque/eq17", "inertia/acceleration/qp")
+                   if k in results}
+            plot_overview(results["inertia/eq17"], sel, out / "overview.png", robot)
     rows = claims_table({k: v for k, v in metrics.items() if "status" not in v})
+    rows += [
+        {"claim": f"run {label}", "paper": "—", "measured": v["status"], "verdict": "run stopped"}
+        for label, v in metrics.items()
+        if "status" in v
+    ]
     cols = ("claim", "paper", "measured", "verdict")
     _write_atomic_text(out / "claims.md", _markdown(rows, cols))
     _write_atomic_text(out / "claims.csv", _csv(rows, cols))

@@ -492,8 +492,8 @@ def sweep(
         if own:
             executor.shutdown(wait=clean, cancel_futures=not clean)
 
-    # Metrics SimulationResult.metrics() may gain later follow the known ones.
-    seen = dict.fromkeys(k for o in outcomes.values() for k in o.metrics)
+    # Metrics that SimulationResult.metrics() may gain later follow the known ones (in input order).
+    seen = dict.fromkeys(k for rid in unique for k in outcomes[rid].metrics)
     extra = [k for k in seen if k not in METRIC_COLUMNS]
     metric_columns = [*METRIC_COLUMNS, *extra]
     rows = []
@@ -592,8 +592,9 @@ _STUDY_AXES: dict[str, tuple[str, Callable[[pd.DataFrame], Any]]] = {
 
 
 def plot_study(table: pd.DataFrame, study: str, path: str | os.PathLike) -> Path:
-    """The figure of a study: peak torque ratio, RMS and final end-effector error against the
-    swept parameter, one line per weighting × limit mechanism; failed runs are crosses.
+    """The figure of a study: peak torque ratio, end-effector RMS error, settling time and the
+    fraction of steps the hard limit acted, against the swept parameter, one line per
+    weighting × limit mechanism; failed runs are crosses on the x axis.
 
     Written atomically (a temporary file, then renamed), with matplotlib's Agg backend.
 
@@ -612,14 +613,18 @@ def plot_study(table: pd.DataFrame, study: str, path: str | os.PathLike) -> Path
     path = Path(path)
     xlabel, xof = _STUDY_AXES[study]
     t = table.assign(_x=xof(table))
+    never = ~np.isfinite(t["settling_time"].to_numpy(dtype=float)) & (t["status"] == "ok").to_numpy()
+    t.loc[never, "settling_time"] = t.loc[never, "duration"]  # never settled: drawn at the end of the run
     panels = (
         ("max_torque_ratio", "peak |τ| / τ_lim"),
         ("ee_rms_error", "end-effector RMS error [m]"),
-        ("ee_final_error", "end-effector final error [m]"),
+        ("settling_time", "settling time (error < 1 cm for good) [s]\n(never: at the duration)"),
+        ("limit_active_fraction", "fraction of steps the hard limit acted"),
     )
     colors = {"none": "C0", "scale": "C1", "qp": "C2"}
     styles = {"inertia": "-", "torque": "--"}
-    fig, axes = plt.subplots(1, len(panels), figsize=(15, 4.4), constrained_layout=True)
+    fig, grid = plt.subplots(2, 2, figsize=(11, 8), constrained_layout=True)
+    axes = grid.ravel()
     for ax, (col, ylabel) in zip(axes, panels, strict=True):
         for (w, lim), g in t.groupby(["weighting", "limits"], sort=False):
             g = g.sort_values("_x")

@@ -257,7 +257,8 @@ def test_run_study_on_a_scheduler_through_the_cli(cluster, tmp_path, capsys):
 def test_run_study_locally_and_its_errors(tmp_path):
     table = run_study("payload", tmp_path, workers=2, duration=0.1, progress=False)
     assert len(table) == 30 and set(table["payload"]) == {0.0, 1.25, 2.5, 3.75, 5.0}
-    assert set(table["weighting"]) == {"inertia", "torque"} and set(table["limits"]) == {"none", "scale", "qp"}
+    assert set(table["weighting"]) == {"inertia", "torque"}
+    assert set(table["limits"]) == {"none", "scale", "qp"}
     assert (tmp_path / "payload.png").stat().st_size > 10_000 and (tmp_path / "payload.csv").is_file()
     with pytest.raises(ConfigError, match="unknown study 'mass'"):
         run_study("mass", tmp_path)

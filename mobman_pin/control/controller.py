@@ -82,7 +82,10 @@ class PaperController:
         if scenario.limits is not None:
             from ..limits import TorqueLimiter
 
-            self.limiter = TorqueLimiter(scenario.limits, self.tau_limits, scenario.limits_fallback)
+            self.limiter = TorqueLimiter(
+                scenario.limits, self.tau_limits, scenario.limits_fallback, joint_names=robot.coordinate_names[3:]
+            )
+        self._qp = scenario.limits == "qp"
 
     def __call__(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
         """Torques at time ``t`` [s] for the state ``(q, ż)``."""
@@ -116,7 +119,7 @@ class PaperController:
 
         tau_applied, active = tau, False
         if self.limiter is not None:
-            Q = weight_matrix(self.weighting, M, self.tau_limits)
+            Q = weight_matrix(self.weighting, M, self.tau_limits) if self._qp else None
             tau_applied, active = self.limiter(tau, terms, ddx_d, fb, u_N, M, CG, J, Jdot_dz, Minv, Q, t)
         # The task acceleration the applied torques produce, against the command.
         ddz = Minv @ (tau_applied - CG)

@@ -1,0 +1,215 @@
+"""The documentation site: it builds with ``mkdocs build --strict``, every page exists, it needs no
+network, and its examples run.
+
+The build needs the ``docs`` extra (``pip install -e ".[docs]"``). Without it the build tests
+are skipped; with ``MOBMAN_REQUIRE_DOCS=1`` in the environment (CI) they fail instead.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+MKDOCS_YML = ROOT / "mkdocs.yml"
+DOCS = ROOT / "docs"
+
+#: Import names of what ``mkdocs.yml`` uses (the docs extra).
+DOCS_MODULES = {
+    "mkdocs": "mkdocs",
+    "material": "mkdocs-material",
+    "mkdocstrings": "mkdocstrings",
+    "mkdocstrings_handlers.python": "mkdocstrings-python",
+    "markdown_exec": "markdown-exec",
+    "griffe_sphinx": "griffe-sphinx",
+}
+
+#: Modules whose API page the site must have (the package's documented surface).
+API_MODULES = (
+    "mobman_pin.robot",
+    "mobman_pin.constraints",
+    "mobman_pin.redundancy",
+    "mobman_pin.control.fuzzy",
+    "mobman_pin.control.backstepping",
+    "mobman_pin.control.task_space",
+    "mobman_pin.control.controller",
+    "mobman_pin.limits",
+    "mobman_pin.scenario",
+    "mobman_pin.simulation",
+    "mobman_pin.trajectory",
+    "mobman_pin.plots",
+    "mobman_pin.viz",
+    "mobman_pin.reproduce",
+)
+
+
+def _missing_docs_modules() -> list[str]:
+    missing = []
+    for module, dist in DOCS_MODULES.items():
+        try:
+            found = importlib.util.find_spec(module) is not None
+        except ModuleNotFoundError:  # parent package missing
+            found = False
+        if not found:
+            missing.append(dist)
+    return missing
+
+
+def _require_docs_tools() -> None:
+    missing = _missing_docs_modules()
+    if not missing:
+        return
+    reason = f"the docs tools are not installed ({', '.join(missing)}); pip install -e '.[docs]'"
+    if os.environ.get("MOBMAN_REQUIRE_DOCS") == "1":
+        pytest.fail(f"MOBMAN_REQUIRE_DOCS=1 but {reason}")
+    pytest.skip(reason)
+
+
+def _nav_pages() -> list[str]:
+    """Every Markdown file named in the ``nav`` of mkdocs.yml, in order."""
+    text = MKDOCS_YML.read_text(encoding="utf-8")
+    try:
+        import yaml
+    except ModuleNotFoundError:  # a plain scan of the nav block
+        nav = text.split("\nnav:", 1)[1]
+        nav = re.split(r"\n(?=\S)", nav, maxsplit=1)[0]
+        return re.findall(r"([\w./-]+\.md)\s*$", nav, flags=re.M)
+
+    def walk(node):
+        if isinstance(node, str):
+            yield node
+        elif isinstance(node, list):
+            for item in node:
+                yield from walk(item)
+        elif isinstance(node, dict):
+            for value in node.values():
+                yield from walk(value)
+
+    return [p for p in walk(yaml.safe_load(text)["nav"]) if p.endswith(".md")]
+
+
+def _fenced_blocks(text: str, lang: str) -> list[str]:
+    pattern = rf"^```{re.escape(lang)}[ \t]*\n(.*?)^```[ \t]*$"
+    return [textwrap.dedent(b) for b in re.findall(pattern, text, flags=re.M | re.S)]
+
+
+# --------------------------------------------------------------------------- structure
+
+
+def test_nav_pages_exist():
+    pages = _nav_pages()
+    assert pages, "mkdocs.yml has no nav"
+    assert len(pages) == len(set(pages)), f"a page is in the nav twice: {pages}"
+    missing = [p for p in pages if not (DOCS / p).is_file()]
+    assert not missing, f"pages in the nav of mkdocs.yml that do not exist under docs/: {missing}"
+
+
+def test_nav_has_the_site_sections():
+    pages = _nav_pages()
+    for page in ("index.md", "getting-started.md", "model.md", "controllers.md", "reproduction.md",
+                 "performance.md", "studies.md", "cli.md", "api.md"):
+        assert page in pages, f"{page} is not in the nav of mkdocs.yml"
+
+
+@pytest.mark.parametrize("module", API_MODULES)
+def test_every_module_has_an_api_page(module):
+    pages = [DOCS / p for p in _nav_pages()]
+    directive = re.compile(rf"^:::\s+{re.escape(module)}\s*$", re.M)
+    assert any(directive.search(p.read_text(encoding="utf-8")) for p in pages if p.is_file()), (
+        f"no page in the nav renders '::: {module}'"
+    )
+
+
+def test_getting_started_shows_the_readme_commands():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    page = (DOCS / "getting-started.md").read_text(encoding="utf-8")
+    commands = _fenced_blocks(readme, "bash")
+    assert commands, "README.md has no ```bash block"
+    shown = _fenced_blocks(page, "bash")
+    for block in commands:
+        assert block in shown, (
+            "docs/getting-started.md must show README.md's command verbatim in a ```bash block:\n" + block
+        )
+
+
+def test_getting_started_examples_run(tmp_path):
+    """The ```python blocks of the Getting started page, in order, in one fresh interpreter."""
+    page = (DOCS / "getting-started.md").read_text(encoding="utf-8")
+    blocks = _fenced_blocks(page, "python")
+    assert blocks, "docs/getting-started.md has no ```python example"
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    proc = subprocess.run(
+        [sys.executable, "-c", "\n\n".join(blocks)],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, f"the Getting started example failed:\n{proc.stdout}\n{proc.stderr}"
+    assert (tmp_path / "out" / "animation.html").is_file()
+    assert (tmp_path / "out" / "torques.png").is_file()
+
+
+# --------------------------------------------------------------------------- the build
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    """The site built with ``mkdocs build --strict`` (warnings are errors)."""
+    _require_docs_tools()
+    out = tmp_path_factory.mktemp("site")
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1", "MPLBACKEND": "Agg"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file", str(MKDOCS_YML),
+         "--site-dir", str(out)],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
+    )
+    if proc.returncode != 0:
+        problems = [line for line in (proc.stdout + proc.stderr).splitlines()
+                    if line.startswith(("WARNING", "ERROR")) or "Error" in line or "Aborted" in line]
+        pytest.fail("mkdocs build --strict failed:\n" + "\n".join(problems or [proc.stdout, proc.stderr]))
+    return out
+
+
+def test_docs_build_strict(site):
+    assert (site / "index.html").is_file()
+
+
+def test_every_nav_page_is_built(site):
+    missing = [p for p in _nav_pages() if not (site / p).with_suffix(".html").is_file()]
+    assert not missing, f"nav pages missing from the built site: {missing}"
+
+
+def test_site_loads_nothing_from_the_network(site):
+    """No web fonts, CDN scripts or stylesheets: the site must work offline, from file://."""
+    remote = re.compile(r"""<(?:script|link|img|iframe)\b[^>]*\b(?:src|href)\s*=\s*["']?(?:https?:)?//""", re.I)
+    offenders = {}
+    for page in site.rglob("*.html"):
+        hits = remote.findall(page.read_text(encoding="utf-8"))
+        # <link rel="canonical"> and the like are not loads, but mkdocs emits none without site_url.
+        if hits:
+            offenders[str(page.relative_to(site))] = len(hits)
+    assert not offenders, f"pages that load remote resources: {offenders}"
+
+
+def test_generated_reference_is_complete(site):
+    """The CLI page lists every subcommand and option; the API overview every public name."""
+    from mobman_pin import cli
+
+    import mobman_pin
+
+    parser = (getattr(cli, "build_parser", None) or cli._build_parser)()
+    cli_html = (site / "cli.html").read_text(encoding="utf-8")
+    subs = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    for name, sub in subs.choices.items():
+        assert f"mobman-pin {name}" in cli_html
+        for action in sub._actions:
+            for option in action.option_strings:
+                assert option in cli_html, f"cli.html does not document {name} {option}"
+    api_html = (site / "api.html").read_text(encoding="utf-8")
+    for name in mobman_pin.__all__:
+        assert f"<code>{name}</code>" in api_html, f"api.html does not list mobman_pin.{name}"
