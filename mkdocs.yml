@@ -55,6 +55,7 @@ nav:
       - mobman_pin.plots: api/plots.md
       - mobman_pin.viz: api/viz.md
       - mobman_pin.reproduce: api/reproduce.md
+      - mobman_pin.sweep: api/sweep.md
       - mobman_pin.errors: api/errors.md
 
 theme:

@@ -7,7 +7,6 @@ ratios are reported, since these machines are noisy.
 
 from __future__ import annotations
 
-import math
 import os
 
 import numpy as np
@@ -19,10 +18,28 @@ from mobman_pin.simulation import initial_state, load_robot, tau_limits_of
 
 #: (description, numerator benchmark, denominator benchmark, bound, "<=" or ">=")
 TARGETS = [
-    ("closed-loop step (controller + RK4 plant) / floor", "test_closed_loop_step[paper]", "test_floor_step", 1.2, "<="),
+    (
+        "closed-loop step (controller + RK4 plant) / floor",
+        "test_closed_loop_step[paper]",
+        "test_floor_step",
+        1.2,
+        "<=",
+    ),
     ("scikit-fuzzy simulation / compiled fuzzy", "test_fuzzy_skfuzzy", "test_fuzzy_compiled", 1000.0, ">="),
-    ("TIAGo step / paper robot step", "test_closed_loop_step[tiago]", "test_closed_loop_step[paper]", 2.5, "<="),
-    ("scale step (active) / unconstrained step", "test_limited_step[scale]", "test_limited_step[none]", 1.1, "<="),
+    (
+        "TIAGo step / paper robot step",
+        "test_closed_loop_step[tiago]",
+        "test_closed_loop_step[paper]",
+        2.5,
+        "<=",
+    ),
+    (
+        "scale step (active) / unconstrained step",
+        "test_limited_step[scale]",
+        "test_limited_step[none]",
+        1.1,
+        "<=",
+    ),
     ("qp step (active) / unconstrained step", "test_limited_step[qp]", "test_limited_step[none]", 2.0, "<="),
 ]
 
@@ -85,4 +102,3 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
 def pytest_sessionfinish(session, exitstatus):
     if getattr(session.config, "_mobman_bench_failed", False) and exitstatus == 0:
         session.exitstatus = 1
-

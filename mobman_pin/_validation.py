@@ -37,9 +37,13 @@ def positive(value, name: str, unit: str = "") -> float:
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{name} must be a positive number{unit and ' [' + unit + ']'}, got {value!r}") from exc
+        raise ConfigError(
+            f"{name} must be a positive number{unit and ' [' + unit + ']'}, got {value!r}"
+        ) from exc
     if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"{name} must be a positive finite number{unit and ' [' + unit + ']'}, got {value!r}")
+        raise ConfigError(
+            f"{name} must be a positive finite number{unit and ' [' + unit + ']'}, got {value!r}"
+        )
     return v
 
 

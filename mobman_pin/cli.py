@@ -21,7 +21,7 @@ STUDY_NAMES = ("payload", "speed", "torque_limits")
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line (and the exit status 2)."""
 
-    def error(self, message: str):  # noqa: D102
+    def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
@@ -56,8 +56,13 @@ def _parse_set(items: Sequence[str]) -> dict:
 
 
 def _add_common_run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="simulated time [s] (default: the paper's 20 s)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="simulated time [s] (default: the paper's 20 s)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars or messages")
 
 
@@ -75,47 +80,94 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"mobman-pin {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
-    s = sub.add_parser("simulate", help="run one scenario and write its result and figures",
-                       formatter_class=_fmt, description="Run one closed-loop simulation of the paper's scenario.")
+    s = sub.add_parser(
+        "simulate",
+        help="run one scenario and write its result and figures",
+        formatter_class=_fmt,
+        description="Run one closed-loop simulation of the paper's scenario.",
+    )
     s.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
     s.add_argument("--robot", choices=("paper", "tiago"), default="paper", help="robot model")
-    s.add_argument("--weighting", choices=WEIGHTINGS, default="inertia",
-                   help="pseudo-inverse weighting of eq. 13: identity (J#), inertia (Q=M), paper (Q=ML⁻²), "
-                        "torque (Q=ML⁻²M)")
-    s.add_argument("--law", choices=("eq17", "acceleration"), default="eq17",
-                   help="control law: the paper's eq. 17, or τ = M[J̄(u_T − J̇ż) + N̄u_N] + C + G")
-    s.add_argument("--limits", choices=_LIMITS, default="none",
-                   help="hard torque-limit mechanism (none: the paper's, torques unbounded)")
+    s.add_argument(
+        "--weighting",
+        choices=WEIGHTINGS,
+        default="inertia",
+        help="pseudo-inverse weighting of eq. 13: identity (J#), inertia (Q=M), paper (Q=ML⁻²), "
+        "torque (Q=ML⁻²M)",
+    )
+    s.add_argument(
+        "--law",
+        choices=("eq17", "acceleration"),
+        default="eq17",
+        help="control law: the paper's eq. 17, or τ = M[J̄(u_T − J̇ż) + N̄u_N] + C + G",
+    )
+    s.add_argument(
+        "--limits",
+        choices=_LIMITS,
+        default="none",
+        help="hard torque-limit mechanism (none: the paper's, torques unbounded)",
+    )
     s.add_argument("--dt", type=float, default=None, metavar="S", help="control period [s] (default 0.001)")
-    s.add_argument("--tau-limit", type=float, default=None, metavar="NM",
-                   help="torque limit of every joint [N·m] (default: the URDF's, 10)")
-    s.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="any scenario field, e.g. --set k1=2.0 --set fuzzy_u_max=20 (repeatable)")
-    s.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True,
-                   help="write the PNG figures (paths, errors, torques)")
+    s.add_argument(
+        "--tau-limit",
+        type=float,
+        default=None,
+        metavar="NM",
+        help="torque limit of every joint [N·m] (default: the URDF's, 10)",
+    )
+    s.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="any scenario field, e.g. --set k1=2.0 --set fuzzy_u_max=20 (repeatable)",
+    )
+    s.add_argument(
+        "--plots",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="write the PNG figures (paths, errors, torques)",
+    )
     s.add_argument("--html", action="store_true", help="write DIR/animation.html (meshcat, one offline file)")
     s.add_argument("--csv", action="store_true", help="also write DIR/result.csv")
     _add_common_run_options(s)
 
-    r = sub.add_parser("reproduce", help="run every weighting of the paper's scenario; figures, claims, animations",
-                       formatter_class=_fmt,
-                       description="Reproduce the paper's Sec. 4: every weighting and control law, the hard-limit "
-                                   "mechanisms, the claims table (Markdown and CSV), figures and HTML animations.")
+    r = sub.add_parser(
+        "reproduce",
+        help="run every weighting of the paper's scenario; figures, claims, animations",
+        formatter_class=_fmt,
+        description="Reproduce the paper's Sec. 4: every weighting and control law, the hard-limit "
+        "mechanisms, the claims table (Markdown and CSV), figures and HTML animations.",
+    )
     r.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
-    r.add_argument("--html", action=argparse.BooleanOptionalAction, default=True, help="write the HTML animations")
-    r.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True, help="write the PNG figures")
+    r.add_argument(
+        "--html", action=argparse.BooleanOptionalAction, default=True, help="write the HTML animations"
+    )
+    r.add_argument(
+        "--plots", action=argparse.BooleanOptionalAction, default=True, help="write the PNG figures"
+    )
     _add_common_run_options(r)
 
     i = sub.add_parser("info", help="print a robot model's summary", formatter_class=_fmt)
     i.add_argument("--robot", choices=("paper", "tiago"), default="paper", help="robot model")
 
-    w = sub.add_parser("sweep", help="run a built-in parameter study", formatter_class=_fmt,
-                       description="Run a built-in parameter study locally (process pool) or on a Dask cluster.")
+    w = sub.add_parser(
+        "sweep",
+        help="run a built-in parameter study",
+        formatter_class=_fmt,
+        description="Run a built-in parameter study locally (process pool) or on a Dask cluster.",
+    )
     w.add_argument("study", choices=STUDY_NAMES, help="the study")
     w.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
-    w.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                   help="address of an existing Dask scheduler (default: a local process pool)")
-    w.add_argument("--workers", type=int, default=None, metavar="N", help="local worker processes (default: all cores)")
+    w.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="address of an existing Dask scheduler (default: a local process pool)",
+    )
+    w.add_argument(
+        "--workers", type=int, default=None, metavar="N", help="local worker processes (default: all cores)"
+    )
     _add_common_run_options(w)
     return parser
 
@@ -180,8 +232,14 @@ def _reproduce(args) -> int:
 
     out = _out_dir(args.out)
     log = None if args.quiet else (lambda line: print(line, flush=True))
-    metrics = reproduce(out, runs=default_runs(args.duration), html=args.html, plots=args.plots,
-                        progress=not args.quiet, log=log)
+    metrics = reproduce(
+        out,
+        runs=default_runs(args.duration),
+        html=args.html,
+        plots=args.plots,
+        progress=not args.quiet,
+        log=log,
+    )
     if not args.quiet:
         print((out / "claims.md").read_text(encoding="utf-8"))
         print(f"wrote {len(metrics)} runs, claims.md, claims.csv and metrics.csv in {out}")
@@ -192,8 +250,14 @@ def _sweep(args) -> int:
     from .sweep import run_study
 
     out = _out_dir(args.out)
-    table = run_study(args.study, out, scheduler=args.scheduler, workers=args.workers, duration=args.duration,
-                      progress=not args.quiet)
+    table = run_study(
+        args.study,
+        out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        duration=args.duration,
+        progress=not args.quiet,
+    )
     if not args.quiet:
         print(f"{len(table)} runs; wrote {args.study}.csv and {args.study}.png in {out}")
     return 0
@@ -213,7 +277,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mobman-pin {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"mobman-pin {args.command}: interrupted; files are written whole or not at all", file=sys.stderr)
+        print(
+            f"mobman-pin {args.command}: interrupted; files are written whole or not at all", file=sys.stderr
+        )
         return 130
 
 

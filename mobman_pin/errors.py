@@ -8,8 +8,8 @@ from __future__ import annotations
 
 __all__ = [
     "ConfigError",
-    "InputError",
     "InfeasibleError",
+    "InputError",
     "MobmanError",
     "ModelError",
     "SimulationError",

@@ -38,7 +38,8 @@ Measured on the paper scenario: both agree where both converge; ProxQP, warm-sta
 about 2× faster per QP on well-conditioned steps, but on the ill-conditioned steps of the
 diverging ``torque`` weighting it failed to converge and spent 4-11 s per step, where quadprog
 stays at tens of µs — hence the default. A QP that fails falls back to the closed form of
-``scale`` for that step (counted in ``TorqueLimiter.fallbacks``). The applied torque is finally clipped to the box, which removes
+``scale`` for that step (counted in ``TorqueLimiter.fallbacks``). The applied torque is
+finally clipped to the box, which removes
 the solver's tolerance (< 1e-9 relative). When the law's torque is admissible no QP is solved
 and it is applied unchanged.
 """
@@ -85,7 +86,8 @@ class LimitResult(NamedTuple):
 def largest_admissible_scale(a: np.ndarray, d: np.ndarray, lim: np.ndarray) -> float:
     """Largest ``s ∈ [0, 1]`` with ``|a + s d| ≤ lim`` componentwise, given ``|a| ≤ lim``."""
     s = 1.0
-    for ai, di, li in zip(np.asarray(a).tolist(), np.asarray(d).tolist(), np.asarray(lim).tolist()):
+    a_, d_, l_ = np.asarray(a).tolist(), np.asarray(d).tolist(), np.asarray(lim).tolist()
+    for ai, di, li in zip(a_, d_, l_, strict=True):
         if di > 0.0:
             s = min(s, (li - ai) / di)
         elif di < 0.0:
@@ -157,14 +159,15 @@ class TorqueLimiter:
             return LimitResult(np.clip(CG, -lim, lim), True)
         k = int(np.argmax(np.abs(CG) / lim))
         raise InfeasibleError(
-            f"torque limits too small to hold the bias forces at t = {t:.4f} s: |C + G| = {abs(CG[k]):.4g} N·m "
-            f"on {self.joint_names[k]} exceeds its limit {lim[k]:.4g} N·m (use limits='qp', larger tau_limits, or "
+            f"torque limits too small to hold the bias forces at t = {t:.4f} s: "
+            f"|C + G| = {abs(CG[k]):.4g} N·m on {self.joint_names[k]} exceeds its limit {lim[k]:.4g} N·m "
+            "(use limits='qp', larger tau_limits, or "
             "limits_fallback='clip')"
         )
 
     # ------------------------------------------------------------------ qp
     def _qp(self, tau_law, terms, ddx_d, fb, u_N, M, CG, J, Jdot_dz, Minv, Q, u_T, t) -> LimitResult:
-        h, m = M.shape[0], J.shape[0]
+        h, _m = M.shape[0], J.shape[0]
         lim = self.lim
         # In torque coordinates: z̈ = M⁻¹ (τ − C − G); the bounds are a box on τ.
         JMi = J @ Minv

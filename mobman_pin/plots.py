@@ -10,12 +10,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pinocchio as pin  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pinocchio as pin
 
-from .errors import InputError  # noqa: E402
-from .robot import MobileManipulator  # noqa: E402
+from .errors import InputError
+from .robot import MobileManipulator
 
 __all__ = [
     "plot_ee_errors",
@@ -67,22 +67,43 @@ def robot_outline(robot: MobileManipulator, q: np.ndarray) -> tuple[np.ndarray, 
     half_l = max(1.5 * g.half_track, 0.1)
     corners = np.array([[half_l, g.y_left], [-half_l, g.y_left], [-half_l, g.y_right], [half_l, g.y_right]])
     corners = np.vstack([corners, corners[:1]])
-    rect = np.column_stack([x + c * corners[:, 0] - s * corners[:, 1], y + s * corners[:, 0] + c * corners[:, 1]])
+    rect = np.column_stack(
+        [x + c * corners[:, 0] - s * corners[:, 1], y + s * corners[:, 0] + c * corners[:, 1]]
+    )
     pts = [data.oMi[m.getJointId(n)].translation[:2] for n in robot.arm_joints]
     pts.append(data.oMf[m.getFrameId(robot.ee_frame)].translation[:2])
     arm = np.vstack([[x, y], *pts])
     return rect, arm
 
 
-def plot_paths(result, path, robot: MobileManipulator | None = None, snapshots: int = 5, title: str = "") -> Path:
+def plot_paths(
+    result, path, robot: MobileManipulator | None = None, snapshots: int = 5, title: str = ""
+) -> Path:
     """Paths in the plane (like Fig. 7): end effector and platform, desired and actual,
     with the robot drawn at a few instants."""
     fig, ax = plt.subplots(figsize=(8, 4.8))
-    ax.plot(result.ee_desired[:, 0], result.ee_desired[:, 1], "--", color="tab:red", lw=1.2, label="end effector, desired")
-    ax.plot(result.ee[:, 0], result.ee[:, 1], "-", color="tab:red", lw=1.8, alpha=0.8, label="end effector, actual")
+    ax.plot(
+        result.ee_desired[:, 0],
+        result.ee_desired[:, 1],
+        "--",
+        color="tab:red",
+        lw=1.2,
+        label="end effector, desired",
+    )
+    ax.plot(
+        result.ee[:, 0],
+        result.ee[:, 1],
+        "-",
+        color="tab:red",
+        lw=1.8,
+        alpha=0.8,
+        label="end effector, actual",
+    )
     pd = result.q[:, :2] + result.platform_error
     ax.plot(pd[:, 0], pd[:, 1], "--", color="tab:blue", lw=1.2, label="platform, desired")
-    ax.plot(result.q[:, 0], result.q[:, 1], "-", color="tab:blue", lw=1.8, alpha=0.8, label="platform, actual")
+    ax.plot(
+        result.q[:, 0], result.q[:, 1], "-", color="tab:blue", lw=1.8, alpha=0.8, label="platform, actual"
+    )
     if robot is not None and snapshots > 0:
         idx = np.linspace(0, len(result.t) - 1, snapshots).round().astype(int)
         for k, i in enumerate(idx):
@@ -90,7 +111,9 @@ def plot_paths(result, path, robot: MobileManipulator | None = None, snapshots: 
             a = 0.35 + 0.65 * k / max(1, snapshots - 1)
             ax.plot(rect[:, 0], rect[:, 1], color="0.25", lw=1.0, alpha=a)
             ax.plot(arm[:, 0], arm[:, 1], "o-", color="tab:orange", lw=2.2, ms=3, alpha=a)
-            ax.annotate(f"{result.t[i]:.0f} s", arm[-1], textcoords="offset points", xytext=(4, 4), fontsize=7)
+            ax.annotate(
+                f"{result.t[i]:.0f} s", arm[-1], textcoords="offset points", xytext=(4, 4), fontsize=7
+            )
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -102,7 +125,7 @@ def plot_paths(result, path, robot: MobileManipulator | None = None, snapshots: 
 
 def _plot_xy_errors(t, err, path, title, ylabel) -> Path:
     fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
-    for k, (ax, lab) in enumerate(zip(axes, ("x", "y"))):
+    for k, (ax, lab) in enumerate(zip(axes, ("x", "y"), strict=True)):
         ax.plot(t, err[:, k], color="tab:purple")
         ax.axhline(0, color="0.5", lw=0.8)
         ax.set_ylabel(f"{ylabel} {lab} [m]")
@@ -114,7 +137,9 @@ def _plot_xy_errors(t, err, path, title, ylabel) -> Path:
 
 def plot_ee_errors(result, path, title: str = "") -> Path:
     """End-effector tracking errors x and y (like Fig. 8)."""
-    return _plot_xy_errors(result.t, result.ee_error, path, title or "End-effector tracking errors (cf. Fig. 8)", "e")
+    return _plot_xy_errors(
+        result.t, result.ee_error, path, title or "End-effector tracking errors (cf. Fig. 8)", "e"
+    )
 
 
 def plot_platform_errors(result, path, title: str = "") -> Path:
@@ -124,7 +149,9 @@ def plot_platform_errors(result, path, title: str = "") -> Path:
     )
 
 
-def plot_torques(result, path, robot: MobileManipulator | None = None, title: str = "", zoom: float | None = None) -> Path:
+def plot_torques(
+    result, path, robot: MobileManipulator | None = None, title: str = "", zoom: float | None = None
+) -> Path:
     """Torques of all actuators with the ±limit lines (like Figs. 10-11).
 
     Args:
@@ -153,9 +180,13 @@ def plot_torques(result, path, robot: MobileManipulator | None = None, title: st
     return _save(fig, path)
 
 
-def plot_torque_comparison(results: Mapping[str, object], path, joints=(2, 3), zoom: float = 2.0, title: str = "") -> Path:
+def plot_torque_comparison(
+    results: Mapping[str, object], path, joints=(2, 3), zoom: float = 2.0, title: str = ""
+) -> Path:
     """Torques of the arm joints for several runs on one figure (Fig. 10 vs Fig. 11)."""
-    fig, axes = plt.subplots(len(joints), 1, figsize=(7.5, 2.2 * len(joints) + 0.6), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        len(joints), 1, figsize=(7.5, 2.2 * len(joints) + 0.6), sharex=True, squeeze=False
+    )
     styles = ("-", "--", ":", "-.")
     for r, (name, res) in enumerate(results.items()):
         sel = res.t <= zoom
@@ -174,20 +205,27 @@ def plot_torque_comparison(results: Mapping[str, object], path, joints=(2, 3), z
     return _save(fig, path)
 
 
-def plot_overview(paths_result, torque_results: Mapping[str, object], path, robot: MobileManipulator | None = None,
-                  zoom: float = 0.15) -> Path:
+def plot_overview(
+    paths_result,
+    torque_results: Mapping[str, object],
+    path,
+    robot: MobileManipulator | None = None,
+    zoom: float = 0.15,
+) -> Path:
     """One figure for the README: the paths of a run (top) and the arm torques of several runs (bottom)."""
     fig = plt.figure(figsize=(9, 6.2))
     gs = fig.add_gridspec(2, 2, height_ratios=(1.1, 1.0))
     ax = fig.add_subplot(gs[0, :])
     r = paths_result
-    ax.plot(r.ee_desired[:, 0], r.ee_desired[:, 1], "--", color="tab:red", lw=1.1, label="end effector, desired")
+    ax.plot(
+        r.ee_desired[:, 0], r.ee_desired[:, 1], "--", color="tab:red", lw=1.1, label="end effector, desired"
+    )
     ax.plot(r.ee[:, 0], r.ee[:, 1], color="tab:red", lw=1.6, alpha=0.8, label="end effector, actual")
     pd = r.q[:, :2] + r.platform_error
     ax.plot(pd[:, 0], pd[:, 1], "--", color="tab:blue", lw=1.1, label="platform, desired")
     ax.plot(r.q[:, 0], r.q[:, 1], color="tab:blue", lw=1.6, alpha=0.8, label="platform, actual")
     if robot is not None:
-        for k, i in enumerate(np.linspace(0, len(r.t) - 1, 5).round().astype(int)):
+        for i in np.linspace(0, len(r.t) - 1, 5).round().astype(int):
             rect, arm = robot_outline(robot, r.q[i])
             ax.plot(rect[:, 0], rect[:, 1], color="0.3", lw=0.9)
             ax.plot(arm[:, 0], arm[:, 1], "o-", color="tab:orange", lw=2, ms=3)
@@ -197,7 +235,10 @@ def plot_overview(paths_result, torque_results: Mapping[str, object], path, robo
     ax.set_ylabel("y [m]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower right", ncol=2)
-    ax.set_title(f"Paper scenario (eq. 23), weighting {r.scenario.weighting}, law {r.scenario.control_law}", fontsize=10)
+    ax.set_title(
+        f"Paper scenario (eq. 23), weighting {r.scenario.weighting}, law {r.scenario.control_law}",
+        fontsize=10,
+    )
     styles = ("-", "--", ":", "-.")
     for a, k in enumerate((2, 3)):
         axk = fig.add_subplot(gs[1, a])
@@ -223,10 +264,16 @@ def plot_result(result, out_dir, robot: MobileManipulator | None = None, prefix:
     tag = f" — {prefix}" if prefix else ""
     p = f"{prefix}_" if prefix else ""
     return {
-        "paths": plot_paths(result, out / f"{p}paths.png", robot, title=f"Paths in the plane (cf. Fig. 7){tag}"),
-        "ee_errors": plot_ee_errors(result, out / f"{p}ee_errors.png", title=f"End-effector errors (cf. Fig. 8){tag}"),
+        "paths": plot_paths(
+            result, out / f"{p}paths.png", robot, title=f"Paths in the plane (cf. Fig. 7){tag}"
+        ),
+        "ee_errors": plot_ee_errors(
+            result, out / f"{p}ee_errors.png", title=f"End-effector errors (cf. Fig. 8){tag}"
+        ),
         "platform_errors": plot_platform_errors(
             result, out / f"{p}platform_errors.png", title=f"Platform errors (cf. Fig. 9){tag}"
         ),
-        "torques": plot_torques(result, out / f"{p}torques.png", robot, title=f"Torques (cf. Figs. 10-11){tag}", zoom=1.0),
+        "torques": plot_torques(
+            result, out / f"{p}torques.png", robot, title=f"Torques (cf. Figs. 10-11){tag}", zoom=1.0
+        ),
     }

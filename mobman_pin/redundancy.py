@@ -99,7 +99,9 @@ def torque_normalization(tau_limits) -> np.ndarray:
     """``L = diag(τ_lim)`` of eq. 10, (h, h) [N·m]; ``τ̃ = L⁻¹ τ`` is the normalized torque."""
     lim = np.asarray(tau_limits, dtype=float)
     if lim.ndim != 1 or not np.all(np.isfinite(lim)) or np.any(lim <= 0):
-        raise InputError(f"torque limits must be a vector of positive finite numbers [N·m], got {lim.tolist()}")
+        raise InputError(
+            f"torque limits must be a vector of positive finite numbers [N·m], got {lim.tolist()}"
+        )
     return np.diag(lim)
 
 
@@ -173,7 +175,11 @@ def weight_inverse(weighting: Weighting | str, Minv: np.ndarray, tau_limits: np.
         Minv: ``M⁻¹`` (h, h).
         tau_limits: Diagonal of ``L`` (h,) [N·m].
     """
-    w = weighting if isinstance(weighting, Weighting) else Weighting(choice(weighting, WEIGHTINGS, "weighting"))
+    w = (
+        weighting
+        if isinstance(weighting, Weighting)
+        else Weighting(choice(weighting, WEIGHTINGS, "weighting"))
+    )
     if w is Weighting.IDENTITY:
         return _eye(Minv.shape[0])
     if w is Weighting.INERTIA:
@@ -186,7 +192,11 @@ def weight_inverse(weighting: Weighting | str, Minv: np.ndarray, tau_limits: np.
 
 def weight_matrix(weighting: Weighting | str, M: np.ndarray, tau_limits: np.ndarray) -> np.ndarray:
     """``Q`` itself (for reports, tests and the QP limits): ``I``, ``M``, ``M L⁻²`` or ``M L⁻² M``."""
-    w = weighting if isinstance(weighting, Weighting) else Weighting(choice(weighting, WEIGHTINGS, "weighting"))
+    w = (
+        weighting
+        if isinstance(weighting, Weighting)
+        else Weighting(choice(weighting, WEIGHTINGS, "weighting"))
+    )
     if w is Weighting.IDENTITY:
         return _eye(M.shape[0])
     if w is Weighting.INERTIA:

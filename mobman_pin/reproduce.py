@@ -49,10 +49,17 @@ def default_runs(duration: float | None = None, limits: Sequence[str] = ("scale"
     law, then the hard-limit mechanisms with the acceleration-resolved law."""
     over = {} if duration is None else {"duration": duration}
     runs = [Run(f"{w}/eq17", paper_scenario(w, control_law="eq17", **over)) for w in WEIGHTINGS]
-    runs += [Run(f"{w}/acceleration", paper_scenario(w, control_law="acceleration", **over)) for w in WEIGHTINGS]
+    runs += [
+        Run(f"{w}/acceleration", paper_scenario(w, control_law="acceleration", **over)) for w in WEIGHTINGS
+    ]
     for mech in limits:
         for w in ("inertia", "torque"):
-            runs.append(Run(f"{w}/acceleration/{mech}", paper_scenario(w, control_law="acceleration", limits=mech, **over)))
+            runs.append(
+                Run(
+                    f"{w}/acceleration/{mech}",
+                    paper_scenario(w, control_law="acceleration", limits=mech, **over),
+                )
+            )
     return runs
 
 
@@ -96,7 +103,11 @@ def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
 
     # (a)
     for label, m in eq17.items():
-        ok = m["ee_final_error"] < 1e-3 and m["platform_final_error"] < 1e-2 and math.isnan(m["late_burst_time"])
+        ok = (
+            m["ee_final_error"] < 1e-3
+            and m["platform_final_error"] < 1e-2
+            and math.isnan(m["late_burst_time"])
+        )
         rows.append(
             {
                 "claim": f"(a) tracking errors tend to zero — {label}",
@@ -121,7 +132,9 @@ def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
                     f"|τ₁(0)| = {t1:.3g}, |τ₂(0)| = {t2:.3g} N·m; peaks {m['peak_2']:.3g} N·m at "
                     f"{m['peak_time_2']:.3g} s and {m['peak_3']:.3g} N·m at {m['peak_time_3']:.3g} s"
                 ),
-                "verdict": "holds approximately (with the gains of the paper scenario)" if near else "does not hold",
+                "verdict": "holds approximately (with the gains of the paper scenario)"
+                if near
+                else "does not hold",
             }
         )
     # (c)
@@ -129,15 +142,23 @@ def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
         if label in metrics:
             m = metrics[label]
             ok = m["max_torque_ratio"] <= 1.0
-            burst = "" if math.isnan(m["late_burst_time"]) else (
-                f"; late burst from {m['late_burst_time']:.3g} s, peak {m['late_peak_ratio']:.3g}× the limit "
-                f"at {m['late_peak_time']:.3g} s"
+            burst = (
+                ""
+                if math.isnan(m["late_burst_time"])
+                else (
+                    f"; late burst from {m['late_burst_time']:.3g} s, "
+                    f"peak {m['late_peak_ratio']:.3g}× the limit "
+                    f"at {m['late_peak_time']:.3g} s"
+                )
             )
             rows.append(
                 {
                     "claim": f"(c) every |τ| ≤ 10 N·m — {label}",
                     "paper": "all torques < 10 N·m (Fig. 11)",
-                    "measured": f"max |τ| = {m['max_abs_tau']:.3g} N·m ({m['max_torque_ratio']:.3g}× the limit){burst}",
+                    "measured": (
+                        f"max |τ| = {m['max_abs_tau']:.3g} N·m "
+                        f"({m['max_torque_ratio']:.3g}× the limit){burst}"
+                    ),
                     "verdict": "holds" if ok else "does not hold",
                 }
             )
@@ -148,8 +169,9 @@ def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
                     "claim": f"(c) every |τ| ≤ 10 N·m — {label} (hard limits, this package)",
                     "paper": "—",
                     "measured": (
-                        f"max |τ|/τ_lim = {m['max_torque_ratio']:.6g}; limit active {100 * m['limit_active_fraction']:.3g}% "
-                        f"of steps; ee RMS error {m['ee_rms_error']:.3g} m; settling {fmt(m['settling_time'], ' s')}"
+                        f"max |τ|/τ_lim = {m['max_torque_ratio']:.6g}; "
+                        f"limit active {100 * m['limit_active_fraction']:.3g}% of steps; "
+                        f"ee RMS error {m['ee_rms_error']:.3g} m; settling {fmt(m['settling_time'], ' s')}"
                     ),
                     "verdict": "holds" if m["max_torque_ratio"] <= 1 + 1e-9 else "does not hold",
                 }
@@ -240,25 +262,35 @@ def reproduce(
             animate_result(res, folder / "animation.html")
         if log:
             log(
-                f"{run.label}: max |τ| {m['max_abs_tau']:.3g} N·m, final ee error {m['ee_final_error']:.2e} m, "
+                f"{run.label}: max |τ| {m['max_abs_tau']:.3g} N·m, "
+                f"final ee error {m['ee_final_error']:.2e} m, "
                 f"{res.wall_time:.1f} s"
             )
     if plots:
-        from .plots import plot_torque_comparison
-
-        from .plots import plot_overview
+        from .plots import plot_overview, plot_torque_comparison
 
         sel = {k: v for k, v in results.items() if k in ("inertia/eq17", "paper/eq17", "torque/eq17")}
         if sel:
-            plot_torque_comparison(sel, out / "torques_by_weighting.png", zoom=0.15,
-                                   title="Arm torques: inertia (Fig. 10) vs eq. 13 (Fig. 11); paper = inertia exactly")
+            plot_torque_comparison(
+                sel,
+                out / "torques_by_weighting.png",
+                zoom=0.15,
+                title="Arm torques: inertia (Fig. 10) vs eq. 13 (Fig. 11); paper = inertia exactly",
+            )
         sel = {k: v for k, v in results.items() if k.count("/") == 2 or k == "inertia/acceleration"}
         if sel:
-            plot_torque_comparison(sel, out / "torques_with_limits.png", zoom=0.3,
-                                   title="Arm torques with hard limits (this package)")
+            plot_torque_comparison(
+                sel,
+                out / "torques_with_limits.png",
+                zoom=0.3,
+                title="Arm torques with hard limits (this package)",
+            )
         if "inertia/eq17" in results:
-            sel = {k: results[k] for k in ("inertia/eq17", "paper/eq17", "torque/eq17", "inertia/acceleration/qp")
-                   if k in results}
+            sel = {
+                k: results[k]
+                for k in ("inertia/eq17", "paper/eq17", "torque/eq17", "inertia/acceleration/qp")
+                if k in results
+            }
             plot_overview(results["inertia/eq17"], sel, out / "overview.png", robot)
     rows = claims_table({k: v for k, v in metrics.items() if "status" not in v})
     rows += [

@@ -184,7 +184,7 @@ class MobileManipulator:
             if len(set(arm_joints)) != len(arm_joints):
                 raise ModelError(f"arm_joints has repeated names: {arm_joints}")
         arm_ids = [m.getJointId(n) for n in arm_joints]
-        for n, j in zip(arm_joints, arm_ids):
+        for n, j in zip(arm_joints, arm_ids, strict=True):
             if m.joints[j].nv != 1:
                 raise ModelError(
                     f"arm joint {n!r} must have one degree of freedom, it is a "
@@ -315,7 +315,9 @@ class MobileManipulator:
             ids = []
             for jname, value in locked.items():
                 if not model.existJointName(jname):
-                    raise ModelError(f"cannot lock joint {jname!r}: no such joint; joints: {list(model.names)[1:]}")
+                    raise ModelError(
+                        f"cannot lock joint {jname!r}: no such joint; joints: {list(model.names)[1:]}"
+                    )
                 jid = model.getJointId(jname)
                 ids.append(jid)
                 if value is not None:
@@ -325,7 +327,9 @@ class MobileManipulator:
                     elif jm.nq == 2:
                         q_ref[jm.idx_q : jm.idx_q + 2] = np.cos(value), np.sin(value)
                     else:
-                        raise ModelError(f"cannot lock joint {jname!r} at a value: it has {jm.nq} coordinates")
+                        raise ModelError(
+                            f"cannot lock joint {jname!r} at a value: it has {jm.nq} coordinates"
+                        )
             if load_geometry:
                 model, (visual, collision) = pin.buildReducedModel(model, [visual, collision], ids, q_ref)
             else:
@@ -518,7 +522,9 @@ class MobileManipulator:
         """
         tp = self._tau_pin
         tp[self._iv] = tau
-        a = pin.forwardDynamics(self.model, self._data, self._q_pin(q), self._S_pin @ dz, tp, self._A_pin, self._g0)
+        a = pin.forwardDynamics(
+            self.model, self._data, self._q_pin(q), self._S_pin @ dz, tp, self._A_pin, self._g0
+        )
         return a[self._iv]
 
     def _control_terms(self, q: np.ndarray, dz: np.ndarray):
@@ -622,7 +628,11 @@ class MobileManipulator:
         H = Tinv.T @ H_pin @ Tinv
         V = Tinv.T @ (nle - g_pin + H_pin @ dTinv_dq)
         return UnconstrainedDynamics(
-            H=H, V=V, g=Tinv.T @ g_pin, A=self.geometry.constraint_matrix(q[2], self.n_arm), E=self.input_matrix()
+            H=H,
+            V=V,
+            g=Tinv.T @ g_pin,
+            A=self.geometry.constraint_matrix(q[2], self.n_arm),
+            E=self.input_matrix(),
         )
 
     def forward_dynamics(self, q, dz, tau) -> np.ndarray:

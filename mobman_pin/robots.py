@@ -9,7 +9,13 @@ from pathlib import Path
 from .errors import ModelError
 from .robot import MobileManipulator
 
-__all__ = ["example_robot_data_share", "load_paper_robot", "load_tiago", "paper_urdf_path", "planar_chain_robot"]
+__all__ = [
+    "example_robot_data_share",
+    "load_paper_robot",
+    "load_tiago",
+    "paper_urdf_path",
+    "planar_chain_robot",
+]
 
 #: Arm joints of TIAGo kept by :func:`load_tiago`; every other joint but the wheels is locked.
 TIAGO_ARM_JOINTS = tuple(f"arm_{i}_joint" for i in range(1, 8))
@@ -120,13 +126,19 @@ def planar_chain_robot(n: int, *, link_length: float = 0.3, link_mass: float = 1
         name = f"arm_joint_{k}"
         parent = model.addJoint(parent, pin.JointModelRZ(), placement, name)
         model.appendBodyToJoint(
-            parent, pin.Inertia(link_mass, np.array([link_length / 2, 0, 0]), np.diag([1e-4, rod, rod])), pin.SE3.Identity()
+            parent,
+            pin.Inertia(link_mass, np.array([link_length / 2, 0, 0]), np.diag([1e-4, rod, rod])),
+            pin.SE3.Identity(),
         )
         arm.append(name)
         placement = pin.SE3(np.eye(3), np.array([link_length, 0.0, 0.0]))
     model.addFrame(pin.Frame("ee", parent, placement, pin.FrameType.OP_FRAME))
     model.effortLimit = np.full(model.nv, 10.0)
     return MobileManipulator(
-        model, right_wheel="right_wheel_joint", left_wheel="left_wheel_joint", ee_frame="ee", arm_joints=arm,
+        model,
+        right_wheel="right_wheel_joint",
+        left_wheel="left_wheel_joint",
+        ee_frame="ee",
+        arm_joints=arm,
         name=model.name,
     )

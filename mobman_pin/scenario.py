@@ -105,9 +105,7 @@ class Scenario:
         choice(self.weighting, WEIGHTINGS, "weighting")
         choice(self.control_law, CONTROL_LAWS, "control_law")
         if self.limits not in LIMIT_MECHANISMS:
-            raise ConfigError(
-                f"unknown limits {self.limits!r}; valid choices: None, 'qp', 'scale'"
-            )
+            raise ConfigError(f"unknown limits {self.limits!r}; valid choices: None, 'qp', 'scale'")
         choice(self.limits_fallback, ("raise", "clip"), "limits_fallback")
         positive(self.duration, "duration", "s")
         positive(self.dt, "dt", "s")
@@ -119,8 +117,13 @@ class Scenario:
             lims = (self.tau_limits,) if isinstance(self.tau_limits, (int, float)) else tuple(self.tau_limits)
             for v in lims:
                 positive(v, "tau_limits", "N·m")
-            object.__setattr__(self, "tau_limits", self.tau_limits if isinstance(self.tau_limits, (int, float))
-                               else tuple(float(v) for v in lims))
+            object.__setattr__(
+                self,
+                "tau_limits",
+                self.tau_limits
+                if isinstance(self.tau_limits, (int, float))
+                else tuple(float(v) for v in lims),
+            )
         self.gains()  # validates the backstepping gains
         self.fuzzy_scaling()  # validates the fuzzy scalings
         if not isinstance(self.fuzzy_resolution, int) or self.fuzzy_resolution < 2:
@@ -131,7 +134,9 @@ class Scenario:
         self.trajectory()  # validates the trajectory numbers
         pose = tuple(float(v) for v in self.initial_pose)
         if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
-            raise ConfigError(f"initial_pose must be 3 finite numbers (x [m], y [m], φ [rad]), got {self.initial_pose!r}")
+            raise ConfigError(
+                f"initial_pose must be 3 finite numbers (x [m], y [m], φ [rad]), got {self.initial_pose!r}"
+            )
         object.__setattr__(self, "initial_pose", pose)
         if self.initial_arm is not None:
             arm = tuple(float(v) for v in self.initial_arm)

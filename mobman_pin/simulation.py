@@ -62,7 +62,9 @@ def initial_state(scenario: Scenario, robot: MobileManipulator) -> tuple[np.ndar
     if arm is None:
         arm = TIAGO_INITIAL_ARM if scenario.robot == "tiago" else (math.pi / 4, -math.pi / 2)
     if len(arm) != robot.n_arm:
-        raise ConfigError(f"initial_arm must have {robot.n_arm} angles for robot {scenario.robot!r}, got {len(arm)}")
+        raise ConfigError(
+            f"initial_arm must have {robot.n_arm} angles for robot {scenario.robot!r}, got {len(arm)}"
+        )
     q = np.concatenate([scenario.initial_pose, [0.0, 0.0], arm])
     return q, np.zeros(robot.h)
 
@@ -163,7 +165,11 @@ class SimulationResult:
     def to_csv(self, path: str | os.PathLike, coordinate_names: tuple[str, ...] | None = None) -> Path:
         """Write the time series as CSV, one row per control step (atomic)."""
         nq = self.q.shape[1]
-        qn = list(coordinate_names) if coordinate_names else ["x", "y", "phi"] + [f"q{k}" for k in range(3, nq)]
+        qn = (
+            list(coordinate_names)
+            if coordinate_names
+            else ["x", "y", "phi"] + [f"q{k}" for k in range(3, nq)]
+        )
         zn = qn[3:]
         header = (
             ["t"]
@@ -205,8 +211,11 @@ class SimulationResult:
         ee = np.linalg.norm(self.ee_error, axis=1)
         pl = np.linalg.norm(self.platform_error, axis=1)
         outside = np.flatnonzero(ee > settle_tol)
-        settle = 0.0 if outside.size == 0 else (float(self.t[outside[-1] + 1]) if outside[-1] + 1 < ee.size
-                                                  else math.inf)
+        settle = (
+            0.0
+            if outside.size == 0
+            else (float(self.t[outside[-1] + 1]) if outside[-1] + 1 < ee.size else math.inf)
+        )
         ratio = self.torque_ratio
         return {
             "max_torque_ratio": float(ratio.max()),
@@ -258,7 +267,9 @@ def simulate(
         ConfigError: If the scenario does not fit the robot.
     """
     if not isinstance(scenario, Scenario):
-        raise ConfigError(f"simulate() takes a Scenario (see mobman_pin.paper_scenario), got {type(scenario).__name__}")
+        raise ConfigError(
+            f"simulate() takes a Scenario (see mobman_pin.paper_scenario), got {type(scenario).__name__}"
+        )
     if robot is None:
         robot = load_robot(scenario.robot, scenario.payload)
     lim = tau_limits_of(scenario, robot)
@@ -286,7 +297,9 @@ def simulate(
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=n, unit="step", desc=f"{scenario.robot}/{scenario.weighting}", leave=False, mininterval=0.5)
+        bar = tqdm(
+            total=n, unit="step", desc=f"{scenario.robot}/{scenario.weighting}", leave=False, mininterval=0.5
+        )
     start = time.perf_counter()
     # Divergence is detected below and reported with its time; numpy's overflow warnings on
     # the way there would only add noise.
@@ -298,7 +311,9 @@ def simulate(
             try:
                 out = controller(t, q, dz)
             except np.linalg.LinAlgError as exc:
-                raise SimulationError(f"the controller failed at t = {t:.4f} s: {exc} (the state diverged?)") from exc
+                raise SimulationError(
+                    f"the controller failed at t = {t:.4f} s: {exc} (the state diverged?)"
+                ) from exc
             tau = out.tau
             if not math.isfinite(float(tau.sum())):
                 raise SimulationError(f"the controller's torque became non-finite at t = {t:.4f} s")
@@ -343,4 +358,3 @@ def simulate(
         scenario=scenario,
         wall_time=wall,
     )
-

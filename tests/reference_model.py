@@ -41,8 +41,6 @@ Usage::
     ref2 = reference_model(PaperParams(m_2=2.0))   # other values, no re-derivation
 """
 
-# ruff: noqa: N802  (method names keep the paper's symbols: H, V, A, S, M, C, G, J, ...)
-
 from __future__ import annotations
 
 import dataclasses

@@ -22,7 +22,17 @@ def run_cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
 def test_help_lists_units_and_defaults():
     p = run_cli("simulate", "--help")
     assert p.returncode == 0
-    for text in ("--weighting", "identity", "torque", "--duration", "[s]", "--dt", "--limits", "--html", "default"):
+    for text in (
+        "--weighting",
+        "identity",
+        "torque",
+        "--duration",
+        "[s]",
+        "--dt",
+        "--limits",
+        "--html",
+        "default",
+    ):
         assert text in p.stdout
 
 
@@ -35,7 +45,9 @@ def test_top_level_help_lists_commands():
 
 def test_simulate_writes_result_and_figures(tmp_path):
     out = tmp_path / "run"
-    p = run_cli("simulate", "--weighting", "torque", "--duration", "0.3", "--out", str(out), "--quiet", "--csv")
+    p = run_cli(
+        "simulate", "--weighting", "torque", "--duration", "0.3", "--out", str(out), "--quiet", "--csv"
+    )
     assert p.returncode == 0, p.stderr
     r = SimulationResult.load(out / "result.npz")
     assert r.scenario.weighting == "torque" and r.t[-1] == pytest.approx(0.3)
@@ -46,8 +58,24 @@ def test_simulate_writes_result_and_figures(tmp_path):
 
 def test_simulate_html_and_set(tmp_path):
     out = tmp_path / "run"
-    code = main(["simulate", "--duration", "0.2", "--out", str(out), "--no-plots", "--html", "--quiet",
-                 "--set", "k1=2.5", "--set", "fuzzy_u_max=30", "--limits", "scale"])
+    code = main(
+        [
+            "simulate",
+            "--duration",
+            "0.2",
+            "--out",
+            str(out),
+            "--no-plots",
+            "--html",
+            "--quiet",
+            "--set",
+            "k1=2.5",
+            "--set",
+            "fuzzy_u_max=30",
+            "--limits",
+            "scale",
+        ]
+    )
     assert code == 0
     r = SimulationResult.load(out / "result.npz")
     assert (r.scenario.k1, r.scenario.fuzzy_u_max, r.scenario.limits) == (2.5, 30, "scale")

@@ -74,7 +74,8 @@ def test_Sdot_matches_finite_differences(any_robot):
         q, dz = random_state(any_robot, rng)
         dq = any_robot.feasible_velocity_matrix(q) @ dz
         fd = (
-            any_robot.feasible_velocity_matrix(q + eps * dq) - any_robot.feasible_velocity_matrix(q - eps * dq)
+            any_robot.feasible_velocity_matrix(q + eps * dq)
+            - any_robot.feasible_velocity_matrix(q - eps * dq)
         ) / (2 * eps)
         np.testing.assert_allclose(any_robot.feasible_velocity_matrix_dot(q, dz), fd, atol=1e-8)
 

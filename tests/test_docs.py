@@ -47,6 +47,7 @@ API_MODULES = (
     "mobman_pin.plots",
     "mobman_pin.viz",
     "mobman_pin.reproduce",
+    "mobman_pin.sweep",
 )
 
 
@@ -113,8 +114,17 @@ def test_nav_pages_exist():
 
 def test_nav_has_the_site_sections():
     pages = _nav_pages()
-    for page in ("index.md", "getting-started.md", "model.md", "controllers.md", "reproduction.md",
-                 "performance.md", "studies.md", "cli.md", "api.md"):
+    for page in (
+        "index.md",
+        "getting-started.md",
+        "model.md",
+        "controllers.md",
+        "reproduction.md",
+        "performance.md",
+        "studies.md",
+        "cli.md",
+        "api.md",
+    ):
         assert page in pages, f"{page} is not in the nav of mkdocs.yml"
 
 
@@ -147,7 +157,11 @@ def test_getting_started_examples_run(tmp_path):
     env = {**os.environ, "MPLBACKEND": "Agg"}
     proc = subprocess.run(
         [sys.executable, "-c", "\n\n".join(blocks)],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert proc.returncode == 0, f"the Getting started example failed:\n{proc.stdout}\n{proc.stderr}"
     assert (tmp_path / "out" / "animation.html").is_file()
@@ -164,13 +178,29 @@ def site(tmp_path_factory):
     out = tmp_path_factory.mktemp("site")
     env = {**os.environ, "NO_MKDOCS_2_WARNING": "1", "MPLBACKEND": "Agg"}
     proc = subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file", str(MKDOCS_YML),
-         "--site-dir", str(out)],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
+        [
+            sys.executable,
+            "-m",
+            "mkdocs",
+            "build",
+            "--strict",
+            "--config-file",
+            str(MKDOCS_YML),
+            "--site-dir",
+            str(out),
+        ],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     if proc.returncode != 0:
-        problems = [line for line in (proc.stdout + proc.stderr).splitlines()
-                    if line.startswith(("WARNING", "ERROR")) or "Error" in line or "Aborted" in line]
+        problems = [
+            line
+            for line in (proc.stdout + proc.stderr).splitlines()
+            if line.startswith(("WARNING", "ERROR")) or "Error" in line or "Aborted" in line
+        ]
         pytest.fail("mkdocs build --strict failed:\n" + "\n".join(problems or [proc.stdout, proc.stderr]))
     return out
 
@@ -186,7 +216,9 @@ def test_every_nav_page_is_built(site):
 
 def test_site_loads_nothing_from_the_network(site):
     """No web fonts, CDN scripts or stylesheets: the site must work offline, from file://."""
-    remote = re.compile(r"""<(?:script|link|img|iframe)\b[^>]*\b(?:src|href)\s*=\s*["']?(?:https?:)?//""", re.I)
+    remote = re.compile(
+        r"""<(?:script|link|img|iframe)\b[^>]*\b(?:src|href)\s*=\s*["']?(?:https?:)?//""", re.I
+    )
     offenders = {}
     for page in site.rglob("*.html"):
         hits = remote.findall(page.read_text(encoding="utf-8"))
@@ -198,9 +230,8 @@ def test_site_loads_nothing_from_the_network(site):
 
 def test_generated_reference_is_complete(site):
     """The CLI page lists every subcommand and option; the API overview every public name."""
-    from mobman_pin import cli
-
     import mobman_pin
+    from mobman_pin import cli
 
     parser = (getattr(cli, "build_parser", None) or cli._build_parser)()
     cli_html = (site / "cli.html").read_text(encoding="utf-8")

@@ -12,7 +12,7 @@ import mobman_pin
 from mobman_pin import InfeasibleError, paper_scenario, simulate
 from mobman_pin.control.task_space import law_terms
 from mobman_pin.limits import TorqueLimiter, largest_admissible_scale
-from mobman_pin.redundancy import resolve, weight_matrix
+from mobman_pin.redundancy import resolve
 
 from _helpers import random_state
 
@@ -70,7 +70,9 @@ def test_qp_level_one_is_the_best_achievable_task_acceleration(paper_robot):
         tau_law = terms.torque(u_T, u_N)
         if np.all(np.abs(tau_law) <= lim):
             continue
-        out = TorqueLimiter("qp", lim)(tau_law, terms, ddx_d, fb, u_N, d.M, d.C + d.G, d.J, d.Jdot_dz, Minv, d.M)
+        out = TorqueLimiter("qp", lim)(
+            tau_law, terms, ddx_d, fb, u_N, d.M, d.C + d.G, d.J, d.Jdot_dz, Minv, d.M
+        )
         A = d.J @ Minv
         b = u_T - d.Jdot_dz + A @ (d.C + d.G)
         ref = lsq_linear(A, b, bounds=(-lim, lim), tol=1e-12, lsmr_tol="auto", method="bvls")
@@ -88,7 +90,9 @@ def test_scale_keeps_the_task_when_only_the_null_space_is_too_big(paper_robot):
         base = terms.b + terms.A_T @ (ddx_d + fb)
         if np.all(np.abs(base) <= lim) and np.any(np.abs(tau_law) > lim):
             hits += 1
-            out = TorqueLimiter("scale", lim)(tau_law, terms, ddx_d, fb, u_N, d.M, d.C + d.G, d.J, d.Jdot_dz, Minv, d.M)
+            out = TorqueLimiter("scale", lim)(
+                tau_law, terms, ddx_d, fb, u_N, d.M, d.C + d.G, d.J, d.Jdot_dz, Minv, d.M
+            )
             acc = d.J @ (Minv @ (out.tau - d.C - d.G)) + d.Jdot_dz
             np.testing.assert_allclose(acc, ddx_d + fb, atol=1e-8)
     assert hits > 3
@@ -96,13 +100,17 @@ def test_scale_keeps_the_task_when_only_the_null_space_is_too_big(paper_robot):
 
 def test_bias_beyond_the_limits(paper_robot):
     """Limits smaller than C + G: scale raises a clear error or clips (fallback); the QP stays inside."""
-    d, Minv, lim, terms, ddx_d, fb, u_N = _problem(paper_robot, 0)
+    d, Minv, _lim, terms, ddx_d, fb, u_N = _problem(paper_robot, 0)
     CG = d.C + d.G
     tiny = np.full(4, 0.5 * np.abs(CG).max())
     tau_law = terms.torque(ddx_d + fb, u_N)
     with pytest.raises(InfeasibleError, match=r"too small to hold the bias forces at t = 1\.2500 s"):
-        TorqueLimiter("scale", tiny)(tau_law, terms, ddx_d, fb, u_N, d.M, CG, d.J, d.Jdot_dz, Minv, d.M, t=1.25)
-    out = TorqueLimiter("scale", tiny, fallback="clip")(tau_law, terms, ddx_d, fb, u_N, d.M, CG, d.J, d.Jdot_dz, Minv, d.M)
+        TorqueLimiter("scale", tiny)(
+            tau_law, terms, ddx_d, fb, u_N, d.M, CG, d.J, d.Jdot_dz, Minv, d.M, t=1.25
+        )
+    out = TorqueLimiter("scale", tiny, fallback="clip")(
+        tau_law, terms, ddx_d, fb, u_N, d.M, CG, d.J, d.Jdot_dz, Minv, d.M
+    )
     np.testing.assert_allclose(out.tau, np.clip(CG, -tiny, tiny))
     out = TorqueLimiter("qp", tiny)(tau_law, terms, ddx_d, fb, u_N, d.M, CG, d.J, d.Jdot_dz, Minv, d.M)
     assert out.active and np.all(np.abs(out.tau) <= tiny * TOL)

@@ -83,7 +83,9 @@ def test_paper_weighting_differs_with_mixed_limits(states):
     lim = np.array([10.0, 10.0, 5.0, 2.0])
     d = states[0]
     Minv = np.linalg.inv(d.M)
-    assert np.abs(resolve("paper", d.J, Minv, lim).Jbar - resolve("inertia", d.J, Minv, lim).Jbar).max() > 1e-3
+    assert (
+        np.abs(resolve("paper", d.J, Minv, lim).Jbar - resolve("inertia", d.J, Minv, lim).Jbar).max() > 1e-3
+    )
 
 
 def test_only_inertia_weighting_is_dynamically_consistent(states):
@@ -147,7 +149,9 @@ def test_zero_jacobian_raises():
 
 def test_unknown_weighting_lists_choices(states):
     d = states[0]
-    with pytest.raises(ConfigError, match=r"unknown weighting 'mass'.*'identity', 'inertia', 'paper', 'torque'"):
+    with pytest.raises(
+        ConfigError, match=r"unknown weighting 'mass'.*'identity', 'inertia', 'paper', 'torque'"
+    ):
         resolve("mass", d.J, np.linalg.inv(d.M), np.full(4, 10.0))
 
 

@@ -10,12 +10,11 @@ with it at random states.
 import mode puts on ``sys.path``.)
 """
 
-# ruff: noqa: N802  (test names keep the paper's symbols: H, J, V, M, C, ...)
-
 from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from reference_model import N_Q, N_Z, PaperParams, ReferenceModel, reference_model
 
 SEED = 20240613

@@ -101,9 +101,9 @@ def test_end_effector_jacobian_by_finite_differences(any_robot):
         d = any_robot.dynamics(q, dz)
         np.testing.assert_allclose(d.x_ee, any_robot.end_effector_position(q), atol=1e-15)
         dq = d.S @ dz
-        fd = (any_robot.end_effector_position(q + eps * dq) - any_robot.end_effector_position(q - eps * dq)) / (
-            2 * eps
-        )
+        fd = (
+            any_robot.end_effector_position(q + eps * dq) - any_robot.end_effector_position(q - eps * dq)
+        ) / (2 * eps)
         np.testing.assert_allclose(d.J @ dz, fd, atol=1e-8 * max(1.0, np.abs(fd).max()))
         # J̇ż: the task acceleration with z̈ = 0, i.e. the change of J ż along the motion at fixed ż
         Jp = any_robot.dynamics(q + eps * dq, dz).J
@@ -122,9 +122,9 @@ def test_jacobian_columns_by_finite_differences(any_robot):
         e = np.zeros(any_robot.h)
         e[k] = 1.0
         dq = d.S @ e
-        fd = (any_robot.end_effector_position(q + eps * dq) - any_robot.end_effector_position(q - eps * dq)) / (
-            2 * eps
-        )
+        fd = (
+            any_robot.end_effector_position(q + eps * dq) - any_robot.end_effector_position(q - eps * dq)
+        ) / (2 * eps)
         np.testing.assert_allclose(d.J[:, k], fd, atol=1e-8)
 
 
@@ -161,7 +161,8 @@ def test_free_motion_conserves_kinetic_energy(robot_name, paper_robot, tiago):
     assert abs(T1 - T0) <= 1e-8 * T0
     # The motion stays on the constraint manifold: A(q) q̇ = 0 with q̇ from differences of q.
     dq_fd = (qs[2:] - qs[:-2]) / 2e-3
-    drift = max(np.abs(robot.constraint_matrix(qk) @ dqk).max() for qk, dqk in zip(qs[1:-1], dq_fd))
+    pairs = zip(qs[1:-1], dq_fd, strict=True)
+    drift = max(np.abs(robot.constraint_matrix(qk) @ dqk).max() for qk, dqk in pairs)
     assert drift < 1e-5
     # and the platform really moved (the test is not vacuous)
     assert np.linalg.norm(q[:3] - q0[:3]) > 1e-2
@@ -206,7 +207,7 @@ def test_coordinates_by_joint_name(paper_robot):
     m = paper_robot.model
     q = np.array([1.0, 2.0, 0.3, 0.1, 0.2, 0.7, -0.4])
     qp = paper_robot.to_pinocchio(q)
-    for name, angle in zip(paper_robot.coordinate_names[3:], q[3:]):
+    for name, angle in zip(paper_robot.coordinate_names[3:], q[3:], strict=True):
         j = m.joints[m.getJointId(name)]
         np.testing.assert_allclose(qp[j.idx_q : j.idx_q + 2], [np.cos(angle), np.sin(angle)], atol=1e-15)
 
@@ -270,7 +271,9 @@ def test_unparsable_urdf(tmp_path):
 
 
 def _paper_kwargs(**over):
-    kw = dict(right_wheel="right_wheel_joint", left_wheel="left_wheel_joint", ee_frame="ee", load_geometry=False)
+    kw = dict(
+        right_wheel="right_wheel_joint", left_wheel="left_wheel_joint", ee_frame="ee", load_geometry=False
+    )
     kw.update(over)
     return kw
 
@@ -287,12 +290,14 @@ def test_wrong_frame_name_lists_frames():
 
 def test_same_wheel_twice():
     with pytest.raises(ModelError, match="must differ"):
-        MobileManipulator.from_urdf(mobman_pin.paper_urdf_path(), **_paper_kwargs(left_wheel="right_wheel_joint"))
+        MobileManipulator.from_urdf(
+            mobman_pin.paper_urdf_path(), **_paper_kwargs(left_wheel="right_wheel_joint")
+        )
 
 
 def test_arm_joint_as_wheel_is_rejected():
     """A joint that does not spin about the platform's lateral axis cannot be a wheel."""
-    with pytest.raises(ModelError, match="must be attached to the platform|lateral"):
+    with pytest.raises(ModelError, match=r"must be attached to the platform|lateral"):
         MobileManipulator.from_urdf(mobman_pin.paper_urdf_path(), **_paper_kwargs(left_wheel="arm_joint_2"))
     with pytest.raises(ModelError, match="lateral"):
         MobileManipulator.from_urdf(mobman_pin.paper_urdf_path(), **_paper_kwargs(left_wheel="arm_joint_1"))
@@ -356,6 +361,10 @@ def test_rates_by_finite_differences(any_robot):
         r = any_robot.rates(q, dz)
         dq = d.S @ dz
         dp, dm = any_robot.dynamics(q + eps * dq, dz), any_robot.dynamics(q - eps * dq, dz)
-        np.testing.assert_allclose(r.Mdot, (dp.M - dm.M) / (2 * eps), atol=1e-7 * max(1, np.abs(r.Mdot).max()))
-        np.testing.assert_allclose(r.Jdot, (dp.J - dm.J) / (2 * eps), atol=1e-7 * max(1, np.abs(r.Jdot).max()))
+        np.testing.assert_allclose(
+            r.Mdot, (dp.M - dm.M) / (2 * eps), atol=1e-7 * max(1, np.abs(r.Mdot).max())
+        )
+        np.testing.assert_allclose(
+            r.Jdot, (dp.J - dm.J) / (2 * eps), atol=1e-7 * max(1, np.abs(r.Jdot).max())
+        )
         np.testing.assert_allclose(r.Jdot @ dz, d.Jdot_dz, atol=1e-12 * max(1, np.abs(d.Jdot_dz).max()))

@@ -22,7 +22,14 @@ def test_paper_defaults():
 
 def test_overrides_by_name():
     s = paper_scenario("torque", duration=5.0, dt=2e-3, tau_limits=8.0, k1=3.0, fuzzy_u_max=10.0)
-    assert (s.weighting, s.duration, s.dt, s.tau_limits, s.k1, s.fuzzy_u_max) == ("torque", 5.0, 2e-3, 8.0, 3.0, 10.0)
+    assert (s.weighting, s.duration, s.dt, s.tau_limits, s.k1, s.fuzzy_u_max) == (
+        "torque",
+        5.0,
+        2e-3,
+        8.0,
+        3.0,
+        10.0,
+    )
     assert s.n_steps == 2500
     assert s.replace(duration=1.0).duration == 1.0
 
@@ -37,7 +44,10 @@ def test_unknown_option_lists_valid_names():
 @pytest.mark.parametrize(
     "kw, match",
     [
-        ({"weighting": "mass"}, r"unknown weighting 'mass'; valid choices: 'identity', 'inertia', 'paper', 'torque'"),
+        (
+            {"weighting": "mass"},
+            r"unknown weighting 'mass'; valid choices: 'identity', 'inertia', 'paper', 'torque'",
+        ),
         ({"control_law": "pd"}, r"unknown control_law 'pd'; valid choices: 'eq17', 'acceleration'"),
         ({"robot": "pr2"}, "unknown robot 'pr2'"),
         ({"limits": "clip"}, "unknown limits 'clip'; valid choices: None, 'qp', 'scale'"),

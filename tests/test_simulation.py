@@ -43,7 +43,8 @@ def test_trajectory_stays_on_the_constraint_manifold(short_runs, paper_robot):
     """A(q) q̇ ≈ 0 with q̇ from differences of the recorded q (O(dt²))."""
     r = short_runs["inertia", "eq17"]
     dq = (r.q[2:] - r.q[:-2]) / (2e-3)
-    drift = max(np.abs(paper_robot.constraint_matrix(q) @ v).max() for q, v in zip(r.q[1:-1:50], dq[::50]))
+    pairs = zip(r.q[1:-1:50], dq[::50], strict=True)
+    drift = max(np.abs(paper_robot.constraint_matrix(q) @ v).max() for q, v in pairs)
     assert drift < 1e-4
 
 
@@ -68,7 +69,10 @@ def test_acceleration_law_realizes_the_task_command(short_runs):
         r = short_runs[w, "acceleration"]
         assert r.task_error.max() < 1e-8 * max(1.0, np.abs(r.u_T).max())
     # ... and for eq. 17 with the inertia weighting, but not with the identity weighting
-    assert short_runs["inertia", "eq17"].task_error.max() < 1e-7 * np.abs(short_runs["inertia", "eq17"].u_T).max()
+    assert (
+        short_runs["inertia", "eq17"].task_error.max()
+        < 1e-7 * np.abs(short_runs["inertia", "eq17"].u_T).max()
+    )
     assert short_runs["identity", "eq17"].task_error.max() > 1e-3
 
 
@@ -85,7 +89,7 @@ def test_errors_tend_to_zero_for_inertia_weighting():
     ee = np.linalg.norm(r.ee_error, axis=1)
     assert ee[-1] < 1e-3 and ee[-1] < 1e-2 * ee[0]
     pl = np.linalg.norm(r.platform_error, axis=1)
-    assert pl[-1] < 0.2 * pl[: 2000].max()
+    assert pl[-1] < 0.2 * pl[:2000].max()
 
 
 def test_divergence_raises_with_the_time():

@@ -31,7 +31,7 @@ def test_acceleration_form_realizes_the_task_for_every_weighting(any_robot, weig
     lim = np.full(any_robot.h, 10.0)
     lim[-1] = 3.0
     for seed in range(20):
-        q, dz, d, Minv, u_T, u_N = _setup(any_robot, seed)
+        _q, _dz, d, Minv, u_T, u_N = _setup(any_robot, seed)
         res = resolve(weighting, d.J, Minv, lim)
         tau = torque_acceleration(d.M, d.C + d.G, d.Jdot_dz, res, u_T, u_N)
         np.testing.assert_allclose(_task_acc(d, Minv, tau), u_T, atol=1e-9)
@@ -39,7 +39,7 @@ def test_acceleration_form_realizes_the_task_for_every_weighting(any_robot, weig
 
 def test_eq17_equals_acceleration_form_for_inertia_weighting(any_robot):
     for seed in range(20):
-        q, dz, d, Minv, u_T, u_N = _setup(any_robot, seed)
+        _q, _dz, d, Minv, u_T, u_N = _setup(any_robot, seed)
         res = resolve("inertia", d.J, Minv, np.full(any_robot.h, 10.0))
         a = torque_eq17(d.M, d.C + d.G, d.J, d.Jdot_dz, Minv, res, u_T, u_N)
         b = torque_acceleration(d.M, d.C + d.G, d.Jdot_dz, res, u_T, u_N)
@@ -55,7 +55,7 @@ def test_eq17_equals_acceleration_form_for_inertia_weighting(any_robot):
 @pytest.mark.parametrize("law", ["eq17", "acceleration"])
 def test_null_space_never_moves_the_task_for_inertia_weighting(paper_robot, law):
     for seed in range(20):
-        q, dz, d, Minv, u_T, u_N = _setup(paper_robot, seed)
+        _q, _dz, d, Minv, u_T, u_N = _setup(paper_robot, seed)
         res = resolve("inertia", d.J, Minv, LIM)
         f = torque_eq17 if law == "eq17" else None
 
@@ -73,7 +73,7 @@ def test_eq17_couples_null_space_into_the_task_for_inconsistent_weightings(paper
     """The fact behind eq. 16: with Q ≠ M, eq. 17's null-space term moves the end effector."""
     worst = 0.0
     for seed in range(10):
-        q, dz, d, Minv, u_T, u_N = _setup(paper_robot, seed)
+        _q, _dz, d, Minv, u_T, u_N = _setup(paper_robot, seed)
         res = resolve(weighting, d.J, Minv, LIM)
         tau = torque_eq17(d.M, d.C + d.G, d.J, d.Jdot_dz, Minv, res, u_T, u_N)
         worst = max(worst, np.linalg.norm(_task_acc(d, Minv, tau) - u_T))

@@ -15,7 +15,9 @@ def test_eq23_values():
     tr = PaperTrajectory()
     for t in (0.0, 1.3, 7.5, 20.0):
         ref = tr.task(t)
-        np.testing.assert_allclose(ref.x, [0.2 * t + 0.3, 0.5 + 0.25 * math.sin(0.2 * math.pi * t)], atol=1e-15)
+        np.testing.assert_allclose(
+            ref.x, [0.2 * t + 0.3, 0.5 + 0.25 * math.sin(0.2 * math.pi * t)], atol=1e-15
+        )
         p = tr.platform(t)
         assert (p.x, p.y, p.phi, p.v, p.w) == pytest.approx((0.2 * t, 0.0, 0.0, 0.2, 0.0))
 

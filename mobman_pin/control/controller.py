@@ -73,7 +73,8 @@ class PaperController:
         self.trajectory = scenario.trajectory()
         s = scenario.fuzzy_scaling()
         self.fuzzy = tuple(
-            FuzzyController(s.e_max, s.de_max, s.u_max, resolution=scenario.fuzzy_resolution) for _ in range(2)
+            FuzzyController(s.e_max, s.de_max, s.u_max, resolution=scenario.fuzzy_resolution)
+            for _ in range(2)
         )
         self.platform = BacksteppingController(robot.geometry, scenario.gains())
         self._arm_damping = float(scenario.arm_damping)
@@ -83,7 +84,10 @@ class PaperController:
             from ..limits import TorqueLimiter
 
             self.limiter = TorqueLimiter(
-                scenario.limits, self.tau_limits, scenario.limits_fallback, joint_names=robot.coordinate_names[3:]
+                scenario.limits,
+                self.tau_limits,
+                scenario.limits_fallback,
+                joint_names=robot.coordinate_names[3:],
             )
         self._qp = scenario.limits == "qp"
 
