@@ -51,6 +51,7 @@ __all__ = [
     "WEIGHTINGS",
     "Resolution",
     "Weighting",
+    "as_weighting",
     "coupling",
     "damped_inverse",
     "pseudo_inverse",
@@ -93,6 +94,13 @@ class Resolution(NamedTuple):
     Qinv: np.ndarray
     Lambda: np.ndarray
     damping: float
+
+
+def as_weighting(weighting: Weighting | str) -> Weighting:
+    """The :class:`Weighting` of a name; :class:`ConfigError` listing the valid names otherwise."""
+    if isinstance(weighting, Weighting):
+        return weighting
+    return Weighting(choice(weighting, WEIGHTINGS, "weighting"))
 
 
 def torque_normalization(tau_limits) -> np.ndarray:
@@ -175,11 +183,7 @@ def weight_inverse(weighting: Weighting | str, Minv: np.ndarray, tau_limits: np.
         Minv: ``M⁻¹`` (h, h).
         tau_limits: Diagonal of ``L`` (h,) [N·m].
     """
-    w = (
-        weighting
-        if isinstance(weighting, Weighting)
-        else Weighting(choice(weighting, WEIGHTINGS, "weighting"))
-    )
+    w = as_weighting(weighting)
     if w is Weighting.IDENTITY:
         return _eye(Minv.shape[0])
     if w is Weighting.INERTIA:
@@ -192,11 +196,7 @@ def weight_inverse(weighting: Weighting | str, Minv: np.ndarray, tau_limits: np.
 
 def weight_matrix(weighting: Weighting | str, M: np.ndarray, tau_limits: np.ndarray) -> np.ndarray:
     """``Q`` itself (for reports, tests and the QP limits): ``I``, ``M``, ``M L⁻²`` or ``M L⁻² M``."""
-    w = (
-        weighting
-        if isinstance(weighting, Weighting)
-        else Weighting(choice(weighting, WEIGHTINGS, "weighting"))
-    )
+    w = as_weighting(weighting)
     if w is Weighting.IDENTITY:
         return _eye(M.shape[0])
     if w is Weighting.INERTIA:

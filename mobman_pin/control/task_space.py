@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..redundancy import Resolution, Weighting, damped_inverse
+from ..redundancy import Resolution, Weighting, as_weighting, damped_inverse
 
 __all__ = [
     "CONTROL_LAWS",
@@ -79,7 +79,7 @@ def jbar_dot(
         tau_limits: Diagonal of ``L`` (h,) [N·m].
     """
     Qi, Lam = res.Qinv, res.Lambda
-    w = Weighting(weighting)
+    w = as_weighting(weighting)
     if w is Weighting.IDENTITY:
         dQi = np.zeros_like(Qi)
     elif w is Weighting.INERTIA:
