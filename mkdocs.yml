@@ -29,6 +29,9 @@ validation:
 not_in_nav: |
   /*_notes.md
 
+exclude_docs: |
+  /griffe_rst.py
+
 nav:
   - Home: index.md
   - Getting started: getting-started.md
@@ -102,6 +105,7 @@ plugins:
             # "#: comment" lines above (or after) an assignment document module constants.
             extensions:
               - griffe_sphinx
+              - docs/griffe_rst.py:RstToMarkdown
             docstring_style: google
             docstring_section_style: table
             members_order: source
@@ -114,7 +118,8 @@ plugins:
             show_bases: true
             show_signature_annotations: true
             separate_signature: true
-            signature_crossrefs: true
+            # false: defaults print as written (BacksteppingGains.k1), not shortened to "k1"
+            signature_crossrefs: false
             merge_init_into_class: true
             show_if_no_docstring: false
             show_symbol_type_heading: true

@@ -1,6 +1,6 @@
 """Sweep benchmarks: throughput with 2 workers against 1, and the executor path's per-run overhead.
 
-Run with ``pytest benchmarks --benchmark-only`` (about 30 s on 2 cores); CI runs the same file
+Run with ``pytest benchmarks --benchmark-only`` (about 40 s on 2 cores); CI runs the same file
 once with ``--benchmark-disable`` (every benchmarked function runs once, untimed, and the
 speedup check is skipped). The pools are started and warmed up outside the timed rounds, so
 the numbers are the steady state of a long sweep; starting a pool costs about 0.5 s more.
@@ -21,8 +21,8 @@ from mobman_pin.sweep import local_executor, sweep
 SPEEDUP_GOAL = 1.7
 SPEEDUP_FLOOR = 1.5
 
-#: Distinct runs (distinct gains, so none is deduplicated) of about 0.45 s each.
-THROUGHPUT_RUNS = [mobman_pin.paper_scenario(duration=1.5, k1=1.0 + 0.01 * i) for i in range(8)]
+#: Distinct runs (distinct gains, so none is deduplicated) of about 0.5 s each.
+THROUGHPUT_RUNS = [mobman_pin.paper_scenario(duration=3.0, k1=1.0 + 0.01 * i) for i in range(8)]
 #: Short runs (about 0.06 s each), where the overhead of the executor path shows.
 OVERHEAD_RUNS = [mobman_pin.paper_scenario(duration=0.2, k1=1.0 + 0.01 * i) for i in range(10)]
 
@@ -56,7 +56,7 @@ def _min_time(benchmark) -> float | None:
 
 @pytest.mark.benchmark(group="sweep")
 def test_throughput_1_worker(benchmark, pools):
-    table = benchmark.pedantic(sweep, args=(THROUGHPUT_RUNS,), kwargs={"executor": pools[1]}, rounds=2,
+    table = benchmark.pedantic(sweep, args=(THROUGHPUT_RUNS,), kwargs={"executor": pools[1]}, rounds=3,
                                iterations=1)
     assert (table["status"] == "ok").all()
     t = _min_time(benchmark)
@@ -67,7 +67,7 @@ def test_throughput_1_worker(benchmark, pools):
 
 @pytest.mark.benchmark(group="sweep")
 def test_throughput_2_workers(benchmark, pools):
-    table = benchmark.pedantic(sweep, args=(THROUGHPUT_RUNS,), kwargs={"executor": pools[2]}, rounds=2,
+    table = benchmark.pedantic(sweep, args=(THROUGHPUT_RUNS,), kwargs={"executor": pools[2]}, rounds=3,
                                iterations=1)
     assert (table["status"] == "ok").all()
     t = _min_time(benchmark)
@@ -86,7 +86,7 @@ def _plain_loop(scenarios):
 
 @pytest.mark.benchmark(group="overhead")
 def test_plain_loop_of_simulate(benchmark, pools):
-    out = benchmark.pedantic(_plain_loop, args=(OVERHEAD_RUNS,), rounds=3, iterations=1)
+    out = benchmark.pedantic(_plain_loop, args=(OVERHEAD_RUNS,), rounds=5, iterations=1)
     assert len(out) == len(OVERHEAD_RUNS)
     t = _min_time(benchmark)
     if t is not None:
@@ -96,7 +96,7 @@ def test_plain_loop_of_simulate(benchmark, pools):
 
 @pytest.mark.benchmark(group="overhead")
 def test_executor_path_1_worker(benchmark, pools):
-    table = benchmark.pedantic(sweep, args=(OVERHEAD_RUNS,), kwargs={"executor": pools[1]}, rounds=3,
+    table = benchmark.pedantic(sweep, args=(OVERHEAD_RUNS,), kwargs={"executor": pools[1]}, rounds=5,
                                iterations=1)
     assert (table["status"] == "ok").all()
     t = _min_time(benchmark)
@@ -113,7 +113,7 @@ def test_executor_path_1_worker_saving_runs(benchmark, pools, tmp_path):
     def setup():
         return (OVERHEAD_RUNS,), {"executor": pools[1], "out_dir": next(fresh)}
 
-    table = benchmark.pedantic(sweep, setup=setup, rounds=3, iterations=1)
+    table = benchmark.pedantic(sweep, setup=setup, rounds=5, iterations=1)
     assert (table["status"] == "ok").all() and not table["resumed"].any()
     t = _min_time(benchmark)
     if t is not None and 0 in _MIN_TIMES:

@@ -25,8 +25,17 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows ``(default: X)`` only where the default is a value (not None, not a flag's False)."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False or action.default == []:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def _fmt(prog):
-    return argparse.ArgumentDefaultsHelpFormatter(prog, max_help_position=32)
+    return _HelpFormatter(prog, max_help_position=32)
 
 
 def _out_dir(path: str) -> Path:
@@ -190,6 +199,11 @@ def _simulate(args) -> int:
     from .simulation import load_robot, simulate
 
     over = _parse_set(args.set)
+    own = {"robot": "--robot", "weighting": "--weighting", "control_law": "--law", "limits": "--limits",
+           "duration": "--duration", "dt": "--dt", "tau_limits": "--tau-limit"}
+    clash = sorted(set(over) & set(own))
+    if clash:
+        raise MobmanError(f"use {own[clash[0]]} instead of --set {clash[0]}=...")
     over["robot"] = args.robot
     over["control_law"] = args.law
     over["limits"] = None if args.limits == "none" else args.limits

@@ -242,7 +242,11 @@ class TorqueLimiter:
             ddx_d: Feedforward part of the task command ``ẍ_d`` (m,) [m/s²].
             fb: Feedback part of the task command (m,) [m/s²].
             u_N: Null-space command (h,) [rad/s²].
-            M, CG, J, Jdot_dz, Minv: The dynamics at this state.
+            M: Reduced inertia matrix (h, h).
+            CG: ``C + G`` (h,) [N·m].
+            J: Task Jacobian (m, h).
+            Jdot_dz: ``J̇ ż`` (m,) [m/s²].
+            Minv: ``M⁻¹`` (h, h).
             Q: The weighting's metric (h, h) (the QP's secondary objective; unused by ``scale``).
             t: Time [s] (for error messages).
         """

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -14,7 +12,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pinocchio as pin
 
-from .errors import InputError
+from ._io import atomic_write
 from .robot import MobileManipulator
 
 __all__ = [
@@ -31,21 +29,10 @@ _JOINT_LABELS = ("right wheel", "left wheel", "joint 1", "joint 2")
 
 
 def _save(fig, path: Path) -> Path:
-    path = Path(path)
-    if not path.parent.is_dir():
-        plt.close(fig)
-        raise InputError(f"cannot write {str(path)!r}: folder {str(path.parent)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png"))
     finally:
         plt.close(fig)
-    return path
 
 
 def _joint_labels(result, robot: MobileManipulator | None) -> list[str]:

@@ -18,13 +18,13 @@ import csv
 import io
 import math
 import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ._io import atomic_write
 from .errors import InputError, SimulationError
 from .redundancy import WEIGHTINGS
 from .scenario import Scenario, paper_scenario
@@ -180,14 +180,10 @@ def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
 
 
 def _write_atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    def write(tmp: str) -> None:
+        Path(tmp).write_text(text, encoding="utf-8")
+
+    atomic_write(path, write)
 
 
 def _markdown(rows: list[dict[str, str]], columns: Sequence[str]) -> str:

@@ -31,6 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ._validation import as_vector
 from .constraints import DiffDriveGeometry, wheel_geometry_from_model
@@ -566,7 +567,7 @@ class MobileManipulator:
             x_ee=x_ee[:2].copy(),
         )
 
-    def dynamics(self, q, dz) -> Dynamics:
+    def dynamics(self, q: ArrayLike, dz: ArrayLike) -> Dynamics:
         """The reduced dynamics (eq. 6) and task kinematics (eqs. 4-5) at ``(q, ż)``.
 
         Args:
@@ -597,7 +598,7 @@ class MobileManipulator:
         """
         return self._rates(self._check_q(q), self._check_dz(dz))
 
-    def unconstrained_dynamics(self, q, dq) -> UnconstrainedDynamics:
+    def unconstrained_dynamics(self, q: ArrayLike, dq: ArrayLike) -> UnconstrainedDynamics:
         """``H, V, g, A, E`` of eq. 1 in the paper's coordinates, from Pinocchio's CRBA and RNEA.
 
         With ``T`` the map from Pinocchio's velocity to ``q̇`` (a rotation by ``φ`` of the
@@ -635,7 +636,7 @@ class MobileManipulator:
             E=self.input_matrix(),
         )
 
-    def forward_dynamics(self, q, dz, tau) -> np.ndarray:
+    def forward_dynamics(self, q: ArrayLike, dz: ArrayLike, tau: ArrayLike) -> np.ndarray:
         """Feasible accelerations ``z̈ = M⁻¹ (τ − C − G)`` (eq. 6), (h,) [rad/s²].
 
         Args:

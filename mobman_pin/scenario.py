@@ -13,6 +13,7 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from ._validation import choice, positive
 from .control.backstepping import BacksteppingGains
@@ -207,7 +208,7 @@ def _check_names(overrides: dict) -> None:
         raise ConfigError(f"unknown scenario option(s) {unknown}; valid names: {', '.join(field_names())}")
 
 
-def paper_scenario(weighting: str = "inertia", **overrides) -> Scenario:
+def paper_scenario(weighting: str = "inertia", **overrides: Any) -> Scenario:
     """The simulation of the paper's Sec. 4, with any field overridden by name.
 
     Trajectory of eq. 23 for 20 s; platform starts at (0, 0, π/2), arm at (π/4, −π/2), at

@@ -6,13 +6,13 @@ import csv
 import functools
 import math
 import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ._io import atomic_write
 from .control.controller import PaperController
 from .errors import ConfigError, InputError, SimulationError
 from .plant import rk4_step
@@ -145,7 +145,11 @@ class SimulationResult:
         arrays = {k: getattr(self, k) for k in _ARRAYS}
         arrays["scenario"] = np.array(self.scenario.to_json())
         arrays["wall_time"] = np.array(self.wall_time)
-        return _atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
+        def write(tmp: str) -> None:
+            with open(tmp, "wb") as f:
+                np.savez_compressed(f, **arrays)
+
+        return atomic_write(path, write)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> SimulationResult:
@@ -195,12 +199,13 @@ class SimulationResult:
             ]
         )
 
-        def write(f):
-            w = csv.writer(f)
-            w.writerow(header)
-            w.writerows(np.char.mod("%.10g", cols).tolist())
+        def write(tmp: str) -> None:
+            with open(tmp, "w", newline="", encoding="utf-8") as f:
+                w = csv.writer(f)
+                w.writerow(header)
+                w.writerows(np.char.mod("%.10g", cols).tolist())
 
-        return _atomic_write(Path(path), write, text=True)
+        return atomic_write(path, write)
 
     def metrics(self, settle_tol: float = 0.01) -> dict[str, float]:
         """Summary numbers: peaks, RMS and final errors, settling time, constraint drift.
@@ -229,21 +234,6 @@ class SimulationResult:
             "limit_active_fraction": float(np.mean(self.limit_active)),
             "wall_time": float(self.wall_time),
         }
-
-
-def _atomic_write(path: Path, writer, text: bool = False) -> Path:
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"cannot write {str(path)!r}: folder {str(folder)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w" if text else "wb", **({"newline": ""} if text else {})) as f:
-            writer(f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def simulate(

@@ -37,7 +37,6 @@ import math
 import multiprocessing
 import os
 import sys
-import tempfile
 import time
 import warnings
 from collections.abc import Callable, Iterable
@@ -48,6 +47,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._io import atomic_write as _atomic_write
 from .errors import ConfigError, MobmanError
 from .robot import MobileManipulator
 from .scenario import Scenario, paper_scenario
@@ -63,12 +63,16 @@ __all__ = [
     "RunOutcome",
     "constraint_drift",
     "local_executor",
+    "payload_study",
     "plot_study",
+    "result_metrics",
     "run_id",
     "run_scenario",
     "run_study",
     "scenario_columns",
+    "speed_study",
     "sweep",
+    "torque_limits_study",
 ]
 
 #: Metric columns of a sweep table, in order (NaN where a failed run has no value).
@@ -271,26 +275,6 @@ def run_scenario(scenario: Scenario, keep_result: bool = False) -> RunOutcome:
 
 
 # ----------------------------------------------------------------------------- files
-def _file_mode() -> int:
-    """``0o666`` less the process's umask: the mode ``open()`` would give a new file."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def _atomic_write(path: Path, write: Callable[[str], None]) -> None:
-    """Call ``write(tmp)`` for a temporary file beside ``path``, then rename it over ``path``."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix + ".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, _file_mode())  # mkstemp's files are private (0600); these are ordinary outputs
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _error_record_path(runs: Path, rid: str) -> Path:
     return runs / f"{rid}.error.json"
 
@@ -368,15 +352,18 @@ def local_executor(workers: int | None = None) -> ProcessPoolExecutor:
     Raises:
         ConfigError: If ``workers`` is not a positive integer.
     """
-    if workers is None:
-        workers = _cores()
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+    workers = _cores() if workers is None else _check_workers(workers)
     method = next(m for m in _PREFERRED_START_METHODS if m in multiprocessing.get_all_start_methods())
     ctx = multiprocessing.get_context(method)
     if method == "forkserver":
         ctx.set_forkserver_preload(["mobman_pin.simulation"])
     return ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+
+
+def _check_workers(workers: int) -> int:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+    return workers
 
 
 def _cores() -> int:
@@ -433,6 +420,8 @@ def sweep(
                 "sweep() takes Scenario objects (see mobman_pin.paper_scenario); "
                 f"item {i} is {type(s).__name__}"
             )
+    if workers is not None:
+        _check_workers(workers)
     ids = [run_id(s) for s in scenarios]
     unique: dict[str, Scenario] = dict(zip(ids, scenarios, strict=True))
     runs: Path | None = None
@@ -443,18 +432,18 @@ def sweep(
         except OSError as exc:
             raise MobmanError(f"cannot create the sweep folder {str(runs)!r}: {exc.strerror or exc}") from exc
 
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(unique), desc=name, unit="run", disable=not progress, file=sys.stderr,
+               dynamic_ncols=True)
     outcomes: dict[str, RunOutcome] = {}
     if runs is not None:
         for rid, s in unique.items():
             found = _resume(s, rid, runs, retry_errors)
             if found is not None:
                 outcomes[rid] = found
+                bar.update(1)
     todo = {rid: s for rid, s in unique.items() if rid not in outcomes}
-
-    from tqdm import tqdm
-
-    bar = tqdm(total=len(unique), initial=len(outcomes), desc=name, unit="run", disable=not progress,
-               file=sys.stderr, dynamic_ncols=True)
     own = executor is None and bool(todo)
     if own:  # no more processes than runs
         executor = local_executor(workers if workers is not None else min(_cores(), len(todo)))
@@ -523,7 +512,8 @@ def sweep(
 STUDY_WEIGHTINGS: tuple[str, ...] = ("inertia", "torque")
 STUDY_LIMITS: tuple[str | None, ...] = (None, "scale", "qp")
 PAYLOADS: tuple[float, ...] = (0.0, 1.25, 2.5, 3.75, 5.0)  # [kg]
-TORQUE_LIMITS: tuple[float, ...] = (5.0, 7.5, 10.0, 15.0, 20.0)  # [N·m], every joint
+TORQUE_LIMITS: tuple[float, ...] = (5.0, 7.5, 10.0, 15.0, 20.0)  # [N·m], the arm joints
+WHEEL_LIMITS: tuple[float, float] = (10.0, 10.0)  # [N·m], the URDF's, in the torque_limits study
 SPEED_FACTORS: tuple[float, ...] = (0.5, 0.75, 1.0, 1.5, 2.0)  # × eq. 23's speeds and ω
 
 
@@ -547,15 +537,18 @@ def payload_study(duration: float | None = None) -> list[Scenario]:
 
 
 def torque_limits_study(duration: float | None = None) -> list[Scenario]:
-    """Torque limit of every joint 5–20 N·m × {inertia, torque} × {None, scale, qp}: 30 runs.
+    """Arm-joint torque limits 5–20 N·m × {inertia, torque} × {None, scale, qp}: 30 runs.
 
-    The limit is the bound of the hard mechanisms and ``L`` of the torque weighting (eq. 13);
-    the inertia weighting without hard limits does not depend on it (only its ratio does).
+    The two arm joints get the limit, the wheels keep the URDF's 10 N·m (paper robot:
+    ``tau_limits = (10, 10, L, L)``). The limits are the bounds of the hard mechanisms and
+    ``L`` of the torque weighting (eq. 13). One limit for every joint would not change any
+    weighting: ``L = c·I`` cancels out of the weighted pseudo-inverse. The inertia weighting
+    without hard limits does not depend on the limits at all (only its torque ratio does).
 
     Args:
         duration: Simulated time of each run [s] (default: the paper's 20 s).
     """
-    return _grid(duration, TORQUE_LIMITS, lambda lim: {"tau_limits": lim})
+    return _grid(duration, TORQUE_LIMITS, lambda lim: {"tau_limits": (*WHEEL_LIMITS, lim, lim)})
 
 
 def speed_study(duration: float | None = None) -> list[Scenario]:
@@ -583,10 +576,17 @@ STUDIES: dict[str, Callable[[float | None], list[Scenario]]] = {
     "speed": speed_study,
 }
 
+def _last_limit(cell: str) -> float:
+    """The last joint's torque limit of a ``tau_limits`` table cell (JSON: a list or a number)."""
+    v = json.loads(cell)
+    return float(v[-1] if isinstance(v, list) else v) if v is not None else math.nan
+
+
 #: Each study's x axis: label and the column (computed from the table) it plots against.
 _STUDY_AXES: dict[str, tuple[str, Callable[[pd.DataFrame], Any]]] = {
     "payload": ("payload at the end effector [kg]", lambda t: t["payload"]),
-    "torque_limits": ("torque limit of every joint [N·m]", lambda t: t["tau_limit_min"]),
+    "torque_limits": ("torque limit of the arm joints [N·m] (wheels: 10)",
+                      lambda t: t["tau_limits"].map(_last_limit)),
     "speed": ("trajectory speed (× eq. 23)", lambda t: t["ee_speed"] / PaperTrajectory.ee_speed),
 }
 

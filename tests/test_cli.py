@@ -94,6 +94,7 @@ def test_simulate_html_and_set(tmp_path):
         (["simulate", "--set", "gain=3", "--out", "X"], "unknown scenario option(s) ['gain']"),
         (["simulate", "--limits", "clip", "--out", "X"], "invalid choice: 'clip'"),
         (["simulate"], "the following arguments are required: --out"),
+        (["simulate", "--set", "weighting=paper", "--out", "X"], "use --weighting instead of --set"),
         (["frobnicate"], "invalid choice: 'frobnicate'"),
     ],
 )

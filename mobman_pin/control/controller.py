@@ -4,7 +4,7 @@ weighted redundancy resolution and the prioritized control law, at one control s
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -13,6 +13,9 @@ from ..robot import MobileManipulator
 from .backstepping import BacksteppingController
 from .fuzzy import FuzzyController
 from .task_space import ControlLaw, jbar_dot, law_terms
+
+if TYPE_CHECKING:
+    from ..scenario import Scenario
 
 __all__ = ["ControlOutput", "PaperController"]
 
@@ -64,7 +67,7 @@ class PaperController:
         tau_limits: Torque limits (h,) [N·m] (the diagonal of L).
     """
 
-    def __init__(self, robot: MobileManipulator, scenario, tau_limits: np.ndarray) -> None:
+    def __init__(self, robot: MobileManipulator, scenario: Scenario, tau_limits: np.ndarray) -> None:
         self.robot = robot
         self.scenario = scenario
         self.weighting = Weighting(scenario.weighting)
