@@ -56,8 +56,9 @@ def _min_time(benchmark) -> float | None:
 
 @pytest.mark.benchmark(group="sweep")
 def test_throughput_1_worker(benchmark, pools):
-    table = benchmark.pedantic(sweep, args=(THROUGHPUT_RUNS,), kwargs={"executor": pools[1]}, rounds=3,
-                               iterations=1)
+    table = benchmark.pedantic(
+        sweep, args=(THROUGHPUT_RUNS,), kwargs={"executor": pools[1]}, rounds=3, iterations=1
+    )
     assert (table["status"] == "ok").all()
     t = _min_time(benchmark)
     if t is not None:
@@ -67,8 +68,9 @@ def test_throughput_1_worker(benchmark, pools):
 
 @pytest.mark.benchmark(group="sweep")
 def test_throughput_2_workers(benchmark, pools):
-    table = benchmark.pedantic(sweep, args=(THROUGHPUT_RUNS,), kwargs={"executor": pools[2]}, rounds=3,
-                               iterations=1)
+    table = benchmark.pedantic(
+        sweep, args=(THROUGHPUT_RUNS,), kwargs={"executor": pools[2]}, rounds=3, iterations=1
+    )
     assert (table["status"] == "ok").all()
     t = _min_time(benchmark)
     if t is None or 1 not in _MIN_TIMES:
@@ -96,8 +98,9 @@ def test_plain_loop_of_simulate(benchmark, pools):
 
 @pytest.mark.benchmark(group="overhead")
 def test_executor_path_1_worker(benchmark, pools):
-    table = benchmark.pedantic(sweep, args=(OVERHEAD_RUNS,), kwargs={"executor": pools[1]}, rounds=5,
-                               iterations=1)
+    table = benchmark.pedantic(
+        sweep, args=(OVERHEAD_RUNS,), kwargs={"executor": pools[1]}, rounds=5, iterations=1
+    )
     assert (table["status"] == "ok").all()
     t = _min_time(benchmark)
     if t is not None and 0 in _MIN_TIMES:

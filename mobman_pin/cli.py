@@ -199,8 +199,15 @@ def _simulate(args) -> int:
     from .simulation import load_robot, simulate
 
     over = _parse_set(args.set)
-    own = {"robot": "--robot", "weighting": "--weighting", "control_law": "--law", "limits": "--limits",
-           "duration": "--duration", "dt": "--dt", "tau_limits": "--tau-limit"}
+    own = {
+        "robot": "--robot",
+        "weighting": "--weighting",
+        "control_law": "--law",
+        "limits": "--limits",
+        "duration": "--duration",
+        "dt": "--dt",
+        "tau_limits": "--tau-limit",
+    }
     clash = sorted(set(over) & set(own))
     if clash:
         raise MobmanError(f"use {own[clash[0]]} instead of --set {clash[0]}=...")

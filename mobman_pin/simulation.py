@@ -145,6 +145,7 @@ class SimulationResult:
         arrays = {k: getattr(self, k) for k in _ARRAYS}
         arrays["scenario"] = np.array(self.scenario.to_json())
         arrays["wall_time"] = np.array(self.wall_time)
+
         def write(tmp: str) -> None:
             with open(tmp, "wb") as f:
                 np.savez_compressed(f, **arrays)

@@ -307,8 +307,9 @@ def _resume(scenario: Scenario, rid: str, runs: Path, retry_errors: bool) -> Run
                 raise ValueError("the file holds another scenario")
             return RunOutcome(rid, "ok", result_metrics(result), resumed=True)
         except Exception as exc:  # a damaged or foreign file: run again and overwrite it
-            warnings.warn(f"cannot reuse {str(npz)!r} ({exc}); running it again", RuntimeWarning,
-                          stacklevel=3)
+            warnings.warn(
+                f"cannot reuse {str(npz)!r} ({exc}); running it again", RuntimeWarning, stacklevel=3
+            )
     err = _error_record_path(runs, rid)
     if err.is_file() and not retry_errors:
         try:
@@ -316,11 +317,13 @@ def _resume(scenario: Scenario, rid: str, runs: Path, retry_errors: bool) -> Run
             if rec["scenario"] != scenario.to_json():
                 raise ValueError("the record is of another scenario")
             metrics = {k: float(v) for k, v in rec.get("metrics", {}).items()}
-            return RunOutcome(rid, "error", metrics, str(rec["error"]), str(rec["error_type"]), remember=True,
-                              resumed=True)
+            return RunOutcome(
+                rid, "error", metrics, str(rec["error"]), str(rec["error_type"]), remember=True, resumed=True
+            )
         except Exception as exc:
-            warnings.warn(f"cannot reuse {str(err)!r} ({exc}); running it again", RuntimeWarning,
-                          stacklevel=3)
+            warnings.warn(
+                f"cannot reuse {str(err)!r} ({exc}); running it again", RuntimeWarning, stacklevel=3
+            )
     return None
 
 
@@ -434,8 +437,9 @@ def sweep(
 
     from tqdm import tqdm
 
-    bar = tqdm(total=len(unique), desc=name, unit="run", disable=not progress, file=sys.stderr,
-               dynamic_ncols=True)
+    bar = tqdm(
+        total=len(unique), desc=name, unit="run", disable=not progress, file=sys.stderr, dynamic_ncols=True
+    )
     outcomes: dict[str, RunOutcome] = {}
     if runs is not None:
         for rid, s in unique.items():
@@ -488,12 +492,17 @@ def sweep(
     rows = []
     for rid, s in zip(ids, scenarios, strict=True):
         o = outcomes[rid]
-        rows.append({
-            "run_id": rid,
-            **scenario_columns(s),
-            **{k: float(o.metrics.get(k, math.nan)) for k in metric_columns},
-            "status": o.status, "error": o.error, "error_type": o.error_type, "resumed": o.resumed,
-        })
+        rows.append(
+            {
+                "run_id": rid,
+                **scenario_columns(s),
+                **{k: float(o.metrics.get(k, math.nan)) for k in metric_columns},
+                "status": o.status,
+                "error": o.error,
+                "error_type": o.error_type,
+                "resumed": o.resumed,
+            }
+        )
     columns = ["run_id", *_PARAMETERS, *metric_columns, *STATUS_COLUMNS]
     table = pd.DataFrame(rows, columns=columns)
     table[metric_columns] = table[metric_columns].astype(float)
@@ -563,8 +572,11 @@ def speed_study(duration: float | None = None) -> list[Scenario]:
     base = PaperTrajectory()
 
     def make(k: float) -> dict:
-        return {"ee_speed": base.ee_speed * k, "platform_speed": base.platform_speed * k,
-                "ee_omega": base.ee_omega * k}
+        return {
+            "ee_speed": base.ee_speed * k,
+            "platform_speed": base.platform_speed * k,
+            "ee_omega": base.ee_omega * k,
+        }
 
     return _grid(duration, SPEED_FACTORS, make)
 
@@ -576,6 +588,7 @@ STUDIES: dict[str, Callable[[float | None], list[Scenario]]] = {
     "speed": speed_study,
 }
 
+
 def _last_limit(cell: str) -> float:
     """The last joint's torque limit of a ``tau_limits`` table cell (JSON: a list or a number)."""
     v = json.loads(cell)
@@ -585,8 +598,10 @@ def _last_limit(cell: str) -> float:
 #: Each study's x axis: label and the column (computed from the table) it plots against.
 _STUDY_AXES: dict[str, tuple[str, Callable[[pd.DataFrame], Any]]] = {
     "payload": ("payload at the end effector [kg]", lambda t: t["payload"]),
-    "torque_limits": ("torque limit of the arm joints [N·m] (wheels: 10)",
-                      lambda t: t["tau_limits"].map(_last_limit)),
+    "torque_limits": (
+        "torque limit of the arm joints [N·m] (wheels: 10)",
+        lambda t: t["tau_limits"].map(_last_limit),
+    ),
     "speed": ("trajectory speed (× eq. 23)", lambda t: t["ee_speed"] / PaperTrajectory.ee_speed),
 }
 
@@ -629,12 +644,27 @@ def plot_study(table: pd.DataFrame, study: str, path: str | os.PathLike) -> Path
         for (w, lim), g in t.groupby(["weighting", "limits"], sort=False):
             g = g.sort_values("_x")
             ok = g[g["status"] == "ok"]
-            ax.plot(ok["_x"], ok[col], styles.get(w, ":"), marker="o", ms=4, color=colors.get(lim, "C3"),
-                    label=f"{w} / {lim}")
+            ax.plot(
+                ok["_x"],
+                ok[col],
+                styles.get(w, ":"),
+                marker="o",
+                ms=4,
+                color=colors.get(lim, "C3"),
+                label=f"{w} / {lim}",
+            )
             bad = g[g["status"] != "ok"]
             if len(bad):
-                ax.plot(bad["_x"], np.zeros(len(bad)), "x", color=colors.get(lim, "C3"), ms=9, mew=2,
-                        transform=ax.get_xaxis_transform(), clip_on=False)
+                ax.plot(
+                    bad["_x"],
+                    np.zeros(len(bad)),
+                    "x",
+                    color=colors.get(lim, "C3"),
+                    ms=9,
+                    mew=2,
+                    transform=ax.get_xaxis_transform(),
+                    clip_on=False,
+                )
         vals = t.loc[t["status"] == "ok", col].to_numpy(dtype=float)
         vals = vals[np.isfinite(vals) & (vals > 0)]
         if vals.size and vals.max() / vals.min() > 30:
@@ -660,9 +690,7 @@ def _dask_executor(address: str):
     try:
         from dask.distributed import Client
     except ImportError as exc:
-        raise ConfigError(
-            "--scheduler needs dask.distributed: pip install 'dask[distributed]'"
-        ) from exc
+        raise ConfigError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from exc
     try:
         client = Client(address, timeout="20s")
     except (OSError, TimeoutError) as exc:

@@ -76,8 +76,9 @@ def pool(request) -> Executor:
 def cluster(request):
     from distributed import Client, LocalCluster
 
-    cl = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
-                      silence_logs=logging.ERROR)
+    cl = LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.ERROR
+    )
     request.addfinalizer(cl.close)
     client = Client(cl)
     request.addfinalizer(client.close)  # finalizers run last-in first-out: the client first
@@ -108,16 +109,28 @@ def test_dask_cluster_matches_local_pool_row_for_row(cluster, local_table):
     _, client = cluster
     remote = sweep(_scenarios(), executor=client.get_executor())
     assert list(remote["status"]) == ["ok", "ok", "ok", "error", "error"]
-    pd.testing.assert_frame_equal(remote.drop(columns="wall_time"), local_table.drop(columns="wall_time"),
-                                  check_exact=True)
+    pd.testing.assert_frame_equal(
+        remote.drop(columns="wall_time"), local_table.drop(columns="wall_time"), check_exact=True
+    )
     numeric = remote.select_dtypes("number").columns.drop("wall_time")
     assert {"max_torque_ratio", "ee_rms_error", "constraint_drift", "payload", "k1"} <= set(numeric)
 
 
 def test_table_has_parameters_metrics_and_status(local_table):
     t = local_table
-    for col in ("run_id", "weighting", "limits", "payload", "tau_limits", "initial_pose", *METRIC_COLUMNS,
-                "status", "error", "error_type", "resumed"):
+    for col in (
+        "run_id",
+        "weighting",
+        "limits",
+        "payload",
+        "tau_limits",
+        "initial_pose",
+        *METRIC_COLUMNS,
+        "status",
+        "error",
+        "error_type",
+        "resumed",
+    ):
         assert col in t.columns
     assert list(t["run_id"]) == [run_id(s) for s in _scenarios()]
     assert list(t["limits"]) == ["none", "scale", "qp", "none", "none"]
@@ -164,8 +177,9 @@ def test_resume_skips_finished_and_remembered_runs(pool, tmp_path):
     t3 = sweep(scenarios, executor=third, out_dir=tmp_path, retry_errors=True)
     assert sorted(third.submitted) == sorted([ids[1], *ids[3:]])
     assert list(t3["resumed"]) == [True, False, True, False, False]
-    pd.testing.assert_frame_equal(t3.drop(columns=["resumed", "wall_time"]),
-                                  t1.drop(columns=["resumed", "wall_time"]), check_exact=True)
+    pd.testing.assert_frame_equal(
+        t3.drop(columns=["resumed", "wall_time"]), t1.drop(columns=["resumed", "wall_time"]), check_exact=True
+    )
 
     csv = pd.read_csv(tmp_path / "sweep.csv", keep_default_na=False, na_values=[""])
     assert list(csv["run_id"]) == ids
@@ -243,8 +257,9 @@ def test_constraint_drift_measures_slip():
 
 def test_run_study_on_a_scheduler_through_the_cli(cluster, tmp_path, capsys):
     cl, _ = cluster
-    code = main(["sweep", "speed", "--out", str(tmp_path), "--duration", "0.1", "--scheduler",
-                 cl.scheduler_address])
+    code = main(
+        ["sweep", "speed", "--out", str(tmp_path), "--duration", "0.1", "--scheduler", cl.scheduler_address]
+    )
     assert code == 0
     assert "30 runs; wrote speed.csv and speed.png" in capsys.readouterr().out
     table = pd.read_csv(tmp_path / "speed.csv")
