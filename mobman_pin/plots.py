@@ -63,34 +63,17 @@ def robot_outline(robot: MobileManipulator, q: np.ndarray) -> tuple[np.ndarray, 
     return rect, arm
 
 
-def plot_paths(
-    result, path, robot: MobileManipulator | None = None, snapshots: int = 5, title: str = ""
-) -> Path:
-    """Paths in the plane (like Fig. 7): end effector and platform, desired and actual,
-    with the robot drawn at a few instants."""
-    fig, ax = plt.subplots(figsize=(8, 4.8))
-    ax.plot(
-        result.ee_desired[:, 0],
-        result.ee_desired[:, 1],
-        "--",
-        color="tab:red",
-        lw=1.2,
-        label="end effector, desired",
-    )
-    ax.plot(
-        result.ee[:, 0],
-        result.ee[:, 1],
-        "-",
-        color="tab:red",
-        lw=1.8,
-        alpha=0.8,
-        label="end effector, actual",
-    )
+def _draw_paths(ax, result, robot: MobileManipulator | None, snapshots: int, legend_size: int = 8) -> None:
+    """End-effector and platform paths (desired dashed, actual solid), the robot at a few instants."""
     pd = result.q[:, :2] + result.platform_error
-    ax.plot(pd[:, 0], pd[:, 1], "--", color="tab:blue", lw=1.2, label="platform, desired")
-    ax.plot(
-        result.q[:, 0], result.q[:, 1], "-", color="tab:blue", lw=1.8, alpha=0.8, label="platform, actual"
+    lines = (
+        (result.ee_desired, "--", "tab:red", 1.2, 1.0, "end effector, desired"),
+        (result.ee, "-", "tab:red", 1.8, 0.8, "end effector, actual"),
+        (pd, "--", "tab:blue", 1.2, 1.0, "platform, desired"),
+        (result.q[:, :2], "-", "tab:blue", 1.8, 0.8, "platform, actual"),
     )
+    for xy, ls, color, lw, alpha, label in lines:
+        ax.plot(xy[:, 0], xy[:, 1], ls, color=color, lw=lw, alpha=alpha, label=label)
     if robot is not None and snapshots > 0:
         idx = np.linspace(0, len(result.t) - 1, snapshots).round().astype(int)
         for k, i in enumerate(idx):
@@ -105,7 +88,29 @@ def plot_paths(
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=legend_size, loc="lower right", ncol=1 if legend_size >= 8 else 2)
+
+
+def _draw_torques(ax, results: Mapping[str, object], k: int, zoom: float) -> None:
+    """Torque ``k`` of several runs over ``[0, zoom]`` with the ±limit lines."""
+    styles = ("-", "--", ":", "-.")
+    for j, (name, res) in enumerate(results.items()):
+        sel = res.t <= zoom
+        ax.plot(res.t[sel], res.tau[sel, k], lw=1.6, ls=styles[j % 4], label=name, color=f"C{j}")
+    lim = next(iter(results.values())).tau_limits[k]
+    ax.axhline(lim, color="tab:red", ls="--", lw=0.9)
+    ax.axhline(-lim, color="tab:red", ls="--", lw=0.9)
+    ax.set_ylabel(f"τ_{k - 1} [N·m]")
+    ax.grid(alpha=0.3)
+
+
+def plot_paths(
+    result, path, robot: MobileManipulator | None = None, snapshots: int = 5, title: str = ""
+) -> Path:
+    """Paths in the plane (like Fig. 7): end effector and platform, desired and actual,
+    with the robot drawn at a few instants."""
+    fig, ax = plt.subplots(figsize=(8, 4.8))
+    _draw_paths(ax, result, robot, snapshots)
     ax.set_title(title or "Tracking the prescribed trajectories (cf. Fig. 7)")
     return _save(fig, path)
 
@@ -171,21 +176,10 @@ def plot_torque_comparison(
     results: Mapping[str, object], path, joints=(2, 3), zoom: float = 2.0, title: str = ""
 ) -> Path:
     """Torques of the arm joints for several runs on one figure (Fig. 10 vs Fig. 11)."""
-    fig, axes = plt.subplots(
-        len(joints), 1, figsize=(7.5, 2.2 * len(joints) + 0.6), sharex=True, squeeze=False
-    )
-    styles = ("-", "--", ":", "-.")
-    for r, (name, res) in enumerate(results.items()):
-        sel = res.t <= zoom
-        for a, k in enumerate(joints):
-            axes[a, 0].plot(res.t[sel], res.tau[sel, k], lw=1.6, ls=styles[r % 4], label=name, color=f"C{r}")
+    size = (7.5, 2.2 * len(joints) + 0.6)
+    fig, axes = plt.subplots(len(joints), 1, figsize=size, sharex=True, squeeze=False)
     for a, k in enumerate(joints):
-        lim = next(iter(results.values())).tau_limits[k]
-        ax = axes[a, 0]
-        ax.axhline(lim, color="tab:red", ls="--", lw=0.9)
-        ax.axhline(-lim, color="tab:red", ls="--", lw=0.9)
-        ax.set_ylabel(f"τ_{k - 1} [N·m]")
-        ax.grid(alpha=0.3)
+        _draw_torques(axes[a, 0], results, k, zoom)
     axes[0, 0].legend(fontsize=8)
     axes[-1, 0].set_xlabel("t [s]")
     axes[0, 0].set_title(title or f"Arm torques, first {zoom:g} s, by weighting")
@@ -204,40 +198,15 @@ def plot_overview(
     gs = fig.add_gridspec(2, 2, height_ratios=(1.1, 1.0))
     ax = fig.add_subplot(gs[0, :])
     r = paths_result
-    ax.plot(
-        r.ee_desired[:, 0], r.ee_desired[:, 1], "--", color="tab:red", lw=1.1, label="end effector, desired"
-    )
-    ax.plot(r.ee[:, 0], r.ee[:, 1], color="tab:red", lw=1.6, alpha=0.8, label="end effector, actual")
-    pd = r.q[:, :2] + r.platform_error
-    ax.plot(pd[:, 0], pd[:, 1], "--", color="tab:blue", lw=1.1, label="platform, desired")
-    ax.plot(r.q[:, 0], r.q[:, 1], color="tab:blue", lw=1.6, alpha=0.8, label="platform, actual")
-    if robot is not None:
-        for i in np.linspace(0, len(r.t) - 1, 5).round().astype(int):
-            rect, arm = robot_outline(robot, r.q[i])
-            ax.plot(rect[:, 0], rect[:, 1], color="0.3", lw=0.9)
-            ax.plot(arm[:, 0], arm[:, 1], "o-", color="tab:orange", lw=2, ms=3)
-            ax.annotate(f"{r.t[i]:.0f} s", arm[-1], textcoords="offset points", xytext=(4, 4), fontsize=7)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right", ncol=2)
+    _draw_paths(ax, r, robot, 5, legend_size=7)
     ax.set_title(
         f"Paper scenario (eq. 23), weighting {r.scenario.weighting}, law {r.scenario.control_law}",
         fontsize=10,
     )
-    styles = ("-", "--", ":", "-.")
     for a, k in enumerate((2, 3)):
         axk = fig.add_subplot(gs[1, a])
-        for j, (name, res) in enumerate(torque_results.items()):
-            sel = res.t <= zoom
-            axk.plot(res.t[sel], res.tau[sel, k], ls=styles[j % 4], lw=1.5, label=name, color=f"C{j}")
-        lim = next(iter(torque_results.values())).tau_limits[k]
-        axk.axhline(lim, color="tab:red", ls="--", lw=0.8)
-        axk.axhline(-lim, color="tab:red", ls="--", lw=0.8)
+        _draw_torques(axk, torque_results, k, zoom)
         axk.set_xlabel("t [s]")
-        axk.set_ylabel(f"τ_{k - 1} [N·m]")
-        axk.grid(alpha=0.3)
         axk.set_title(f"joint {k - 1}, first {zoom:g} s", fontsize=9)
         if a == 1:
             axk.legend(fontsize=7)
