@@ -110,6 +110,11 @@ def _admissible(tau: np.ndarray, lim: np.ndarray) -> bool:
     return bool((np.abs(tau) <= lim).all())
 
 
+def _clip(x: np.ndarray, lim: np.ndarray, nlim: np.ndarray) -> np.ndarray:
+    """``clip(x, −lim, lim)``, without np.clip's overhead on tiny arrays."""
+    return np.minimum(np.maximum(x, nlim), lim)
+
+
 class TorqueLimiter:
     """Applies a hard torque-limit mechanism to the control law's torque.
 
@@ -132,6 +137,7 @@ class TorqueLimiter:
         self.mechanism = LimitMechanism(choice(mechanism, [m.value for m in LimitMechanism], "limits"))
         self.fallback = choice(fallback, FALLBACKS, "limits_fallback")
         self.lim = np.asarray(tau_limits, dtype=float)
+        self._nlim = -self.lim
         self.joint_names = joint_names or tuple(f"joint {k}" for k in range(self.lim.size))
         self.solver = choice(qp_solver, QP_SOLVERS, "qp_solver")
         self._qps: dict = {}
@@ -148,15 +154,15 @@ class TorqueLimiter:
         base = tau_ff + tau_fb
         if _admissible(base, lim):
             s = largest_admissible_scale(base, tau_N, lim)
-            return LimitResult(np.clip(base + s * tau_N, -lim, lim), True)
+            return LimitResult(_clip(base + s * tau_N, lim, self._nlim), True)
         if _admissible(tau_ff, lim):
             s = largest_admissible_scale(tau_ff, tau_fb, lim)
-            return LimitResult(np.clip(tau_ff + s * tau_fb, -lim, lim), True)
+            return LimitResult(_clip(tau_ff + s * tau_fb, lim, self._nlim), True)
         if _admissible(CG, lim):
             s = largest_admissible_scale(CG, tau_ff - CG, lim)
-            return LimitResult(np.clip(CG + s * (tau_ff - CG), -lim, lim), True)
+            return LimitResult(_clip(CG + s * (tau_ff - CG), lim, self._nlim), True)
         if self.fallback == "clip":
-            return LimitResult(np.clip(CG, -lim, lim), True)
+            return LimitResult(_clip(CG, lim, self._nlim), True)
         k = int(np.argmax(np.abs(CG) / lim))
         raise InfeasibleError(
             f"torque limits too small to hold the bias forces at t = {t:.4f} s: "
@@ -180,12 +186,12 @@ class TorqueLimiter:
         if tau1 is None:
             self.fallbacks += 1
             return self._scale(terms, ddx_d, fb, u_N, CG, t)
-        tau1 = np.clip(tau1, -lim, lim)  # the solver's tolerance, so that level 2 is exactly feasible
+        tau1 = _clip(tau1, lim, self._nlim)  # the solver's tolerance, so that level 2 is exactly feasible
         tau2 = self._solve(2, P, P @ tau_law, JMi, JMi @ tau1, tau_law)
         if tau2 is None:
             self.fallbacks += 1
             tau2 = tau1
-        return LimitResult(np.clip(tau2, -lim, lim), True)
+        return LimitResult(_clip(tau2, lim, self._nlim), True)
 
     def _solve(self, level, H, f, A, a, x0):
         """argmin ½ τᵀHτ − fᵀτ s.t. A τ = a (if given), |τ| ≤ τ^lim; None if the solver fails."""

@@ -188,7 +188,7 @@ def _write_atomic_text(path: Path, text: str) -> None:
 
 def _markdown(rows: list[dict[str, str]], columns: Sequence[str]) -> str:
     out = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    out += ["| " + " | ".join(str(r[c]) for c in columns) + " |" for r in rows]
+    out += ["| " + " | ".join(str(r[c]).replace("|", "\\|") for c in columns) + " |" for r in rows]
     return "\n".join(out) + "\n"
 
 

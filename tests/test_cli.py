@@ -142,3 +142,12 @@ def test_reproduce_short(tmp_path, capsys):
     r = SimulationResult.load(out / "paper_eq17" / "result.npz")
     r2 = SimulationResult.load(out / "inertia_eq17" / "result.npz")
     np.testing.assert_allclose(r.tau, r2.tau, atol=1e-8)  # eq. 13 with uniform limits = eq. 8
+
+
+def test_claims_markdown_escapes_pipes(tmp_path):
+    """Cells like '|τ| ≤ 10 N·m' must not split the Markdown table's columns."""
+    out = tmp_path / "repro"
+    assert main(["reproduce", "--out", str(out), "--duration", "0.05", "--no-html", "--no-plots", "--quiet"]) == 0
+    for line in (out / "claims.md").read_text().splitlines():
+        cells = [c for c in line.replace("\\|", "").split("|")][1:-1]
+        assert len(cells) == 4, line
