@@ -147,7 +147,8 @@ def test_reproduce_short(tmp_path, capsys):
 def test_claims_markdown_escapes_pipes(tmp_path):
     """Cells like '|τ| ≤ 10 N·m' must not split the Markdown table's columns."""
     out = tmp_path / "repro"
-    assert main(["reproduce", "--out", str(out), "--duration", "0.05", "--no-html", "--no-plots", "--quiet"]) == 0
+    args = ["reproduce", "--out", str(out), "--duration", "0.05", "--no-html", "--no-plots", "--quiet"]
+    assert main(args) == 0
     for line in (out / "claims.md").read_text().splitlines():
-        cells = [c for c in line.replace("\\|", "").split("|")][1:-1]
+        cells = line.replace("\\|", "").split("|")[1:-1]
         assert len(cells) == 4, line
