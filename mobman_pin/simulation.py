@@ -294,37 +294,38 @@ def simulate(
     start = time.perf_counter()
     # Divergence is detected below and reported with its time; numpy's overflow warnings on
     # the way there would only add noise.
-    errstate = np.errstate(over="ignore", invalid="ignore", divide="ignore")
-    errstate.__enter__()
     try:
-        for i in range(n):
-            t = float(t_arr[i])
-            try:
-                out = controller(t, q, dz)
-            except np.linalg.LinAlgError as exc:
-                raise SimulationError(
-                    f"the controller failed at t = {t:.4f} s: {exc} (the state diverged?)"
-                ) from exc
-            tau = out.tau
-            if not math.isfinite(float(tau.sum())):
-                raise SimulationError(f"the controller's torque became non-finite at t = {t:.4f} s")
-            rec["q"][i], rec["dz"][i], rec["tau"][i], rec["tau_unlimited"][i] = q, dz, tau, out.tau_unlimited
-            rec["ee"][i], rec["ee_error"][i], rec["u_T"][i] = out.ee, out.ee_error, out.u_T
-            rec["heading_error"][i], rec["damping"][i] = out.platform_e[2], out.damping
-            rec["limit_active"][i], rec["task_error"][i] = out.limit_active, out.task_error
-            if i == n - 1:
-                break
-            for k in range(sub):
-                q, dz = rk4_step(robot, q, dz, tau, h, out.ddz if k == 0 else None)
-            if not math.isfinite(float(q.sum() + dz.sum())):
-                raise SimulationError(
-                    f"the state became non-finite at t = {t + dt:.4f} s (step {i + 1} of {n - 1}); "
-                    "try a smaller dt or lower gains"
-                )
-            if bar is not None and i % 500 == 0:
-                bar.update(500 if i else 1)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            for i in range(n):
+                t = float(t_arr[i])
+                try:
+                    out = controller(t, q, dz)
+                except np.linalg.LinAlgError as exc:
+                    raise SimulationError(
+                        f"the controller failed at t = {t:.4f} s: {exc} (the state diverged?)"
+                    ) from exc
+                tau = out.tau
+                if not math.isfinite(float(tau.sum())):
+                    raise SimulationError(f"the controller's torque became non-finite at t = {t:.4f} s")
+                rec["q"][i], rec["dz"][i] = q, dz
+                rec["tau"][i], rec["tau_unlimited"][i] = tau, out.tau_unlimited
+                rec["ee"][i], rec["ee_error"][i], rec["u_T"][i] = out.ee, out.ee_error, out.u_T
+                rec["heading_error"][i], rec["damping"][i] = out.platform_e[2], out.damping
+                rec["limit_active"][i], rec["task_error"][i] = out.limit_active, out.task_error
+                if i == n - 1:
+                    break
+                for k in range(sub):
+                    q, dz = rk4_step(robot, q, dz, tau, h, out.ddz if k == 0 else None)
+                if not math.isfinite(float(q.sum() + dz.sum())):
+                    raise SimulationError(
+                        f"the state became non-finite at t = {t + dt:.4f} s (step {i + 1} of {n - 1}); "
+                        "try a smaller dt or lower gains"
+                    )
+                if bar is not None and i % 500 == 499:
+                    bar.update(500)
+            if bar is not None:
+                bar.update(n - bar.n)
     finally:
-        errstate.__exit__(None, None, None)
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - start
