@@ -373,7 +373,8 @@ def test_rates_by_finite_differences(any_robot):
 def test_planar_chain_robot_geometry_and_limits(chain_robot):
     """The model built without a URDF: the paper's wheels, n arm joints, the tip at n·l ahead."""
     assert (chain_robot.h, chain_robot.n_arm) == (7, 5)
-    assert chain_robot.geometry.r == pytest.approx(0.0508) and chain_robot.geometry.half_track == pytest.approx(0.182)
+    g = chain_robot.geometry
+    assert g.r == pytest.approx(0.0508) and g.half_track == pytest.approx(0.182)
     np.testing.assert_array_equal(chain_robot.tau_limits, np.full(7, 10.0))
     q = np.zeros(chain_robot.nq)
     np.testing.assert_allclose(chain_robot.end_effector_position(q), [0.1 + 5 * 0.3, 0.0], atol=1e-12)
