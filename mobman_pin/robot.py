@@ -46,7 +46,8 @@ class Dynamics(NamedTuple):
     """The reduced dynamics of eq. 6 and the task kinematics of eqs. 4-5 at one state.
 
     Attributes:
-        M: Inertia matrix in the feasible motion space, ``Sᵀ H S``, (h, h) [kg·m² / rad²-ish units].
+        M: Inertia matrix in the feasible motion space, ``Sᵀ H S``, (h, h) [kg·m²] (per rad of the
+            wheel and joint angles).
         C: Centripetal and Coriolis vector ``Sᵀ (H Ṡ ż + V)``, (h,) [N·m].
         G: Gravity vector ``Sᵀ g``, (h,) [N·m] (zero for an arm moving in the horizontal plane).
         J: Task Jacobian of the end-effector (x, y) with respect to ż (eq. 4), (2, h) [m/rad].
