@@ -26,9 +26,6 @@ validation:
     unrecognized_links: warn
 
 # Working notes of the developers; kept in the repository, not part of the site's navigation.
-not_in_nav: |
-  /*_notes.md
-
 exclude_docs: |
   /griffe_rst.py
 
@@ -37,10 +34,12 @@ nav:
   - Getting started: getting-started.md
   - The model: model.md
   - The controllers: controllers.md
+  - The fuzzy controller in detail: fuzzy-controller.md
   - Reproduction: reproduction.md
   - Performance: performance.md
   - Studies: studies.md
   - CLI: cli.md
+  - HTML animations: animation.md
   - API reference:
       - Overview: api.md
       - mobman_pin.robot: api/robot.md
