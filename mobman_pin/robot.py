@@ -548,25 +548,9 @@ class MobileManipulator:
         return M, CG, J, Jdot_dz, x_ee
 
     def _dynamics(self, q: np.ndarray, dz: np.ndarray) -> Dynamics:
-        m, d, Sp = self.model, self._data, self._S_pin
-        qp = self._q_pin(q)
-        v = Sp @ dz
-        M, CG = self._mass_bias(qp, v)
-        G = Sp.T @ pin.computeGeneralizedGravity(m, d, qp)
-        pin.forwardKinematics(m, d, qp, v, self._a0)
-        pin.computeJointJacobians(m, d)
-        J6 = pin.getFrameJacobian(m, d, self._ee_id, _LWA)
-        acc = pin.getFrameClassicalAcceleration(m, d, self._ee_id, _LWA).linear
-        x_ee = pin.updateFramePlacement(m, d, self._ee_id).translation
-        return Dynamics(
-            M=M,
-            C=CG - G,
-            G=G,
-            J=J6[:2] @ Sp,
-            Jdot_dz=acc[:2].copy(),
-            S=self._S(q[2]),
-            x_ee=x_ee[:2].copy(),
-        )
+        M, CG, J, Jdot_dz, x_ee = self._control_terms(q, dz)
+        G = self._S_pin.T @ pin.computeGeneralizedGravity(self.model, self._data, self._q_pin(q))
+        return Dynamics(M=M, C=CG - G, G=G, J=J, Jdot_dz=Jdot_dz, S=self._S(q[2]), x_ee=x_ee)
 
     def dynamics(self, q: ArrayLike, dz: ArrayLike) -> Dynamics:
         """The reduced dynamics (eq. 6) and task kinematics (eqs. 4-5) at ``(q, ż)``.
