@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Iterable
 
 import numpy as np
@@ -33,13 +34,13 @@ def as_vector(x, size: int, name: str, layout: str = "") -> np.ndarray:
 
 
 def positive(value, name: str, unit: str = "") -> float:
-    """Return ``value`` as a float if it is finite and > 0, else raise :class:`ConfigError`."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(
-            f"{name} must be a positive number{unit and ' [' + unit + ']'}, got {value!r}"
-        ) from exc
+    """Return ``value`` as a float if it is a finite real number > 0, else raise :class:`ConfigError`.
+
+    Booleans and strings are rejected (``True`` or ``"0.1"`` as a duration is a mistake).
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(f"{name} must be a positive number{unit and ' [' + unit + ']'}, got {value!r}")
+    v = float(value)
     if not (math.isfinite(v) and v > 0):
         raise ConfigError(
             f"{name} must be a positive finite number{unit and ' [' + unit + ']'}, got {value!r}"

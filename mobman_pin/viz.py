@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validation import positive
 from .errors import ConfigError, InputError, MobmanError, ModelError
 
 __all__ = ["animate_result", "export_html"]
@@ -176,18 +177,6 @@ def _as_trajectory(robot: Any, t: Any, q: Any) -> tuple[np.ndarray, np.ndarray]:
             k = int(np.flatnonzero(dt <= 0)[0])
             raise InputError(f"t must be strictly increasing; t[{k + 1}] = {t[k + 1]!r} <= t[{k}] = {t[k]!r}")
     return t, q
-
-
-def _positive(value: Any, name: str, unit: str) -> float:
-    if isinstance(value, bool):
-        raise ConfigError(f"{name} must be a positive number [{unit}], got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{name} must be a positive number [{unit}], got {value!r}") from exc
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"{name} must be a positive finite number [{unit}], got {value!r}")
-    return v
 
 
 def _as_paths(paths: Any, height: float) -> dict[str, np.ndarray]:
@@ -738,8 +727,8 @@ def export_html(
             left behind.
     """
     t, q = _as_trajectory(robot, t, q)
-    fps = _positive(fps, "fps", "frames per second")
-    speed = _positive(speed, "speed", "× real time")
+    fps = positive(fps, "fps", "frames per second")
+    speed = positive(speed, "speed", "× real time")
     try:
         height = float(path_height)
     except (TypeError, ValueError) as exc:

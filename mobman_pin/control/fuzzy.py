@@ -75,6 +75,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .._validation import positive
 from ..errors import ConfigError, InputError
 
 if TYPE_CHECKING:  # scikit-fuzzy takes ~1 s to import: it is loaded only for the reference evaluator.
@@ -184,15 +185,6 @@ _CHUNK = 8192  # points per block in the exact evaluator (bounds the temporary a
 # --------------------------------------------------------------------------------------------
 
 
-def _positive_finite(value: object, name: str, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ConfigError(f"FuzzyScaling.{name} must be a finite number > 0 [{unit}], got {value!r}")
-    v = float(value)
-    if not (math.isfinite(v) and v > 0.0):
-        raise ConfigError(f"FuzzyScaling.{name} must be a finite number > 0 [{unit}], got {value!r}")
-    return v
-
-
 @dataclass(frozen=True)
 class FuzzyScaling:
     """Scalings between the physical signals and the normalized fuzzy universes ``[-1, 1]``.
@@ -216,7 +208,7 @@ class FuzzyScaling:
 
     def __post_init__(self) -> None:
         for name, unit in (("e_max", "m"), ("de_max", "m/s"), ("u_max", "m/s²")):
-            object.__setattr__(self, name, _positive_finite(getattr(self, name), name, unit))
+            object.__setattr__(self, name, positive(getattr(self, name), f"FuzzyScaling.{name}", unit))
 
 
 # --------------------------------------------------------------------------------------------
