@@ -232,6 +232,7 @@ def reproduce(
         raise InputError(f"cannot write into {str(out)!r}")
     runs = list(runs) if runs is not None else default_runs()
     robot = load_robot("paper")
+    visual_robot = None  # the robot with its visuals, loaded once for all the animations
     results: dict[str, SimulationResult] = {}
     metrics: dict[str, dict[str, float]] = {}
     for run in runs:
@@ -255,7 +256,11 @@ def reproduce(
         if html and run.label.count("/") < 2 and run.label.endswith("eq17"):
             from .viz import animate_result
 
-            animate_result(res, folder / "animation.html")
+            if visual_robot is None:
+                from .robots import load_paper_robot
+
+                visual_robot = load_paper_robot()
+            animate_result(res, folder / "animation.html", robot=visual_robot)
         if log:
             log(
                 f"{run.label}: max |τ| {m['max_abs_tau']:.3g} N·m, "
