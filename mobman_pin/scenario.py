@@ -30,6 +30,9 @@ __all__ = ["LIMIT_MECHANISMS", "ROBOTS", "Scenario", "paper_scenario"]
 #: (measured 32.6 and 13.5 N·m; docs/reproduction.md). e_max [m], de_max [m/s], u_max [m/s²].
 PAPER_FUZZY_SCALING = FuzzyScaling(e_max=0.4, de_max=1.0, u_max=72.5)
 
+#: The paper's initial arm angles (θ_1, θ_2) [rad] (Sec. 4).
+PAPER_INITIAL_ARM = (math.pi / 4, -math.pi / 2)
+
 #: Robots a scenario can name (they are loaded by name in each process, so scenarios pickle).
 ROBOTS: tuple[str, ...] = ("paper", "tiago")
 #: Torque-limit mechanisms: ``None`` (the paper: none), ``"qp"`` or ``"scale"``.
@@ -98,7 +101,7 @@ class Scenario:
     platform_speed: float = PaperTrajectory.platform_speed
     platform_y: float = PaperTrajectory.platform_y
     initial_pose: tuple[float, float, float] = (0.0, 0.0, math.pi / 2)
-    initial_arm: tuple[float, ...] | None = (math.pi / 4, -math.pi / 2)
+    initial_arm: tuple[float, ...] | None = PAPER_INITIAL_ARM
     payload: float = 0.0
 
     def __post_init__(self) -> None:

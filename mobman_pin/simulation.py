@@ -18,7 +18,7 @@ from .errors import ConfigError, InputError, SimulationError
 from .plant import rk4_step
 from .robot import MobileManipulator
 from .robots import load_paper_robot, load_tiago
-from .scenario import Scenario
+from .scenario import PAPER_INITIAL_ARM, Scenario
 
 __all__ = ["SimulationResult", "load_robot", "simulate"]
 
@@ -60,7 +60,7 @@ def initial_state(scenario: Scenario, robot: MobileManipulator) -> tuple[np.ndar
     """``(q, ż)`` at t = 0: the scenario's pose and arm angles, wheels at 0, at rest."""
     arm = scenario.initial_arm
     if arm is None:
-        arm = TIAGO_INITIAL_ARM if scenario.robot == "tiago" else (math.pi / 4, -math.pi / 2)
+        arm = TIAGO_INITIAL_ARM if scenario.robot == "tiago" else PAPER_INITIAL_ARM
     if len(arm) != robot.n_arm:
         raise ConfigError(
             f"initial_arm must have {robot.n_arm} angles for robot {scenario.robot!r}, got {len(arm)}"
