@@ -40,24 +40,39 @@ nav:
   - Studies: studies.md
   - CLI: cli.md
   - HTML animations: animation.md
+  - Architecture: architecture.md
+  - Bring your own part or plant: extending.md
   - API reference:
       - Overview: api.md
-      - mobman_pin.robot: api/robot.md
-      - mobman_pin.robots: api/robots.md
-      - mobman_pin.constraints: api/constraints.md
-      - mobman_pin.redundancy: api/redundancy.md
-      - mobman_pin.control.fuzzy: api/fuzzy.md
-      - mobman_pin.control.backstepping: api/backstepping.md
-      - mobman_pin.control.task_space: api/task_space.md
-      - mobman_pin.control.controller: api/controller.md
-      - mobman_pin.limits: api/limits.md
-      - mobman_pin.scenario: api/scenario.md
-      - mobman_pin.simulation: api/simulation.md
-      - mobman_pin.trajectory: api/trajectory.md
-      - mobman_pin.plots: api/plots.md
-      - mobman_pin.viz: api/viz.md
-      - mobman_pin.reproduce: api/reproduce.md
-      - mobman_pin.sweep: api/sweep.md
+      - mobman_pin.model.robot: api/model_robot.md
+      - mobman_pin.model.constraints: api/model_constraints.md
+      - mobman_pin.model.urdf: api/model_urdf.md
+      - mobman_pin.model.robots: api/model_robots.md
+      - mobman_pin.model.registry: api/model_registry.md
+      - mobman_pin.model.source: api/model_source.md
+      - mobman_pin.control.redundancy: api/control_redundancy.md
+      - mobman_pin.control.task_space: api/control_task_space.md
+      - mobman_pin.control.fuzzy: api/control_fuzzy.md
+      - mobman_pin.control.backstepping: api/control_backstepping.md
+      - mobman_pin.control.limits: api/control_limits.md
+      - mobman_pin.control.trajectory: api/control_trajectory.md
+      - mobman_pin.control.parts: api/control_parts.md
+      - mobman_pin.control.controller: api/control_controller.md
+      - mobman_pin.sim.scenario: api/sim_scenario.md
+      - mobman_pin.sim.assembly: api/sim_assembly.md
+      - mobman_pin.sim.plant: api/sim_plant.md
+      - mobman_pin.sim.simulate: api/sim_simulate.md
+      - mobman_pin.sim.result: api/sim_result.md
+      - mobman_pin.studies.sweeps: api/studies_sweeps.md
+      - mobman_pin.studies.builtin: api/studies_builtin.md
+      - mobman_pin.studies.executors: api/studies_executors.md
+      - mobman_pin.studies.metrics: api/studies_metrics.md
+      - mobman_pin.studies.reproduce: api/studies_reproduce.md
+      - mobman_pin.viz.figures: api/viz_figures.md
+      - mobman_pin.viz.html: api/viz_html.md
+      - mobman_pin.validation: api/validation.md
+      - mobman_pin.files: api/files.md
+      - mobman_pin.progress: api/progress.md
       - mobman_pin.errors: api/errors.md
 
 theme:

@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 
 import mobman_pin
-from mobman_pin.control.controller import PaperController
-from mobman_pin.simulation import initial_state, load_robot, tau_limits_of
+from mobman_pin import build_controller, initial_state, load_robot
 
 #: (description, numerator benchmark, denominator benchmark, bound, "<=" or ">=")
 TARGETS = [
@@ -48,12 +47,10 @@ class StepRig:
     """A controller and a state to benchmark one closed-loop step on."""
 
     def __init__(self, robot_name: str, **overrides):
-        if robot_name == "tiago":
-            overrides.setdefault("initial_arm", None)
         overrides.setdefault("control_law", "acceleration")
         self.scenario = mobman_pin.paper_scenario(robot=robot_name, **overrides)
         self.robot = load_robot(robot_name)
-        self.controller = PaperController(self.robot, self.scenario, tau_limits_of(self.scenario, self.robot))
+        self.controller = build_controller(self.scenario, self.robot)
         q, dz = initial_state(self.scenario, self.robot)
         rng = np.random.default_rng(0)
         self.q, self.dz = q, dz + 0.2 * rng.standard_normal(dz.shape)

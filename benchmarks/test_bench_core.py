@@ -10,9 +10,9 @@ import pinocchio as pin
 import pytest
 
 from mobman_pin.control.fuzzy import FuzzyController
-from mobman_pin.plant import rk4_step
-from mobman_pin.redundancy import WEIGHTINGS, resolve
-from mobman_pin.robots import planar_chain_robot
+from mobman_pin.control.redundancy import WEIGHTINGS, resolve
+from mobman_pin.model.robots import planar_chain_robot
+from mobman_pin.sim.plant import IdealPlant, rk4_step
 
 DT = 1e-3
 
@@ -70,7 +70,7 @@ def test_reduced_dynamics(benchmark, paper_robot):
 def test_control_terms(benchmark, paper_robot):
     """M, C + G, J, J̇ż, x_ee: the controller's single pass."""
     q, dz = _state(paper_robot)
-    benchmark(paper_robot._control_terms, q, dz)
+    benchmark(paper_robot.control_terms, q, dz)
 
 
 # ----------------------------------------------------------------------------- redundancy
@@ -116,13 +116,15 @@ def test_rk4_step(benchmark, paper_robot):
 @pytest.mark.benchmark(group="control")
 @pytest.mark.parametrize("robot_name", ["paper", "tiago"])
 def test_closed_loop_step(benchmark, rig_factory, robot_name):
-    """Controller + RK4 plant (reusing the controller's z̈ as the first stage)."""
+    """Controller + the ideal plant's RK4 step, as simulate() runs them."""
     rig = rig_factory(robot_name)
-    c, robot = rig.controller, rig.robot
+    c, plant = rig.controller, IdealPlant(rig.robot)
 
     def step():
-        out = c(0.5, rig.q, rig.dz)
-        return rk4_step(robot, rig.q, rig.dz, out.tau, DT, out.ddz)
+        out = c.step(0.5, rig.q, rig.dz)
+        plant.reset(rig.q, rig.dz)
+        plant.step(out.tau, DT)
+        return plant.state()
 
     benchmark(step)
 
@@ -130,7 +132,7 @@ def test_closed_loop_step(benchmark, rig_factory, robot_name):
 @pytest.mark.benchmark(group="tiago")
 def test_tiago_control_terms(benchmark, tiago):
     q, dz = _state(tiago)
-    benchmark(tiago._control_terms, q, dz)
+    benchmark(tiago.control_terms, q, dz)
 
 
 # ----------------------------------------------------------------------------- limits
@@ -141,13 +143,16 @@ def test_limited_step(benchmark, rig_factory, mechanism):
     (limits active for 'scale' and 'qp')."""
     rig = rig_factory("paper", limits=None if mechanism == "none" else mechanism)
     c, robot = rig.controller, rig.robot
+    plant = IdealPlant(robot)
     q, dz = rig.q, np.zeros(robot.h)
     out = c(0.0, q, dz)
     assert out.limit_active == (mechanism != "none")
 
     def step():
-        o = c(0.0, q, dz)
-        return rk4_step(robot, q, dz, o.tau, DT, o.ddz)
+        o = c.step(0.0, q, dz)
+        plant.reset(q, dz)
+        plant.step(o.tau, DT)
+        return plant.state()
 
     benchmark(step)
 
@@ -156,16 +161,17 @@ def test_limited_step(benchmark, rig_factory, mechanism):
 @pytest.mark.benchmark(group="scaling")
 @pytest.mark.parametrize("n", [2, 4, 6, 8, 10, 12])
 def test_chain_closed_loop_step(benchmark, n):
-    from mobman_pin import paper_scenario
-    from mobman_pin.control.controller import PaperController
+    from mobman_pin import build_controller, paper_scenario
 
     robot = planar_chain_robot(n)
-    sc = paper_scenario(control_law="acceleration", initial_arm=(0.5,) * n)
-    c = PaperController(robot, sc, robot.tau_limits)
+    sc = paper_scenario(robot="planar_chain", control_law="acceleration")
+    c, plant = build_controller(sc, robot), IdealPlant(robot)
     q, dz = _state(robot)
 
     def step():
-        out = c(0.5, q, dz)
-        return rk4_step(robot, q, dz, out.tau, DT, out.ddz)
+        out = c.step(0.5, q, dz)
+        plant.reset(q, dz)
+        plant.step(out.tau, DT)
+        return plant.state()
 
     benchmark(step)

@@ -14,7 +14,7 @@ import time
 import pytest
 
 import mobman_pin
-from mobman_pin.sweep import local_executor, sweep
+from mobman_pin.studies import local_executor, sweep
 
 #: Goal of the issue: a sweep on 2 workers at least 1.7× as fast as on 1 (docs/studies.md has the
 #: measured value). Asserted with some slack, since other processes share this 2-core machine.

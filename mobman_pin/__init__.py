@@ -1,42 +1,79 @@
 """mobman_pin: dynamics and control of nonholonomic mobile manipulators on Pinocchio.
 
-Model (paper Sec. 2): :class:`MobileManipulator`, :func:`load_paper_robot`, :func:`load_tiago`.
-Control (Sec. 3): :mod:`mobman_pin.redundancy`, :mod:`mobman_pin.control`.
-Simulation (Sec. 4): :func:`paper_scenario`, :func:`simulate`, :class:`SimulationResult`.
-Parameter studies: :func:`sweep`.
+Layers, each importing only those below it (``docs/architecture.md``):
+
+- model (paper Sec. 2): :class:`MobileManipulator`, :func:`load_paper_robot`, :func:`load_tiago`,
+  the robot registry (:func:`load_robot`, :func:`register_robot`);
+- control (Sec. 3): :mod:`mobman_pin.control` — redundancy resolution, laws, fuzzy task control,
+  backstepping, hard limits, and :class:`Controller` assembled from parts;
+- sim (Sec. 4): :func:`paper_scenario`, :func:`build_controller`, :class:`Plant`, :func:`simulate`,
+  :class:`SimulationResult`;
+- studies: :func:`sweep`, the built-in studies, the reproduction; viz: HTML animations and figures;
+- the ``mobman-pin`` command line.
 """
 
-from .constraints import DiffDriveGeometry
+from .control import WEIGHTINGS, Controller, ControlOutput, Weighting
 from .errors import ConfigError, InfeasibleError, InputError, MobmanError, ModelError, SimulationError
-from .redundancy import WEIGHTINGS, Weighting
-from .robot import Dynamics, DynamicsRates, MobileManipulator, UnconstrainedDynamics
-from .robots import load_paper_robot, load_tiago, paper_urdf_path
-from .scenario import Scenario, paper_scenario
-from .simulation import SimulationResult, simulate
-from .sweep import sweep  # the function (public contract); the module stays importable as mobman_pin.sweep
+from .model import (
+    DiffDriveGeometry,
+    Dynamics,
+    DynamicsRates,
+    MobileManipulator,
+    RobotSource,
+    UnconstrainedDynamics,
+    load_paper_robot,
+    load_robot,
+    load_tiago,
+    paper_urdf_path,
+    planar_chain_robot,
+    register_robot,
+)
+from .sim import (
+    IdealPlant,
+    Plant,
+    Scenario,
+    SimulationResult,
+    build_controller,
+    initial_state,
+    paper_scenario,
+    simulate,
+    torque_limits,
+)
+from .studies import sweep
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "WEIGHTINGS",
     "ConfigError",
+    "ControlOutput",
+    "Controller",
     "DiffDriveGeometry",
     "Dynamics",
     "DynamicsRates",
+    "IdealPlant",
     "InfeasibleError",
     "InputError",
     "MobileManipulator",
     "MobmanError",
     "ModelError",
+    "Plant",
+    "RobotSource",
     "Scenario",
     "SimulationError",
     "SimulationResult",
     "UnconstrainedDynamics",
     "Weighting",
+    "build_controller",
+    "initial_state",
     "load_paper_robot",
+    "load_robot",
     "load_tiago",
     "paper_scenario",
     "paper_urdf_path",
+    "planar_chain_robot",
+    "register_robot",
     "simulate",
     "sweep",
+    "torque_limits",
 ]

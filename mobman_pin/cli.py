@@ -8,14 +8,17 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import MobmanError
-from .redundancy import WEIGHTINGS
+from .control.limits import LimitMechanism
+from .control.redundancy import WEIGHTINGS
+from .control.task_space import CONTROL_LAWS
+from .errors import ConfigError, MobmanError
+from .files import MANIFEST, finish_run_folder
+from .model.registry import robot_names
+from .studies.builtin import STUDIES
 
 __all__ = ["main"]
 
-_LIMITS = ("none", "qp", "scale")
-#: Built-in studies of ``mobman-pin sweep`` (the keys of :data:`mobman_pin.sweep.STUDIES`).
-STUDY_NAMES = ("payload", "speed", "torque_limits")
+_LIMITS = ("none", *(m.value for m in LimitMechanism))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -38,29 +41,50 @@ def _fmt(prog):
     return _HelpFormatter(prog, max_help_position=32)
 
 
-def _out_dir(path: str) -> Path:
-    """Create the output folder, or fail with one clear line."""
-    p = Path(path)
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        probe = p / ".mobman-pin-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise MobmanError(f"cannot write into output folder {str(p)!r}: {exc.strerror or exc}") from exc
-    return p
+class _OutDir:
+    """The output folder of a command: created when the run starts (after every check), removed
+    again if the run fails and leaves it empty; :meth:`finish` keeps exactly this run's files."""
+
+    def __init__(self, path: str) -> None:
+        self.path = Path(path)
+        self._created = False
+
+    def __enter__(self) -> Path:
+        p = self.path
+        self._created = not p.exists()
+        try:
+            p.mkdir(parents=True, exist_ok=True)
+            probe = p / ".mobman-pin-write-test"
+            probe.write_bytes(b"")
+            probe.unlink()
+        except OSError as exc:
+            raise MobmanError(f"cannot write into output folder {str(p)!r}: {exc.strerror or exc}") from None
+        return p
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None and self._created:
+            try:
+                self.path.rmdir()  # only if the failed run left it empty
+            except OSError:
+                pass
+
+    def finish(self, written: Sequence[Path]) -> None:
+        finish_run_folder(self.path, list(written))
 
 
 def _parse_set(items: Sequence[str]) -> dict:
+    """``NAME=VALUE`` items as overrides: a Python literal where the value is one (``2.0``,
+    ``(1, 2)``, ``None``), else the text itself; each scenario config validates its own values."""
     out = {}
     for item in items:
         if "=" not in item:
-            raise MobmanError(f"--set takes NAME=VALUE, got {item!r}")
+            raise ConfigError(f"--set takes NAME=VALUE, got {item!r}")
         name, value = item.split("=", 1)
         try:
-            out[name.strip()] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            out[name.strip()] = value
+            parsed = ast.literal_eval(value.strip())
+        except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+            parsed = value.strip()
+        out[name.strip()] = parsed
     return out
 
 
@@ -96,7 +120,9 @@ def _build_parser() -> argparse.ArgumentParser:
         description="Run one closed-loop simulation of the paper's scenario.",
     )
     s.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
-    s.add_argument("--robot", choices=("paper", "tiago"), default="paper", help="robot model")
+    s.add_argument(
+        "--robot", choices=robot_names(), default="paper", help="robot model (the registry's names)"
+    )
     s.add_argument(
         "--weighting",
         choices=WEIGHTINGS,
@@ -106,7 +132,7 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "--law",
-        choices=("eq17", "acceleration"),
+        choices=CONTROL_LAWS,
         default="eq17",
         help="control law: the paper's eq. 17, or τ = M[J̄(u_T − J̇ż) + N̄u_N] + C + G",
     )
@@ -158,7 +184,7 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_common_run_options(r)
 
     i = sub.add_parser("info", help="print a robot model's summary", formatter_class=_fmt)
-    i.add_argument("--robot", choices=("paper", "tiago"), default="paper", help="robot model")
+    i.add_argument("--robot", choices=robot_names(), default="paper", help="robot model")
 
     w = sub.add_parser(
         "sweep",
@@ -166,7 +192,7 @@ def _build_parser() -> argparse.ArgumentParser:
         formatter_class=_fmt,
         description="Run a built-in parameter study locally (process pool) or on a Dask cluster.",
     )
-    w.add_argument("study", choices=STUDY_NAMES, help="the study")
+    w.add_argument("study", choices=sorted(STUDIES), help="the study")
     w.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
     w.add_argument(
         "--scheduler",
@@ -182,11 +208,12 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def _info(args) -> int:
-    from .robots import load_paper_robot, load_tiago
+    from .model.registry import load_robot, robot_entry
 
-    robot = load_paper_robot() if args.robot == "paper" else load_tiago()
+    robot = load_robot(args.robot)
     g = robot.geometry
     print(robot)
+    print(f"  {robot_entry(args.robot).description}")
     print(f"  coordinates q ({robot.nq}): {', '.join(robot.coordinate_names)}")
     print(f"  feasible velocities ż ({robot.h}): {', '.join(robot.coordinate_names[3:])}")
     print(f"  wheel radius r = {g.r:.4g} m, half-track b = {g.half_track:.4g} m")
@@ -194,93 +221,113 @@ def _info(args) -> int:
     return 0
 
 
-def _simulate(args) -> int:
-    from .scenario import paper_scenario
-    from .simulation import load_robot, simulate
+#: Options of ``simulate`` that set a scenario parameter, and that parameter's flat name.
+_OWN_OPTIONS = {
+    "robot": "--robot",
+    "weighting": "--weighting",
+    "control_law": "--law",
+    "limits": "--limits",
+    "duration": "--duration",
+    "dt": "--dt",
+    "tau_limits": "--tau-limit",
+}
+
+
+def _simulate_scenario(args):
+    from .sim.assembly import initial_state, torque_limits
+    from .sim.scenario import paper_scenario
 
     over = _parse_set(args.set)
-    own = {
-        "robot": "--robot",
-        "weighting": "--weighting",
-        "control_law": "--law",
-        "limits": "--limits",
-        "duration": "--duration",
-        "dt": "--dt",
-        "tau_limits": "--tau-limit",
-    }
-    clash = sorted(set(over) & set(own))
+    clash = sorted(set(over) & set(_OWN_OPTIONS))
     if clash:
-        raise MobmanError(f"use {own[clash[0]]} instead of --set {clash[0]}=...")
+        raise ConfigError(f"use {_OWN_OPTIONS[clash[0]]} instead of --set {clash[0]}=...")
     over["robot"] = args.robot
     over["control_law"] = args.law
     over["limits"] = None if args.limits == "none" else args.limits
     for name, value in (("duration", args.duration), ("dt", args.dt), ("tau_limits", args.tau_limit)):
         if value is not None:
             over[name] = value
-    if args.robot == "tiago" and "initial_arm" not in over:
-        over["initial_arm"] = None
     scenario = paper_scenario(args.weighting, **over)
-    out = _out_dir(args.out)
-    result = simulate(scenario, progress=not args.quiet)
-    result.save(out / "result.npz")
-    written = ["result.npz"]
-    robot = load_robot(scenario.robot, scenario.payload)
-    if args.csv:
-        result.to_csv(out / "result.csv", robot.coordinate_names)
-        written.append("result.csv")
-    if args.plots:
-        from .plots import plot_result
+    # Does it fit the robot? (before any folder is created or any work is done)
+    torque_limits(scenario)
+    initial_state(scenario)
+    return scenario
 
-        written += [p.name for p in plot_result(result, out, robot).values()]
-    if args.html:
-        from .viz import animate_result
 
-        animate_result(result, out / "animation.html")
-        written.append("animation.html")
+def _simulate(args) -> int:
+    from .sim.simulate import simulate
+
+    scenario = _simulate_scenario(args)
+    folder = _OutDir(args.out)
+    with folder as out:
+        result = simulate(scenario, progress=not args.quiet)
+        written = [result.save(out / "result.npz")]
+        if args.csv:
+            written.append(result.to_csv(out / "result.csv"))
+        if args.plots:
+            from .viz.figures import plot_result
+
+            written += list(plot_result(result, out).values())
+        if args.html:
+            from .viz.html import animate_result
+
+            written.append(animate_result(result, out / "animation.html"))
+        folder.finish(written)
     if not args.quiet:
         m = result.metrics()
         print(
-            f"{scenario.weighting}/{scenario.control_law}: max |τ| {m['max_abs_tau']:.3g} N·m "
+            f"{scenario.label}: max |τ| {m['max_abs_tau']:.3g} N·m "
             f"({m['max_torque_ratio']:.3g}× limit), final end-effector error {m['ee_final_error']:.2e} m, "
             f"platform {m['platform_final_error']:.2e} m; {result.wall_time:.1f} s"
         )
-        print(f"wrote {', '.join(written)} in {out}")
+        print(f"wrote {', '.join(p.name for p in written)} in {out}")
     return 0
 
 
 def _reproduce(args) -> int:
-    from .reproduce import default_runs, reproduce
+    from .studies.reproduce import default_runs, reproduce
 
-    out = _out_dir(args.out)
+    runs = default_runs(args.duration)
+    folder = _OutDir(args.out)
     log = None if args.quiet else (lambda line: print(line, flush=True))
-    metrics = reproduce(
-        out,
-        runs=default_runs(args.duration),
-        html=args.html,
-        plots=args.plots,
-        progress=not args.quiet,
-        log=log,
-    )
+    with folder as out:
+        metrics = reproduce(
+            out, runs=runs, html=args.html, plots=args.plots, progress=not args.quiet, log=log
+        )
+        folder.finish([p for p in out.rglob("*") if p.is_file() and p.name != MANIFEST])
     if not args.quiet:
-        print((out / "claims.md").read_text(encoding="utf-8"))
-        print(f"wrote {len(metrics)} runs, claims.md, claims.csv and metrics.csv in {out}")
+        claims = (out / "claims.md").read_text(encoding="utf-8")
+        print(claims)
+        n_claims = sum(1 for line in claims.splitlines()[2:] if line.startswith("|"))
+        ok = sum("status" not in m for m in metrics.values())
+        print(
+            f"wrote {len(metrics)} runs ({ok} finished), {n_claims} claims in claims.md and claims.csv, "
+            f"and metrics.csv in {out}"
+        )
     return 0
 
 
 def _sweep(args) -> int:
-    from .sweep import run_study
+    from .studies.builtin import run_study, study_named
+    from .studies.executors import dask_executor
 
-    out = _out_dir(args.out)
-    table = run_study(
-        args.study,
-        out,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        duration=args.duration,
-        progress=not args.quiet,
-    )
+    study_named(args.study).scenarios(args.duration)  # validates the study and the duration first
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be a positive integer, got {args.workers}")
+    if args.scheduler is not None and "://" not in args.scheduler:
+        dask_executor(args.scheduler)  # refuses a malformed address before any folder exists
+    with _OutDir(args.out) as out:
+        table = run_study(
+            args.study,
+            out,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            duration=args.duration,
+            progress=not args.quiet,
+        )
     if not args.quiet:
-        print(f"{len(table)} runs; wrote {args.study}.csv and {args.study}.png in {out}")
+        ok = int((table["status"] == "ok").sum())
+        print(f"{len(table)} runs ({ok} finished); wrote {args.study}.csv and {args.study}.png in {out}")
     return 0
 
 

@@ -20,7 +20,7 @@ def tiago() -> mobman_pin.MobileManipulator:
 @pytest.fixture(scope="session")
 def chain_robot() -> mobman_pin.MobileManipulator:
     """The paper's platform with a 5-link arm built without a URDF (robots.planar_chain_robot)."""
-    from mobman_pin.robots import planar_chain_robot
+    from mobman_pin.model.robots import planar_chain_robot
 
     return planar_chain_robot(5)
 

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from mobman_pin import ConfigError
 from mobman_pin.control.backstepping import BacksteppingController, BacksteppingGains, wrap_angle
-from mobman_pin.trajectory import PlatformReference
+from mobman_pin.control.trajectory import PlatformReference
 
 
 @settings(max_examples=300, deadline=None)

@@ -78,7 +78,8 @@ def test_simulate_html_and_set(tmp_path):
     )
     assert code == 0
     r = SimulationResult.load(out / "result.npz")
-    assert (r.scenario.k1, r.scenario.fuzzy_u_max, r.scenario.limits) == (2.5, 30, "scale")
+    sc = r.scenario
+    assert (sc.platform.k1, sc.fuzzy.u_max, sc.limits.mechanism) == (2.5, 30, "scale")
     html = (out / "animation.html").read_text()
     assert html.lstrip().lower().startswith("<!doctype html")
     assert not (out / "paths.png").exists()

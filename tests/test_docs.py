@@ -33,21 +33,27 @@ DOCS_MODULES = {
 
 #: Modules whose API page the site must have (the package's documented surface).
 API_MODULES = (
-    "mobman_pin.robot",
-    "mobman_pin.constraints",
-    "mobman_pin.redundancy",
+    "mobman_pin.model.robot",
+    "mobman_pin.model.constraints",
+    "mobman_pin.model.registry",
+    "mobman_pin.control.redundancy",
     "mobman_pin.control.fuzzy",
     "mobman_pin.control.backstepping",
     "mobman_pin.control.task_space",
+    "mobman_pin.control.parts",
     "mobman_pin.control.controller",
-    "mobman_pin.limits",
-    "mobman_pin.scenario",
-    "mobman_pin.simulation",
-    "mobman_pin.trajectory",
-    "mobman_pin.plots",
-    "mobman_pin.viz",
-    "mobman_pin.reproduce",
-    "mobman_pin.sweep",
+    "mobman_pin.control.limits",
+    "mobman_pin.control.trajectory",
+    "mobman_pin.sim.scenario",
+    "mobman_pin.sim.assembly",
+    "mobman_pin.sim.plant",
+    "mobman_pin.sim.simulate",
+    "mobman_pin.sim.result",
+    "mobman_pin.viz.figures",
+    "mobman_pin.viz.html",
+    "mobman_pin.studies.reproduce",
+    "mobman_pin.studies.sweeps",
+    "mobman_pin.studies.builtin",
 )
 
 
@@ -149,23 +155,42 @@ def test_getting_started_shows_the_readme_commands():
         )
 
 
-def test_getting_started_examples_run(tmp_path):
-    """The ```python blocks of the Getting started page, in order, in one fresh interpreter."""
-    page = (DOCS / "getting-started.md").read_text(encoding="utf-8")
-    blocks = _fenced_blocks(page, "python")
-    assert blocks, "docs/getting-started.md has no ```python example"
+def _pages_with_examples() -> list[str]:
+    return [p for p in _nav_pages() if _fenced_blocks((DOCS / p).read_text(encoding="utf-8"), "python")]
+
+
+def _run_script(code: str, folder: Path, name: str) -> subprocess.CompletedProcess:
+    script = folder / name
+    script.write_text(code, encoding="utf-8")
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    proc = subprocess.run(
-        [sys.executable, "-c", "\n\n".join(blocks)],
-        cwd=tmp_path,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
+    return subprocess.run(
+        [sys.executable, str(script)], cwd=folder, env=env, capture_output=True, text=True, timeout=600
     )
-    assert proc.returncode == 0, f"the Getting started example failed:\n{proc.stdout}\n{proc.stderr}"
-    assert (tmp_path / "out" / "animation.html").is_file()
-    assert (tmp_path / "out" / "torques.png").is_file()
+
+
+@pytest.mark.parametrize("page", _pages_with_examples())
+def test_every_python_example_runs_as_a_saved_script(page, tmp_path):
+    """The ```python blocks of a page, in order, saved as one script and run with ``python file.py``
+    (not ``-c``: a process pool re-imports a saved script, which is how users run them)."""
+    blocks = _fenced_blocks((DOCS / page).read_text(encoding="utf-8"), "python")
+    proc = _run_script(
+        "\n\n".join(blocks), tmp_path, "example_" + page.replace("/", "_").replace(".md", ".py")
+    )
+    assert proc.returncode == 0, f"the examples of {page} failed:\n{proc.stdout}\n{proc.stderr}"
+    assert "Traceback" not in proc.stderr, proc.stderr
+    if page == "getting-started.md":
+        assert (tmp_path / "out" / "animation.html").is_file()
+        assert (tmp_path / "out" / "torques.png").is_file()
+
+
+def test_a_sweep_script_without_the_main_guard_says_so(tmp_path):
+    """Without ``if __name__ == "__main__":`` the pool's workers would re-run the script: one line instead."""
+    code = "import mobman_pin\nmobman_pin.sweep([mobman_pin.paper_scenario(duration=0.01)])\n"
+    proc = _run_script(code, tmp_path, "unguarded.py")
+    assert proc.returncode == 1
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("mobman_pin.errors.ConfigError:") and 'if __name__ == "__main__":' in last
+    assert "BrokenProcessPool" not in proc.stderr
 
 
 # --------------------------------------------------------------------------- the build

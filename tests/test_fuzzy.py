@@ -21,7 +21,7 @@ from mobman_pin.control.fuzzy import (
     VELOCITY_ERROR_TERMS,
     FuzzyController,
     FuzzyScaling,
-    FuzzyTaskSpaceController,
+    FuzzyTaskController,
     build_control_system,
     lookup_table,
 )
@@ -475,15 +475,17 @@ def test_task_acceleration_and_two_axis_law():
     c = FuzzyController(E_MAX, DE_MAX, U_MAX)
     assert c.task_acceleration(0.3, 0.01, -0.02) == pytest.approx(0.3 + c(0.01, -0.02), abs=1e-15)
     sx, sy = FuzzyScaling(E_MAX, DE_MAX, U_MAX), FuzzyScaling(0.2, 0.3, 1.0)
-    law = FuzzyTaskSpaceController(sx, sy)
-    X_d, dX_d, ddX_d = np.array([0.5, 0.6]), np.array([0.2, -0.1]), np.array([0.0, -0.4])
-    X, dX = np.array([0.49, 0.65]), np.array([0.25, 0.0])
-    u = law(X_d, dX_d, ddX_d, X, dX)
+    task = FuzzyTaskController([sx, sy])
+    e, de = np.array([0.01, -0.05]), np.array([-0.05, -0.1])
+    fb = task.feedback(e, de)
     cy = FuzzyController.from_scaling(sy)
-    assert u.shape == (2,)
-    assert u[0] == pytest.approx(0.0 + c(0.01, -0.05), abs=1e-12)
-    assert u[1] == pytest.approx(-0.4 + cy(-0.05, -0.1), abs=1e-12)
+    assert fb.shape == (2,) and task.m == 2
+    assert fb[0] == pytest.approx(c(0.01, -0.05), abs=1e-12)
+    assert fb[1] == pytest.approx(cy(-0.05, -0.1), abs=1e-12)
+    assert FuzzyTaskController(sx, m=3).feedback(np.full(3, 0.01), np.zeros(3)).shape == (3,)
+    with pytest.raises(InputError, match="2 entries"):
+        task.feedback(np.array([0.1, 0.2, 0.3]), de)
     with pytest.raises(InputError):
-        law(X_d, dX_d, ddX_d, np.array([0.1, 0.2, 0.3]), dX)
-    with pytest.raises(InputError):
-        law(X_d, dX_d, ddX_d, X, np.array([0.0, math.nan]))
+        task.feedback(e, np.array([0.0, math.nan]))
+    with pytest.raises(ConfigError):
+        FuzzyTaskController(sx, m=0)

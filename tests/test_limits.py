@@ -10,13 +10,29 @@ from scipy.optimize import lsq_linear
 
 import mobman_pin
 from mobman_pin import InfeasibleError, paper_scenario, simulate
+from mobman_pin.control.limits import (
+    LimiterInput,
+    QPLimiter,
+    ScaleLimiter,
+    largest_admissible_scale,
+    make_limiter,
+)
+from mobman_pin.control.redundancy import resolve
 from mobman_pin.control.task_space import law_terms
-from mobman_pin.limits import TorqueLimiter, largest_admissible_scale
-from mobman_pin.redundancy import resolve
 
 from _helpers import random_state
 
 TOL = 1 + 1e-9
+
+
+def TorqueLimiter(mechanism, lim, fallback="raise"):
+    """A limiter as a function of the step's pieces (the Q of the inertia weighting is M)."""
+    limiter = make_limiter(mechanism, lim, weighting="inertia", fallback=fallback)
+
+    def call(tau_law, terms, ddx_d, fb, u_N, M, CG, J, Jdot_dz, Minv, _Q=None, t=0.0):
+        return limiter.limit(LimiterInput(t, tau_law, terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz))
+
+    return call
 
 
 @settings(max_examples=300, deadline=None)
@@ -118,9 +134,13 @@ def test_bias_beyond_the_limits(paper_robot):
 
 def test_invalid_mechanism_and_fallback():
     with pytest.raises(mobman_pin.ConfigError, match="unknown limits 'clip'"):
-        TorqueLimiter("clip", np.ones(4))
+        make_limiter("clip", np.ones(4))
     with pytest.raises(mobman_pin.ConfigError, match="unknown limits_fallback 'ignore'"):
-        TorqueLimiter("scale", np.ones(4), fallback="ignore")
+        ScaleLimiter(np.ones(4), fallback="ignore")
+    with pytest.raises(mobman_pin.ConfigError, match="unknown qp_solver 'cvx'"):
+        QPLimiter(np.ones(4), solver="cvx")
+    with pytest.raises(mobman_pin.ConfigError, match="qp_solver"):
+        paper_scenario(limits="qp", qp_solver="cvx")
     with pytest.raises(mobman_pin.ConfigError, match="limits_fallback"):
         paper_scenario(limits="scale", limits_fallback="ignore")
 

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from mobman_pin import ConfigError, InputError
-from mobman_pin.redundancy import (
+from mobman_pin.control.redundancy import (
     WEIGHTINGS,
     coupling,
     pseudo_inverse,

@@ -9,20 +9,22 @@ import pytest
 
 import mobman_pin
 from mobman_pin import ConfigError
-from mobman_pin.scenario import Scenario, paper_scenario
+from mobman_pin.sim.scenario import Scenario, paper_scenario
 
 
 def test_paper_defaults():
     s = paper_scenario()
-    assert s.duration == 20.0 and s.dt == 1e-3 and s.weighting == "inertia"
-    assert s.initial_pose == (0.0, 0.0, math.pi / 2)
-    assert s.initial_arm == (math.pi / 4, -math.pi / 2)
+    assert s.duration == 20.0 and s.dt == 1e-3 and s.control.weighting == "inertia"
+    assert s.robot.initial_pose == (0.0, 0.0, math.pi / 2)
+    assert s.robot.initial_arm is None  # the registry's default: the paper's (π/4, −π/2)
+    q0, dz0 = mobman_pin.initial_state(s)
+    assert tuple(q0[5:]) == (math.pi / 4, -math.pi / 2) and not dz0.any()
     assert s.n_steps == 20000
 
 
 def test_overrides_by_name():
     s = paper_scenario("torque", duration=5.0, dt=2e-3, tau_limits=8.0, k1=3.0, fuzzy_u_max=10.0)
-    assert (s.weighting, s.duration, s.dt, s.tau_limits, s.k1, s.fuzzy_u_max) == (
+    assert (s.control.weighting, s.duration, s.dt, s.limits.tau_limits, s.platform.k1, s.fuzzy.u_max) == (
         "torque",
         5.0,
         2e-3,
@@ -30,8 +32,24 @@ def test_overrides_by_name():
         3.0,
         10.0,
     )
+    flat = ("weighting", "duration", "dt", "tau_limits", "k1", "fuzzy_u_max")
+    assert [s.get(k) for k in flat] == ["torque", 5.0, 2e-3, 8.0, 3.0, 10.0]
     assert s.n_steps == 2500
     assert s.replace(duration=1.0).duration == 1.0
+
+
+def test_nested_configs_are_typed_and_replaceable_whole():
+    from mobman_pin.control.limits import LimitMechanism
+    from mobman_pin.control.redundancy import Weighting
+    from mobman_pin.sim.scenario import LimitsConfig
+
+    s = paper_scenario("paper", limits="qp", tau_limits=5)
+    assert s.control.weighting is Weighting.PAPER and s.limits.mechanism is LimitMechanism.QP
+    assert isinstance(s.limits.tau_limits, float)
+    t = s.replace(limits=LimitsConfig("scale", (1.0, 2.0, 3.0, 4.0)))
+    assert t.limits.mechanism is LimitMechanism.SCALE and t.limits.tau_limits == (1.0, 2.0, 3.0, 4.0)
+    assert t.control == s.control and t.to_dict()["limits"] == "scale"
+    assert list(s.to_dict()) == list(mobman_pin.sim.field_names())
 
 
 def test_unknown_option_lists_valid_names():

@@ -15,10 +15,10 @@ import pytest
 from scipy.integrate import cumulative_trapezoid
 
 import mobman_pin
+from mobman_pin import load_robot
 from mobman_pin.cli import main
 from mobman_pin.errors import ConfigError
-from mobman_pin.simulation import load_robot
-from mobman_pin.sweep import (
+from mobman_pin.studies import (
     METRIC_COLUMNS,
     STUDIES,
     constraint_drift,
@@ -95,7 +95,7 @@ def test_run_id_is_a_stable_hash_and_scenarios_pickle():
     assert run_id(s) == hashlib.sha256(s.to_json().encode()).hexdigest()[:16]
     assert run_id(s) != run_id(s.replace(payload=1.25))
     for study in STUDIES.values():
-        scenarios = study(0.2)
+        scenarios = study.scenarios(0.2)
         assert len({run_id(x) for x in scenarios}) == len(scenarios) == 30
         back = pickle.loads(pickle.dumps(scenarios))
         assert back == scenarios and [run_id(x) for x in back] == [run_id(x) for x in scenarios]
@@ -231,7 +231,7 @@ def test_default_executor_is_a_local_process_pool():
     here = run_scenario(scenarios[1])
     assert t.loc[1, "ee_rms_error"] == here.metrics["ee_rms_error"]
     assert t.loc[1, "max_torque_ratio"] == here.metrics["max_torque_ratio"]
-    with pytest.raises(ConfigError, match="positive integer"):
+    with pytest.raises(ConfigError, match="workers must be an integer ≥ 1"):
         local_executor(0)
 
 
@@ -261,7 +261,7 @@ def test_run_study_on_a_scheduler_through_the_cli(cluster, tmp_path, capsys):
         ["sweep", "speed", "--out", str(tmp_path), "--duration", "0.1", "--scheduler", cl.scheduler_address]
     )
     assert code == 0
-    assert "30 runs; wrote speed.csv and speed.png" in capsys.readouterr().out
+    assert "30 runs (30 finished); wrote speed.csv and speed.png" in capsys.readouterr().out
     table = pd.read_csv(tmp_path / "speed.csv")
     assert len(table) == 30 and (table["status"] == "ok").all()
     assert sorted(table["ee_speed"].unique() / 0.2) == pytest.approx([0.5, 0.75, 1.0, 1.5, 2.0])

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mobman_pin.control.redundancy import WEIGHTINGS, resolve
 from mobman_pin.control.task_space import jbar_dot, torque_acceleration, torque_eq17
-from mobman_pin.redundancy import WEIGHTINGS, resolve
 
 from _helpers import random_state
 

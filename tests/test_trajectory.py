@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mobman_pin import ConfigError
-from mobman_pin.trajectory import PaperTrajectory
+from mobman_pin.control.trajectory import PaperTrajectory
 
 
 def test_eq23_values():

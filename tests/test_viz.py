@@ -19,6 +19,7 @@ import umsgpack
 import mobman_pin
 from mobman_pin import viz
 from mobman_pin.errors import ConfigError, InputError, MobmanError, ModelError
+from mobman_pin.files import atomic_write
 
 VISUALS = "/meshcat/robot/visuals"
 
@@ -525,10 +526,18 @@ def test_interrupted_write_leaves_no_file(tmp_path):
         yield b"<!DOCTYPE html>" + b"x" * 100_000
         raise KeyboardInterrupt
 
+    def write(items):
+        def to(tmp):
+            with open(tmp, "wb") as f:
+                for chunk in items:
+                    f.write(chunk)
+
+        return to
+
     with pytest.raises(KeyboardInterrupt):
-        viz._atomic_write(tmp_path / "a.html", chunks())
+        atomic_write(tmp_path / "a.html", write(chunks()))
     assert list(tmp_path.iterdir()) == []
-    viz._atomic_write(tmp_path / "b.html", [b"ok"])
+    atomic_write(tmp_path / "b.html", write([b"ok"]))
     assert (tmp_path / "b.html").read_bytes() == b"ok"
     assert [p.name for p in tmp_path.iterdir()] == ["b.html"]
     assert (tmp_path / "b.html").stat().st_mode & 0o777 == 0o644

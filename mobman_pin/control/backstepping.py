@@ -30,9 +30,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._validation import positive
-from ..constraints import DiffDriveGeometry
-from ..trajectory import PlatformReference
+from ..model.constraints import DiffDriveGeometry
+from ..validation import positive
+from .trajectory import PlatformReference
 
 __all__ = ["BacksteppingController", "BacksteppingGains", "PlatformCommand", "wrap_angle"]
 
@@ -64,7 +64,7 @@ class BacksteppingGains:
     def __post_init__(self) -> None:
         units = {"k1": "1/s", "k2": "1/m²", "k3": "1/m", "K_pv": "1/s", "K_pw": "1/s"}
         for name, unit in units.items():
-            positive(getattr(self, name), f"backstepping gain {name}", unit)
+            object.__setattr__(self, name, positive(getattr(self, name), f"backstepping gain {name}", unit))
 
 
 class PlatformCommand(NamedTuple):
@@ -84,7 +84,8 @@ class PlatformCommand(NamedTuple):
 
 
 class BacksteppingController:
-    """The platform's tracking controller of eqs. 20-22.
+    """The platform's tracking controller of eqs. 20-22 (the platform-controller protocol of
+    :mod:`mobman_pin.control.parts`: ``command(pose, wheel_rates, ref) -> PlatformCommand``).
 
     Args:
         geometry: Wheel geometry (radius, track) of the robot.
@@ -106,7 +107,14 @@ class BacksteppingController:
         dx, dy = ref.x - x, ref.y - y
         return c * dx + s * dy, -s * dx + c * dy, wrap_angle(ref.phi - phi)
 
+    def reset(self) -> None:
+        """Stateless: nothing to reset."""
+
     def __call__(self, pose: np.ndarray, wheel_rates: np.ndarray, ref: PlatformReference) -> PlatformCommand:
+        """The same as :meth:`command`."""
+        return self.command(pose, wheel_rates, ref)
+
+    def command(self, pose: np.ndarray, wheel_rates: np.ndarray, ref: PlatformReference) -> PlatformCommand:
         """Wheel accelerations ``u_N`` (eq. 22) for the pose ``(x, y, φ)`` and ``[θ̇_R, θ̇_L]``.
 
         Args:

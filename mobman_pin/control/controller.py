@@ -1,23 +1,23 @@
-"""The paper's complete controller (Fig. 6): fuzzy task control, backstepping platform control,
-weighted redundancy resolution and the prioritized control law, at one control step."""
+"""The assembled controller (the paper's Fig. 6): reference, task controller, platform controller,
+law and optional limiter, combined at one control step.
+
+:func:`mobman_pin.build_controller` assembles it from a scenario; a user can also assemble it
+directly from parts (:mod:`mobman_pin.control.parts` documents their protocols).
+"""
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-from ..redundancy import Resolution, Weighting, resolve, weight_matrix
-from ..robot import MobileManipulator
-from .backstepping import BacksteppingController
-from .fuzzy import FuzzyController
-from .task_space import ControlLaw, jbar_dot, law_terms
+from ..model.robot import MobileManipulator
+from ..validation import non_negative
+from .limits import Limiter, LimiterInput
+from .parts import Law, PlatformController, Reference, TaskController
 
-if TYPE_CHECKING:
-    from ..scenario import Scenario
-
-__all__ = ["ControlOutput", "PaperController"]
+__all__ = ["ControlOutput", "Controller"]
 
 
 class ControlOutput(NamedTuple):
@@ -26,17 +26,17 @@ class ControlOutput(NamedTuple):
     Attributes:
         tau: Torques to apply (h,) [N·m] (after the limit mechanism, if any).
         tau_unlimited: Torques of the control law before any limit mechanism (h,) [N·m].
-        u_T: Task acceleration command (2,) [m/s²].
+        u_T: Task acceleration command (m,) [m/s²].
         u_N: Null-space acceleration command (h,) [rad/s²].
-        ee: End-effector position (2,) [m].
-        ee_error: ``x_d − x_ee`` (2,) [m].
-        ee_rate_error: ``ẋ_d − J ż`` (2,) [m/s].
+        ee: End-effector task coordinates (m,) [m].
+        ee_error: ``x_d − x_ee`` (m,) [m].
+        ee_rate_error: ``ẋ_d − J ż`` (m,) [m/s].
         platform_e: Errors ``(e_1, e_2, e_3)`` of eq. 21 [m, m, rad].
         damping: ``λ²`` of the damped pseudo-inverse (0 away from singularities).
         limit_active: Whether the limit mechanism changed the torques.
         task_error: ``‖J z̈ + J̇ż − u_T‖`` implied by the applied torques [m/s²].
         ddz: The feasible accelerations the applied torques produce, ``M⁻¹ (τ − C − G)`` (h,)
-            [rad/s²] (the plant's first RK4 stage reuses them).
+            [rad/s²], as the controller's model predicts them.
     """
 
     tau: np.ndarray
@@ -53,81 +53,87 @@ class ControlOutput(NamedTuple):
     ddz: np.ndarray
 
 
-class PaperController:
-    """The controller of the paper's Fig. 6 for a :class:`MobileManipulator`.
+class Controller:
+    """A task-space / null-space controller of a mobile manipulator, assembled from parts.
 
-    Task space (Sec. 3.1): ``u_T = ẍ_d + fuzzy(e, ė)`` per axis. Null space (Sec. 3.2):
-    wheel accelerations of eqs. 20-22 and ``−arm_damping · θ̇_arm`` for the arm. Both are
-    combined by eq. 17 or the acceleration-resolved law with the weighted pseudo-inverse of
-    eq. 13 (``scenario.weighting``).
+    At time ``t`` and state ``(q, ż)``: ``u_T = ẍ_d + task.feedback(e, ė)``; ``u_N`` holds the
+    platform controller's wheel accelerations and ``−arm_damping · θ̇_arm`` for the arm; the law
+    turns ``u_T`` and ``u_N`` into torques; the limiter, if any, makes them admissible.
 
     Args:
-        robot: The robot.
-        scenario: A :class:`mobman_pin.scenario.Scenario` (gains, scalings, weighting, law).
-        tau_limits: Torque limits (h,) [N·m] (the diagonal of L).
+        robot: The robot whose model the controller uses.
+        reference: Desired motion (:class:`~mobman_pin.control.parts.Reference`).
+        task_controller: :class:`~mobman_pin.control.parts.TaskController`.
+        platform_controller: :class:`~mobman_pin.control.parts.PlatformController`.
+        law: :class:`~mobman_pin.control.parts.Law`.
+        limiter: :class:`~mobman_pin.control.limits.Limiter`, or ``None`` (torques unbounded).
+        arm_damping: Null-space command of the arm, ``u_N,arm = −arm_damping · θ̇_arm`` [1/s]
+            (the paper: 0).
     """
 
-    def __init__(self, robot: MobileManipulator, scenario: Scenario, tau_limits: np.ndarray) -> None:
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        *,
+        reference: Reference,
+        task_controller: TaskController,
+        platform_controller: PlatformController,
+        law: Law,
+        limiter: Limiter | None = None,
+        arm_damping: float = 0.0,
+    ) -> None:
         self.robot = robot
-        self.scenario = scenario
-        self.weighting = Weighting(scenario.weighting)
-        self.law = ControlLaw(scenario.control_law)
-        self.tau_limits = np.asarray(tau_limits, dtype=float)
-        self.trajectory = scenario.trajectory()
-        s = scenario.fuzzy_scaling()
-        self.fuzzy = tuple(
-            FuzzyController(s.e_max, s.de_max, s.u_max, resolution=scenario.fuzzy_resolution)
-            for _ in range(2)
-        )
-        self.platform = BacksteppingController(robot.geometry, scenario.gains())
-        self._arm_damping = float(scenario.arm_damping)
-        self._jbar_dot = bool(scenario.jbar_dot) and self.law is ControlLaw.EQ17
-        self.limiter = None
-        if scenario.limits is not None:
-            from ..limits import TorqueLimiter
+        self.reference = reference
+        self.task_controller = task_controller
+        self.platform_controller = platform_controller
+        self.law = law
+        self.limiter = limiter
+        self.arm_damping = non_negative(arm_damping, "arm_damping", "1/s")
 
-            self.limiter = TorqueLimiter(
-                scenario.limits,
-                self.tau_limits,
-                scenario.limits_fallback,
-                joint_names=robot.coordinate_names[3:],
-            )
-        self._qp = scenario.limits == "qp"
+    @property
+    def parts(self) -> dict[str, object]:
+        """The parts by name (``limiter`` may be ``None``)."""
+        return {
+            "reference": self.reference,
+            "task_controller": self.task_controller,
+            "platform_controller": self.platform_controller,
+            "law": self.law,
+            "limiter": self.limiter,
+        }
 
-    def __call__(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
-        """Torques at time ``t`` [s] for the state ``(q, ż)``."""
-        sc, robot = self.scenario, self.robot
-        M, CG, J, Jdot_dz, x_ee = robot._control_terms(q, dz)
+    def reset(self) -> None:
+        """Reset every part that has a ``reset()`` (before a new run)."""
+        for part in self.parts.values():
+            reset = getattr(part, "reset", None)
+            if callable(reset):
+                reset()
+
+    def step(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
+        """Torques at time ``t`` [s] for the state ``q`` (5 + n,), ``ż`` (h,) [rad/s]."""
+        robot = self.robot
+        ct = robot.control_terms(q, dz)
+        M, CG, J, Jdot_dz, x_ee = ct
         Minv = np.linalg.inv(M)
-        res: Resolution = resolve(self.weighting, J, Minv, self.tau_limits, sc.damping_threshold)
+        law = self.law.terms(robot, q, dz, ct, Minv)
 
-        x_d, dx_d, ddx_d = self.trajectory.task_at(t)
-        xdot = J @ dz
+        x_d, dx_d, ddx_d = self.reference.task_at(t)
         e = x_d - x_ee
-        de = dx_d - xdot
-        (ex, ey), (dex, dey) = e.tolist(), de.tolist()
-        fx, fy = self.fuzzy
-        fb = np.array([fx(ex, dex), fy(ey, dey)])
+        de = dx_d - J @ dz
+        fb = np.asarray(self.task_controller.feedback(e, de), dtype=float)
         u_T = ddx_d + fb
 
-        cmd = self.platform(q, dz, self.trajectory.platform(t))
+        cmd = self.platform_controller.command(q, dz, self.reference.platform(t))
         u_N = np.zeros(robot.h)
         u_N[:2] = cmd.u_wheels
-        if self._arm_damping:
-            u_N[2:] = -self._arm_damping * dz[2:]
+        if self.arm_damping:
+            u_N[2:] = -self.arm_damping * dz[2:]
 
-        Jbd_X = None
-        if self._jbar_dot:
-            rates = robot._rates(q, dz)
-            Jbd_X = jbar_dot(self.weighting, res, J, rates.Jdot, Minv, rates.Mdot, self.tau_limits) @ xdot
-        W = res.Lambda if self.weighting is Weighting.INERTIA else None
-        terms = law_terms(self.law, M, CG, J, Jdot_dz, Minv, res, Jbd_X, W)
+        terms = law.terms
         tau = terms.torque(u_T, u_N)
-
         tau_applied, active = tau, False
         if self.limiter is not None:
-            Q = weight_matrix(self.weighting, M, self.tau_limits) if self._qp else None
-            tau_applied, active = self.limiter(tau, terms, ddx_d, fb, u_N, M, CG, J, Jdot_dz, Minv, Q, t)
+            step = LimiterInput(t, tau, terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz)
+            tau_applied, active = self.limiter.limit(step)
         # The task acceleration the applied torques produce, against the command.
         ddz = Minv @ (tau_applied - CG)
         r = J @ ddz + Jdot_dz - u_T
@@ -140,8 +146,14 @@ class PaperController:
             ee_error=e,
             ee_rate_error=de,
             platform_e=cmd.e,
-            damping=res.damping,
+            damping=law.resolution.damping,
             limit_active=active,
-            task_error=math.hypot(float(r[0]), float(r[1])),
+            task_error=math.hypot(*r.tolist()),
             ddz=ddz,
         )
+
+    __call__ = step
+
+    def __repr__(self) -> str:
+        parts = ", ".join(f"{k}={type(v).__name__}" for k, v in self.parts.items())
+        return f"Controller({self.robot.name!r}, {parts})"

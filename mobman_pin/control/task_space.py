@@ -30,12 +30,25 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..redundancy import Resolution, Weighting, as_weighting, damped_inverse
+from ..errors import ConfigError
+from ..model.robot import ControlTerms, MobileManipulator
+from ..validation import parse_enum
+from .redundancy import (
+    DEFAULT_DAMPING_THRESHOLD,
+    Resolution,
+    Weighting,
+    as_weighting,
+    damped_inverse,
+    limits_squared,
+    resolve,
+)
 
 __all__ = [
     "CONTROL_LAWS",
     "ControlLaw",
+    "LawStep",
     "LawTerms",
+    "PrioritizedLaw",
     "jbar_dot",
     "law_terms",
     "torque_acceleration",
@@ -85,10 +98,10 @@ def jbar_dot(
     elif w is Weighting.INERTIA:
         dQi = -Minv @ Mdot @ Minv
     elif w is Weighting.PAPER:
-        L2 = np.asarray(tau_limits, dtype=float) ** 2
+        L2 = limits_squared(tau_limits)
         dQi = L2[:, None] * (-Minv @ Mdot @ Minv)  # Q⁻¹ = L² M⁻¹
     else:
-        L2 = np.asarray(tau_limits, dtype=float) ** 2
+        L2 = limits_squared(tau_limits)
         dMi = -Minv @ Mdot @ Minv  # Q⁻¹ = M⁻¹ L² M⁻¹
         dQi = dMi @ (L2[:, None] * Minv) + Minv @ (L2[:, None] * dMi)
     dLam = -Lam @ (Jdot @ Qi @ J.T + J @ dQi @ J.T + J @ Qi @ Jdot.T) @ Lam
@@ -141,7 +154,7 @@ def law_terms(
         W: ``(J M⁻¹ Jᵀ)⁻¹`` for eq. 17 if already known (``res.Lambda`` of the inertia
             weighting); otherwise computed, damped near singularities like the pseudo-inverses.
     """
-    if ControlLaw(law) is ControlLaw.EQ17:
+    if parse_enum(ControlLaw, law, "control_law") is ControlLaw.EQ17:
         if W is None:
             W = damped_inverse(J @ Minv @ J.T)[0]
         A_T, A_N = J.T @ W, res.Nbar.T @ M
@@ -189,3 +202,64 @@ def torque_acceleration(
     """
     uN = u_N if Jbar_dot_X is None else u_N + Jbar_dot_X
     return M @ (res.Jbar @ (u_T - Jdot_dz) + res.Nbar @ uN) + CG
+
+
+class LawStep(NamedTuple):
+    """What a law part gives at one step.
+
+    Attributes:
+        terms: The affine law ``τ = b + A_T u_T + A_N u_N``.
+        resolution: The weighted pseudo-inverse and projector it used (its ``damping`` is recorded).
+    """
+
+    terms: LawTerms
+    resolution: Resolution
+
+
+class PrioritizedLaw:
+    """The law part of the assembled controller: redundancy resolution (eq. 13) and a control law.
+
+    It implements the law protocol of :mod:`mobman_pin.control.parts`,
+    ``terms(robot, q, dz, ct, Minv) -> LawStep``.
+
+    Args:
+        law: :class:`ControlLaw` (or its name): ``eq17`` or ``acceleration``.
+        weighting: :class:`~mobman_pin.control.redundancy.Weighting` (or its name).
+        tau_limits: The diagonal of ``L`` (h,) [N·m] (eq. 10).
+        jbar_dot: Include eq. 17's ``J̄̇ Ẋ`` term, computed exactly (eq17 only).
+        damping_threshold: Relative singular-value threshold of the damped pseudo-inverse.
+    """
+
+    def __init__(
+        self,
+        law: ControlLaw | str = ControlLaw.EQ17,
+        weighting: Weighting | str = Weighting.INERTIA,
+        tau_limits: np.ndarray | None = None,
+        *,
+        jbar_dot: bool = True,
+        damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
+    ) -> None:
+        self.law = parse_enum(ControlLaw, law, "control_law")
+        self.weighting = as_weighting(weighting)
+        self.tau_limits = None if tau_limits is None else np.asarray(tau_limits, dtype=float)
+        if self.tau_limits is None and self.weighting in (Weighting.PAPER, Weighting.TORQUE):
+            raise ConfigError(f"the {self.weighting.value!r} weighting needs tau_limits (L of eq. 10)")
+        self.jbar_dot = bool(jbar_dot) and self.law is ControlLaw.EQ17
+        self.damping_threshold = float(damping_threshold)
+
+    def terms(
+        self, robot: MobileManipulator, q: np.ndarray, dz: np.ndarray, ct: ControlTerms, Minv: np.ndarray
+    ) -> LawStep:
+        """The law's terms at the state ``(q, ż)`` with the controller's terms ``ct`` and ``M⁻¹``."""
+        M, CG, J, Jdot_dz = ct.M, ct.CG, ct.J, ct.Jdot_dz
+        lim = self.tau_limits
+        res = resolve(self.weighting, J, Minv, lim, self.damping_threshold)
+        Jbd_X = None
+        if self.jbar_dot:
+            rates = robot.control_rates(q, dz)
+            Jbd_X = jbar_dot(self.weighting, res, J, rates.Jdot, Minv, rates.Mdot, lim) @ (J @ dz)
+        W = res.Lambda if self.weighting is Weighting.INERTIA else None
+        return LawStep(law_terms(self.law, M, CG, J, Jdot_dz, Minv, res, Jbd_X, W), res)
+
+    def __repr__(self) -> str:
+        return f"PrioritizedLaw({self.law.value!r}, {self.weighting.value!r}, jbar_dot={self.jbar_dot})"

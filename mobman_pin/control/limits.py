@@ -1,0 +1,335 @@
+"""Hard actuator limits on top of the prioritized control law: ``|τ_i| ≤ τ_i^lim``, always.
+
+A weighted pseudo-inverse (eq. 13) can only make large torques less likely; these mechanisms
+guarantee the bound and report what it cost in tracking. Each is a part of the assembled
+controller with the limiter protocol: ``limit(step: LimiterInput) -> LimitResult``
+(:class:`ScaleLimiter`, :class:`QPLimiter`; :func:`make_limiter` builds one by name). Both
+work with every weighting and both control laws, because every law is affine in its commands
+(:class:`LawTerms`):
+
+.. code-block:: text
+
+    τ = b + A_T (ẍ_d + f) + A_N u_N          f: feedback part of the task command (fuzzy)
+
+``scale`` — closed form, no solver. When the law's torque is admissible it is applied as is.
+Otherwise the null-space command is scaled first, ``τ = τ_ff + τ_fb + s_N τ_N`` with the
+largest ``s_N ∈ [0, 1]`` that keeps every bound; if ``s_N = 0`` is not enough, the task
+feedback is scaled, ``τ = τ_ff + s_T τ_fb`` with the largest admissible ``s_T ∈ [0, 1]``; if
+even ``τ_ff = b + A_T ẍ_d`` violates a bound, the whole acceleration part is scaled,
+``τ = C + G + s (τ_ff − C − G)``. If ``C + G`` alone violates a bound the limits are too small
+to hold the bias forces: the fallback ``"raise"`` (default) stops with
+:class:`~mobman_pin.errors.InfeasibleError`; ``"clip"`` saturates each torque at its bound
+(and counts the step as limited).
+
+``qp`` — two small QPs per limited step, strict priority. The reduced system is fully
+actuated (``z̈ = M⁻¹ (τ − C − G)``), so the QPs are written in the torques, where the limits
+are a box and every admissible torque is reachable (the QPs are always feasible):
+
+.. code-block:: text
+
+    level 1:  τ₁ = argmin ‖J z̈(τ) + J̇ż − u_T‖² + ε ‖τ − τ_law‖²_P     s.t. |τ| ≤ τ^lim
+    level 2:  τ  = argmin ‖τ − τ_law‖²_P                               s.t. |τ| ≤ τ^lim, J z̈(τ) = J z̈(τ₁)
+
+``‖τ − τ_law‖²_P = ‖z̈ − z̈*‖²_Q`` is the distance to the law's own acceleration in the
+weighting's metric ``Q`` (symmetric part, scaled); ``ε = 1e-9`` (relative) only makes level 1
+strictly convex. Level 2 keeps the best achievable task acceleration and, among the torques
+that achieve it, takes the one closest to the law's null-space behaviour.
+
+Solver (``qp_solver``): ``quadprog`` (Goldfarb-Idnani dual active set, exact, the default) or
+``proxsuite`` (ProxQP dense, warm-started from the previous step, at most 2000 iterations).
+Measured on the paper scenario: both agree where both converge; ProxQP, warm-started, is
+about 2× faster per QP on well-conditioned steps, but on the ill-conditioned steps of the
+diverging ``torque`` weighting it failed to converge and spent 4-11 s per step, where quadprog
+stays at tens of µs — hence the default. A QP that fails falls back to the closed form of
+``scale`` for that step (counted in ``QPLimiter.fallbacks``). The applied torque is
+finally clipped to the box, which removes
+the solver's tolerance (< 1e-9 relative). When the law's torque is admissible no QP is solved
+and it is applied unchanged.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from ..errors import InfeasibleError
+from ..validation import parse_enum
+from .redundancy import Weighting, as_weighting, weight_matrix
+from .task_space import LawTerms
+
+__all__ = [
+    "Fallback",
+    "LimitMechanism",
+    "LimitResult",
+    "Limiter",
+    "LimiterInput",
+    "QPLimiter",
+    "QPSolver",
+    "ScaleLimiter",
+    "largest_admissible_scale",
+    "make_limiter",
+]
+
+
+class LimitMechanism(str, Enum):
+    """Hard torque-limit mechanisms."""
+
+    QP = "qp"
+    SCALE = "scale"
+
+
+class Fallback(str, Enum):
+    """What ``scale`` does when the bias forces alone exceed a limit."""
+
+    RAISE = "raise"  #: stop with InfeasibleError
+    CLIP = "clip"  #: saturate each torque at its bound
+
+
+class QPSolver(str, Enum):
+    """QP solvers of the ``qp`` mechanism (docs/performance.md compares them)."""
+
+    QUADPROG = "quadprog"  #: Goldfarb-Idnani dual active set, exact (default)
+    PROXSUITE = "proxsuite"  #: ProxQP dense, warm-started
+
+
+class LimiterInput(NamedTuple):
+    """One control step as a limit mechanism sees it.
+
+    Attributes:
+        t: Time [s] (for error messages).
+        tau: The law's torque (h,) [N·m].
+        terms: The law's affine terms, ``τ = b + A_T u_T + A_N u_N``.
+        ddx_d: Feedforward part of the task command ``ẍ_d`` (m,) [m/s²].
+        feedback: Feedback part of the task command (m,) [m/s²]; ``u_T = ddx_d + feedback``.
+        u_N: Null-space command (h,) [rad/s²].
+        M: Reduced inertia matrix (h, h).
+        Minv: ``M⁻¹`` (h, h).
+        CG: ``C + G`` (h,) [N·m].
+        J: Task Jacobian (m, h).
+        Jdot_dz: ``J̇ ż`` (m,) [m/s²].
+    """
+
+    t: float
+    tau: np.ndarray
+    terms: LawTerms
+    ddx_d: np.ndarray
+    feedback: np.ndarray
+    u_N: np.ndarray
+    M: np.ndarray
+    Minv: np.ndarray
+    CG: np.ndarray
+    J: np.ndarray
+    Jdot_dz: np.ndarray
+
+
+class LimitResult(NamedTuple):
+    """Output of a limiter at one step.
+
+    Attributes:
+        tau: Admissible torque (h,) [N·m].
+        active: Whether the mechanism changed the law's torque.
+    """
+
+    tau: np.ndarray
+    active: bool
+
+
+class Limiter(Protocol):
+    """The limiter protocol: an admissible torque for one step (the law's own when it already is)."""
+
+    def limit(self, step: LimiterInput) -> LimitResult:
+        """The torque to apply, and whether it differs from ``step.tau``."""
+        ...
+
+
+def largest_admissible_scale(a: np.ndarray, d: np.ndarray, lim: np.ndarray) -> float:
+    """Largest ``s ∈ [0, 1]`` with ``|a + s d| ≤ lim`` componentwise, given ``|a| ≤ lim``."""
+    s = 1.0
+    a_, d_, l_ = np.asarray(a).tolist(), np.asarray(d).tolist(), np.asarray(lim).tolist()
+    for ai, di, li in zip(a_, d_, l_, strict=True):
+        if di > 0.0:
+            s = min(s, (li - ai) / di)
+        elif di < 0.0:
+            s = min(s, (-li - ai) / di)
+    return max(0.0, s)
+
+
+def _new_qp(proxsuite, n: int, n_eq: int, n_in: int):
+    qp = proxsuite.proxqp.dense.QP(n, n_eq, n_in)
+    qp.settings.eps_abs = 1e-9
+    qp.settings.eps_rel = 0.0
+    qp.settings.max_iter = 2000
+    qp.settings.max_iter_in = 200
+    qp.settings.verbose = False
+    qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    return qp
+
+
+def _admissible(tau: np.ndarray, lim: np.ndarray) -> bool:
+    return bool((np.abs(tau) <= lim).all())
+
+
+def _clip(x: np.ndarray, lim: np.ndarray, nlim: np.ndarray) -> np.ndarray:
+    """``clip(x, −lim, lim)``, without np.clip's overhead on tiny arrays."""
+    return np.minimum(np.maximum(x, nlim), lim)
+
+
+class ScaleLimiter:
+    """The closed-form mechanism ``scale`` (module docstring).
+
+    Args:
+        tau_limits: ``τ^lim`` (h,) [N·m].
+        fallback: When ``C + G`` alone is not admissible: :class:`Fallback` (or its name).
+        joint_names: Names of the joints, for error messages.
+    """
+
+    def __init__(
+        self,
+        tau_limits: np.ndarray,
+        fallback: Fallback | str = Fallback.RAISE,
+        joint_names: tuple[str, ...] | None = None,
+    ) -> None:
+        self.lim = np.asarray(tau_limits, dtype=float)
+        self._nlim = -self.lim
+        self.fallback = parse_enum(Fallback, fallback, "limits_fallback")
+        self.joint_names = joint_names or tuple(f"joint {k}" for k in range(self.lim.size))
+
+    def limit(self, step: LimiterInput) -> LimitResult:
+        """An admissible torque; the law's own torque when it already is admissible."""
+        if _admissible(step.tau, self.lim):
+            return LimitResult(step.tau, False)
+        return self.scaled(step)
+
+    def scaled(self, step: LimiterInput) -> LimitResult:
+        """The closed form for a step whose law torque is not admissible."""
+        lim, terms, CG = self.lim, step.terms, step.CG
+        tau_ff = terms.b + terms.A_T @ step.ddx_d
+        tau_fb = terms.A_T @ step.feedback
+        tau_N = terms.A_N @ step.u_N
+        base = tau_ff + tau_fb
+        if _admissible(base, lim):
+            s = largest_admissible_scale(base, tau_N, lim)
+            return LimitResult(_clip(base + s * tau_N, lim, self._nlim), True)
+        if _admissible(tau_ff, lim):
+            s = largest_admissible_scale(tau_ff, tau_fb, lim)
+            return LimitResult(_clip(tau_ff + s * tau_fb, lim, self._nlim), True)
+        if _admissible(CG, lim):
+            s = largest_admissible_scale(CG, tau_ff - CG, lim)
+            return LimitResult(_clip(CG + s * (tau_ff - CG), lim, self._nlim), True)
+        if self.fallback is Fallback.CLIP:
+            return LimitResult(_clip(CG, lim, self._nlim), True)
+        k = int(np.argmax(np.abs(CG) / lim))
+        raise InfeasibleError(
+            f"torque limits too small to hold the bias forces at t = {step.t:.4f} s: "
+            f"|C + G| = {abs(CG[k]):.4g} N·m on {self.joint_names[k]} exceeds its limit {lim[k]:.4g} N·m "
+            "(use limits='qp', larger tau_limits, or limits_fallback='clip')"
+        )
+
+
+class QPLimiter:
+    """The two strict-priority QPs of the mechanism ``qp`` (module docstring).
+
+    Args:
+        tau_limits: ``τ^lim`` (h,) [N·m].
+        weighting: The weighting whose metric ``Q`` the secondary objective uses.
+        solver: :class:`QPSolver` (or its name).
+        fallback: As :class:`ScaleLimiter` (its closed form serves a step whose QP fails).
+        joint_names: Names of the joints, for error messages.
+    """
+
+    def __init__(
+        self,
+        tau_limits: np.ndarray,
+        weighting: Weighting | str = Weighting.INERTIA,
+        solver: QPSolver | str = QPSolver.QUADPROG,
+        fallback: Fallback | str = Fallback.RAISE,
+        joint_names: tuple[str, ...] | None = None,
+    ) -> None:
+        self.lim = np.asarray(tau_limits, dtype=float)
+        self._nlim = -self.lim
+        self.weighting = as_weighting(weighting)
+        self.solver = parse_enum(QPSolver, solver, "qp_solver")
+        self._scale = ScaleLimiter(self.lim, fallback, joint_names)
+        self._qps: dict = {}
+        self._eye = np.eye(self.lim.size)
+        #: Steps at which a QP did not converge and the closed form (or level 1) was used.
+        self.fallbacks = 0
+
+    def limit(self, step: LimiterInput) -> LimitResult:
+        """An admissible torque; the law's own torque when it already is admissible."""
+        tau_law = step.tau
+        lim = self.lim
+        if _admissible(tau_law, lim):
+            return LimitResult(tau_law, False)
+        M, Minv, J = step.M, step.Minv, step.J
+        Q = weight_matrix(self.weighting, M, lim)
+        h = M.shape[0]
+        u_T = step.ddx_d + step.feedback
+        # In torque coordinates: z̈ = M⁻¹ (τ − C − G); the bounds are a box on τ.
+        JMi = J @ Minv
+        b = u_T - step.Jdot_dz + JMi @ step.CG  # J z̈ + J̇ż = u_T  ⇔  J M⁻¹ τ = b
+        P = Minv.T @ (0.5 * (Q + Q.T)) @ Minv  # ‖z̈ − z̈*‖²_Q = ‖τ − τ_law‖²_P
+        P = P * (h / np.trace(P))
+        H1 = JMi.T @ JMi
+        eps = 1e-9 * np.trace(H1) / h
+        tau1 = self._solve(1, H1 + eps * P, JMi.T @ b + eps * (P @ tau_law), None, None)
+        if tau1 is None:
+            self.fallbacks += 1
+            return self._scale.scaled(step)
+        tau1 = _clip(tau1, lim, self._nlim)  # the solver's tolerance, so that level 2 is exactly feasible
+        tau2 = self._solve(2, P, P @ tau_law, JMi, JMi @ tau1)
+        if tau2 is None:
+            self.fallbacks += 1
+            tau2 = tau1
+        return LimitResult(_clip(tau2, lim, self._nlim), True)
+
+    def _solve(self, level, H, f, A, a):
+        """argmin ½ τᵀHτ − fᵀτ s.t. A τ = a (if given), |τ| ≤ τ^lim; None if the solver fails."""
+        lim = self.lim
+        if self.solver is QPSolver.QUADPROG:
+            import quadprog
+
+            eye = self._eye
+            if A is None:
+                C, bb, meq = np.hstack([eye, -eye]), np.concatenate([-lim, -lim]), 0
+            else:
+                C, bb, meq = np.hstack([A.T, eye, -eye]), np.concatenate([a, -lim, -lim]), A.shape[0]
+            try:
+                x = quadprog.solve_qp(0.5 * (H + H.T), f, C, bb, meq)[0]
+            except ValueError:  # "constraints are inconsistent", "not positive definite"
+                return None
+        else:
+            import proxsuite
+
+            qp = self._qps.get(level)
+            n_eq = 0 if A is None else A.shape[0]
+            if qp is None:
+                qp = self._qps[level] = _new_qp(proxsuite, lim.size, n_eq, lim.size)
+                qp.init(H, -f, A, a, self._eye, -lim, lim)
+            else:
+                qp.update(H=H, g=-f, A=A, b=a)
+            qp.solve()
+            if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+                return None
+            x = qp.results.x
+        return x if np.all(np.isfinite(x)) else None
+
+
+def make_limiter(
+    mechanism: LimitMechanism | str | None,
+    tau_limits: np.ndarray,
+    *,
+    weighting: Weighting | str = Weighting.INERTIA,
+    fallback: Fallback | str = Fallback.RAISE,
+    qp_solver: QPSolver | str = QPSolver.QUADPROG,
+    joint_names: tuple[str, ...] | None = None,
+) -> ScaleLimiter | QPLimiter | None:
+    """The limiter of a mechanism (``None`` for none: the paper's unbounded torques)."""
+    if mechanism is None:
+        return None
+    mech = parse_enum(LimitMechanism, mechanism, "limits")
+    if mech is LimitMechanism.SCALE:
+        return ScaleLimiter(tau_limits, fallback, joint_names)
+    return QPLimiter(tau_limits, weighting, qp_solver, fallback, joint_names)

@@ -1,0 +1,98 @@
+"""Atomic file output, the package's one writer: every file it writes appears whole or not at all."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from .errors import InputError, MobmanError
+
+__all__ = ["MANIFEST", "atomic_write", "file_mode", "finish_run_folder"]
+
+
+def file_mode() -> int:
+    """``0o666`` less the process's umask: the mode ``open()`` would give a new file."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
+    """Call ``write(tmp)`` for a temporary file beside ``path``, then rename it over ``path``.
+
+    On any failure (including KeyboardInterrupt) the temporary file is removed and ``path`` is
+    left as it was. The file keeps the permissions of the file it replaces, or gets those of an
+    ordinary new file (not mkstemp's 0600); it is flushed to disk before the rename.
+
+    Raises:
+        InputError: If the folder does not exist.
+        MobmanError: If the file cannot be written (the OSError is chained).
+    """
+    path = Path(path)
+    folder = path.parent
+    if not folder.is_dir():
+        raise InputError(f"cannot write {str(path)!r}: folder {str(folder)!r} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix + ".tmp", dir=folder)
+    except OSError as exc:
+        raise MobmanError(f"cannot create a file in {str(folder)!r}: {exc}") from exc
+    os.close(fd)
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        mode = (path.stat().st_mode & 0o7777) if path.exists() else file_mode()
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise MobmanError(f"cannot write {str(path)!r}: {exc}") from exc
+        raise
+    return path
+
+
+#: Name of the manifest a command writes into its output folder: the files of its last run.
+MANIFEST = "mobman-run.json"
+
+
+def finish_run_folder(folder: str | os.PathLike, written: list[str | os.PathLike]) -> list[Path]:
+    """Record the files a run wrote into ``folder``; remove those an earlier run wrote and this one did not.
+
+    Each command keeps a manifest (:data:`MANIFEST`) of the files it wrote, so that an output folder
+    holds exactly the files of the run that wrote it last: a file listed by the previous manifest
+    and not written this time is deleted. Files the package did not write are never touched.
+
+    Args:
+        folder: The output folder.
+        written: The files this run wrote (paths inside ``folder``).
+
+    Returns:
+        The files removed.
+    """
+    import json
+
+    folder = Path(folder)
+    mine = sorted({str(Path(p).resolve().relative_to(folder.resolve())) for p in written})
+    manifest = folder / MANIFEST
+    before: list[str] = []
+    if manifest.is_file():
+        try:
+            before = [str(p) for p in json.loads(manifest.read_text(encoding="utf-8")).get("files", [])]
+        except (OSError, ValueError, AttributeError):
+            before = []
+    removed = []
+    for rel in sorted(set(before) - set(mine)):
+        p = (folder / rel).resolve()
+        if folder.resolve() in p.parents and p.is_file():
+            p.unlink()
+            removed.append(p)
+            parent = p.parent
+            while parent != folder.resolve() and parent.is_dir() and not any(parent.iterdir()):
+                parent.rmdir()
+                parent = parent.parent
+    text = json.dumps({"files": mine}, indent=1)
+    atomic_write(manifest, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+    return removed

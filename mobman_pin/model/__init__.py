@@ -1,0 +1,35 @@
+"""The model layer: a differential-drive mobile manipulator on Pinocchio (paper Sec. 2).
+
+:class:`~mobman_pin.model.robot.MobileManipulator` (coordinates, constraints, reduced dynamics),
+:mod:`~mobman_pin.model.constraints` (the generic differential-drive constraint layer),
+:mod:`~mobman_pin.model.urdf` (URDF parsing and joint locking), :mod:`~mobman_pin.model.robots`
+(ready-made robots) and :mod:`~mobman_pin.model.registry` (robot name → loader, default arm).
+Nothing here imports the control, simulation, studies, visualization or CLI layers.
+"""
+
+from .constraints import DiffDriveGeometry
+from .registry import RobotEntry, default_arm, load_robot, register_robot, robot_entry, robot_names
+from .robot import ControlTerms, Dynamics, DynamicsRates, MobileManipulator, UnconstrainedDynamics
+from .robots import load_paper_robot, load_tiago, paper_urdf_path, planar_chain_robot
+from .source import RobotSource, SourceKind
+
+__all__ = [
+    "ControlTerms",
+    "DiffDriveGeometry",
+    "Dynamics",
+    "DynamicsRates",
+    "MobileManipulator",
+    "RobotEntry",
+    "RobotSource",
+    "SourceKind",
+    "UnconstrainedDynamics",
+    "default_arm",
+    "load_paper_robot",
+    "load_robot",
+    "load_tiago",
+    "paper_urdf_path",
+    "planar_chain_robot",
+    "register_robot",
+    "robot_entry",
+    "robot_names",
+]

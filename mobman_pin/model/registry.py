@@ -1,0 +1,140 @@
+"""The robot registry: one place that maps a robot's name to its loader and its default arm pose.
+
+Scenarios name their robot (``"paper"``, ``"tiago"``, ``"planar_chain"``) so that they stay small
+and picklable; every layer above turns the name into a robot here and nowhere else. A user adds
+a robot with :func:`register_robot`::
+
+    register_robot("my_robot", lambda **kw: MobileManipulator.from_urdf(...), default_arm=(0.0, 0.5))
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+from ..errors import ConfigError
+from .robot import MobileManipulator
+from .robots import load_paper_robot, load_tiago, planar_chain_robot
+
+__all__ = ["RobotEntry", "default_arm", "load_robot", "register_robot", "robot_entry", "robot_names"]
+
+#: The paper's initial arm angles (θ_1, θ_2) [rad] (Sec. 4).
+PAPER_INITIAL_ARM = (math.pi / 4, -math.pi / 2)
+#: TIAGo's default arm configuration [rad]: the hand in front of the base at table height.
+TIAGO_INITIAL_ARM = (0.2, -1.3, -0.2, 1.9, -1.57, 1.2, 0.0)
+
+
+class RobotEntry(NamedTuple):
+    """One robot of the registry.
+
+    Attributes:
+        name: Registry name.
+        loader: ``loader(load_geometry=..., **options) -> MobileManipulator``.
+        default_arm: Arm angles at t = 0 [rad] when a scenario gives none: a tuple, or a function of
+            the loaded robot (for robots whose arm length is an option).
+        description: One line for ``mobman-pin info`` and error messages.
+    """
+
+    name: str
+    loader: Callable[..., MobileManipulator]
+    default_arm: tuple[float, ...] | Callable[[MobileManipulator], tuple[float, ...]]
+    description: str = ""
+
+
+_REGISTRY: dict[str, RobotEntry] = {}
+
+
+def register_robot(
+    name: str,
+    loader: Callable[..., MobileManipulator],
+    *,
+    default_arm: tuple[float, ...] | Callable[[MobileManipulator], tuple[float, ...]],
+    description: str = "",
+) -> RobotEntry:
+    """Add (or replace) a robot of the registry; scenarios can then name it.
+
+    Args:
+        name: The name scenarios use.
+        loader: Called as ``loader(load_geometry=bool, **options)``; returns the robot.
+        default_arm: Arm angles at t = 0 [rad], or a function of the robot giving them.
+        description: One line for reports.
+
+    Raises:
+        ConfigError: If the name is not a non-empty string.
+    """
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"a robot's registry name must be a non-empty string, got {name!r}")
+    entry = RobotEntry(name, loader, default_arm, description)
+    _REGISTRY[name] = entry
+    _cached.cache_clear()
+    return entry
+
+
+def robot_names() -> tuple[str, ...]:
+    """Names of the registered robots."""
+    return tuple(_REGISTRY)
+
+
+def robot_entry(name: str) -> RobotEntry:
+    """The registry entry of ``name``; :class:`ConfigError` listing the registered names otherwise."""
+    try:
+        return _REGISTRY[name]
+    except (KeyError, TypeError):
+        raise ConfigError(
+            f"unknown robot {name!r}; valid choices: {', '.join(map(repr, _REGISTRY))}"
+        ) from None
+
+
+@functools.lru_cache(maxsize=16)
+def _cached(name: str, payload: float, options: str) -> MobileManipulator:
+    robot = robot_entry(name).loader(load_geometry=False, **json.loads(options))
+    return robot.with_payload(payload) if payload else robot
+
+
+def load_robot(
+    name: str, *, payload: float = 0.0, load_geometry: bool = False, **options: Any
+) -> MobileManipulator:
+    """The registered robot ``name`` with ``payload`` [kg] at its end effector.
+
+    Without geometry the robot is loaded once per process and shared (it is never modified by
+    the package; treat it as read-only). With ``load_geometry`` (for animations) it is loaded anew.
+
+    Raises:
+        ConfigError: For an unknown name.
+    """
+    entry = robot_entry(name)
+    if load_geometry:
+        robot = entry.loader(load_geometry=True, **options)
+        return robot.with_payload(payload) if payload else robot
+    return _cached(name, float(payload), json.dumps(options, sort_keys=True))
+
+
+def default_arm(name: str, robot: MobileManipulator | None = None) -> tuple[float, ...]:
+    """The default arm angles [rad] of a registered robot (loaded if the entry needs it)."""
+    entry = robot_entry(name)
+    if callable(entry.default_arm):
+        return tuple(entry.default_arm(robot if robot is not None else load_robot(name)))
+    return tuple(entry.default_arm)
+
+
+register_robot(
+    "paper",
+    load_paper_robot,
+    default_arm=PAPER_INITIAL_ARM,
+    description="the paper's robot (Table 2): differential drive and a 2-link planar arm",
+)
+register_robot(
+    "tiago",
+    load_tiago,
+    default_arm=TIAGO_INITIAL_ARM,
+    description="TIAGo (example-robot-data): differential drive and a 7-joint arm",
+)
+register_robot(
+    "planar_chain",
+    lambda load_geometry=False, **kw: planar_chain_robot(**kw),
+    default_arm=lambda robot: tuple(0.5 * (-1) ** k for k in range(robot.n_arm)),
+    description="the paper's platform with an n-link planar arm (option n), no URDF",
+)

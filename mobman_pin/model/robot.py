@@ -1,0 +1,668 @@
+"""A nonholonomic mobile manipulator on Pinocchio: coordinates, constraints, reduced dynamics.
+
+The paper (Sec. 2) writes the dynamics in generalized coordinates
+``q = [x, y, φ, θ_R, θ_L, θ_1 … θ_n]`` (eq. 1), constrained by ``A(q) q̇ = 0`` (eq. 2),
+and reduces them onto the feasible velocities ``ż = [θ̇_R, θ̇_L, θ̇_1 … θ̇_n]`` with
+``q̇ = S(q) ż`` (eq. 3), giving (eq. 6)
+
+.. code-block:: text
+
+    M(q) z̈ + C(q, ż) + G(q) = τ,      M = Sᵀ H S,   C = Sᵀ (H Ṡ ż + V),   G = Sᵀ g,   τ = Sᵀ E T.
+
+:class:`MobileManipulator` computes these with Pinocchio's CRBA and RNEA on the model with a
+planar root joint. In Pinocchio's own velocity coordinates (the planar joint's body-frame
+twist ``[v_x, v_y, ω]`` followed by the joint rates) the feasible-velocity map is a
+*constant* matrix ``S_pin`` (see :mod:`mobman_pin.constraints`), so ``Ṡ_pin = 0`` and
+
+.. code-block:: text
+
+    M = S_pinᵀ crba(q) S_pin,     C + G = S_pinᵀ nle(q, S_pin ż),     G = S_pinᵀ g(q).
+
+Both forms are the same physics: the kinetic energy ``½ żᵀ M ż`` does not depend on the
+coordinates the velocity is written in. See ``docs/model.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from ..errors import InputError, ModelError
+from ..validation import as_vector
+from .constraints import DiffDriveGeometry, wheel_geometry_from_model
+from .source import RobotSource
+from .urdf import load_urdf_model
+
+__all__ = ["ControlTerms", "Dynamics", "DynamicsRates", "MobileManipulator", "UnconstrainedDynamics"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class Dynamics(NamedTuple):
+    """The reduced dynamics of eq. 6 and the task kinematics of eqs. 4-5 at one state.
+
+    Attributes:
+        M: Inertia matrix in the feasible motion space, ``Sᵀ H S``, (h, h) [kg·m²] (per rad of the
+            wheel and joint angles).
+        C: Centripetal and Coriolis vector ``Sᵀ (H Ṡ ż + V)``, (h,) [N·m].
+        G: Gravity vector ``Sᵀ g``, (h,) [N·m] (zero for an arm moving in the horizontal plane).
+        J: Task Jacobian of the end-effector (x, y) with respect to ż (eq. 4), (2, h) [m/rad].
+        Jdot_dz: ``J̇ ż``, the end-effector acceleration when ``z̈ = 0`` (eq. 5), (2,) [m/s²].
+        S: Feasible-velocity matrix ``q̇ = S ż`` (eq. 3), (5 + n, h).
+        x_ee: End-effector position (x, y) in the world plane, (2,) [m].
+    """
+
+    M: np.ndarray
+    C: np.ndarray
+    G: np.ndarray
+    J: np.ndarray
+    Jdot_dz: np.ndarray
+    S: np.ndarray
+    x_ee: np.ndarray
+
+
+class DynamicsRates(NamedTuple):
+    """Time derivatives of ``M`` and ``J`` along the motion, for ``d/dt`` of a pseudo-inverse.
+
+    Attributes:
+        Mdot: ``Ṁ = S_pinᵀ (C_pin + C_pinᵀ) S_pin``, (h, h), with Pinocchio's Coriolis matrix.
+        Jdot: ``J̇``, (2, h); ``Jdot @ dz`` equals :attr:`Dynamics.Jdot_dz`.
+    """
+
+    Mdot: np.ndarray
+    Jdot: np.ndarray
+
+
+class ControlTerms(NamedTuple):
+    """What a controller needs at one state, from one CRBA, one RNEA and one kinematics pass.
+
+    Attributes:
+        M: Reduced inertia ``Sᵀ H S`` (h, h) [kg·m²].
+        CG: ``C + G`` (h,) [N·m] (the control laws only use the sum).
+        J: Task Jacobian of the end-effector (x, y) (2, h) [m/rad].
+        Jdot_dz: ``J̇ ż`` (2,) [m/s²].
+        x_ee: End-effector position (x, y) (2,) [m].
+    """
+
+    M: np.ndarray
+    CG: np.ndarray
+    J: np.ndarray
+    Jdot_dz: np.ndarray
+    x_ee: np.ndarray
+
+
+class UnconstrainedDynamics(NamedTuple):
+    """The dynamics of eq. 1 in the paper's coordinates, before the constraints are applied.
+
+    ``H q̈ + V + g + Aᵀ λ = E T``.
+
+    Attributes:
+        H: Inertia matrix, (5 + n, 5 + n).
+        V: Centripetal and Coriolis vector ``V(q, q̇)``, (5 + n,) [N, N·m].
+        g: Gravity vector, (5 + n,) [N, N·m].
+        A: Constraint matrix of eq. 2, (3, 5 + n).
+        E: Input transformation, (5 + n, h): the torques act on the wheel and arm coordinates.
+    """
+
+    H: np.ndarray
+    V: np.ndarray
+    g: np.ndarray
+    A: np.ndarray
+    E: np.ndarray
+
+
+def _symmetrize_upper(H: np.ndarray) -> np.ndarray:
+    """CRBA may fill only the upper triangle: mirror it."""
+    return np.triu(H) + np.triu(H, 1).T
+
+
+class MobileManipulator:
+    """A differential-drive platform carrying an arm, with the paper's coordinates.
+
+    Build it from a Pinocchio model whose root joint is planar (``pin.JointModelPlanar``),
+    with two driven wheel joints on the platform and an arm chain of one-degree-of-freedom
+    joints; every other joint must be locked beforehand (see :meth:`from_urdf`).
+
+    Coordinates (eqs. 1 and 3), used by every method:
+
+    - ``q = [x, y, φ, θ_R, θ_L, θ_1 … θ_n]`` (5 + n,) — platform position [m] and heading
+      [rad], wheel angles and arm joint angles [rad] (plain angles, not cos/sin);
+    - ``dz = [θ̇_R, θ̇_L, θ̇_1 … θ̇_n]`` (h,) = (2 + n,) [rad/s];
+    - ``tau`` (h,) [N·m], the torques of the same joints (``Sᵀ E = I``, so ``τ = T``).
+
+    Args:
+        model: Pinocchio model with a planar root joint. It is copied; the object never
+            modifies the model you pass.
+        right_wheel: Name of the right wheel joint.
+        left_wheel: Name of the left wheel joint.
+        ee_frame: Name of the end-effector frame.
+        arm_joints: Names of the arm joints in the order of ``θ_1 … θ_n``; by default every
+            other joint, in the model's (tree) order.
+        wheel_radius: Wheel radius [m]; by default the height of the wheel centres above the
+            planar frame.
+        half_track: Half the axle track ``b`` [m]; by default read from the wheel placements.
+        visual_model: Optional ``pin.GeometryModel`` of the visuals (for animation).
+        collision_model: Optional ``pin.GeometryModel`` of the collision shapes.
+        name: A name for reports.
+        source: How to build the robot again (:class:`~mobman_pin.model.source.RobotSource`).
+
+    Raises:
+        ModelError: If the model is not a planar-root differential drive with an arm of
+            one-degree-of-freedom joints, or a named joint or frame does not exist.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        right_wheel: str,
+        left_wheel: str,
+        ee_frame: str,
+        arm_joints: Sequence[str] | None = None,
+        wheel_radius: float | None = None,
+        half_track: float | None = None,
+        visual_model: pin.GeometryModel | None = None,
+        collision_model: pin.GeometryModel | None = None,
+        name: str | None = None,
+        source: RobotSource | None = None,
+    ) -> None:
+        self.model = pin.Model(model)
+        #: How to build this robot again (registry name or URDF, and payload); ``None`` for a
+        #: robot built in code. Results record it, so that they can be reloaded and animated.
+        self.source = source
+        self.visual_model = visual_model
+        self.collision_model = collision_model
+        self.name = name or model.name
+        m = self.model
+
+        roots = [j for j in range(1, m.njoints) if m.parents[j] == 0]
+        if len(roots) != 1 or m.joints[roots[0]].shortname() != "JointModelPlanar":
+            found = ", ".join(f"{m.names[j]!r} ({m.joints[j].shortname()})" for j in roots) or "none"
+            raise ModelError(
+                "the model must have exactly one root joint, of type JointModelPlanar "
+                f"(a URDF 'planar' joint, or root_joint=pin.JointModelPlanar()); found: {found}"
+            )
+        self._planar_id = roots[0]
+
+        names = list(m.names)[1:]
+        rid = self._joint_id(right_wheel, "right wheel")
+        lid = self._joint_id(left_wheel, "left wheel")
+        if rid == lid:
+            raise ModelError(f"the right and left wheel joints must differ, both are {right_wheel!r}")
+        others = [n for n in names if m.getJointId(n) not in (self._planar_id, rid, lid)]
+        if arm_joints is None:
+            arm_joints = others
+        else:
+            arm_joints = list(arm_joints)
+            for n in arm_joints:
+                self._joint_id(n, "arm")
+            extra = [n for n in others if n not in arm_joints]
+            if extra:
+                raise ModelError(
+                    f"joints {extra} are neither wheels nor in arm_joints; lock them "
+                    "(MobileManipulator.from_urdf(..., locked_joints=...)) or list them in arm_joints"
+                )
+            if len(set(arm_joints)) != len(arm_joints):
+                raise ModelError(f"arm_joints has repeated names: {arm_joints}")
+        arm_ids = [m.getJointId(n) for n in arm_joints]
+        for n, j in zip(arm_joints, arm_ids, strict=True):
+            if m.joints[j].nv != 1:
+                raise ModelError(
+                    f"arm joint {n!r} must have one degree of freedom, it is a "
+                    f"{m.joints[j].shortname()} with {m.joints[j].nv}"
+                )
+        if not m.existFrame(ee_frame):
+            frames = [f.name for f in m.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)]
+            raise ModelError(f"no frame named {ee_frame!r}; body frames of the model: {frames}")
+
+        self.right_wheel, self.left_wheel, self.ee_frame = right_wheel, left_wheel, ee_frame
+        self.arm_joints: tuple[str, ...] = tuple(arm_joints)
+        self.n_arm = len(arm_ids)
+        self.h = 2 + self.n_arm
+        self.nq = 5 + self.n_arm
+        self._ee_id = m.getFrameId(ee_frame)
+        self.geometry: DiffDriveGeometry = wheel_geometry_from_model(
+            m, self._planar_id, rid, lid, wheel_radius=wheel_radius, half_track=half_track
+        )
+
+        # Index maps between the paper's coordinates and Pinocchio's, by joint name.
+        z_ids = [rid, lid, *arm_ids]
+        self._pq = m.joints[self._planar_id].idx_q
+        self._pv = m.joints[self._planar_id].idx_v
+        self._iv = np.array([m.joints[j].idx_v for j in z_ids])
+        unbounded = [k for k, j in enumerate(z_ids) if m.joints[j].nq == 2]
+        bounded = [k for k, j in enumerate(z_ids) if m.joints[j].nq == 1]
+        self._ub_k = 3 + np.array(unbounded, dtype=int)  # positions in q of the cos/sin joints
+        self._ub_iq = np.array([m.joints[z_ids[k]].idx_q for k in unbounded], dtype=int)
+        self._b_k = 3 + np.array(bounded, dtype=int)
+        self._b_iq = np.array([m.joints[z_ids[k]].idx_q for k in bounded], dtype=int)
+
+        B = self.geometry.body_twist_map()
+        S_pin = np.zeros((m.nv, self.h))
+        S_pin[self._pv : self._pv + 3, :2] = B
+        S_pin[self._iv, np.arange(self.h)] = 1.0
+        self._S_pin = S_pin
+        self._B = B
+        A_pin = np.zeros((3, m.nv))
+        A_small = self.geometry.pinocchio_constraint_matrix()
+        A_pin[:, self._pv : self._pv + 3] = A_small[:, :3]
+        A_pin[:, self._iv[:2]] = A_small[:, 3:]
+        self._A_pin = A_pin
+        self._tau_pin = np.zeros(m.nv)
+        self._g0 = np.zeros(3)
+        self._data = m.createData()
+        self._a0 = np.zeros(m.nv)
+        self._q_template = pin.neutral(m)
+        # Pinocchio 4's Python crba returns the full matrix; older versions only the upper part.
+        H0 = pin.crba(m, self._data, pin.neutral(m))
+        self._crba_full = bool(np.allclose(H0, H0.T))
+        self._ub_any, self._b_any = bool(self._ub_iq.size), bool(self._b_iq.size)
+        self._Bx, self._By, self._Bw = (B[0, 0], B[0, 1]), (B[1, 0], B[1, 1]), (B[2, 0], B[2, 1])
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(
+        cls,
+        urdf_path: str | Path,
+        *,
+        right_wheel: str,
+        left_wheel: str,
+        ee_frame: str,
+        arm_joints: Sequence[str] | None = None,
+        locked_joints: dict[str, float] | Sequence[str] = (),
+        lock_other_joints: bool = False,
+        package_dirs: Sequence[str | Path] | None = None,
+        add_planar_root: bool = False,
+        load_geometry: bool = True,
+        wheel_radius: float | None = None,
+        half_track: float | None = None,
+        name: str | None = None,
+    ) -> MobileManipulator:
+        """Load a mobile manipulator from a URDF file.
+
+        Args:
+            urdf_path: Path of the URDF.
+            right_wheel: Name of the right wheel joint.
+            left_wheel: Name of the left wheel joint.
+            ee_frame: Name of the end-effector frame (a link name works).
+            arm_joints: Arm joints in the order ``θ_1 … θ_n`` (default: every joint left).
+            locked_joints: Joints to remove, as names (locked at their neutral value) or a
+                mapping name → value (locked there) [rad or m].
+            lock_other_joints: Also lock, at neutral, every joint that is not the planar
+                root, a wheel or in ``arm_joints`` (requires ``arm_joints``).
+            package_dirs: Folders that ``package://`` mesh paths resolve against.
+            add_planar_root: Add a ``JointModelPlanar`` root (for URDFs without a ``planar``
+                joint, such as TIAGo's). Otherwise the URDF itself must have one.
+            load_geometry: Also load the visual and collision geometry (for animation).
+            wheel_radius: Wheel radius [m] (default: from the URDF).
+            half_track: Half the axle track [m] (default: from the URDF).
+            name: A name for reports (default: the URDF's robot name).
+
+        Raises:
+            ModelError: If the file does not exist, cannot be parsed, or does not describe a
+                planar-root differential-drive mobile manipulator.
+        """
+        model, visual, collision = load_urdf_model(
+            urdf_path,
+            keep=(right_wheel, left_wheel, *(arm_joints or ())),
+            locked_joints=locked_joints,
+            lock_other_joints=lock_other_joints,
+            arm_joints_given=arm_joints is not None,
+            package_dirs=package_dirs,
+            add_planar_root=add_planar_root,
+            load_geometry=load_geometry,
+        )
+        options = {
+            "right_wheel": right_wheel,
+            "left_wheel": left_wheel,
+            "ee_frame": ee_frame,
+            "arm_joints": None if arm_joints is None else list(arm_joints),
+            "locked_joints": dict(locked_joints) if isinstance(locked_joints, dict) else list(locked_joints),
+            "lock_other_joints": lock_other_joints,
+            "package_dirs": [str(d) for d in (package_dirs or [])],
+            "add_planar_root": add_planar_root,
+            "wheel_radius": wheel_radius,
+            "half_track": half_track,
+            "name": name,
+        }
+        return cls(
+            model,
+            right_wheel=right_wheel,
+            left_wheel=left_wheel,
+            ee_frame=ee_frame,
+            arm_joints=arm_joints,
+            wheel_radius=wheel_radius,
+            half_track=half_track,
+            visual_model=visual,
+            collision_model=collision,
+            name=name,
+            source=RobotSource.urdf(urdf_path, options),
+        )
+
+    def _joint_id(self, name: str, role: str) -> int:
+        if not isinstance(name, str) or not self.model.existJointName(name):
+            raise ModelError(
+                f"no {role} joint named {name!r}; joints of the model: {list(self.model.names)[1:]}"
+            )
+        return self.model.getJointId(name)
+
+    def __repr__(self) -> str:
+        g = self.geometry
+        return (
+            f"MobileManipulator({self.name!r}, h={self.h}, wheels=({self.right_wheel!r}, "
+            f"{self.left_wheel!r}), arm={list(self.arm_joints)}, ee={self.ee_frame!r}, "
+            f"r={g.r:.4g} m, b={g.half_track:.4g} m)"
+        )
+
+    def with_payload(self, mass: float) -> MobileManipulator:
+        """A copy of the robot with a point mass ``mass`` [kg] at the end-effector frame.
+
+        The mass is added to the inertia of the body that carries the end-effector frame.
+        """
+        if (
+            isinstance(mass, bool)
+            or not isinstance(mass, numbers.Real)
+            or not (math.isfinite(mass) and mass >= 0)
+        ):
+            raise ModelError(f"payload mass must be a finite number ≥ 0 [kg], got {mass!r}")
+        mass = float(mass)
+        model = pin.Model(self.model)
+        frame = model.frames[self._ee_id]
+        jid = frame.parentJoint
+        model.inertias[jid] = model.inertias[jid] + pin.Inertia(
+            float(mass), frame.placement.translation, np.zeros((3, 3))
+        )
+        g = self.geometry
+        return MobileManipulator(
+            model,
+            right_wheel=self.right_wheel,
+            left_wheel=self.left_wheel,
+            ee_frame=self.ee_frame,
+            arm_joints=self.arm_joints,
+            wheel_radius=g.r,
+            half_track=g.half_track,
+            visual_model=self.visual_model,
+            collision_model=self.collision_model,
+            name=f"{self.name} + {mass:g} kg payload" if mass else self.name,
+            source=None if self.source is None else self.source.with_payload(self.source.payload + mass),
+        )
+
+    # ------------------------------------------------------------------ coordinates
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        """Names of the entries of ``q``: ``x, y, φ``, then the wheel and arm joint names."""
+        return ("x", "y", "phi", self.right_wheel, self.left_wheel, *self.arm_joints)
+
+    @property
+    def tau_limits(self) -> np.ndarray:
+        """Effort limits of the wheel and arm joints from the URDF, (h,) [N·m]."""
+        return self.model.effortLimit[self._iv].copy()
+
+    @property
+    def S_pin(self) -> np.ndarray:
+        """Constant feasible-velocity map in Pinocchio's velocity coordinates, (nv, h)."""
+        return self._S_pin.copy()
+
+    @property
+    def A_pin(self) -> np.ndarray:
+        """Constant constraint matrix on Pinocchio's velocity, ``A_pin v = 0``, (3, nv)."""
+        return self._A_pin.copy()
+
+    def _check_q(self, q) -> np.ndarray:
+        return as_vector(q, self.nq, "q", "= [x, y, φ, θ_R, θ_L, θ_1 … θ_n]")
+
+    def _check_dz(self, dz) -> np.ndarray:
+        return as_vector(dz, self.h, "dz", "= [θ̇_R, θ̇_L, θ̇_1 … θ̇_n]")
+
+    def _q_pin(self, q: np.ndarray) -> np.ndarray:
+        qp = self._q_template.copy()
+        p = self._pq
+        phi = float(q[2])
+        qp[p : p + 4] = q[0], q[1], math.cos(phi), math.sin(phi)
+        if self._ub_any:
+            ang = q[self._ub_k]
+            qp[self._ub_iq] = np.cos(ang)
+            qp[self._ub_iq + 1] = np.sin(ang)
+        if self._b_any:
+            qp[self._b_iq] = q[self._b_k]
+        return qp
+
+    def qdot(self, q: np.ndarray, dz: np.ndarray) -> np.ndarray:
+        """``q̇ = S(q) ż`` (5 + n,) without forming S; unchecked (the integrator's hot path)."""
+        wr, wl = float(dz[0]), float(dz[1])
+        Bx, By, Bw = self._Bx, self._By, self._Bw
+        vx, vy = Bx[0] * wr + Bx[1] * wl, By[0] * wr + By[1] * wl
+        phi = float(q[2])
+        c, s = math.cos(phi), math.sin(phi)
+        dq = np.empty(self.nq)
+        dq[0], dq[1], dq[2] = c * vx - s * vy, s * vx + c * vy, Bw[0] * wr + Bw[1] * wl
+        dq[3:] = dz
+        return dq
+
+    def to_pinocchio(self, q) -> np.ndarray:
+        """Pinocchio configuration (model.nq,) of the paper coordinates ``q`` (5 + n,)."""
+        return self._q_pin(self._check_q(q))
+
+    def from_pinocchio(self, q_pin) -> np.ndarray:
+        """Paper coordinates ``q`` of a Pinocchio configuration.
+
+        Angles of unbounded joints (cos/sin) come back in (−π, π]: the number of turns is
+        not in a Pinocchio configuration.
+        """
+        qp = as_vector(q_pin, self.model.nq, "q_pin")
+        q = np.zeros(self.nq)
+        p = self._pq
+        q[:2] = qp[p : p + 2]
+        q[2] = np.arctan2(qp[p + 3], qp[p + 2])
+        if self._ub_iq.size:
+            q[self._ub_k] = np.arctan2(qp[self._ub_iq + 1], qp[self._ub_iq])
+        if self._b_iq.size:
+            q[self._b_k] = qp[self._b_iq]
+        return q
+
+    def velocity_to_pinocchio(self, dz) -> np.ndarray:
+        """Pinocchio velocity ``v = S_pin ż`` (model.nv,) of the feasible velocities ``dz``."""
+        return self._S_pin @ self._check_dz(dz)
+
+    # ------------------------------------------------------------------ constraints
+    def constraint_matrix(self, q) -> np.ndarray:
+        """``A(q)`` of eq. 2, (3, 5 + n): no lateral slip, right wheel rolls, left wheel rolls."""
+        q = self._check_q(q)
+        return self.geometry.constraint_matrix(q[2], self.n_arm)
+
+    def _S(self, phi: float) -> np.ndarray:
+        c, s = np.cos(phi), np.sin(phi)
+        B = self._B
+        S = np.zeros((self.nq, self.h))
+        S[0, :2] = c * B[0] - s * B[1]
+        S[1, :2] = s * B[0] + c * B[1]
+        S[2, :2] = B[2]
+        S[3:, :] = np.eye(self.h)
+        return S
+
+    def feasible_velocity_matrix(self, q) -> np.ndarray:
+        """``S(q)`` of eq. 3, (5 + n, h), with ``A(q) S(q) = 0`` and ``q̇ = S ż``."""
+        return self._S(self._check_q(q)[2])
+
+    def feasible_velocity_matrix_dot(self, q, dz) -> np.ndarray:
+        """``Ṡ(q, ż)``, (5 + n, h): only the platform rows depend on ``φ``, ``φ̇ = ω``."""
+        q, dz = self._check_q(q), self._check_dz(dz)
+        c, s = np.cos(q[2]), np.sin(q[2])
+        B = self._B
+        w = B[2] @ dz[:2]
+        Sd = np.zeros((self.nq, self.h))
+        Sd[0, :2] = w * (-s * B[0] - c * B[1])
+        Sd[1, :2] = w * (c * B[0] - s * B[1])
+        return Sd
+
+    def input_matrix(self) -> np.ndarray:
+        """``E`` of eq. 1, (5 + n, h): the wheel and arm torques act on their own coordinates."""
+        E = np.zeros((self.nq, self.h))
+        E[3:, :] = np.eye(self.h)
+        return E
+
+    # ------------------------------------------------------------------ dynamics
+    def _mass_bias(self, qp: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Reduced ``M`` and ``C + G`` from CRBA and RNEA (``nonLinearEffects``)."""
+        m, d, Sp = self.model, self._data, self._S_pin
+        H = pin.crba(m, d, qp)
+        if not self._crba_full:
+            H = _symmetrize_upper(H)
+        nle = pin.nonLinearEffects(m, d, qp, v)
+        return Sp.T @ (H @ Sp), Sp.T @ nle
+
+    def constrained_acceleration(self, q: np.ndarray, dz: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``z̈`` (h,) from Pinocchio's KKT constrained dynamics on the unreduced model; unchecked.
+
+        ``pin.forwardDynamics`` solves ``H a + nle = τ_pin + A_pinᵀ λ``, ``A_pin a = 0`` (``A_pin``
+        constant, so no drift term); the feasible accelerations are the wheel and arm entries
+        of ``a`` (``a = S_pin z̈``). One C++ call: cheaper than CRBA + RNEA + a numpy solve.
+        """
+        tp = self._tau_pin
+        tp[self._iv] = tau
+        a = pin.forwardDynamics(
+            self.model, self._data, self._q_pin(q), self._S_pin @ dz, tp, self._A_pin, self._g0
+        )
+        return a[self._iv]
+
+    # ------------------------------------------------------------------ unchecked fast path
+    # The control loop's entry points: q and dz are trusted to be finite float arrays of the
+    # right shapes (the checked methods above and below validate them first).
+    def control_terms(self, q: np.ndarray, dz: np.ndarray) -> ControlTerms:
+        """``M, C + G, J, J̇ż, x_ee`` for a controller: one CRBA, one RNEA, one kinematics pass.
+
+        The same as :meth:`dynamics` without splitting ``G`` from ``C`` and without forming ``S``;
+        unchecked (the control loop's path).
+        """
+        m, d, Sp = self.model, self._data, self._S_pin
+        qp = self._q_pin(q)
+        v = Sp @ dz
+        M, CG = self._mass_bias(qp, v)
+        pin.forwardKinematics(m, d, qp, v, self._a0)
+        pin.computeJointJacobians(m, d)
+        fid = self._ee_id
+        J = pin.getFrameJacobian(m, d, fid, _LWA)[:2] @ Sp
+        Jdot_dz = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear[:2]
+        x_ee = pin.updateFramePlacement(m, d, fid).translation[:2]
+        return ControlTerms(M, CG, J, Jdot_dz, x_ee)
+
+    def mass_and_bias(self, q: np.ndarray, dz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Reduced ``M`` (h, h) and ``C + G`` (h,) [N·m] from CRBA and RNEA; unchecked."""
+        return self._mass_bias(self._q_pin(q), self._S_pin @ dz)
+
+    def control_rates(self, q: np.ndarray, dz: np.ndarray) -> DynamicsRates:
+        """:meth:`rates` without input validation (the control loop's path)."""
+        m, d, Sp = self.model, self._data, self._S_pin
+        qp, v = self._q_pin(q), Sp @ dz
+        Cor = pin.computeCoriolisMatrix(m, d, qp, v)
+        pin.computeJointJacobiansTimeVariation(m, d, qp, v)
+        Jd = pin.getFrameJacobianTimeVariation(m, d, self._ee_id, _LWA)[:2]
+        return DynamicsRates(Mdot=Sp.T @ (Cor + Cor.T) @ Sp, Jdot=Jd @ Sp)
+
+    def _dynamics(self, q: np.ndarray, dz: np.ndarray) -> Dynamics:
+        M, CG, J, Jdot_dz, x_ee = self.control_terms(q, dz)
+        G = self._S_pin.T @ pin.computeGeneralizedGravity(self.model, self._data, self._q_pin(q))
+        return Dynamics(M=M, C=CG - G, G=G, J=J, Jdot_dz=Jdot_dz, S=self._S(q[2]), x_ee=x_ee)
+
+    def dynamics(self, q: ArrayLike, dz: ArrayLike) -> Dynamics:
+        """The reduced dynamics (eq. 6) and task kinematics (eqs. 4-5) at ``(q, ż)``.
+
+        Args:
+            q: Configuration (5 + n,) ``[x, y, φ, θ_R, θ_L, θ_1 … θ_n]`` [m, m, rad, rad…].
+            dz: Feasible velocity (h,) ``[θ̇_R, θ̇_L, θ̇_1 … θ̇_n]`` [rad/s].
+
+        Returns:
+            :class:`Dynamics` with ``M, C, G, J, Jdot_dz, S, x_ee``.
+
+        Raises:
+            InputError: On a wrong shape or a non-finite entry.
+        """
+        d = self._dynamics(self._check_q(q), self._check_dz(dz))
+        if not (np.isfinite(d.M).all() and np.isfinite(d.C).all() and np.isfinite(d.Jdot_dz).all()):
+            raise InputError(
+                "the dynamics overflow at this state (C or J̇ż is not finite): "
+                f"|dz| = {float(np.abs(dz).max()):.3g} rad/s is too large"
+            )
+        return d
+
+    def rates(self, q, dz) -> DynamicsRates:
+        """``Ṁ`` and ``J̇`` at ``(q, ż)`` (exact, from Pinocchio's Coriolis matrix and ``J̇``).
+
+        Needed for ``d/dt J̄`` in eq. 17. ``S_pin`` is constant, so ``Ṁ = S_pinᵀ Ḣ_pin S_pin``
+        and ``Ḣ_pin = C_pin + C_pinᵀ`` (Pinocchio's Coriolis matrix is skew-consistent).
+        """
+        return self.control_rates(self._check_q(q), self._check_dz(dz))
+
+    def unconstrained_dynamics(self, q: ArrayLike, dq: ArrayLike) -> UnconstrainedDynamics:
+        """``H, V, g, A, E`` of eq. 1 in the paper's coordinates, from Pinocchio's CRBA and RNEA.
+
+        With ``T`` the map from Pinocchio's velocity to ``q̇`` (a rotation by ``φ`` of the
+        platform's linear velocity, then the joint rates in the paper's order),
+        ``H = T⁻ᵀ H_pin T⁻¹`` and ``V = T⁻ᵀ (nle_pin − g_pin + H_pin (d/dt T⁻¹) q̇)``.
+
+        Args:
+            q: Configuration (5 + n,).
+            dq: Generalized velocity ``q̇`` (5 + n,) — any, not only a feasible one.
+        """
+        q = self._check_q(q)
+        dq = as_vector(dq, self.nq, "dq", "= [ẋ, ẏ, φ̇, θ̇_R, θ̇_L, θ̇_1 … θ̇_n]")
+        m, d = self.model, self._data
+        c, s = np.cos(q[2]), np.sin(q[2])
+        # Tinv: q̇ (paper) → v (Pinocchio); its time derivative only rotates (ẋ, ẏ).
+        Tinv = np.zeros((m.nv, self.nq))
+        p = self._pv
+        Tinv[p : p + 2, :2] = [[c, s], [-s, c]]
+        Tinv[p + 2, 2] = 1.0
+        Tinv[self._iv, np.arange(3, self.nq)] = 1.0
+        dTinv_dq = np.zeros(m.nv)
+        dTinv_dq[p : p + 2] = dq[2] * np.array([[-s, c], [-c, -s]]) @ dq[:2]
+        qp = self._q_pin(q)
+        v = Tinv @ dq
+        H_pin = _symmetrize_upper(pin.crba(m, d, qp))
+        g_pin = pin.computeGeneralizedGravity(m, d, qp)
+        nle = pin.nonLinearEffects(m, d, qp, v)
+        H = Tinv.T @ H_pin @ Tinv
+        V = Tinv.T @ (nle - g_pin + H_pin @ dTinv_dq)
+        return UnconstrainedDynamics(
+            H=H,
+            V=V,
+            g=Tinv.T @ g_pin,
+            A=self.geometry.constraint_matrix(q[2], self.n_arm),
+            E=self.input_matrix(),
+        )
+
+    def forward_dynamics(self, q: ArrayLike, dz: ArrayLike, tau: ArrayLike) -> np.ndarray:
+        """Feasible accelerations ``z̈ = M⁻¹ (τ − C − G)`` (eq. 6), (h,) [rad/s²].
+
+        Args:
+            q: Configuration (5 + n,).
+            dz: Feasible velocity (h,) [rad/s].
+            tau: Wheel and arm joint torques (h,) [N·m].
+        """
+        q, dz = self._check_q(q), self._check_dz(dz)
+        tau = as_vector(tau, self.h, "tau", "= [τ_R, τ_L, τ_1 … τ_n] [N·m]")
+        M, CG = self._mass_bias(self._q_pin(q), self._S_pin @ dz)
+        return np.linalg.solve(M, tau - CG)
+
+    def end_effector_position(self, q) -> np.ndarray:
+        """End-effector (x, y) in the world plane, (2,) [m]."""
+        qp = self._q_pin(self._check_q(q))
+        pin.forwardKinematics(self.model, self._data, qp)
+        return pin.updateFramePlacement(self.model, self._data, self._ee_id).translation[:2].copy()
+
+    def platform_pose(self, q) -> np.ndarray:
+        """Platform pose ``(x, y, φ)`` of ``q`` (3,) [m, m, rad]."""
+        return self._check_q(q)[:3].copy()
+
+    def kinetic_energy(self, q, dz) -> float:
+        """Kinetic energy ``½ żᵀ M ż`` [J]."""
+        q, dz = self._check_q(q), self._check_dz(dz)
+        M, _ = self._mass_bias(self._q_pin(q), self._S_pin @ dz)
+        return 0.5 * float(dz @ M @ dz)

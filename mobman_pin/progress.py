@@ -1,0 +1,88 @@
+"""Progress of long work on standard error: a tqdm bar on a terminal, plain lines elsewhere.
+
+A log file or a CI console gets one line per tenth of the work (``label: 40% (8000/20001 steps)``)
+instead of a stream of carriage returns.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, TextIO
+
+__all__ = ["Progress"]
+
+
+class Progress:
+    """A progress report over ``total`` units; a context manager (closes on exit).
+
+    Args:
+        total: Units of work.
+        desc: Label of the work.
+        unit: Name of a unit (``"step"``, ``"run"``).
+        enabled: ``False``: report nothing.
+        stream: Where to write (default: standard error).
+    """
+
+    def __init__(
+        self, total: int, desc: str, unit: str, *, enabled: bool = True, stream: TextIO | None = None
+    ):
+        self.total, self.desc, self.unit = int(total), desc, unit
+        self.n = 0
+        self._stream = stream or sys.stderr
+        self._bar: Any = None
+        self._next_tenth = 1
+        self._enabled = enabled
+        self._start = time.perf_counter()
+        self._postfix = ""
+        if enabled and _isatty(self._stream):
+            from tqdm import tqdm
+
+            self._bar = tqdm(
+                total=self.total, desc=desc, unit=unit, leave=False, mininterval=0.5, file=self._stream
+            )
+
+    def update(self, k: int = 1) -> None:
+        """``k`` more units are done."""
+        self.n += k
+        if self._bar is not None:
+            self._bar.update(k)
+            return
+        if not self._enabled or self.total <= 0:
+            return
+        tenth = (10 * self.n) // self.total
+        if tenth >= self._next_tenth:
+            self._next_tenth = tenth + 1
+            extra = f", {self._postfix}" if self._postfix else ""
+            elapsed = time.perf_counter() - self._start
+            print(
+                f"{self.desc}: {100 * self.n // self.total}% ({self.n}/{self.total} {self.unit}s{extra}, "
+                f"{elapsed:.1f} s)",
+                file=self._stream,
+                flush=True,
+            )
+
+    def set_postfix(self, **values: Any) -> None:
+        """Extra information shown with the progress (e.g. ``errors=2``)."""
+        self._postfix = ", ".join(f"{k}={v}" for k, v in values.items())
+        if self._bar is not None:
+            self._bar.set_postfix(values, refresh=False)
+
+    def close(self) -> None:
+        """End the report (a terminal bar is removed)."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _isatty(stream: TextIO) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False

@@ -1,0 +1,44 @@
+"""The simulation layer: scenarios (nested configs), the composition root that turns one into a
+controller, plants (the :class:`~mobman_pin.sim.plant.Plant` protocol and the ideal plant), the
+closed loop and its recorded result."""
+
+from .assembly import PARTS, build_controller, initial_state, scenario_robot, torque_limits
+from .plant import IdealPlant, Plant, rk4_step
+from .result import SimulationResult
+from .scenario import (
+    FLAT_FIELDS,
+    ControlConfig,
+    FuzzyConfig,
+    LimitsConfig,
+    PlantConfig,
+    PlantKind,
+    RobotConfig,
+    Scenario,
+    field_names,
+    paper_scenario,
+)
+from .simulate import make_plant, simulate
+
+__all__ = [
+    "FLAT_FIELDS",
+    "PARTS",
+    "ControlConfig",
+    "FuzzyConfig",
+    "IdealPlant",
+    "LimitsConfig",
+    "Plant",
+    "PlantConfig",
+    "PlantKind",
+    "RobotConfig",
+    "Scenario",
+    "SimulationResult",
+    "build_controller",
+    "field_names",
+    "initial_state",
+    "make_plant",
+    "paper_scenario",
+    "rk4_step",
+    "scenario_robot",
+    "simulate",
+    "torque_limits",
+]

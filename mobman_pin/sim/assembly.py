@@ -1,0 +1,144 @@
+"""The composition root: a scenario becomes a robot, its torque limits, its initial state and a
+controller assembled from parts — here, and nowhere else.
+
+The control layer never sees a :class:`~mobman_pin.sim.scenario.Scenario`: each part is built
+from the config it needs and passed to :class:`~mobman_pin.control.controller.Controller`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..control.backstepping import BacksteppingController
+from ..control.controller import Controller
+from ..control.fuzzy import FuzzyTaskController
+from ..control.limits import make_limiter
+from ..control.task_space import PrioritizedLaw
+from ..errors import ConfigError
+from ..model.registry import default_arm, load_robot
+from ..model.robot import MobileManipulator
+from ..model.source import SourceKind
+from .scenario import Scenario
+
+__all__ = ["PARTS", "build_controller", "initial_state", "scenario_robot", "torque_limits"]
+
+#: Names of the parts :func:`build_controller` accepts as keyword arguments.
+PARTS: tuple[str, ...] = ("reference", "task_controller", "platform_controller", "law", "limiter")
+
+
+def _check_scenario(scenario: Any, who: str) -> Scenario:
+    if not isinstance(scenario, Scenario):
+        raise ConfigError(
+            f"{who}() takes a Scenario (see mobman_pin.paper_scenario), got {type(scenario).__name__}"
+        )
+    return scenario
+
+
+def scenario_robot(scenario: Scenario, robot: MobileManipulator | None = None) -> MobileManipulator:
+    """The robot of a run: ``robot`` if given (used as it is), else the registry's robot the
+    scenario names, with the scenario's payload (loaded once per process)."""
+    _check_scenario(scenario, "scenario_robot")
+    if robot is not None:
+        if not isinstance(robot, MobileManipulator):
+            raise ConfigError(f"robot must be a MobileManipulator, got {type(robot).__name__}")
+        return robot
+    return load_robot(scenario.robot.name, payload=scenario.robot.payload)
+
+
+def torque_limits(scenario: Scenario, robot: MobileManipulator | None = None) -> np.ndarray:
+    """The torque limits (h,) [N·m] of a run: the scenario's (one number or one per joint), or the URDF's.
+
+    Raises:
+        ConfigError: If the scenario gives a number of limits other than one or h, or the URDF's
+            limits are missing (zero or infinite).
+    """
+    robot = scenario_robot(_check_scenario(scenario, "torque_limits"), robot)
+    given = scenario.limits.tau_limits
+    if given is None:
+        lim = robot.tau_limits
+        if not np.all(np.isfinite(lim)) or np.any(lim <= 0):
+            raise ConfigError(
+                f"the URDF of {robot.name!r} gives no usable effort limits ({lim.tolist()} N·m); "
+                "set tau_limits"
+            )
+        return lim
+    if isinstance(given, float):
+        return np.full(robot.h, given)
+    if len(given) != robot.h:
+        raise ConfigError(
+            f"tau_limits must be one number or {robot.h} numbers (one per joint "
+            f"{list(robot.coordinate_names[3:])}), got {len(given)}"
+        )
+    return np.array(given, dtype=float)
+
+
+def initial_state(
+    scenario: Scenario, robot: MobileManipulator | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, ż)`` at t = 0: the scenario's pose and arm angles (or the robot's default), wheels at 0, at rest.
+
+    Raises:
+        ConfigError: If the number of arm angles does not fit the robot.
+    """
+    robot = scenario_robot(_check_scenario(scenario, "initial_state"), robot)
+    arm = scenario.robot.initial_arm
+    if arm is None:
+        src = robot.source
+        name = src.name if src is not None and src.kind is SourceKind.REGISTRY else scenario.robot.name
+        arm = default_arm(name, robot)
+    if len(arm) != robot.n_arm:
+        raise ConfigError(
+            f"initial_arm must have {robot.n_arm} angles for the robot {robot.name!r} "
+            f"(joints {list(robot.arm_joints)}), got {len(arm)}"
+        )
+    q = np.concatenate([scenario.robot.initial_pose, [0.0, 0.0], arm])
+    return q, np.zeros(robot.h)
+
+
+def build_controller(scenario: Scenario, robot: MobileManipulator | None = None, **parts: Any) -> Controller:
+    """The controller of a scenario, assembled from its parts; any part can be given instead.
+
+    Default parts: ``reference`` = the scenario's trajectory (eq. 23); ``task_controller`` = the
+    fuzzy controller per axis (Sec. 3.1); ``platform_controller`` = backstepping (eqs. 20-22);
+    ``law`` = :class:`~mobman_pin.control.task_space.PrioritizedLaw` with the scenario's weighting
+    and law; ``limiter`` = the scenario's hard-limit mechanism, or ``None``. The protocols are in
+    :mod:`mobman_pin.control.parts`.
+
+    Args:
+        scenario: The scenario (:func:`mobman_pin.paper_scenario`).
+        robot: The robot (default: the one the scenario names).
+        **parts: Parts to use instead of the scenario's, by name (:data:`PARTS`), e.g.
+            ``task_controller=MyPD()``. ``limiter=None`` switches the limits off.
+
+    Raises:
+        ConfigError: For an unknown part name or a scenario that does not fit the robot.
+    """
+    scenario = _check_scenario(scenario, "build_controller")
+    unknown = sorted(set(parts) - set(PARTS))
+    if unknown:
+        raise ConfigError(f"unknown controller part(s) {unknown}; valid names: {', '.join(PARTS)}")
+    robot = scenario_robot(scenario, robot)
+    lim = torque_limits(scenario, robot)
+    c, lc = scenario.control, scenario.limits
+    defaults = {
+        "reference": lambda: scenario.trajectory,
+        "task_controller": lambda: FuzzyTaskController(
+            scenario.fuzzy.scaling, resolution=scenario.fuzzy.resolution
+        ),
+        "platform_controller": lambda: BacksteppingController(robot.geometry, scenario.platform),
+        "law": lambda: PrioritizedLaw(
+            c.law, c.weighting, lim, jbar_dot=c.jbar_dot, damping_threshold=c.damping_threshold
+        ),
+        "limiter": lambda: make_limiter(
+            lc.mechanism,
+            lim,
+            weighting=c.weighting,
+            fallback=lc.fallback,
+            qp_solver=lc.qp_solver,
+            joint_names=robot.coordinate_names[3:],
+        ),
+    }
+    built = {name: parts[name] if name in parts else make() for name, make in defaults.items()}
+    return Controller(robot, arm_damping=c.arm_damping, **built)

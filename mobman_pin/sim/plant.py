@@ -1,0 +1,114 @@
+"""Plants: what the controller's torques act on. The :class:`Plant` protocol, and the ideal plant.
+
+A plant holds the state ``(q, ż)`` in the package's coordinates and advances it under a torque
+held over one control period (zero-order hold). :func:`mobman_pin.simulate` accepts any object
+with the protocol's methods: recording, metrics, figures and animations do not depend on which.
+
+:class:`IdealPlant` integrates the reduced dynamics of eq. 6 with classical RK4: ``q̇ = S(q) ż``
+(eq. 3) and ``z̈ = M⁻¹ (τ − C − G)``, wheels that roll without slipping whatever force that takes.
+Its accelerations come from Pinocchio's KKT constrained dynamics on the unreduced model
+(``pin.forwardDynamics`` with the constraint Jacobian); the first stage of each step uses the
+reduction ``M⁻¹ (τ − C − G)`` from CRBA and RNEA — the two agree to rounding
+(tests/test_robot.py), and the first stage is then bit for bit the acceleration the controller
+predicts.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from ..model.robot import MobileManipulator
+from ..validation import integer
+
+__all__ = ["IdealPlant", "Plant", "rk4_step"]
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """The plant protocol. ``diagnostics() -> dict`` is optional: if a plant has it, it is called
+    after :meth:`reset` and after every :meth:`step`, and each key is recorded as an array over time
+    (``SimulationResult.diagnostics``)."""
+
+    def reset(self, q: np.ndarray, dz: np.ndarray) -> None:
+        """Start from ``q`` (5 + n,) and ``ż`` (h,) [rad/s]."""
+        ...
+
+    def step(self, tau: np.ndarray, dt: float) -> None:
+        """Advance by ``dt`` [s] under the torques ``tau`` (h,) [N·m], held constant."""
+        ...
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current ``(q, ż)`` in the package's coordinates."""
+        ...
+
+
+def _derivative(robot: MobileManipulator, q: np.ndarray, dz: np.ndarray, tau: np.ndarray):
+    return robot.qdot(q, dz), robot.constrained_acceleration(q, dz, tau)
+
+
+def rk4_step(
+    robot: MobileManipulator,
+    q: np.ndarray,
+    dz: np.ndarray,
+    tau: np.ndarray,
+    h: float,
+    ddz0: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One RK4 step of length ``h`` [s] from ``(q, ż)`` under the constant torque ``tau`` [N·m].
+
+    Args:
+        robot: The robot.
+        q: Configuration (5 + n,).
+        dz: Feasible velocity (h,) [rad/s].
+        tau: Torques (h,) [N·m], held over the step.
+        h: Step length [s].
+        ddz0: ``z̈`` at ``(q, ż)`` if already known (saves the first stage's KKT solve).
+
+    Returns:
+        ``(q, ż)`` at the end of the step.
+    """
+    if ddz0 is None:
+        k1q, k1z = _derivative(robot, q, dz, tau)
+    else:
+        k1q, k1z = robot.qdot(q, dz), ddz0
+    k2q, k2z = _derivative(robot, q + 0.5 * h * k1q, dz + 0.5 * h * k1z, tau)
+    k3q, k3z = _derivative(robot, q + 0.5 * h * k2q, dz + 0.5 * h * k2z, tau)
+    k4q, k4z = _derivative(robot, q + h * k3q, dz + h * k3z, tau)
+    s = h / 6.0
+    return q + s * (k1q + 2.0 * (k2q + k3q) + k4q), dz + s * (k1z + 2.0 * (k2z + k3z) + k4z)
+
+
+class IdealPlant:
+    """The reduced dynamics of eq. 6 integrated with RK4, ``substeps`` steps per control period.
+
+    Args:
+        robot: The robot.
+        substeps: RK4 steps per call of :meth:`step`.
+    """
+
+    def __init__(self, robot: MobileManipulator, substeps: int = 1) -> None:
+        self.robot = robot
+        self.substeps = integer(substeps, "plant_substeps", 1)
+        self._q = np.zeros(robot.nq)
+        self._dz = np.zeros(robot.h)
+
+    def reset(self, q: np.ndarray, dz: np.ndarray) -> None:
+        """Start from ``(q, ż)``."""
+        self._q = np.array(q, dtype=float)
+        self._dz = np.array(dz, dtype=float)
+
+    def step(self, tau: np.ndarray, dt: float) -> None:
+        """``substeps`` RK4 steps of ``dt / substeps`` [s] under ``tau`` [N·m]."""
+        robot, q, dz = self.robot, self._q, self._dz
+        h = dt / self.substeps
+        M, CG = robot.mass_and_bias(q, dz)
+        ddz0 = np.linalg.inv(M) @ (tau - CG)  # the reduction, bit for bit the controller's prediction
+        for k in range(self.substeps):
+            q, dz = rk4_step(robot, q, dz, tau, h, ddz0 if k == 0 else None)
+        self._q, self._dz = q, dz
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current ``(q, ż)``."""
+        return self._q, self._dz

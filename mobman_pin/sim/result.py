@@ -1,0 +1,310 @@
+"""What a simulation recorded: :class:`SimulationResult`, its metrics, and its files (.npz, .csv)."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import zipfile
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, InputError, MobmanError
+from ..files import atomic_write
+from ..model.robot import MobileManipulator
+from ..model.source import RobotSource
+from .scenario import Scenario
+
+__all__ = ["SimulationResult"]
+
+#: The recorded arrays, in the order of the .npz file.
+ARRAYS = (
+    "t",
+    "q",
+    "dz",
+    "tau",
+    "tau_unlimited",
+    "ee",
+    "ee_desired",
+    "ee_error",
+    "platform_error",
+    "heading_error",
+    "u_T",
+    "damping",
+    "limit_active",
+    "task_error",
+    "tau_limits",
+)
+_DIAG = "diagnostics/"
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """What a simulation recorded, at every control step ``t_i = i·dt``, i = 0 … N−1.
+
+    Attributes:
+        t: Times (N,) [s].
+        q: Configurations (N, 5 + n) ``[x, y, φ, θ_R, θ_L, θ_1 … θ_n]``.
+        dz: Feasible velocities (N, h) [rad/s].
+        tau: Torques applied over ``[t_i, t_{i+1})`` (N, h) [N·m].
+        tau_unlimited: Torques of the control law before a limit mechanism (N, h) [N·m].
+        ee: End-effector task coordinates (N, m) [m].
+        ee_desired: Desired end-effector task coordinates (N, m) [m].
+        ee_error: ``x_d − x_ee`` (N, m) [m].
+        platform_error: ``(x_P^d − x_P, y_P^d − y_P)`` (N, 2) [m], world frame.
+        heading_error: ``e_3`` of eq. 21 (N,) [rad].
+        u_T: Task acceleration commands (N, m) [m/s²].
+        damping: ``λ²`` of the damped pseudo-inverse (N,).
+        limit_active: Whether the limit mechanism changed the torque (N,) bool.
+        task_error: Task-acceleration error the applied torque introduces (N,) [m/s²].
+        tau_limits: Torque limits (h,) [N·m].
+        scenario: The scenario that was run.
+        wall_time: Seconds the run took.
+        robot_source: How to build the robot again (registry name or URDF, payload); ``None``
+            for a robot built in code.
+        diagnostics: What the plant reported at every step (``Plant.diagnostics``), name → (N, …).
+        robot: The robot the run used (in memory only: not saved; see :meth:`resolve_robot`).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dz: np.ndarray
+    tau: np.ndarray
+    tau_unlimited: np.ndarray
+    ee: np.ndarray
+    ee_desired: np.ndarray
+    ee_error: np.ndarray
+    platform_error: np.ndarray
+    heading_error: np.ndarray
+    u_T: np.ndarray
+    damping: np.ndarray
+    limit_active: np.ndarray
+    task_error: np.ndarray
+    tau_limits: np.ndarray
+    scenario: Scenario
+    wall_time: float = 0.0
+    robot_source: RobotSource | None = None
+    diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
+    robot: MobileManipulator | None = field(default=None, repr=False)
+
+    @property
+    def torque_ratio(self) -> np.ndarray:
+        """``|τ_i| / τ_i^lim`` (N, h)."""
+        return np.abs(self.tau) / self.tau_limits
+
+    def resolve_robot(self, *, visuals: bool = False) -> MobileManipulator:
+        """The robot of this run: the one it ran on, or built again from :attr:`robot_source`.
+
+        Args:
+            visuals: The robot must have its visual geometry (to animate it).
+
+        Raises:
+            ConfigError: If the run's robot was built in code and is no longer in memory.
+        """
+        robot = self.robot
+        if robot is not None and (not visuals or robot.visual_model is not None):
+            return robot
+        if self.robot_source is None:
+            if robot is not None:
+                return robot
+            raise ConfigError(
+                "this result's robot was built in code (it has no registry name or URDF): pass robot="
+            )
+        return self.robot_source.load(load_geometry=visuals)
+
+    # ------------------------------------------------------------------ files
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the result as ``.npz`` (arrays under their names, the scenario and robot as JSON).
+
+        Written to a temporary file in the same folder, then renamed: a failed write leaves
+        no partial file.
+        """
+        path = Path(path)
+        arrays: dict[str, Any] = {k: getattr(self, k) for k in ARRAYS}
+        arrays["scenario"] = np.array(self.scenario.to_json())
+        arrays["wall_time"] = np.array(self.wall_time)
+        if self.robot_source is not None:
+            arrays["robot_source"] = np.array(self.robot_source.to_json())
+        for k, v in self.diagnostics.items():
+            arrays[_DIAG + k] = v
+
+        def write(tmp: str) -> None:
+            with open(tmp, "wb") as f:
+                np.savez_compressed(f, **arrays)
+
+        return atomic_write(path, write)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> SimulationResult:
+        """Read a result written by :meth:`save`, checking what it holds.
+
+        Raises:
+            InputError: If the file is missing, is not a readable ``.npz``, lacks an array, holds
+                arrays whose shapes or values do not fit each other and the scenario, or its
+                scenario is not valid (the message names the file and what is wrong).
+        """
+        path = Path(path)
+        where = repr(str(path))
+        if not path.is_file():
+            raise InputError(f"no result file at {where}")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                missing = [k for k in (*ARRAYS, "scenario") if k not in z.files]
+                if missing:
+                    raise InputError(f"{where} is not a mobman_pin result: missing {missing}")
+                arrays = {k: z[k] for k in ARRAYS}
+                scenario_text = str(z["scenario"])
+                wall = float(z["wall_time"]) if "wall_time" in z.files else 0.0
+                source_text = str(z["robot_source"]) if "robot_source" in z.files else None
+                diag = {k[len(_DIAG) :]: z[k] for k in z.files if k.startswith(_DIAG)}
+        except InputError:
+            raise
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+            raise InputError(f"{where} is not a readable mobman_pin result (.npz): {exc}") from None
+        try:
+            scenario = Scenario.from_json(scenario_text)
+            source = None if source_text is None else RobotSource.from_json(source_text)
+        except MobmanError as exc:
+            raise InputError(f"{where} holds an invalid scenario or robot record: {exc}") from None
+        _check_arrays(arrays, scenario, where)
+        return cls(
+            **arrays,
+            scenario=scenario,
+            wall_time=wall if math.isfinite(wall) else 0.0,
+            robot_source=source,
+            diagnostics=diag,
+        )
+
+    def to_csv(self, path: str | os.PathLike, coordinate_names: tuple[str, ...] | None = None) -> Path:
+        """Write the time series as CSV, one row per control step (atomic).
+
+        Args:
+            path: The file.
+            coordinate_names: Names of the entries of ``q`` (default: the robot's, if known).
+        """
+        nq = self.q.shape[1]
+        if coordinate_names is None and self.robot is not None:
+            coordinate_names = self.robot.coordinate_names
+        qn = (
+            list(coordinate_names)
+            if coordinate_names
+            else ["x", "y", "phi"] + [f"q{k}" for k in range(3, nq)]
+        )
+        zn = qn[3:]
+        axes = ("x", "y", "z", "rx", "ry", "rz")[: self.ee.shape[1]]
+        header = (
+            ["t"]
+            + [f"q_{n}" for n in qn]
+            + [f"dz_{n}" for n in zn]
+            + [f"tau_{n}" for n in zn]
+            + [f"ee_{a}" for a in axes]
+            + [f"ee_{a}_desired" for a in axes]
+            + [f"ee_error_{a}" for a in axes]
+            + ["platform_error_x", "platform_error_y", "heading_error", "limit_active", "task_error"]
+        )
+        cols = np.column_stack(
+            [
+                self.t,
+                self.q,
+                self.dz,
+                self.tau,
+                self.ee,
+                self.ee_desired,
+                self.ee_error,
+                self.platform_error,
+                self.heading_error,
+                self.limit_active.astype(float),
+                self.task_error,
+            ]
+        )
+
+        def write(tmp: str) -> None:
+            with open(tmp, "w", newline="", encoding="utf-8") as f:
+                w = csv.writer(f)
+                w.writerow(header)
+                w.writerows(np.char.mod("%.10g", cols).tolist())
+
+        return atomic_write(path, write)
+
+    # ------------------------------------------------------------------ metrics
+    def metrics(self, settle_tol: float = 0.01) -> dict[str, float]:
+        """Summary numbers: peaks, RMS and final errors, settling time, limit activity.
+
+        Args:
+            settle_tol: Error norm [m] below which the end effector counts as settled.
+        """
+        ee = np.linalg.norm(self.ee_error, axis=1)
+        pl = np.linalg.norm(self.platform_error, axis=1)
+        outside = np.flatnonzero(ee > settle_tol)
+        settle = (
+            0.0
+            if outside.size == 0
+            else (float(self.t[outside[-1] + 1]) if outside[-1] + 1 < ee.size else math.inf)
+        )
+        ratio = self.torque_ratio
+        return {
+            "max_torque_ratio": float(ratio.max()),
+            "max_abs_tau": float(np.abs(self.tau).max()),
+            "ee_rms_error": float(np.sqrt(np.mean(ee**2))),
+            "ee_final_error": float(ee[-1]),
+            "ee_peak_error_after_1s": float(ee[self.t >= 1.0].max()) if np.any(self.t >= 1.0) else math.nan,
+            "platform_rms_error": float(np.sqrt(np.mean(pl**2))),
+            "platform_final_error": float(pl[-1]),
+            "settling_time": settle,
+            "limit_active_fraction": float(np.mean(self.limit_active)),
+            "wall_time": float(self.wall_time),
+        }
+
+
+def _check_arrays(a: dict[str, np.ndarray], scenario: Scenario, where: str) -> None:
+    """Shapes and values of loaded arrays against each other and the scenario (InputError otherwise)."""
+
+    def bad(msg: str) -> InputError:
+        return InputError(f"{where} is not a consistent mobman_pin result: {msg}")
+
+    for k, v in a.items():
+        kinds = "b" if k == "limit_active" else "iuf"
+        if v.dtype.kind not in kinds:
+            raise bad(f"{k} has dtype {v.dtype}")
+    t = a["t"]
+    if t.ndim != 1 or t.size < 1:
+        raise bad(f"t must be a non-empty vector, has shape {t.shape}")
+    n = t.size
+    if n != scenario.n_steps + 1:
+        raise bad(f"it holds {n} steps, its scenario has {scenario.n_steps + 1}")
+    lim = a["tau_limits"]
+    if lim.ndim != 1 or lim.size < 3:
+        raise bad(f"tau_limits must be a vector of h ≥ 3 limits, has shape {lim.shape}")
+    h = lim.size
+    m = a["ee"].shape[1] if a["ee"].ndim == 2 else -1
+    if m < 1:
+        raise bad(f"ee must be (N, m), has shape {a['ee'].shape}")
+    shapes = {
+        "q": (n, h + 3),
+        "dz": (n, h),
+        "tau": (n, h),
+        "tau_unlimited": (n, h),
+        "ee": (n, m),
+        "ee_desired": (n, m),
+        "ee_error": (n, m),
+        "u_T": (n, m),
+        "platform_error": (n, 2),
+        "heading_error": (n,),
+        "damping": (n,),
+        "limit_active": (n,),
+        "task_error": (n,),
+    }
+    for k, shape in shapes.items():
+        if a[k].shape != shape:
+            raise bad(f"{k} has shape {a[k].shape}, expected {shape} (N = {n} steps, h = {h}, m = {m})")
+    for k, v in a.items():
+        if k != "limit_active" and not np.all(np.isfinite(v)):
+            raise bad(f"{k} holds non-finite values")
+    if np.any(lim <= 0):
+        raise bad("tau_limits must be positive")
+    if not np.allclose(t, scenario.dt * np.arange(n), rtol=0, atol=1e-9 * max(1.0, scenario.duration)):
+        raise bad(f"t is not i·dt with the scenario's dt = {scenario.dt} s")

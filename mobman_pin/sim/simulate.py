@@ -1,0 +1,182 @@
+"""Closed-loop simulation of a scenario (paper Sec. 4): a controller at ``1/dt`` with zero-order
+hold, on any plant, recorded step by step."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..control.controller import Controller
+from ..errors import ConfigError, SimulationError
+from ..model.robot import MobileManipulator
+from ..progress import Progress
+from .assembly import build_controller, initial_state, scenario_robot, torque_limits
+from .plant import IdealPlant, Plant
+from .result import SimulationResult
+from .scenario import PlantKind, Scenario
+
+__all__ = ["make_plant", "simulate"]
+
+_PLANT_METHODS = ("reset", "step", "state")
+
+
+def make_plant(scenario: Scenario, robot: MobileManipulator) -> Plant:
+    """The plant a scenario names (``scenario.plant.kind``) for ``robot``."""
+    kind = scenario.plant.kind
+    if kind is PlantKind.IDEAL:
+        return IdealPlant(robot, scenario.plant.substeps)
+    raise ConfigError(f"plant {kind.value!r} is not available")  # pragma: no cover - every kind is handled
+
+
+def _check_plant(plant: object) -> Plant:
+    missing = [m for m in _PLANT_METHODS if not callable(getattr(plant, m, None))]
+    if missing:
+        raise ConfigError(
+            f"plant must implement the Plant protocol (reset(q, dz), step(tau, dt), state()); "
+            f"{type(plant).__name__} lacks {', '.join(missing)}"
+        )
+    return plant  # type: ignore[return-value]
+
+
+class _Recorder:
+    """Preallocated arrays of a run, filled step by step."""
+
+    def __init__(self, n: int, nq: int, h: int, m: int) -> None:
+        self.q, self.dz = np.empty((n, nq)), np.empty((n, h))
+        self.tau, self.tau_unlimited = np.empty((n, h)), np.empty((n, h))
+        self.ee, self.ee_error, self.u_T = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+        self.heading_error, self.damping, self.task_error = np.empty(n), np.empty(n), np.empty(n)
+        self.limit_active = np.zeros(n, dtype=bool)
+        self.diagnostics: dict[str, list] = {}
+
+    def record(self, i: int, q, dz, out) -> None:
+        self.q[i], self.dz[i] = q, dz
+        self.tau[i], self.tau_unlimited[i] = out.tau, out.tau_unlimited
+        self.ee[i], self.ee_error[i], self.u_T[i] = out.ee, out.ee_error, out.u_T
+        self.heading_error[i], self.damping[i] = out.platform_e[2], out.damping
+        self.limit_active[i], self.task_error[i] = out.limit_active, out.task_error
+
+    def record_diagnostics(self, values: dict) -> None:
+        for k, v in values.items():
+            self.diagnostics.setdefault(str(k), []).append(np.asarray(v, dtype=float))
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    robot: MobileManipulator | None = None,
+    plant: Plant | None = None,
+    controller: Controller | None = None,
+    progress: bool = False,
+) -> SimulationResult:
+    """Run a scenario: the controller at ``1/dt`` with zero-order hold on a plant, recorded.
+
+    Args:
+        scenario: What to simulate (:func:`mobman_pin.paper_scenario`).
+        robot: The robot to use instead of the one the scenario names (e.g. a custom URDF); the
+            controller's model and the default plant use it.
+        plant: Any object with the :class:`~mobman_pin.sim.plant.Plant` protocol (default: the
+            plant the scenario names, the ideal one).
+        controller: A controller to use instead of :func:`mobman_pin.build_controller`'s (for
+            example with a part of your own).
+        progress: Show a progress bar (tqdm) on standard error.
+
+    Returns:
+        The recorded :class:`SimulationResult`.
+
+    Raises:
+        SimulationError: If the state or the torque becomes non-finite (the message names the time).
+        ConfigError: If the scenario does not fit the robot, or ``plant`` lacks a protocol method.
+    """
+    if not isinstance(scenario, Scenario):
+        raise ConfigError(
+            f"simulate() takes a Scenario (see mobman_pin.paper_scenario), got {type(scenario).__name__}"
+        )
+    if controller is not None:
+        if not isinstance(controller, Controller):
+            raise ConfigError(
+                f"controller must be a Controller (build_controller), got {type(controller).__name__}"
+            )
+        robot = controller.robot if robot is None else robot
+    robot = scenario_robot(scenario, robot)
+    lim = torque_limits(scenario, robot)
+    q, dz = initial_state(scenario, robot)
+    if controller is None:
+        controller = build_controller(scenario, robot)
+    controller.reset()
+    plant = _check_plant(make_plant(scenario, robot) if plant is None else plant)
+    plant.reset(q, dz)
+    diagnose = getattr(plant, "diagnostics", None)
+    diagnose = diagnose if callable(diagnose) else None
+
+    n = scenario.n_steps + 1
+    dt = scenario.dt
+    t_arr = dt * np.arange(n)
+    rec: _Recorder | None = None
+    bar = Progress(n, scenario.label, "step", enabled=progress)
+    start = time.perf_counter()
+    # Divergence is detected below and reported with its time; numpy's overflow warnings on
+    # the way there would only add noise.
+    try:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            if diagnose is not None:
+                first_diag = diagnose()
+            for i in range(n):
+                t = float(t_arr[i])
+                try:
+                    out = controller.step(t, q, dz)
+                except np.linalg.LinAlgError as exc:
+                    raise SimulationError(
+                        f"the controller failed at t = {t:.4f} s: {exc} (the state diverged?)"
+                    ) from exc
+                tau = out.tau
+                if not math.isfinite(float(tau.sum())):
+                    raise SimulationError(f"the controller's torque became non-finite at t = {t:.4f} s")
+                if rec is None:
+                    rec = _Recorder(n, robot.nq, robot.h, len(out.ee))
+                    if diagnose is not None:
+                        rec.record_diagnostics(first_diag)
+                rec.record(i, q, dz, out)
+                if i == n - 1:
+                    break
+                plant.step(tau, dt)
+                q, dz = plant.state()
+                if diagnose is not None:
+                    rec.record_diagnostics(diagnose())
+                if not math.isfinite(float(q.sum() + dz.sum())):
+                    raise SimulationError(
+                        f"the state became non-finite at t = {t + dt:.4f} s (step {i + 1} of {n - 1}); "
+                        "try a smaller dt or lower gains"
+                    )
+                if i % 500 == 499:
+                    bar.update(500)
+            bar.update(n - bar.n)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - start
+    assert rec is not None
+    reference = controller.reference
+    return SimulationResult(
+        t=t_arr,
+        q=rec.q,
+        dz=rec.dz,
+        tau=rec.tau,
+        tau_unlimited=rec.tau_unlimited,
+        ee=rec.ee,
+        ee_desired=np.asarray(reference.task(t_arr).x, dtype=float),
+        ee_error=rec.ee_error,
+        platform_error=np.asarray(reference.platform_path(t_arr), dtype=float) - rec.q[:, :2],
+        heading_error=rec.heading_error,
+        u_T=rec.u_T,
+        damping=rec.damping,
+        limit_active=rec.limit_active,
+        task_error=rec.task_error,
+        tau_limits=lim,
+        scenario=scenario,
+        wall_time=wall,
+        robot_source=robot.source,
+        diagnostics={k: np.stack(v) for k, v in rec.diagnostics.items()},
+        robot=robot,
+    )

@@ -1,0 +1,81 @@
+"""The metrics of a finished run, as sweep tables and the reproduction report them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..model.robot import MobileManipulator
+from ..sim.result import SimulationResult
+
+__all__ = ["METRIC_COLUMNS", "constraint_drift", "result_metrics"]
+
+#: Metric columns of a sweep table, in order (NaN where a failed run has no value).
+METRIC_COLUMNS: tuple[str, ...] = (
+    "max_torque_ratio",
+    "max_abs_tau",
+    "ee_rms_error",
+    "ee_final_error",
+    "ee_peak_error_after_1s",
+    "platform_rms_error",
+    "platform_final_error",
+    "settling_time",
+    "limit_active_fraction",
+    "constraint_drift",
+    "heading_drift",
+    "tau_limit_min",
+    "tau_limit_max",
+    "wall_time",
+)
+
+
+def constraint_drift(result: SimulationResult, robot: MobileManipulator | None = None) -> dict[str, float]:
+    """How far the recorded motion is from the nonholonomic constraints ``A(q) q̇ = 0`` (eq. 2).
+
+    Two measures:
+
+    * ``constraint_drift`` [m/s]: ``max_i ‖A(q_i) q̇_i‖`` with ``q̇_i`` the second-order central
+      differences of the recorded ``q`` (second-order one-sided at both ends). The ideal plant
+      integrates ``q̇ = S(q) ż`` with ``A S = 0``, so the continuous motion has no drift; this
+      measures the slip of the *discrete* trajectory, and includes the finite-difference error
+      ``O(dt² ‖q⃛‖)`` — it is an upper bound on the integrator's slip, small when both are.
+    * ``heading_drift`` [rad]: ``max_i |(φ_i − B₃·θ_w,i) − (φ_0 − B₃·θ_w,0)|``. The heading
+      row of the constraints, ``φ̇ = B₃ · (θ̇_R, θ̇_L)``, is integrable, so this is an exact
+      position-level invariant: RK4 keeps it to round-off, and anything more is a bug (or slip).
+
+    Args:
+        result: A simulation result.
+        robot: Its robot (for the wheel geometry); by default the result's own.
+
+    Returns:
+        ``{"constraint_drift": ..., "heading_drift": ...}`` (NaN for a run of one sample).
+    """
+    robot = result.resolve_robot() if robot is None else robot
+    g = robot.geometry
+    q = np.asarray(result.q, dtype=float)
+    n = q.shape[0]
+    if n < 2:
+        return {"constraint_drift": math.nan, "heading_drift": math.nan}
+    dt = float(result.t[1] - result.t[0])
+    dq = np.gradient(q, dt, axis=0, edge_order=2 if n >= 3 else 1)
+    residual = np.einsum("nij,nj->ni", g.constraint_matrix(q[:, 2], robot.n_arm), dq)
+    invariant = q[:, 2] - q[:, 3:5] @ g.body_twist_map()[2]
+    return {
+        "constraint_drift": float(np.linalg.norm(residual, axis=1).max()),
+        "heading_drift": float(np.abs(invariant - invariant[0]).max()),
+    }
+
+
+def result_metrics(result: SimulationResult, robot: MobileManipulator | None = None) -> dict[str, float]:
+    """The metric columns of one finished run (:data:`METRIC_COLUMNS`, plus any further
+    :meth:`SimulationResult.metrics` keys).
+
+    ``wall_time`` is the simulation loop's time [s] as recorded in the result.
+    """
+    m = {k: float(v) for k, v in result.metrics().items()}
+    m.update(constraint_drift(result, robot))
+    lim = np.asarray(result.tau_limits, dtype=float)
+    m["tau_limit_min"], m["tau_limit_max"] = float(lim.min()), float(lim.max())
+    m["wall_time"] = float(result.wall_time)
+    return m

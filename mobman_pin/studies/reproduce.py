@@ -1,0 +1,312 @@
+"""The reproduction of the paper's Sec. 4: every weighting, the claims table, figures, animations.
+
+The paper's three claims (Sec. 4):
+
+(a) all tracking errors tend to zero;
+(b) with the inertia-only weighting (eq. 8) the initial torques of joints 1 and 2 are about
+    32 and 15 N·m (Fig. 10);
+(c) with the inertia + torque-limit weighting (eq. 13) every torque stays under 10 N·m (Fig. 11).
+
+:func:`reproduce` runs the paper scenario for each weighting (and control law, and limit
+mechanism), measures what each claim is about, and writes the figures, a claims table
+(Markdown and CSV), a metrics table and, optionally, the HTML animations.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..control.redundancy import WEIGHTINGS
+from ..errors import InputError, SimulationError
+from ..files import atomic_write
+from ..sim.result import SimulationResult
+from ..sim.scenario import Scenario, paper_scenario
+from ..sim.simulate import simulate
+
+__all__ = ["Run", "claims_table", "default_runs", "reproduce", "run_folder", "run_metrics"]
+
+#: Claim (b) of the paper: initial torques of joints 1 and 2 with the inertia weighting [N·m].
+PAPER_INITIAL_TORQUES = (32.0, 15.0)
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of the reproduction: a label and its scenario."""
+
+    label: str
+    scenario: Scenario
+
+
+def default_runs(duration: float | None = None, limits: Sequence[str] = ("scale", "qp")) -> list[Run]:
+    """The runs of the reproduction: each weighting with eq. 17 and with the acceleration-resolved
+    law, then the hard-limit mechanisms with the acceleration-resolved law."""
+    over = {} if duration is None else {"duration": duration}
+    runs = [Run(f"{w}/eq17", paper_scenario(w, control_law="eq17", **over)) for w in WEIGHTINGS]
+    runs += [
+        Run(f"{w}/acceleration", paper_scenario(w, control_law="acceleration", **over)) for w in WEIGHTINGS
+    ]
+    for mech in limits:
+        for w in ("inertia", "torque"):
+            runs.append(
+                Run(
+                    f"{w}/acceleration/{mech}",
+                    paper_scenario(w, control_law="acceleration", limits=mech, **over),
+                )
+            )
+    return runs
+
+
+def run_folder(label: str) -> str:
+    """The folder of a run: its label with ``/`` as ``_`` (``inertia/eq17`` → ``inertia_eq17``)."""
+    return label.replace("/", "_").replace(" ", "_")
+
+
+def _first_time(t: np.ndarray, mask: np.ndarray) -> float:
+    idx = np.flatnonzero(mask)
+    return float(t[idx[0]]) if idx.size else math.nan
+
+
+def run_metrics(res: SimulationResult) -> dict[str, float]:
+    """What the claims are about, measured on one run.
+
+    Returns peak torques per joint and when they occur, the initial torques, the settling
+    time (end-effector error below 1 cm for good), final errors, and the first time after 1 s
+    at which any torque exceeds twice its limit (a late burst: the instability of
+    minimum-torque-norm schemes, Hollerbach & Suh 1987).
+    """
+    m = res.metrics()
+    ratio = res.torque_ratio
+    peak_k = np.abs(res.tau).argmax(axis=0)
+    h = res.tau.shape[1]
+    out: dict[str, float] = {}
+    for k in range(h):
+        out[f"tau0_{k}"] = float(res.tau[0, k])
+        out[f"peak_{k}"] = float(np.abs(res.tau[peak_k[k], k]))
+        out[f"peak_time_{k}"] = float(res.t[peak_k[k]])
+    late = res.t > 1.0
+    out["late_burst_time"] = _first_time(res.t[late], ratio[late].max(axis=1) > 2.0)
+    out["late_peak_ratio"] = float(ratio[late].max()) if np.any(late) else math.nan
+    out["late_peak_time"] = float(res.t[late][ratio[late].max(axis=1).argmax()]) if np.any(late) else math.nan
+    out.update(m)
+    return out
+
+
+def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
+    """Rows ``claim, paper, measured, verdict`` from the metrics of the runs (keyed by label)."""
+    rows = []
+    eq17 = {k: v for k, v in metrics.items() if k.endswith("/eq17")}
+
+    def fmt(x, unit=""):
+        return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3g}{unit}"
+
+    # (a)
+    for label, m in eq17.items():
+        ok = (
+            m["ee_final_error"] < 1e-3
+            and m["platform_final_error"] < 1e-2
+            and math.isnan(m["late_burst_time"])
+        )
+        rows.append(
+            {
+                "claim": f"(a) tracking errors tend to zero — {label}",
+                "paper": "all errors → 0 (Figs. 8-9)",
+                "measured": (
+                    f"final ‖e_ee‖ = {fmt(m['ee_final_error'], ' m')}, final ‖e_P‖ = "
+                    f"{fmt(m['platform_final_error'], ' m')}, settling (1 cm) {fmt(m['settling_time'], ' s')}"
+                ),
+                "verdict": "holds" if ok else "does not hold",
+            }
+        )
+    # (b)
+    if "inertia/eq17" in metrics:
+        m = metrics["inertia/eq17"]
+        t1, t2 = abs(m["tau0_2"]), abs(m["tau0_3"])
+        near = abs(t1 - 32) <= 0.15 * 32 and abs(t2 - 15) <= 0.15 * 15
+        rows.append(
+            {
+                "claim": "(b) inertia weighting: initial torques of joints 1, 2",
+                "paper": "≈ 32 and 15 N·m (Fig. 10)",
+                "measured": (
+                    f"|τ₁(0)| = {t1:.3g}, |τ₂(0)| = {t2:.3g} N·m; peaks {m['peak_2']:.3g} N·m at "
+                    f"{m['peak_time_2']:.3g} s and {m['peak_3']:.3g} N·m at {m['peak_time_3']:.3g} s"
+                ),
+                "verdict": "holds approximately (with the gains of the paper scenario)"
+                if near
+                else "does not hold",
+            }
+        )
+    # (c)
+    for label in ("paper/eq17", "torque/eq17", "paper/acceleration", "torque/acceleration"):
+        if label in metrics:
+            m = metrics[label]
+            ok = m["max_torque_ratio"] <= 1.0
+            burst = (
+                ""
+                if math.isnan(m["late_burst_time"])
+                else (
+                    f"; late burst from {m['late_burst_time']:.3g} s, "
+                    f"peak {m['late_peak_ratio']:.3g}× the limit "
+                    f"at {m['late_peak_time']:.3g} s"
+                )
+            )
+            rows.append(
+                {
+                    "claim": f"(c) every |τ| ≤ 10 N·m — {label}",
+                    "paper": "all torques < 10 N·m (Fig. 11)",
+                    "measured": (
+                        f"max |τ| = {m['max_abs_tau']:.3g} N·m "
+                        f"({m['max_torque_ratio']:.3g}× the limit){burst}"
+                    ),
+                    "verdict": "holds" if ok else "does not hold",
+                }
+            )
+    for label, m in metrics.items():
+        if label.count("/") == 2:
+            rows.append(
+                {
+                    "claim": f"(c) every |τ| ≤ 10 N·m — {label} (hard limits, this package)",
+                    "paper": "—",
+                    "measured": (
+                        f"max |τ|/τ_lim = {m['max_torque_ratio']:.6g}; "
+                        f"limit active {100 * m['limit_active_fraction']:.3g}% of steps; "
+                        f"ee RMS error {m['ee_rms_error']:.3g} m; settling {fmt(m['settling_time'], ' s')}"
+                    ),
+                    "verdict": "holds" if m["max_torque_ratio"] <= 1 + 1e-9 else "does not hold",
+                }
+            )
+    return rows
+
+
+def _write_atomic_text(path: Path, text: str) -> None:
+    def write(tmp: str) -> None:
+        Path(tmp).write_text(text, encoding="utf-8")
+
+    atomic_write(path, write)
+
+
+def _markdown(rows: list[dict[str, str]], columns: Sequence[str]) -> str:
+    out = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    out += ["| " + " | ".join(str(r[c]).replace("|", "\\|") for c in columns) + " |" for r in rows]
+    return "\n".join(out) + "\n"
+
+
+def _csv(rows: list[dict], columns: Sequence[str]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(columns), extrasaction="ignore")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def reproduce(
+    out_dir: str | os.PathLike,
+    *,
+    runs: Sequence[Run] | None = None,
+    html: bool = True,
+    plots: bool = True,
+    progress: bool = False,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, dict[str, float]]:
+    """Run the reproduction and write its files into ``out_dir``.
+
+    Files: ``claims.md``, ``claims.csv``, ``metrics.csv``, per run ``<label>/result.npz`` and
+    (with ``plots``) its four figures, ``torques_by_weighting.png``, and (with ``html``)
+    ``<label>/animation.html`` for the main runs.
+
+    Args:
+        out_dir: Output folder (created if missing).
+        runs: The runs (default: :func:`default_runs`).
+        html: Write the HTML animations.
+        plots: Write the PNG figures.
+        progress: Show progress bars.
+        log: Called with one line per finished run.
+
+    Returns:
+        The metrics of each run, keyed by label (a run that diverged has ``status`` = error).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if not os.access(out, os.W_OK):
+        raise InputError(f"cannot write into {str(out)!r}")
+    runs = list(runs) if runs is not None else default_runs()
+    visuals: dict[str, object] = {}  # robots with their visuals, loaded once for all the animations
+    results: dict[str, SimulationResult] = {}
+    metrics: dict[str, dict[str, float]] = {}
+    for run in runs:
+        folder = out / run_folder(run.label)
+        folder.mkdir(exist_ok=True)
+        try:
+            res = simulate(run.scenario, progress=progress)
+        except SimulationError as exc:
+            metrics[run.label] = {"status": f"error: {exc}"}
+            if log:
+                log(f"{run.label}: {exc}")
+            continue
+        results[run.label] = res
+        m = run_metrics(res)
+        metrics[run.label] = m
+        res.save(folder / "result.npz")
+        if plots:
+            from ..viz.figures import plot_result
+
+            plot_result(res, folder, title=run.label)
+        if html:
+            from ..viz.html import animate_result
+
+            key = res.robot_source.to_json() if res.robot_source is not None else ""
+            if key not in visuals:
+                visuals[key] = res.resolve_robot(visuals=True)
+            animate_result(res, folder / "animation.html", robot=visuals[key])
+        if log:
+            log(
+                f"{run.label}: max |τ| {m['max_abs_tau']:.3g} N·m, "
+                f"final ee error {m['ee_final_error']:.2e} m, "
+                f"{res.wall_time:.1f} s"
+            )
+    if plots:
+        from ..viz.figures import plot_overview, plot_torque_comparison
+
+        sel = {k: v for k, v in results.items() if k in ("inertia/eq17", "paper/eq17", "torque/eq17")}
+        if sel:
+            plot_torque_comparison(
+                sel,
+                out / "torques_by_weighting.png",
+                zoom=0.15,
+                title="Arm torques: inertia (Fig. 10) vs eq. 13 (Fig. 11); paper = inertia exactly",
+            )
+        sel = {k: v for k, v in results.items() if k.count("/") == 2 or k == "inertia/acceleration"}
+        if sel:
+            plot_torque_comparison(
+                sel,
+                out / "torques_with_limits.png",
+                zoom=0.3,
+                title="Arm torques with hard limits (this package)",
+            )
+        if "inertia/eq17" in results:
+            sel = {
+                k: results[k]
+                for k in ("inertia/eq17", "paper/eq17", "torque/eq17", "inertia/acceleration/qp")
+                if k in results
+            }
+            plot_overview(results["inertia/eq17"], sel, out / "overview.png")
+    rows = claims_table({k: v for k, v in metrics.items() if "status" not in v})
+    rows += [
+        {"claim": f"run {label}", "paper": "—", "measured": v["status"], "verdict": "run stopped"}
+        for label, v in metrics.items()
+        if "status" in v
+    ]
+    cols = ("claim", "paper", "measured", "verdict")
+    _write_atomic_text(out / "claims.md", _markdown(rows, cols))
+    _write_atomic_text(out / "claims.csv", _csv(rows, cols))
+    keys = sorted({k for m in metrics.values() for k in m})
+    table = [{"run": label, **m} for label, m in metrics.items()]
+    _write_atomic_text(out / "metrics.csv", _csv(table, ["run", *keys]))
+    return metrics
