@@ -146,9 +146,10 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--tau-limit",
         type=float,
+        nargs="+",
         default=None,
         metavar="NM",
-        help="torque limit of every joint [N·m] (default: the URDF's, 10)",
+        help="torque limits [N·m]: one for every joint, or one per joint (default: the URDF's)",
     )
     s.add_argument(
         "--set",
@@ -244,7 +245,9 @@ def _simulate_scenario(args):
     over["robot"] = args.robot
     over["control_law"] = args.law
     over["limits"] = None if args.limits == "none" else args.limits
-    for name, value in (("duration", args.duration), ("dt", args.dt), ("tau_limits", args.tau_limit)):
+    if args.tau_limit is not None:
+        over["tau_limits"] = args.tau_limit[0] if len(args.tau_limit) == 1 else tuple(args.tau_limit)
+    for name, value in (("duration", args.duration), ("dt", args.dt)):
         if value is not None:
             over[name] = value
     scenario = paper_scenario(args.weighting, **over)

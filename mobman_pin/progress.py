@@ -1,7 +1,9 @@
 """Progress of long work on standard error: a tqdm bar on a terminal, plain lines elsewhere.
 
-A log file or a CI console gets one line per tenth of the work (``label: 40% (8000/20001 steps)``)
-instead of a stream of carriage returns.
+A log file or a CI console gets plain lines instead of a stream of carriage returns: one at a
+tenth of the work when at least :data:`LOG_INTERVAL` seconds have passed since the last
+(``label: 40% (8000/20001 steps, 12.3 s)``), and a last one when the work ends if any was
+printed. Work that ends within the interval prints nothing.
 """
 
 from __future__ import annotations
@@ -10,7 +12,10 @@ import sys
 import time
 from typing import Any, TextIO
 
-__all__ = ["Progress"]
+__all__ = ["LOG_INTERVAL", "Progress"]
+
+#: Seconds at least between two progress lines when standard error is not a terminal.
+LOG_INTERVAL = 5.0
 
 
 class Progress:
@@ -33,7 +38,8 @@ class Progress:
         self._bar: Any = None
         self._next_tenth = 1
         self._enabled = enabled
-        self._start = time.perf_counter()
+        self._start = self._last = time.perf_counter()
+        self._printed = False
         self._postfix = ""
         if enabled and _isatty(self._stream):
             from tqdm import tqdm
@@ -53,14 +59,19 @@ class Progress:
         tenth = (10 * self.n) // self.total
         if tenth >= self._next_tenth:
             self._next_tenth = tenth + 1
-            extra = f", {self._postfix}" if self._postfix else ""
-            elapsed = time.perf_counter() - self._start
-            print(
-                f"{self.desc}: {100 * self.n // self.total}% ({self.n}/{self.total} {self.unit}s{extra}, "
-                f"{elapsed:.1f} s)",
-                file=self._stream,
-                flush=True,
-            )
+            now = time.perf_counter()
+            if now - self._last >= LOG_INTERVAL:
+                self._line(now)
+
+    def _line(self, now: float) -> None:
+        extra = f", {self._postfix}" if self._postfix else ""
+        print(
+            f"{self.desc}: {100 * self.n // max(self.total, 1)}% ({self.n}/{self.total} {self.unit}s{extra}, "
+            f"{now - self._start:.1f} s)",
+            file=self._stream,
+            flush=True,
+        )
+        self._last, self._printed = now, True
 
     def set_postfix(self, **values: Any) -> None:
         """Extra information shown with the progress (e.g. ``errors=2``)."""
@@ -73,6 +84,9 @@ class Progress:
         if self._bar is not None:
             self._bar.close()
             self._bar = None
+        elif self._printed and self._enabled:
+            self._line(time.perf_counter())
+            self._printed = False
 
     def __enter__(self) -> Progress:
         return self

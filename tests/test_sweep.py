@@ -213,7 +213,10 @@ def test_order_duplicates_and_any_executor():
     assert sweep([]).empty
 
 
-def test_progress_bar_over_runs(capfd):
+def test_progress_bar_over_runs(capfd, monkeypatch):
+    import mobman_pin.progress
+
+    monkeypatch.setattr(mobman_pin.progress, "LOG_INTERVAL", 0.0)  # a line at every tenth
     scenarios = [mobman_pin.paper_scenario(duration=0.05, k1=k) for k in (1.0, 1.5, 2.0)]
     with ThreadPoolExecutor(1) as ex:
         sweep(scenarios, executor=ex, progress=True, name="demo")

@@ -217,9 +217,11 @@ def reproduce(
 ) -> dict[str, dict[str, float]]:
     """Run the reproduction and write its files into ``out_dir``.
 
-    Files: ``claims.md``, ``claims.csv``, ``metrics.csv``, per run ``<label>/result.npz`` and
-    (with ``plots``) its four figures, ``torques_by_weighting.png``, and (with ``html``)
-    ``<label>/animation.html`` for the main runs.
+    Files: ``claims.md``, ``claims.csv``, ``metrics.csv``, ``torques_by_weighting.png``,
+    ``torques_with_limits.png``, ``overview.png``, and per finished run a folder
+    (:func:`run_folder`: ``inertia_eq17`` …) with ``result.npz``, its four figures
+    (:data:`~mobman_pin.viz.figures.FIGURE_FILES`, with ``plots``) and ``animation.html``
+    (with ``html``).
 
     Args:
         out_dir: Output folder (created if missing).
@@ -241,16 +243,16 @@ def reproduce(
     results: dict[str, SimulationResult] = {}
     metrics: dict[str, dict[str, float]] = {}
     for run in runs:
-        folder = out / run_folder(run.label)
-        folder.mkdir(exist_ok=True)
         try:
             res = simulate(run.scenario, progress=progress)
         except SimulationError as exc:
             metrics[run.label] = {"status": f"error: {exc}"}
             if log:
-                log(f"{run.label}: {exc}")
+                log(f"{run.scenario.label}: {exc}")
             continue
         results[run.label] = res
+        folder = out / run_folder(run.label)
+        folder.mkdir(exist_ok=True)
         m = run_metrics(res)
         metrics[run.label] = m
         res.save(folder / "result.npz")
@@ -267,7 +269,7 @@ def reproduce(
             animate_result(res, folder / "animation.html", robot=visuals[key])
         if log:
             log(
-                f"{run.label}: max |τ| {m['max_abs_tau']:.3g} N·m, "
+                f"{run.scenario.label}: max |τ| {m['max_abs_tau']:.3g} N·m, "
                 f"final ee error {m['ee_final_error']:.2e} m, "
                 f"{res.wall_time:.1f} s"
             )

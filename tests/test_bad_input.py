@@ -1,0 +1,336 @@
+"""Nothing a user types ends in a traceback: every bad value, file or interruption a tester tried
+gives the package's typed error (one line, exit code 2 on the command line), before any folder is
+created or any work is done; a killed sweep leaves no process behind."""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import mobman_pin as mp
+from mobman_pin import ConfigError, InputError, MobmanError, ModelError, SimulationResult
+from mobman_pin.cli import main
+from mobman_pin.sim.scenario import FLAT_FIELDS, Scenario
+
+CLI = [sys.executable, "-m", "mobman_pin.cli"]
+
+
+def _cli(*args: str, timeout: float = 120, env=None) -> subprocess.CompletedProcess:
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=timeout, env=env)
+
+
+# ----------------------------------------------------------------------------- the command line
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--set", "payload=abc"], "payload must be a finite number ≥ 0 [kg], got 'abc'"),
+        (["--set", "arm_damping=abc"], "arm_damping must be a finite number ≥ 0 [1/s], got 'abc'"),
+        (["--set", "initial_pose=abc"], "initial_pose must be 3 finite numbers"),
+        (["--set", "initial_pose=3"], "initial_pose must be 3 finite numbers"),
+        (["--set", "initial_arm=ab"], "initial_arm must be a sequence of finite angles"),
+        (["--set", "initial_arm=(1.0, 2.0, 3.0)"], "initial_arm must have 2 angles"),
+        (["--set", "jbar_dot=maybe"], "jbar_dot must be a boolean (true/false, yes/no, 1/0), got 'maybe'"),
+        (["--set", "weighting=mass"], "use --weighting instead"),
+        (["--set", "k9=1"], "unknown scenario option(s) ['k9']"),
+        (["--set", "nonsense"], "--set takes NAME=VALUE"),
+        (["--dt", "1e-9"], "needs 2e+10 control steps"),
+        (["--dt", "0.6", "--duration", "1"], "must be a whole number of control periods"),
+        (["--duration", "nan"], "duration must be a positive finite number"),
+        (["--tau-limit", "-1"], "tau_limits must be a positive finite number"),
+        (["--robot", "tiago", "--tau-limit", "1", "2"], "tau_limits must be one number or 9"),
+    ],
+)
+def test_simulate_refuses_bad_values_in_one_line(tmp_path, args, words):
+    out = tmp_path / "never"
+    p = _cli("simulate", "--out", str(out), "--quiet", *args)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mobman-pin simulate: error: "), p.stderr
+    assert words in lines[0]
+    assert not out.exists(), "a refused run must not create its output folder"
+
+
+def test_jbar_dot_booleans_are_parsed(tmp_path):
+    for text, value in (("no", False), ("yes", True), ("0", False), ("true", True), ("False", False)):
+        assert mp.paper_scenario(jbar_dot=text).control.jbar_dot is value
+    code = main(["simulate", "--out", str(tmp_path), "--duration", "0.002", "--quiet", "--no-plots",
+                 "--set", "jbar_dot=no"])  # fmt: skip
+    assert code == 0 and SimulationResult.load(tmp_path / "result.npz").scenario.control.jbar_dot is False
+
+
+def test_sweep_refuses_a_bad_scheduler_address(tmp_path):
+    p = _cli("sweep", "speed", "--out", str(tmp_path / "s"), "--scheduler", "notaurl", "--quiet")
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "scheduler must be an address such as tcp://127.0.0.1:8786, got 'notaurl'" in p.stderr
+    assert not (tmp_path / "s").exists()
+
+
+def test_a_failed_run_leaves_no_folder(tmp_path):
+    out = tmp_path / "diverged"
+    code = main(
+        [
+            "simulate",
+            "--out",
+            str(out),
+            "--dt",
+            "0.05",
+            "--duration",
+            "5",
+            "--set",
+            "K_pv=1000",
+            "--set",
+            "K_pw=1000",
+            "--quiet",
+        ]
+    )  # fmt: skip (diverges: 50 ms control period, stiff gains)
+    assert code == 2 and not out.exists()
+
+
+def test_a_reused_folder_holds_only_the_last_runs_files(tmp_path):
+    out = tmp_path / "d"
+    assert main(["simulate", "--out", str(out), "--duration", "0.2", "--html", "--csv", "--quiet"]) == 0
+    first = {p.name for p in out.iterdir()}
+    assert {"result.npz", "result.csv", "animation.html", "paths.png", "torques.png"} <= first
+    (out / "notes.txt").write_text("mine")  # a file the package did not write is never touched
+    assert main(["simulate", "--out", str(out), "--duration", "0.1", "--no-plots", "--quiet"]) == 0
+    assert {p.name for p in out.iterdir()} == {"result.npz", "mobman-run.json", "notes.txt"}
+    assert SimulationResult.load(out / "result.npz").scenario.duration == 0.1
+
+
+# ----------------------------------------------------------------------------- the API
+@pytest.mark.parametrize(
+    "make, error, words",
+    [
+        (lambda: mp.paper_scenario(payload=None), ConfigError, "payload"),
+        (lambda: mp.paper_scenario(arm_damping=None), ConfigError, "arm_damping"),
+        (lambda: mp.paper_scenario(duration=1, dt=0.6), ConfigError, "whole number of control periods"),
+        (lambda: mp.paper_scenario(dt=1e-9), ConfigError, "control steps"),
+        (lambda: mp.paper_scenario(jbar_dot="no?"), ConfigError, "jbar_dot must be a boolean"),
+        (lambda: mp.paper_scenario(limits=["qp"]), ConfigError, "unknown limits"),
+        (lambda: mp.paper_scenario(weighting=3), ConfigError, "unknown weighting 3"),
+        (lambda: mp.paper_scenario(fuzzy_resolution=2.5), ConfigError, "fuzzy_resolution"),
+        (lambda: mp.paper_scenario(k1=True), ConfigError, "k1"),
+        (lambda: Scenario.from_json("{x"), ConfigError, "cannot be parsed"),
+        (lambda: Scenario.from_json("[1, 2]"), ConfigError, "must be an object"),
+        (lambda: mp.load_paper_robot().with_payload("1"), ModelError, "payload mass"),
+        (lambda: mp.simulate("inertia"), ConfigError, "takes a Scenario"),
+        (lambda: mp.build_controller(mp.paper_scenario(), robot="paper"), ConfigError, "MobileManipulator"),
+    ],
+)
+def test_api_refuses_bad_values_with_typed_errors(make, error, words):
+    with pytest.raises(error, match=words.replace("(", r"\(").replace(")", r"\)")):
+        make()
+
+
+def test_numpy_scalars_are_numbers():
+    for lim in (np.int64(10), np.float32(10.0), np.float64(10.0)):
+        s = mp.paper_scenario(tau_limits=lim, duration=0.01)
+        assert s.limits.tau_limits == 10.0 and isinstance(s.limits.tau_limits, float)
+        np.testing.assert_array_equal(mp.torque_limits(s), [10.0] * 4)
+    assert mp.paper_scenario(payload=np.float32(1.5), fuzzy_resolution=np.int64(25)).robot.payload == 1.5
+
+
+def test_robot_dynamics_refuses_complex_bool_and_overflowing_inputs(paper_robot):
+    q, dz = np.zeros(7), np.zeros(4)
+    with pytest.raises(InputError, match="dtype complex128"):
+        paper_robot.dynamics(q.astype(complex), dz)
+    with pytest.raises(InputError, match="dtype bool"):
+        paper_robot.dynamics(q, np.zeros(4, dtype=bool))
+    with pytest.raises(InputError, match="real numbers, got str"):
+        paper_robot.dynamics("q", dz)
+    with pytest.raises(InputError, match="overflow"):
+        paper_robot.dynamics(q, np.full(4, 1e200))
+
+
+def test_a_planar_urdf_with_add_planar_root_is_refused():
+    with pytest.raises(ModelError, match="already has a planar root joint"):
+        mp.MobileManipulator.from_urdf(
+            mp.paper_urdf_path(), right_wheel="right_wheel_joint", left_wheel="left_wheel_joint",
+            ee_frame="ee", add_planar_root=True,
+        )  # fmt: skip
+
+
+def test_huge_torque_limits_do_not_overflow_the_weighting():
+    """L² of 1e300 N·m would be inf; the weighting is scale-free, so the result is the same as for 1e3."""
+    a = mp.simulate(mp.paper_scenario("torque", tau_limits=1e300, duration=0.2))
+    b = mp.simulate(mp.paper_scenario("torque", tau_limits=1e3, duration=0.2))
+    np.testing.assert_allclose(a.tau, b.tau, rtol=1e-9, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- result files
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("result") / "r.npz"
+    mp.simulate(mp.paper_scenario(duration=0.02)).save(path)
+    return path
+
+
+def _rewrite(src: Path, dst: Path, change) -> Path:
+    """Copy an .npz with its arrays changed by ``change(dict) -> dict``."""
+    with np.load(src) as z:
+        arrays = {k: z[k] for k in z.files}
+    np.savez(dst, **change(arrays))
+    return dst
+
+
+@pytest.mark.parametrize(
+    "damage, words",
+    [
+        (lambda b: b[: len(b) // 2], "not a readable mobman_pin result"),
+        (lambda b: b"", "not a readable mobman_pin result"),
+        (lambda b: b[:200] + bytes([b[200] ^ 0xFF]) + b[201:], "not a readable mobman_pin result"),
+        (lambda b: os.urandom(len(b)), "not a readable mobman_pin result"),
+        (lambda b: b"PK\x03\x04" + b"\x00" * 100, "not a readable mobman_pin result"),
+    ],
+)
+def test_damaged_files_are_refused(saved, tmp_path, damage, words):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(damage(saved.read_bytes()))
+    with pytest.raises(InputError, match=words) as err:
+        SimulationResult.load(bad)
+    assert str(bad) in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        (lambda a: {**a, "q": a["q"][:10]}, "q has shape (10, 7), expected (21, 7)"),
+        (lambda a: {k: v for k, v in a.items() if k != "tau"}, "missing ['tau']"),
+        (lambda a: {**a, "tau": a["tau"].astype(str)}, "tau has dtype"),
+        (lambda a: {**a, "scenario": np.array("{x")}, "invalid scenario"),
+        (lambda a: {**a, "scenario": np.array(mp.paper_scenario(duration=1.0).to_json())}, "holds 21 steps"),
+        (lambda a: {**a, "ee": a["ee"] * np.nan}, "ee holds non-finite values"),
+        (lambda a: {**a, "t": a["t"] * 2}, "t is not i·dt"),
+        (lambda a: {**a, "tau_limits": -a["tau_limits"]}, "tau_limits must be positive"),
+    ],
+)
+def test_inconsistent_files_are_refused(saved, tmp_path, change, words):
+    bad = _rewrite(saved, tmp_path / "bad.npz", change)
+    with pytest.raises(InputError, match=words.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
+        SimulationResult.load(bad)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_mutated_result_files_load_or_are_refused(saved, tmp_path, data):
+    raw = bytearray(saved.read_bytes())
+    kind = data.draw(st.sampled_from(["flip", "truncate", "append", "splice"]))
+    if kind == "flip":
+        for i in data.draw(st.lists(st.integers(0, len(raw) - 1), min_size=1, max_size=8)):
+            raw[i] ^= data.draw(st.integers(1, 255))
+    elif kind == "truncate":
+        raw = raw[: data.draw(st.integers(0, len(raw) - 1))]
+    elif kind == "append":
+        raw += data.draw(st.binary(min_size=1, max_size=64))
+    else:
+        i = data.draw(st.integers(0, len(raw) - 1))
+        raw[i:i] = data.draw(st.binary(min_size=1, max_size=64))
+    path = tmp_path / "m.npz"
+    path.write_bytes(bytes(raw))
+    try:
+        r = SimulationResult.load(path)
+    except MobmanError:
+        return
+    assert r.q.shape[0] == r.t.shape[0] == r.scenario.n_steps + 1  # what loads is consistent
+
+
+# ----------------------------------------------------------------------------- --set, every field
+_VALUES = st.one_of(
+    st.sampled_from(["abc", "None", "True", "no", "()", "(1.0, 2.0)", "(0.0, 0.0, 1.0)", "[]", "{}", "'x'",
+                     "nan", "inf", "-inf", "1e300", "-1", "0", "1e-300", "(1, 'a')", "((1,),)", "inertia",
+                     "qp", "none", "clip", "proxsuite", "ideal", "mujoco", "tiago", "planar_chain"]),
+    st.integers(-3, 40).map(str),
+    st.floats(-1e3, 1e3, allow_nan=False).map(repr),
+)  # fmt: skip
+_OWN_OPTIONS = ("robot", "weighting", "control_law", "limits", "duration", "dt", "tau_limits")
+_SETTABLE = [n for n in FLAT_FIELDS if n not in _OWN_OPTIONS]
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(name=st.sampled_from(_SETTABLE), value=_VALUES)
+def test_set_any_field_to_anything_succeeds_or_says_why(tmp_path, name, value):
+    out = tmp_path / "run"
+    err = io.StringIO()
+    stdout, stderr = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = io.StringIO(), err
+    try:
+        code = main(["simulate", "--out", str(out), "--duration", "0.003", "--quiet", "--no-plots",
+                     "--set", f"{name}={value}"])  # fmt: skip
+    finally:
+        sys.stdout, sys.stderr = stdout, stderr
+    assert code in (0, 2)
+    if code == 2:
+        lines = err.getvalue().strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("mobman-pin simulate: error: ")
+
+
+# ----------------------------------------------------------------------------- a killed sweep
+def _tagged(tag: str) -> list[int]:
+    """Processes whose environment carries ``MOBMAN_TEST_TAG=tag``."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            env = (d / "environ").read_bytes()
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        if f"MOBMAN_TEST_TAG={tag}".encode() in env.split(b"\0") and ") Z" not in stat:
+            found.append(int(d.name))
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs Linux /proc")
+def test_a_killed_sweep_leaves_no_process_behind(tmp_path):
+    tag = uuid.uuid4().hex
+    env = {**os.environ, "MOBMAN_TEST_TAG": tag}
+    args = [
+        *CLI,
+        "sweep",
+        "speed",
+        "--out",
+        str(tmp_path / "s"),
+        "--duration",
+        "5",
+        "--workers",
+        "2",
+        "--quiet",
+    ]
+    parent = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while len(set(_tagged(tag)) - {parent.pid}) < 3 and time.monotonic() < deadline:  # server + workers
+            time.sleep(0.2)
+        started = set(_tagged(tag)) - {parent.pid}
+        assert len(started) >= 3, f"the sweep did not start its workers: {started}"
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait(10)
+        deadline = time.monotonic() + 10
+        while _tagged(tag) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        left = _tagged(tag)
+        assert not left, f"processes left 10 s after the parent was killed: {left}"
+    finally:
+        for pid in _tagged(tag):
+            os.kill(pid, signal.SIGKILL)
+        if parent.poll() is None:
+            parent.kill()
+
+
+def test_zip_module_is_the_container():  # the .npz container is a zip: the loader's first check
+    buf = io.BytesIO()
+    np.savez(buf, a=np.zeros(1))
+    assert zipfile.is_zipfile(io.BytesIO(buf.getvalue()))
