@@ -52,7 +52,6 @@ __all__ = [
     "jbar_dot",
     "law_terms",
     "torque_acceleration",
-    "torque_eq17",
 ]
 
 
@@ -164,27 +163,6 @@ def law_terms(
     if Jbar_dot_X is not None:
         b = b + A_N @ Jbar_dot_X
     return LawTerms(A_T, A_N, b)
-
-
-def torque_eq17(
-    M: np.ndarray,
-    CG: np.ndarray,
-    J: np.ndarray,
-    Jdot_dz: np.ndarray,
-    Minv: np.ndarray,
-    res: Resolution,
-    u_T: np.ndarray,
-    u_N: np.ndarray,
-    Jbar_dot_X: np.ndarray | None = None,
-    W: np.ndarray | None = None,
-) -> np.ndarray:
-    """Torques of eq. 17, (h,) [N·m]; arguments as :func:`law_terms`.
-
-    Args:
-        u_T: Task acceleration command (m,) [m/s²].
-        u_N: Null-space acceleration command (h,) [rad/s²].
-    """
-    return law_terms(ControlLaw.EQ17, M, CG, J, Jdot_dz, Minv, res, Jbar_dot_X, W).torque(u_T, u_N)
 
 
 def torque_acceleration(

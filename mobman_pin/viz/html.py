@@ -217,16 +217,20 @@ def _as_color(value: Any, where: str) -> int:
         if not 0 <= int(value) <= 0xFFFFFF:
             raise ConfigError(f"{where} must be in 0x000000 … 0xFFFFFF, got {value!r}")
         return int(value)
-    try:
-        rgb = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(
-            f"{where} must be '#rrggbb', an int or an (r, g, b) in [0, 1], got {value!r}"
-        ) from exc
-    if rgb.shape != (3,) or not np.all((rgb >= 0) & (rgb <= 1)):
-        raise ConfigError(f"{where} must be an (r, g, b) triple in [0, 1], got {value!r}")
+    rgb = _unit_rgb(value, (3,), f"{where} must be '#rrggbb', an int or an (r, g, b) triple in [0, 1]")
     r, g, b = (round(255 * float(c)) for c in rgb)
     return (r << 16) | (g << 8) | b
+
+
+def _unit_rgb(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """``value`` as an array of ``shape`` with entries in [0, 1] (colours), else ConfigError ``what``."""
+    try:
+        rgb = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        rgb = None
+    if rgb is None or rgb.shape != shape or not np.all((rgb >= 0) & (rgb <= 1)):
+        raise ConfigError(f"{what}, got {value!r}")
+    return rgb
 
 
 def _words(label: str) -> list[str]:
@@ -715,14 +719,7 @@ def export_html(
     elif not isinstance(title, str):
         raise ConfigError(f"title must be a string or None, got {type(title).__name__}")
     if background is not None:
-        try:
-            bg = np.asarray(background, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(
-                f"background must be two (r, g, b) triples in [0, 1], got {background!r}"
-            ) from exc
-        if bg.shape != (2, 3) or not np.all((bg >= 0) & (bg <= 1)):
-            raise ConfigError(f"background must be two (r, g, b) triples in [0, 1], got {background!r}")
+        bg = _unit_rgb(background, (2, 3), "background must be two (r, g, b) triples in [0, 1]")
         background = (bg[0].tolist(), bg[1].tolist())
     lines = _as_paths(paths, height)
     styles = _path_styles(lines, path_styles)

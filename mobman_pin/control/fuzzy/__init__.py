@@ -62,9 +62,11 @@ Three evaluators are offered, all computing the same Mamdani inference:
   ``u_max`` (a lone end trapezoid, :attr:`FuzzyController.output_range`).
 """
 
+from . import controller, inference, lookup, reference, rules
 from .controller import FuzzyController, FuzzyTaskController
-from .lookup import DEFAULT_RESOLUTION, lookup_table
-from .reference import build_control_system
+from .inference import mamdani_normalized
+from .lookup import DEFAULT_RESOLUTION, LookupTable, compiled_table, lookup_table, validate_resolution
+from .reference import ReferenceEvaluator, build_control_system
 from .rules import (
     DEFAULT_DE_MAX,
     DEFAULT_E_MAX,
@@ -80,26 +82,8 @@ from .rules import (
     FuzzyScaling,
     RuleTable,
     normalized_universe,
+    table_indices,
+    validate_rule_table,
 )
 
-__all__ = [
-    "DEFAULT_DE_MAX",
-    "DEFAULT_E_MAX",
-    "DEFAULT_RESOLUTION",
-    "DEFAULT_U_MAX",
-    "MEMBERSHIP_PARAMS",
-    "MF_BIG",
-    "MF_SMALL",
-    "OUTPUT_TERMS",
-    "PAPER_RULE_TABLE",
-    "POSITION_ERROR_TERMS",
-    "UNIVERSE_DIVISIONS",
-    "VELOCITY_ERROR_TERMS",
-    "FuzzyController",
-    "FuzzyScaling",
-    "FuzzyTaskController",
-    "RuleTable",
-    "build_control_system",
-    "lookup_table",
-    "normalized_universe",
-]
+__all__ = [*rules.__all__, *inference.__all__, *lookup.__all__, *reference.__all__, *controller.__all__]
