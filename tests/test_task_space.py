@@ -8,13 +8,13 @@ import pytest
 from mobman_pin.control.redundancy import WEIGHTINGS, resolve
 from mobman_pin.control.task_space import jbar_dot, law_terms, torque_acceleration
 
+from _helpers import random_state
+
 
 def torque_eq17(M, CG, J, Jdot_dz, Minv, res, u_T, u_N, Jbar_dot_X=None):
     """Eq. 17's torque from the law's affine terms."""
     return law_terms("eq17", M, CG, J, Jdot_dz, Minv, res, Jbar_dot_X).torque(u_T, u_N)
 
-
-from _helpers import random_state
 
 LIM = np.array([10.0, 10.0, 6.0, 3.0])
 
