@@ -14,6 +14,7 @@ from .control.task_space import CONTROL_LAWS
 from .errors import ConfigError, MobmanError
 from .files import MANIFEST, finish_run_folder
 from .model.registry import robot_names
+from .sim.scenario import PlantKind
 from .studies.builtin import STUDIES
 
 __all__ = ["main"]
@@ -152,6 +153,26 @@ def _build_parser() -> argparse.ArgumentParser:
         help="torque limits [N·m]: one for every joint, or one per joint (default: the URDF's)",
     )
     s.add_argument(
+        "--plant",
+        choices=[k.value for k in PlantKind],
+        default="ideal",
+        help="what the torques act on: the ideal model (wheels never slip) or MuJoCo (real ground)",
+    )
+    s.add_argument(
+        "--ground-friction",
+        type=float,
+        default=None,
+        metavar="MU",
+        help="friction coefficient of the tyre-floor contact (MuJoCo plant; default 1.0)",
+    )
+    s.add_argument(
+        "--traction-limit",
+        type=float,
+        default=None,
+        metavar="MU",
+        help="friction coefficient the controller may ask of the floor (needs --limits qp; default: none)",
+    )
+    s.add_argument(
         "--set",
         action="append",
         default=[],
@@ -231,6 +252,9 @@ _OWN_OPTIONS = {
     "duration": "--duration",
     "dt": "--dt",
     "tau_limits": "--tau-limit",
+    "plant": "--plant",
+    "ground_friction": "--ground-friction",
+    "traction_limit": "--traction-limit",
 }
 
 
@@ -247,7 +271,13 @@ def _simulate_scenario(args):
     over["limits"] = None if args.limits == "none" else args.limits
     if args.tau_limit is not None:
         over["tau_limits"] = args.tau_limit[0] if len(args.tau_limit) == 1 else tuple(args.tau_limit)
-    for name, value in (("duration", args.duration), ("dt", args.dt)):
+    over["plant"] = args.plant
+    for name, value in (
+        ("duration", args.duration),
+        ("dt", args.dt),
+        ("ground_friction", args.ground_friction),
+        ("traction_limit", args.traction_limit),
+    ):
         if value is not None:
             over[name] = value
     scenario = paper_scenario(args.weighting, **over)

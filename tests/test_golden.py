@@ -38,7 +38,7 @@ def _check(duration: float) -> None:
         got = run_metrics(res)
         got.pop("wall_time")
         got["q_final"], got["tau_final"] = res.q[-1].tolist(), res.tau[-1].tolist()
-        assert set(got) == set(want), run.label
+        assert set(want) <= set(got), run.label  # metrics added later are not in the record
         for key, value in want.items():
             g = got[key]
             if value is None:

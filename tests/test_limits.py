@@ -30,7 +30,8 @@ def TorqueLimiter(mechanism, lim, fallback="raise"):
     limiter = make_limiter(mechanism, lim, weighting="inertia", fallback=fallback)
 
     def call(tau_law, terms, ddx_d, fb, u_N, M, CG, J, Jdot_dz, Minv, _Q=None, t=0.0):
-        return limiter.limit(LimiterInput(t, tau_law, terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz))
+        step = LimiterInput(t, None, None, tau_law, terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz)
+        return limiter.limit(step)
 
     return call
 

@@ -19,7 +19,14 @@
     is on the chassis centre line, l_a = 0.1 m ahead of the axle midpoint. theta_1 is
     measured from the platform heading, theta_2 from link 1.
   - Effort limits 10 N m on the two wheel joints and the two arm joints.
-  - A caster that keeps the platform level is massless and not modelled.
+  - Ground contact (<collision>, used by the ground-force model and the MuJoCo plant; massless,
+    so the dynamics do not change): each wheel is a cylinder of the wheel's radius; a massless
+    frictionless caster, a sphere of radius 0.025 m at x = +0.20 m ahead of the axle, touches
+    the ground, so the chassis rests level on the two wheels and the caster (the arm's mass is
+    ahead of the axle); a rear tip-stop, the same sphere at x = -0.20 m, sits 5 mm above the
+    ground and only touches it if the platform pitches back by more than 1.4 degrees.
+    Friction is not a property of the URDF: tyres get the scenario's ground_friction, the
+    caster and the tip-stop none.
 -->
 <robot name="mobile_manipulator">
   <material name="chassis_blue"><color rgba="0.20 0.35 0.65 1"/></material>
@@ -74,6 +81,10 @@
       <mass value="0.159"/>
       <inertia ixx="1.0258044e-4" ixy="0" ixz="0" iyy="0.0002" iyz="0" izz="1.0258044e-4"/>
     </inertial>
+    <collision>
+      <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.0508" length="0.025"/></geometry>
+    </collision>
     <visual>
       <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
       <geometry><cylinder radius="0.0508" length="0.025"/></geometry>
@@ -101,6 +112,10 @@
       <mass value="0.159"/>
       <inertia ixx="1.0258044e-4" ixy="0" ixz="0" iyy="0.0002" iyz="0" izz="1.0258044e-4"/>
     </inertial>
+    <collision>
+      <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.0508" length="0.025"/></geometry>
+    </collision>
     <visual>
       <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
       <geometry><cylinder radius="0.0508" length="0.025"/></geometry>
@@ -111,6 +126,37 @@
       <geometry><box size="0.09 0.004 0.012"/></geometry>
       <material name="link_yellow"/>
     </visual>
+  </link>
+
+  <!-- Front caster (frictionless, massless): touches the ground 0.20 m ahead of the axle. -->
+  <joint name="caster_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="caster"/>
+    <origin xyz="0.20 0 -0.0258" rpy="0 0 0"/>
+  </joint>
+  <link name="caster">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.025"/></geometry>
+      <material name="wheel_black"/>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.025"/></geometry>
+    </collision>
+  </link>
+
+  <!-- Rear tip-stop (frictionless, massless): 5 mm above the ground, 0.20 m behind the axle. -->
+  <joint name="tip_stop_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="tip_stop"/>
+    <origin xyz="-0.20 0 -0.0208" rpy="0 0 0"/>
+  </joint>
+  <link name="tip_stop">
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.025"/></geometry>
+    </collision>
   </link>
 
   <!-- Arm: joint 1 at l_a = 0.1 m ahead of the axle midpoint, on top of the chassis. -->

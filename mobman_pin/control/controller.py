@@ -132,7 +132,7 @@ class Controller:
         tau = terms.torque(u_T, u_N)
         tau_applied, active = tau, False
         if self.limiter is not None:
-            step = LimiterInput(t, tau, terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz)
+            step = LimiterInput(t, q, dz, tau, terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz)
             tau_applied, active = self.limiter.limit(step)
         # The task acceleration the applied torques produce, against the command.
         ddz = Minv @ (tau_applied - CG)

@@ -49,12 +49,14 @@ and it is applied unchanged.
 
 from __future__ import annotations
 
+import math
 from enum import Enum
 from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from ..errors import InfeasibleError
+from ..errors import ConfigError, InfeasibleError
+from ..model.ground import GroundModel
 from ..validation import parse_enum
 from .redundancy import Weighting, as_weighting, weight_matrix
 from .task_space import LawTerms
@@ -68,6 +70,7 @@ __all__ = [
     "QPLimiter",
     "QPSolver",
     "ScaleLimiter",
+    "TractionConstraint",
     "largest_admissible_scale",
     "make_limiter",
 ]
@@ -99,6 +102,8 @@ class LimiterInput(NamedTuple):
 
     Attributes:
         t: Time [s] (for error messages).
+        q: Configuration (5 + n,).
+        dz: Feasible velocity (h,) [rad/s].
         tau: The law's torque (h,) [N·m].
         terms: The law's affine terms, ``τ = b + A_T u_T + A_N u_N``.
         ddx_d: Feedforward part of the task command ``ẍ_d`` (m,) [m/s²].
@@ -112,6 +117,8 @@ class LimiterInput(NamedTuple):
     """
 
     t: float
+    q: np.ndarray
+    dz: np.ndarray
     tau: np.ndarray
     terms: LawTerms
     ddx_d: np.ndarray
@@ -176,6 +183,48 @@ def _clip(x: np.ndarray, lim: np.ndarray, nlim: np.ndarray) -> np.ndarray:
     return np.minimum(np.maximum(x, nlim), lim)
 
 
+class TractionConstraint:
+    """The floor's limits as linear inequalities on the torques: ``C τ ≤ d`` at one step.
+
+    With the ideal model's ground forces ``f = f0 + G τ`` (:meth:`GroundModel.affine`), the
+    friction cone of each wheel, linearised as the inscribed square pyramid, and a lift-off
+    margin on every support:
+
+    .. code-block:: text
+
+        |F_long,k| ≤ μ/√2 · N_k   (each wheel),       |F_y| ≤ μ/√2 · (N_R + N_L)   (the lateral
+        force, shared in proportion to the loads),    N_i ≥ N_min,i   (wheels and supports)
+
+    so that ``‖F_t,k‖ ≤ μ N_k`` holds for each wheel.
+
+    Args:
+        ground: The robot's :class:`~mobman_pin.model.ground.GroundModel`.
+        mu: The friction coefficient the controller may use (``traction_limit``).
+        min_load: ``N_min`` [N]: one number for every support, or one per support (2 + k).
+    """
+
+    def __init__(self, ground: GroundModel, mu: float, min_load: float | np.ndarray) -> None:
+        self.ground = ground
+        self.mu = float(mu)
+        n = ground.n_out
+        self.min_load = np.broadcast_to(np.asarray(min_load, dtype=float), (n - 3,)).copy()
+        m = self.mu / math.sqrt(2.0)
+        E = np.zeros((6 + n - 3, n))  # rows on f = [F_R, F_L, F_y, N_R, N_L, N_s…]
+        for k in (0, 1):  # wheel k: ±F_k − μ/√2 N_k ≤ 0
+            E[2 * k : 2 * k + 2, k] = (1.0, -1.0)
+            E[2 * k : 2 * k + 2, 3 + k] = -m
+        E[4, 2], E[4, 3], E[4, 4] = 1.0, -m, -m
+        E[5, 2], E[5, 3], E[5, 4] = -1.0, -m, -m
+        E[6:, 3:] = -np.eye(n - 3)
+        self._E = E
+        self._d = np.concatenate([np.zeros(6), -self.min_load])
+
+    def rows(self, step: LimiterInput) -> tuple[np.ndarray, np.ndarray]:
+        """``(C, d)`` with ``C τ ≤ d`` at the step's state."""
+        f0, G = self.ground.affine(step.q, step.dz, step.M, step.CG, step.Minv)
+        return self._E @ G, self._d - self._E @ f0
+
+
 class ScaleLimiter:
     """The closed-form mechanism ``scale`` (module docstring).
 
@@ -235,8 +284,12 @@ class QPLimiter:
         tau_limits: ``τ^lim`` (h,) [N·m].
         weighting: The weighting whose metric ``Q`` the secondary objective uses.
         solver: :class:`QPSolver` (or its name).
-        fallback: As :class:`ScaleLimiter` (its closed form serves a step whose QP fails).
+        fallback: As :class:`ScaleLimiter` (its closed form serves a step whose QP fails). With
+            traction limits, also what a step whose traction limits cannot be met does:
+            ``raise`` (:class:`~mobman_pin.errors.InfeasibleError`) or ``clip`` (that step keeps
+            the torque limits only; :attr:`traction_fallbacks` counts them).
         joint_names: Names of the joints, for error messages.
+        traction: The floor's limits (:class:`TractionConstraint`), or ``None``.
     """
 
     def __init__(
@@ -246,6 +299,7 @@ class QPLimiter:
         solver: QPSolver | str = QPSolver.QUADPROG,
         fallback: Fallback | str = Fallback.RAISE,
         joint_names: tuple[str, ...] | None = None,
+        traction: TractionConstraint | None = None,
     ) -> None:
         self.lim = np.asarray(tau_limits, dtype=float)
         self._nlim = -self.lim
@@ -256,12 +310,17 @@ class QPLimiter:
         self._eye = np.eye(self.lim.size)
         #: Steps at which a QP did not converge and the closed form (or level 1) was used.
         self.fallbacks = 0
+        self.traction = traction
+        self.fallback = parse_enum(Fallback, fallback, "limits_fallback")
+        #: Steps at which the traction limits could not be met and were dropped (fallback ``clip``).
+        self.traction_fallbacks = 0
 
     def limit(self, step: LimiterInput) -> LimitResult:
         """An admissible torque; the law's own torque when it already is admissible."""
         tau_law = step.tau
         lim = self.lim
-        if _admissible(tau_law, lim):
+        rows = None if self.traction is None else self.traction.rows(step)
+        if _admissible(tau_law, lim) and (rows is None or bool((rows[0] @ tau_law <= rows[1]).all())):
             return LimitResult(tau_law, False)
         M, Minv, J = step.M, step.Minv, step.J
         Q = weight_matrix(self.weighting, M, lim)
@@ -274,19 +333,31 @@ class QPLimiter:
         P = P * (h / np.trace(P))
         H1 = JMi.T @ JMi
         eps = 1e-9 * np.trace(H1) / h
-        tau1 = self._solve(1, H1 + eps * P, JMi.T @ b + eps * (P @ tau_law), None, None)
+        H1, f1 = H1 + eps * P, JMi.T @ b + eps * (P @ tau_law)
+        tau1 = self._solve(1, H1, f1, None, None, rows)
+        if tau1 is None and rows is not None:
+            if self.fallback is Fallback.RAISE:
+                raise InfeasibleError(
+                    f"the traction limit μ = {self.traction.mu:g} cannot be met at t = {step.t:.4f} s: "
+                    "no admissible torque keeps the wheels' friction and loads within it "
+                    "(raise traction_limit, lower the gains, or limits_fallback='clip')"
+                )
+            self.traction_fallbacks += 1
+            rows = None
+            tau1 = self._solve(1, H1, f1, None, None, rows)
         if tau1 is None:
             self.fallbacks += 1
             return self._scale.scaled(step)
         tau1 = _clip(tau1, lim, self._nlim)  # the solver's tolerance, so that level 2 is exactly feasible
-        tau2 = self._solve(2, P, P @ tau_law, JMi, JMi @ tau1)
+        tau2 = self._solve(2, P, P @ tau_law, JMi, JMi @ tau1, rows)
         if tau2 is None:
             self.fallbacks += 1
             tau2 = tau1
         return LimitResult(_clip(tau2, lim, self._nlim), True)
 
-    def _solve(self, level, H, f, A, a):
-        """argmin ½ τᵀHτ − fᵀτ s.t. A τ = a (if given), |τ| ≤ τ^lim; None if the solver fails."""
+    def _solve(self, level, H, f, A, a, rows=None):
+        """argmin ½ τᵀHτ − fᵀτ s.t. A τ = a (if given), |τ| ≤ τ^lim, C τ ≤ d (``rows``, if given);
+        None if the solver fails or the constraints are inconsistent."""
         lim = self.lim
         if self.solver is QPSolver.QUADPROG:
             import quadprog
@@ -296,6 +367,8 @@ class QPLimiter:
                 C, bb, meq = np.hstack([eye, -eye]), np.concatenate([-lim, -lim]), 0
             else:
                 C, bb, meq = np.hstack([A.T, eye, -eye]), np.concatenate([a, -lim, -lim]), A.shape[0]
+            if rows is not None:
+                C, bb = np.hstack([C, -rows[0].T]), np.concatenate([bb, -rows[1]])
             try:
                 x = quadprog.solve_qp(0.5 * (H + H.T), f, C, bb, meq)[0]
             except ValueError:  # "constraints are inconsistent", "not positive definite"
@@ -303,13 +376,19 @@ class QPLimiter:
         else:
             import proxsuite
 
-            qp = self._qps.get(level)
             n_eq = 0 if A is None else A.shape[0]
+            Cin, lo, up = self._eye, -lim, lim
+            if rows is not None:
+                Cin = np.vstack([self._eye, rows[0]])
+                lo = np.concatenate([-lim, np.full(len(rows[1]), -1e20)])
+                up = np.concatenate([lim, rows[1]])
+            key = (level, Cin.shape[0])
+            qp = self._qps.get(key)
             if qp is None:
-                qp = self._qps[level] = _new_qp(proxsuite, lim.size, n_eq, lim.size)
-                qp.init(H, -f, A, a, self._eye, -lim, lim)
+                qp = self._qps[key] = _new_qp(proxsuite, lim.size, n_eq, Cin.shape[0])
+                qp.init(H, -f, A, a, Cin, lo, up)
             else:
-                qp.update(H=H, g=-f, A=A, b=a)
+                qp.update(H=H, g=-f, A=A, b=a, C=Cin, l=lo, u=up)
             qp.solve()
             if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
                 return None
@@ -325,11 +404,21 @@ def make_limiter(
     fallback: Fallback | str = Fallback.RAISE,
     qp_solver: QPSolver | str = QPSolver.QUADPROG,
     joint_names: tuple[str, ...] | None = None,
+    traction: TractionConstraint | None = None,
 ) -> ScaleLimiter | QPLimiter | None:
-    """The limiter of a mechanism (``None`` for none: the paper's unbounded torques)."""
-    if mechanism is None:
+    """The limiter of a mechanism (``None`` for none: the paper's unbounded torques).
+
+    Raises:
+        ConfigError: For traction limits with another mechanism than ``qp``.
+    """
+    mech = None if mechanism is None else parse_enum(LimitMechanism, mechanism, "limits")
+    if traction is not None and mech is not LimitMechanism.QP:
+        raise ConfigError(
+            f"traction limits are enforced by the qp mechanism only, not by limits={mech and mech.value!r}: "
+            "use limits='qp'"
+        )
+    if mech is None:
         return None
-    mech = parse_enum(LimitMechanism, mechanism, "limits")
     if mech is LimitMechanism.SCALE:
         return ScaleLimiter(tau_limits, fallback, joint_names)
-    return QPLimiter(tau_limits, weighting, qp_solver, fallback, joint_names)
+    return QPLimiter(tau_limits, weighting, qp_solver, fallback, joint_names, traction)

@@ -116,7 +116,8 @@ def planar_chain_robot(n: int, *, link_length: float = 0.3, link_mass: float = 1
 
     Built directly with Pinocchio's model API (no URDF), for scaling studies: equal links of
     ``link_length`` [m] and ``link_mass`` [kg] (slender rods), vertical revolute joints, the
-    end effector at the tip of the last link, 10 N·m effort limits.
+    end effector at the tip of the last link, 10 N·m effort limits, and the paper URDF's ground
+    contacts (wheel cylinders, a frictionless caster 0.20 m ahead of the axle).
     """
     import numpy as np
     import pinocchio as pin
@@ -148,6 +149,16 @@ def planar_chain_robot(n: int, *, link_length: float = 0.3, link_mass: float = 1
         placement = pin.SE3(np.eye(3), np.array([link_length, 0.0, 0.0]))
     model.addFrame(pin.Frame("ee", parent, placement, pin.FrameType.OP_FRAME))
     model.effortLimit = np.full(model.nv, 10.0)
+    # Ground contacts, as in the paper's URDF: wheel cylinders and a frictionless front caster.
+    import coal
+
+    collision = pin.GeometryModel()
+    for name in ("right_wheel_joint", "left_wheel_joint"):
+        jid = model.getJointId(name)
+        turn = pin.SE3(pin.utils.rotate("x", np.pi / 2), np.zeros(3))
+        collision.addGeometryObject(pin.GeometryObject(f"{name}_tyre", jid, turn, coal.Cylinder(r, 0.025)))
+    caster = pin.SE3(np.eye(3), np.array([0.20, 0.0, 0.025]))
+    collision.addGeometryObject(pin.GeometryObject("caster", root, caster, coal.Sphere(0.025)))
     return MobileManipulator(
         model,
         right_wheel="right_wheel_joint",
@@ -155,6 +166,7 @@ def planar_chain_robot(n: int, *, link_length: float = 0.3, link_mass: float = 1
         ee_frame="ee",
         arm_joints=arm,
         name=model.name,
+        collision_model=collision,
         source=RobotSource.registry(
             "planar_chain", {"n": n, "link_length": float(link_length), "link_mass": float(link_mass)}
         ),

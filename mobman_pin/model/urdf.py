@@ -42,7 +42,8 @@ def load_urdf_model(
         arm_joints_given: Whether ``keep`` lists the arm joints (``lock_other_joints`` needs them).
         package_dirs: Folders that ``package://`` mesh paths resolve against.
         add_planar_root: Add a ``JointModelPlanar`` root (for a URDF without a ``planar`` joint).
-        load_geometry: Also load the visual and collision geometry.
+        load_geometry: Also load the visual geometry (the collision geometry, the ground contacts,
+            is always loaded).
 
     Raises:
         ModelError: If the file does not exist or cannot be parsed, a locked joint does not exist
@@ -56,9 +57,10 @@ def load_urdf_model(
     try:
         if load_geometry:
             model, collision, visual = pin.buildModelsFromUrdf(str(path), dirs, *root)
-        else:
+        else:  # the collision shapes only (the ground contacts): milliseconds, no visual meshes
             model = pin.buildModelFromUrdf(str(path), *root)
-            collision = visual = None
+            collision = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION, package_dirs=dirs)
+            visual = None
     except (RuntimeError, ValueError, OSError) as exc:
         raise ModelError(f"cannot parse URDF {str(path)!r}: {exc}") from exc
     if add_planar_root:
@@ -101,5 +103,5 @@ def load_urdf_model(
     if load_geometry:
         model, (visual, collision) = pin.buildReducedModel(model, [visual, collision], ids, q_ref)
     else:
-        model = pin.buildReducedModel(model, ids, q_ref)
+        model, (collision,) = pin.buildReducedModel(model, [collision], ids, q_ref)
     return model, visual, collision

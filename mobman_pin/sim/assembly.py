@@ -14,15 +14,23 @@ import numpy as np
 from ..control.backstepping import BacksteppingController
 from ..control.controller import Controller
 from ..control.fuzzy import FuzzyTaskController
-from ..control.limits import make_limiter
+from ..control.limits import TractionConstraint, make_limiter
 from ..control.task_space import PrioritizedLaw
 from ..errors import ConfigError
+from ..model.ground import GroundModel
 from ..model.registry import default_arm, load_robot
 from ..model.robot import MobileManipulator
 from ..model.source import SourceKind
 from .scenario import Scenario
 
-__all__ = ["PARTS", "build_controller", "initial_state", "scenario_robot", "torque_limits"]
+__all__ = [
+    "PARTS",
+    "build_controller",
+    "initial_state",
+    "scenario_robot",
+    "torque_limits",
+    "traction_constraint",
+]
 
 #: Names of the parts :func:`build_controller` accepts as keyword arguments.
 PARTS: tuple[str, ...] = ("reference", "task_controller", "platform_controller", "law", "limiter")
@@ -97,6 +105,24 @@ def initial_state(
     return q, np.zeros(robot.h)
 
 
+def traction_constraint(
+    scenario: Scenario, robot: MobileManipulator | None = None
+) -> TractionConstraint | None:
+    """The traction limits of a scenario on its robot (``None`` without ``traction_limit``).
+
+    The lift-off margin ``N_min`` is ``traction_min_load`` × the robot's weight / its number of
+    supports (wheels and casters).
+    """
+    lc = scenario.limits
+    if lc.traction_limit is None:
+        return None
+    ground = GroundModel(scenario_robot(scenario, robot))
+    n_supports = 2 + len(ground.supports)
+    return TractionConstraint(
+        ground, lc.traction_limit, lc.traction_min_load * ground.mass * 9.81 / n_supports
+    )
+
+
 def build_controller(scenario: Scenario, robot: MobileManipulator | None = None, **parts: Any) -> Controller:
     """The controller of a scenario, assembled from its parts; any part can be given instead.
 
@@ -138,6 +164,7 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
             fallback=lc.fallback,
             qp_solver=lc.qp_solver,
             joint_names=robot.coordinate_names[3:],
+            traction=traction_constraint(scenario, robot),
         ),
     }
     built = {name: parts[name] if name in parts else make() for name, make in defaults.items()}

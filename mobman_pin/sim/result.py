@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError, MobmanError
 from ..files import atomic_write
+from ..model.ground import GroundModel
 from ..model.robot import MobileManipulator
 from ..model.source import RobotSource
 from .scenario import Scenario
@@ -90,6 +91,38 @@ class SimulationResult:
     robot_source: RobotSource | None = None
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     robot: MobileManipulator | None = field(default=None, repr=False)
+    _ground: list = field(default_factory=list, repr=False)  # cache of ground_forces
+
+    @property
+    def ground_forces(self) -> np.ndarray:
+        """The floor's forces on the driven wheels (N, 2, 3): ``[longitudinal, lateral, normal]`` [N]
+        per wheel (right, left), in the platform frame.
+
+        Measured by the plant when it reports them (``diagnostics["ground_forces"]``, e.g. MuJoCo's
+        contact forces); otherwise those the ideal model needs for the recorded motion
+        (:class:`~mobman_pin.model.ground.GroundModel`, at each step's state and torque), computed
+        on first use.
+        """
+        if "ground_forces" in self.diagnostics:
+            return self.diagnostics["ground_forces"]
+        if not self._ground:
+            model = GroundModel(self.resolve_robot())
+            out = np.empty((self.t.size, 2, 3))
+            for i in range(self.t.size):
+                out[i] = model.forces(self.q[i], self.dz[i], self.tau[i]).wheels
+            self._ground.append(out)
+        return self._ground[0]
+
+    @property
+    def friction_required(self) -> np.ndarray:
+        """``max over wheels ‖F_tangential‖ / F_normal`` (N,): the friction coefficient the motion
+        needs (inf where a wheel carries no load)."""
+        g = self.ground_forces
+        t = np.hypot(g[..., 0], g[..., 1])
+        n = g[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(n > 0.0, t / np.where(n > 0.0, n, 1.0), np.inf)
+        return ratio.max(axis=1)
 
     @property
     def torque_ratio(self) -> np.ndarray:
@@ -256,6 +289,7 @@ class SimulationResult:
             "platform_final_error": float(pl[-1]),
             "settling_time": settle,
             "limit_active_fraction": float(np.mean(self.limit_active)),
+            "peak_friction_required": float(self.friction_required.max()),
             "wall_time": float(self.wall_time),
         }
 

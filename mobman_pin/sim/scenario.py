@@ -49,6 +49,7 @@ __all__ = [
     "ControlConfig",
     "FuzzyConfig",
     "LimitsConfig",
+    "MujocoIntegrator",
     "PlantConfig",
     "PlantKind",
     "RobotConfig",
@@ -70,6 +71,16 @@ class PlantKind(str, Enum):
     """What :func:`mobman_pin.simulate` integrates when no plant object is given."""
 
     IDEAL = "ideal"  #: the reduced dynamics of eq. 6, RK4, wheels that never slip
+    MUJOCO = "mujoco"  #: MuJoCo: a free-floating chassis on a plane, tyres with friction (pip extra)
+
+
+class MujocoIntegrator(str, Enum):
+    """MuJoCo's integrators (``mjtIntegrator``)."""
+
+    IMPLICITFAST = "implicitfast"
+    IMPLICIT = "implicit"
+    EULER = "Euler"
+    RK4 = "RK4"
 
 
 def _angles(value, name: str, n: int | None, what: str) -> tuple[float, ...]:
@@ -175,12 +186,19 @@ class LimitsConfig:
             They are also ``L`` of eq. 10.
         fallback: What ``scale`` does when the bias forces alone exceed a limit: ``raise`` or ``clip``.
         qp_solver: Solver of the ``qp`` mechanism: ``quadprog`` or ``proxsuite``.
+        traction_limit: The friction coefficient the controller may ask of the floor (``None``:
+            unlimited, the paper). Enforced by the ``qp`` mechanism on the ideal model's ground
+            forces (:class:`~mobman_pin.control.limits.TractionConstraint`).
+        traction_min_load: Lift-off margin of the traction limits: every support keeps a normal
+            force of at least this fraction of the robot's weight shared by its supports.
     """
 
     mechanism: LimitMechanism | None = None
     tau_limits: float | tuple[float, ...] | None = None
     fallback: Fallback = Fallback.RAISE
     qp_solver: QPSolver = QPSolver.QUADPROG
+    traction_limit: float | None = None
+    traction_min_load: float = 0.1
 
     def __post_init__(self) -> None:
         if self.mechanism in (None, "none"):
@@ -204,6 +222,19 @@ class LimitsConfig:
                 if not lim:
                     raise ConfigError("tau_limits must be one positive number or one per joint [N·m], got ()")
             object.__setattr__(self, "tau_limits", lim)
+        if self.traction_limit is not None:
+            object.__setattr__(self, "traction_limit", positive(self.traction_limit, "traction_limit"))
+            if mech is not LimitMechanism.QP:
+                raise ConfigError(
+                    f"traction_limit is enforced by limits='qp' only, got limits={mech and mech.value!r}: "
+                    "use limits='qp'"
+                )
+        load = non_negative(self.traction_min_load, "traction_min_load")
+        if load >= 1.0:
+            raise ConfigError(
+                f"traction_min_load must be a fraction in [0, 1), got {self.traction_min_load!r}"
+            )
+        object.__setattr__(self, "traction_min_load", load)
 
 
 @dataclass(frozen=True)
@@ -211,16 +242,27 @@ class PlantConfig:
     """What is simulated when :func:`mobman_pin.simulate` is given no plant object.
 
     Attributes:
-        kind: :class:`PlantKind`.
+        kind: :class:`PlantKind`: ``ideal`` or ``mujoco``.
         substeps: RK4 steps of the ideal plant per control period.
+        ground_friction: μ of the tyre-floor contact (MuJoCo plant).
+        timestep: MuJoCo's timestep [s] (a whole fraction of the control period).
+        integrator: MuJoCo's integrator (:class:`MujocoIntegrator`).
     """
 
     kind: PlantKind = PlantKind.IDEAL
     substeps: int = 1
+    ground_friction: float = 1.0
+    timestep: float = 1e-3
+    integrator: MujocoIntegrator = MujocoIntegrator.IMPLICITFAST
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kind", parse_enum(PlantKind, self.kind, "plant"))
         object.__setattr__(self, "substeps", integer(self.substeps, "plant_substeps", 1, 1000))
+        object.__setattr__(self, "ground_friction", positive(self.ground_friction, "ground_friction"))
+        object.__setattr__(self, "timestep", positive(self.timestep, "mujoco_timestep", "s"))
+        object.__setattr__(
+            self, "integrator", parse_enum(MujocoIntegrator, self.integrator, "mujoco_integrator")
+        )
 
 
 #: Flat parameter name → (config field of :class:`Scenario`, attribute of that config), in the
@@ -259,6 +301,11 @@ FLAT_FIELDS: dict[str, tuple[str | None, str]] = {
     "payload": ("robot", "payload"),
     "qp_solver": ("limits", "qp_solver"),
     "plant": ("plant", "kind"),
+    "ground_friction": ("plant", "ground_friction"),
+    "mujoco_timestep": ("plant", "timestep"),
+    "mujoco_integrator": ("plant", "integrator"),
+    "traction_limit": ("limits", "traction_limit"),
+    "traction_min_load": ("limits", "traction_min_load"),
 }
 
 #: The config type of each group field (a group can also be replaced whole).
@@ -327,6 +374,12 @@ class Scenario:
             )
         object.__setattr__(self, "duration", duration)
         object.__setattr__(self, "dt", dt)
+        if self.plant.kind is PlantKind.MUJOCO:
+            k = dt / self.plant.timestep
+            if round(k) < 1 or abs(k - round(k)) > 1e-9 * k:
+                raise ConfigError(
+                    f"mujoco_timestep ({self.plant.timestep} s) must divide the control period dt ({dt} s)"
+                )
 
     # ---------------------------------------------------------------- shortcuts
     @property

@@ -24,10 +24,12 @@ _PLANT_METHODS = ("reset", "step", "state")
 
 def make_plant(scenario: Scenario, robot: MobileManipulator) -> Plant:
     """The plant a scenario names (``scenario.plant.kind``) for ``robot``."""
-    kind = scenario.plant.kind
-    if kind is PlantKind.IDEAL:
-        return IdealPlant(robot, scenario.plant.substeps)
-    raise ConfigError(f"plant {kind.value!r} is not available")  # pragma: no cover - every kind is handled
+    pc = scenario.plant
+    if pc.kind is PlantKind.IDEAL:
+        return IdealPlant(robot, pc.substeps)
+    from .mujoco_plant import MujocoPlant
+
+    return MujocoPlant(robot, pc.ground_friction, pc.timestep, pc.integrator)
 
 
 def _check_plant(plant: object) -> Plant:

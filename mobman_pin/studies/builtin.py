@@ -1,8 +1,10 @@
-"""The built-in parameter studies (``mobman-pin sweep STUDY``): payload, torque_limits, speed.
+"""The built-in parameter studies (``mobman-pin sweep STUDY``): payload, torque_limits, speed, friction.
 
-Each compares the ``inertia`` and ``torque`` weightings with the limit mechanisms ``None``,
-``"scale"`` and ``"qp"`` over five values of one parameter (30 runs); :func:`run_study` runs one
-into a folder, with its table and figure (docs/studies.md).
+The first three compare the ``inertia`` and ``torque`` weightings with the limit mechanisms
+``None``, ``"scale"`` and ``"qp"`` over five values of one parameter (30 runs) on the ideal
+plant; ``friction`` runs the MuJoCo plant over six ground frictions, without limits, with ``qp``
+and with ``qp`` plus traction limits (36 runs). :func:`run_study` runs one into a folder, with its
+table and figure (docs/studies.md).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 from ..control.trajectory import PaperTrajectory
 from ..errors import ConfigError, MobmanError
 from ..sim.scenario import Scenario, paper_scenario
-from ..viz.figures import plot_study
+from ..viz.figures import STUDY_PANELS, plot_study
 from .executors import dask_executor
 from .sweeps import sweep
 
@@ -27,6 +29,7 @@ if TYPE_CHECKING:
 __all__ = [
     "STUDIES",
     "Study",
+    "friction_study",
     "payload_study",
     "run_study",
     "speed_study",
@@ -98,6 +101,41 @@ def speed_study(duration: float | None = None) -> list[Scenario]:
     return _grid(duration, SPEED_FACTORS, make)
 
 
+#: Ground friction coefficients of the friction study (MuJoCo plant).
+GROUND_FRICTIONS: tuple[float, ...] = (0.3, 0.5, 0.8, 1.0, 1.5, 2.0)
+#: The traction limit the friction study's traction runs use: this fraction of the ground's μ.
+TRACTION_SHARE = 0.8
+
+
+def friction_study(duration: float | None = None) -> list[Scenario]:
+    """Ground friction μ 0.3–2 on the MuJoCo plant × {inertia, torque} × {no limits, qp, qp + traction
+    limit 0.8 μ} (acceleration-resolved law): 36 runs. Where does each controller survive on a
+    real floor, and what do the traction limits cost in tracking?
+
+    Args:
+        duration: Simulated time of each run [s] (default: the paper's 20 s).
+    """
+    over = {} if duration is None else {"duration": float(duration)}
+    variants = ({"limits": None}, {"limits": "qp"}, {"limits": "qp", "traction": True})
+    out = []
+    for mu in GROUND_FRICTIONS:
+        for w in STUDY_WEIGHTINGS:
+            for v in variants:
+                traction = {"traction_limit": TRACTION_SHARE * mu} if v.get("traction") else {}
+                out.append(
+                    paper_scenario(
+                        w,
+                        plant="mujoco",
+                        ground_friction=mu,
+                        control_law="acceleration",
+                        limits=v["limits"],
+                        **traction,
+                        **over,
+                    )
+                )
+    return out
+
+
 def _last_limit(cell: str) -> float:
     """The last joint's torque limit of a ``tau_limits`` table cell (JSON: a list or a number)."""
     v = json.loads(cell)
@@ -116,6 +154,7 @@ class Study(NamedTuple):
     scenarios: Callable[[float | None], list[Scenario]]
     xlabel: str
     x: Callable[[pd.DataFrame], Any]
+    panels: tuple[tuple[str, str], ...] = STUDY_PANELS
 
 
 #: Built-in studies by name.
@@ -128,6 +167,17 @@ STUDIES: dict[str, Study] = {
     ),
     "speed": Study(
         speed_study, "trajectory speed (× eq. 23)", lambda t: t["ee_speed"] / PaperTrajectory.ee_speed
+    ),
+    "friction": Study(
+        friction_study,
+        "ground friction μ (MuJoCo; traction runs limited to 0.8 μ)",
+        lambda t: t["ground_friction"],
+        (
+            ("ee_rms_error", "end-effector RMS error [m]"),
+            ("peak_friction_required", "peak friction used (MuJoCo's contact forces)"),
+            ("max_torque_ratio", "peak |τ| / τ_lim"),
+            ("settling_time", "settling time (error < 1 cm for good) [s]\n(never: at the duration)"),
+        ),
     ),
 }
 
@@ -182,5 +232,7 @@ def run_study(
     finally:
         if client is not None:
             client.close()
-    plot_study(table, spec.x(table), spec.xlabel, out / f"{study}.png", title=f"study {study!r}")
+    plot_study(
+        table, spec.x(table), spec.xlabel, out / f"{study}.png", title=f"study {study!r}", panels=spec.panels
+    )
     return table

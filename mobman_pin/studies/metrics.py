@@ -22,6 +22,7 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "platform_final_error",
     "settling_time",
     "limit_active_fraction",
+    "peak_friction_required",
     "constraint_drift",
     "heading_drift",
     "tau_limit_min",

@@ -28,6 +28,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "FIGURE_FILES",
+    "STUDY_PANELS",
     "plot_ee_errors",
     "plot_overview",
     "plot_paths",
@@ -278,8 +279,22 @@ def plot_result(
     }
 
 
+#: Panels of a study's figure: metric column and its axis label.
+STUDY_PANELS: tuple[tuple[str, str], ...] = (
+    ("max_torque_ratio", "peak |τ| / τ_lim"),
+    ("ee_rms_error", "end-effector RMS error [m]"),
+    ("settling_time", "settling time (error < 1 cm for good) [s]\n(never: at the duration)"),
+    ("limit_active_fraction", "fraction of steps the hard limit acted"),
+)
+
+
 def plot_study(
-    table: pd.DataFrame, x: ArrayLike, xlabel: str, path: str | os.PathLike, title: str = "study"
+    table: pd.DataFrame,
+    x: ArrayLike,
+    xlabel: str,
+    path: str | os.PathLike,
+    title: str = "study",
+    panels: tuple[tuple[str, str], ...] = STUDY_PANELS,
 ) -> Path:
     """The figure of a study: peak torque ratio, end-effector RMS error, settling time and the
     fraction of steps the hard limit acted, against the swept parameter, one line per
@@ -293,23 +308,22 @@ def plot_study(
         xlabel: Its label.
         path: The PNG file to write.
         title: Start of the figure's title.
+        panels: The four metric columns to draw, with their labels.
     """
     path = Path(path)
     t = table.assign(_x=np.asarray(x))
+    mech = t["limits"].astype(str)
+    if "traction_limit" in t:
+        mech = mech.where(t["traction_limit"].isna(), mech + "+traction")
+    t = t.assign(_mech=mech)
     never = ~np.isfinite(t["settling_time"].to_numpy(dtype=float)) & (t["status"] == "ok").to_numpy()
     t.loc[never, "settling_time"] = t.loc[never, "duration"]  # never settled: drawn at the end of the run
-    panels = (
-        ("max_torque_ratio", "peak |τ| / τ_lim"),
-        ("ee_rms_error", "end-effector RMS error [m]"),
-        ("settling_time", "settling time (error < 1 cm for good) [s]\n(never: at the duration)"),
-        ("limit_active_fraction", "fraction of steps the hard limit acted"),
-    )
-    colors = {"none": "C0", "scale": "C1", "qp": "C2"}
+    colors = {"none": "C0", "scale": "C1", "qp": "C2", "qp+traction": "C3"}
     styles = {"inertia": "-", "torque": "--"}
     fig, grid = plt.subplots(2, 2, figsize=(11, 8), constrained_layout=True)
     axes = grid.ravel()
     for ax, (col, ylabel) in zip(axes, panels, strict=True):
-        for (w, lim), g in t.groupby(["weighting", "limits"], sort=False):
+        for (w, lim), g in t.groupby(["weighting", "_mech"], sort=False):
             g = g.sort_values("_x")
             ok = g[g["status"] == "ok"]
             ax.plot(
@@ -318,7 +332,7 @@ def plot_study(
                 styles.get(w, ":"),
                 marker="o",
                 ms=4,
-                color=colors.get(lim, "C3"),
+                color=colors.get(lim, "C4"),
                 label=f"{w} / {lim}",
             )
             bad = g[g["status"] != "ok"]
@@ -327,7 +341,7 @@ def plot_study(
                     bad["_x"],
                     np.zeros(len(bad)),
                     "x",
-                    color=colors.get(lim, "C3"),
+                    color=colors.get(lim, "C4"),
                     ms=9,
                     mew=2,
                     transform=ax.get_xaxis_transform(),

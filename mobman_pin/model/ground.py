@@ -1,0 +1,224 @@
+"""Ground reaction forces of the ideal model: what the floor must supply for the motion to happen.
+
+The ideal model rolls without slipping whatever force that takes. These are the forces: per
+driven wheel, longitudinal, lateral and normal [N] in the platform frame, and a normal force
+per passive support (caster) — the numbers a real floor must be able to give.
+
+**How.** The floor's total wrench on the robot follows from Newton-Euler for the whole system,
+with Pinocchio's centroidal dynamics (the bodies' motion, any joint model): with ``h_G`` the
+centroidal momentum (``ḣ_G = A_G a + Ȧ_G v``, affine in the accelerations ``a = S_pin z̈``),
+
+.. code-block:: text
+
+    Σ F_i = L̇ − m g,        Σ (p_i − o) × F_i = K̇_G + (c − o) × Σ F_i,
+
+about the planar frame's origin ``o`` on the ground, expressed in the platform frame. The
+contacts are points on the ground (z = 0): the two wheels at ``(x_a, y_R)``, ``(x_a, y_L)`` and
+the supports at their ``(x_s, y_s)``. Then
+
+- the longitudinal forces ``F_R``, ``F_L`` and the total lateral force ``F_y`` follow from the
+  three in-plane equations (``F_x``, ``F_y``, ``M_z``; the supports are frictionless), the same
+  numbers as the KKT multipliers of the rolling and no-side-slip constraints
+  (``tests/test_ground.py`` checks it);
+- the normal forces follow from ``F_z``, ``M_x``, ``M_y``. With one support they are determinate;
+  with more (TIAGo's four casters) they are not, and **the minimum-norm solution is taken: the
+  loads of supports that behave as equal springs on a rigid platform** (they are affine in the
+  contact positions, ``N_i = α + β y_i − γ x_i``);
+- **the lateral force is shared by the two wheels in proportion to their normal loads**
+  (statically indeterminate too: both wheels act on the same line): both then use the same
+  fraction of their load.
+
+Everything is affine in the torques at a given state (``z̈ = M⁻¹ (τ − C − G)``):
+:meth:`GroundModel.affine` gives that map, which the traction limits of the ``qp`` mechanism use.
+
+**Supports** are read from the collision model: every sphere whose lowest point is within 1 mm
+of the ground at the neutral pose and that is not on a driven wheel (the paper robot's caster,
+TIAGo's four casters). A sphere that hangs above the ground (the paper robot's tip-stop) is not a
+support of the ideal model.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ModelError
+from .robot import MobileManipulator
+
+__all__ = ["GroundForces", "GroundModel", "support_points"]
+
+#: Gravitational acceleration [m/s²] (Pinocchio's default model.gravity).
+_G = 9.81
+#: Lowest point of a sphere within this height of the ground [m]: a support.
+_TOUCH = 1e-3
+
+
+class GroundForces(NamedTuple):
+    """The floor's forces on the robot at one state.
+
+    Attributes:
+        wheels: (2, 3): per driven wheel (right, left), ``[longitudinal, lateral, normal]`` [N] in
+            the platform frame (longitudinal along the heading, lateral to its left, normal up).
+        supports: (k,) normal force of each passive support [N].
+    """
+
+    wheels: np.ndarray
+    supports: np.ndarray
+
+    @property
+    def friction_required(self) -> float:
+        """``max_k ‖(F_long, F_lat)_k‖ / F_normal,k`` over the wheels (inf if a wheel is not loaded)."""
+        t = np.hypot(self.wheels[:, 0], self.wheels[:, 1])
+        n = self.wheels[:, 2]
+        if np.any(n <= 0.0):
+            return math.inf
+        return float(np.max(t / n))
+
+
+def support_points(robot: MobileManipulator) -> np.ndarray:
+    """The passive supports (k, 2): ``(x, y)`` [m] in the platform frame of every collision sphere
+    that touches the ground at the neutral pose and is not on a driven wheel (module docstring)."""
+    cm = robot.collision_model
+    if cm is None:
+        return np.zeros((0, 2))
+    m = robot.model
+    data = m.createData()
+    q = pin.neutral(m)
+    pin.forwardKinematics(m, data, q)
+    pin.updateFramePlacements(m, data)
+    gdata = pin.GeometryData(cm)
+    pin.updateGeometryPlacements(m, data, cm, gdata)
+    wheels = {m.getJointId(robot.right_wheel), m.getJointId(robot.left_wheel)}
+    out = []
+    for k, obj in enumerate(cm.geometryObjects):
+        geom = obj.geometry
+        if obj.parentJoint in wheels or type(geom).__name__ != "Sphere":
+            continue
+        p = gdata.oMg[k].translation
+        if abs(p[2] - geom.radius) <= _TOUCH:
+            out.append((float(p[0]), float(p[1])))
+    return np.array(out, dtype=float).reshape(-1, 2)
+
+
+class GroundModel:
+    """Ground reaction forces of a robot's ideal motion (module docstring).
+
+    Args:
+        robot: The robot.
+        supports: Passive supports ``(x, y)`` (k, 2) [m] in the platform frame; by default read
+            from the robot's collision model (:func:`support_points`). With none, the two wheels
+            must carry the robot alone, which they can only if its mass is on the axle.
+
+    Raises:
+        ModelError: If the supports and wheels cannot carry a vertical load (all on one line).
+    """
+
+    def __init__(self, robot: MobileManipulator, supports: np.ndarray | None = None) -> None:
+        self.robot = robot
+        g = robot.geometry
+        self.supports = (
+            support_points(robot) if supports is None else np.asarray(supports, float).reshape(-1, 2)
+        )
+        k = len(self.supports)
+        xs = np.concatenate([[g.x_axle, g.x_axle], self.supports[:, 0]])
+        ys = np.concatenate([[g.y_right, g.y_left], self.supports[:, 1]])
+        self.points = np.column_stack([xs, ys])
+        # Normal loads from (F_z, M_x, M_y): rows [1, y_i, −x_i]; minimum-norm solution.
+        A = np.vstack([np.ones(2 + k), ys, -xs])
+        if np.linalg.matrix_rank(A) < 3 and k > 0:
+            raise ModelError(f"the wheels and supports of {robot.name!r} are on one line: no stable support")
+        self._normal = np.linalg.pinv(A)  # (2 + k, 3)
+        # Tangential from (F_x, M_z − x_a F_y): [[1, 1], [−y_R, −y_L]] [F_R, F_L]ᵀ.
+        self._tangent = np.linalg.inv(np.array([[1.0, 1.0], [-g.y_right, -g.y_left]]))
+        self._x_axle = g.x_axle
+        self._data = robot.model.createData()
+        self._mass = float(sum(body.mass for body in robot.model.inertias))
+        self._v0 = np.zeros(robot.model.nv)
+        self._S_pin = robot.S_pin
+        self._weight = np.array([0.0, 0.0, self._mass * _G])  # −m g
+        #: Number of outputs of :meth:`affine`: ``[F_R, F_L, F_y, N_R, N_L, N_s1 … N_sk]``.
+        self.n_out = 5 + k
+
+    @property
+    def mass(self) -> float:
+        """Total mass of the robot [kg]."""
+        return self._mass
+
+    def _frame(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(r, Rt)``: the COM relative to ``o`` (world frame) and the world → platform rotation."""
+        r = self._data.com[0] - np.array([q[0], q[1], 0.0])
+        cphi, sphi = math.cos(q[2]), math.sin(q[2])
+        return r, np.array([[cphi, sphi, 0.0], [-sphi, cphi, 0.0], [0.0, 0.0, 1.0]])
+
+    def _to_platform(self, F: np.ndarray, K: np.ndarray, r: np.ndarray, Rt: np.ndarray) -> np.ndarray:
+        """The wrench ``[Σ F, Σ (p − o) × F]`` in the platform frame from ``L̇ − m g`` and ``K̇_G``."""
+        rx = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])  # r × ·
+        return np.concatenate([Rt @ F, Rt @ (K + rx @ F)])
+
+    def _wrench(self, q: np.ndarray, dz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Floor wrench ``W = W0 + Wa z̈`` (6,) [N, N·m] in the platform frame, about ``o`` on the ground."""
+        robot, m, d = self.robot, self.robot.model, self._data
+        qp = robot.to_pinocchio(q)
+        Sp = self._S_pin
+        Ag = pin.computeCentroidalMap(m, d, qp) @ Sp  # (6, h), world-aligned, at the COM
+        dh0 = pin.computeCentroidalMomentumTimeVariation(m, d, qp, Sp @ dz, self._v0)
+        r, Rt = self._frame(q)
+        W0 = self._to_platform(dh0.linear + self._weight, dh0.angular, r, Rt)
+        Wa = self._to_platform(Ag[:3], Ag[3:], r, Rt)
+        return W0, Wa
+
+    def _wrench_at(self, q: np.ndarray, dz: np.ndarray, ddz: np.ndarray) -> np.ndarray:
+        """The floor wrench (6,) for the motion ``(q, ż, z̈)``: one Pinocchio pass."""
+        robot, m, d = self.robot, self.robot.model, self._data
+        Sp = self._S_pin
+        dh = pin.computeCentroidalMomentumTimeVariation(m, d, robot.to_pinocchio(q), Sp @ dz, Sp @ ddz)
+        r, Rt = self._frame(q)
+        return self._to_platform(dh.linear + self._weight, dh.angular, r, Rt)
+
+    def _split(self, W: np.ndarray) -> np.ndarray:
+        """``[F_R, F_L, F_y, N_R, N_L, N_s…]`` of wrenches ``W`` (6,) or (6, n): linear."""
+        Fx, Fy, Fz, Mx, My, Mz = W
+        FR, FL = self._tangent @ np.array([Fx, Mz - self._x_axle * Fy])
+        N = self._normal @ np.array([Fz, Mx, My])
+        return np.concatenate([np.array([FR, FL, Fy]).reshape(3, -1), np.atleast_2d(N).reshape(len(N), -1)])
+
+    def affine(
+        self, q: np.ndarray, dz: np.ndarray, M: np.ndarray, CG: np.ndarray, Minv: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(f0, G)`` with ``f = f0 + G τ`` = ``[F_R, F_L, F_y, N_R, N_L, N_s…]`` [N] at ``(q, ż)``.
+
+        Args:
+            q, dz: The state.
+            M: Reduced inertia (h, h); ``CG``: ``C + G`` (h,) [N·m]; ``Minv``: ``M⁻¹`` if known.
+        """
+        W0, Wa = self._wrench(q, dz)
+        Minv = np.linalg.inv(M) if Minv is None else Minv
+        G = self._split(Wa @ Minv)
+        f0 = self._split(W0 - Wa @ (Minv @ CG)).ravel()
+        return f0, G
+
+    def of_accelerations(self, q: np.ndarray, dz: np.ndarray, ddz: np.ndarray) -> GroundForces:
+        """The forces for the motion ``(q, ż, z̈)``."""
+        return self.forces_of(self._split(self._wrench_at(q, dz, np.asarray(ddz, float))).ravel())
+
+    def forces(self, q: np.ndarray, dz: np.ndarray, tau: np.ndarray) -> GroundForces:
+        """The forces while the torques ``tau`` act at ``(q, ż)`` (the ideal model's z̈)."""
+        return self.of_accelerations(
+            q, dz, self.robot.constrained_acceleration(q, dz, np.asarray(tau, float))
+        )
+
+    def forces_of(self, f: np.ndarray) -> GroundForces:
+        """:class:`GroundForces` of the output vector ``[F_R, F_L, F_y, N_R, N_L, N_s…]``."""
+        FR, FL, Fy, NR, NL = (float(x) for x in f[:5])
+        total = NR + NL
+        share = (NR / total, NL / total) if total > 0 else (0.5, 0.5)
+        wheels = np.array([[FR, Fy * share[0], NR], [FL, Fy * share[1], NL]])
+        return GroundForces(wheels, np.asarray(f[5:], dtype=float))
+
+    def static_loads(self, q: np.ndarray) -> np.ndarray:
+        """Normal loads ``[N_R, N_L, N_s…]`` [N] at rest at ``q``."""
+        f = self.of_accelerations(q, np.zeros(self.robot.h), np.zeros(self.robot.h))
+        return np.concatenate([f.wheels[:, 2], f.supports])

@@ -1,0 +1,192 @@
+"""An MJCF (MuJoCo) model generated from a robot's Pinocchio model: the same bodies, inertias and
+joints, a free-floating chassis instead of the planar joint, and contact geometry on a floor.
+
+MuJoCo's own URDF import does not fit: it turns a planar joint into two slides and a hinge and
+creates no contact geometry without ``<collision>`` elements. Here every body of the reduced
+Pinocchio model (locked joints already merged) becomes a MuJoCo body with the same placement,
+mass, centre of mass and inertia; the planar root becomes a ``<freejoint/>`` body at the planar
+frame (on the ground); every revolute joint a hinge about the same axis, with a motor.
+
+Contact geometry (the known remedies for wheels that bounce and chatter on hard contacts):
+
+- **tyres**: a sphere of the wheel radius at each driven wheel's centre — a primitive with one
+  contact point below the axle (a cylinder touches with two rim points, which resist turning);
+  sliding friction ``ground_friction``, no torsional or rolling friction (``condim=3``);
+- **supports**: every collision sphere on the chassis near the ground (casters, tip-stops),
+  frictionless (``condim=1``);
+- the floor is a plane with friction 0 (MuJoCo combines friction as the maximum of the two
+  geoms, so the floor must not add any) and ``condim=1``;
+- both geoms of a contact get the same soft contact parameters, ``solref = (timeconst, 1)``
+  and ``solimp = (0.9, 0.95, 0.001)``: critically damped, time constant
+  :data:`CONTACT_TIMECONST` (20 ms; MuJoCo's default is 20 ms too — what changes is that the
+  parameters are the same on both geoms, so nothing is mixed).
+- robot geoms never collide with each other (only with the floor).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ModelError
+from ..model.robot import MobileManipulator
+
+__all__ = ["CONTACT_TIMECONST", "MjcfModel", "mjcf_of"]
+
+#: Time constant of the contacts' soft constraint [s] (``solref[0]``).
+CONTACT_TIMECONST = 0.02
+#: Collision spheres on the chassis whose lowest point is below this height [m] become supports.
+_SUPPORT_HEIGHT = 0.02
+
+
+class MjcfModel(NamedTuple):
+    """The generated model and the names that map it back to the robot.
+
+    Attributes:
+        xml: The MJCF document.
+        root: Name of the free-floating chassis body.
+        joints: Hinge names in the order of ``ż`` (wheels, then arm joints).
+        tyres: Geom names of the right and left tyres.
+        supports: Geom names of the passive supports (casters, tip-stops).
+    """
+
+    xml: str
+    root: str
+    joints: tuple[str, ...]
+    tyres: tuple[str, str]
+    supports: tuple[str, ...]
+
+
+def _v(a) -> str:
+    return " ".join(f"{float(x):.17g}" for x in np.asarray(a).ravel())
+
+
+def _quat(R: np.ndarray) -> str:
+    q = pin.Quaternion(R)  # x, y, z, w
+    return _v([q.w, q.x, q.y, q.z])
+
+
+def _axes(model: pin.Model) -> dict[int, np.ndarray]:
+    """The rotation axis (in the joint's frame) of every one-degree-of-freedom joint."""
+    data = model.createData()
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    out = {}
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        if joint.nv == 1:
+            J = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.LOCAL)[:, joint.idx_v]
+            if np.linalg.norm(J[:3]) > 1e-9:
+                raise ModelError(
+                    f"joint {model.names[j]!r} is prismatic: the MuJoCo plant supports revolute joints"
+                )
+            out[j] = J[3:] / np.linalg.norm(J[3:])
+    return out
+
+
+def mjcf_of(
+    robot: MobileManipulator,
+    *,
+    ground_friction: float = 1.0,
+    timestep: float = 1e-3,
+    integrator: str = "implicitfast",
+    timeconst: float = CONTACT_TIMECONST,
+) -> MjcfModel:
+    """The MJCF of ``robot`` on a floor (module docstring).
+
+    Args:
+        robot: The robot (its collision model gives the supports).
+        ground_friction: Sliding friction μ of the tyres on the floor.
+        timestep: MuJoCo's timestep [s].
+        integrator: MuJoCo's integrator name.
+        timeconst: Time constant of the soft contacts [s].
+
+    Raises:
+        ModelError: If a joint is neither the planar root nor revolute.
+    """
+    m = robot.model
+    axes = _axes(m)
+    planar = next(j for j in range(1, m.njoints) if m.joints[j].shortname() == "JointModelPlanar")
+    wheels = {m.getJointId(robot.right_wheel): "right", m.getJointId(robot.left_wheel): "left"}
+    r = robot.geometry.r
+    children: dict[int, list[int]] = {}
+    for j in range(1, m.njoints):
+        children.setdefault(m.parents[j], []).append(j)
+    solref = f'solref="{timeconst:.17g} 1" solimp="0.9 0.95 0.001"'
+    supports: list[str] = []
+    geoms_of: dict[int, list[str]] = {}
+    for j, side in wheels.items():
+        geoms_of.setdefault(j, []).append(
+            f'<geom name="tyre_{side}" type="sphere" size="{r:.17g}" condim="3" '
+            f'friction="{ground_friction:.17g} 0 0" {solref} contype="2" conaffinity="1" '
+            'rgba="0.1 0.1 0.1 1"/>'
+        )
+    if robot.collision_model is not None:
+        data = m.createData()
+        pin.forwardKinematics(m, data, pin.neutral(m))
+        for obj in robot.collision_model.geometryObjects:
+            geom = obj.geometry
+            if obj.parentJoint != planar or type(geom).__name__ != "Sphere":
+                continue
+            p = obj.placement.translation
+            if p[2] - geom.radius > _SUPPORT_HEIGHT:
+                continue
+            name = f"support_{len(supports)}_{obj.name}"
+            supports.append(name)
+            geoms_of.setdefault(planar, []).append(
+                f'<geom name={quoteattr(name)} type="sphere" size="{geom.radius:.17g}" pos="{_v(p)}" '
+                f'condim="1" friction="0 0 0" {solref} contype="2" conaffinity="1" rgba="0.3 0.3 0.3 1"/>'
+            )
+
+    joints: list[str] = []
+    lines: list[str] = []
+
+    def body(j: int, depth: int) -> None:
+        pad = "  " * depth
+        name = m.names[j]
+        if j == planar:
+            lines.append(f'{pad}<body name="{name}" pos="0 0 0">')
+            lines.append(f'{pad}  <freejoint name="{name}"/>')
+        else:
+            M = m.jointPlacements[j]
+            lines.append(f'{pad}<body name="{name}" pos="{_v(M.translation)}" quat="{_quat(M.rotation)}">')
+            lines.append(
+                f'{pad}  <joint name="{name}" type="hinge" axis="{_v(axes[j])}" damping="0" armature="0"/>'
+            )
+        inertia = m.inertias[j]
+        mass = max(float(inertia.mass), 1e-9)
+        i3 = inertia.inertia
+        full = [i3[0, 0], i3[1, 1], i3[2, 2], i3[0, 1], i3[0, 2], i3[1, 2]]
+        lines.append(
+            f'{pad}  <inertial pos="{_v(inertia.lever)}" mass="{mass:.17g}" fullinertia="{_v(full)}"/>'
+        )
+        lines.extend(f"{pad}  {g}" for g in geoms_of.get(j, []))
+        for c in children.get(j, []):
+            body(c, depth + 1)
+        lines.append(f"{pad}</body>")
+
+    body(planar, 2)
+    order = [robot.right_wheel, robot.left_wheel, *robot.arm_joints]
+    joints = tuple(order)
+    motors = "\n".join(f'    <motor name="{n}" joint="{n}" gear="1"/>' for n in joints)
+    xml = f"""<mujoco model={quoteattr(robot.name)}>
+  <compiler angle="radian" inertiafromgeom="false" boundmass="0" boundinertia="0"/>
+  <option timestep="{timestep:.17g}" integrator="{integrator}" gravity="0 0 -9.81" cone="elliptic">
+    <flag energy="enable"/>
+  </option>
+  <worldbody>
+    <geom name="floor" type="plane" size="0 0 1" condim="1" friction="0 0 0" {solref}
+          contype="1" conaffinity="1"/>
+{chr(10).join(lines)}
+  </worldbody>
+  <actuator>
+{motors}
+  </actuator>
+</mujoco>
+"""
+    if not math.isfinite(timestep) or timestep <= 0:
+        raise ModelError(f"timestep must be positive, got {timestep!r}")
+    return MjcfModel(xml, m.names[planar], joints, ("tyre_right", "tyre_left"), tuple(supports))

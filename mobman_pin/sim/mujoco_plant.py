@@ -1,0 +1,258 @@
+"""A plant on real ground: MuJoCo, with a free-floating chassis, tyres with friction and casters.
+
+The model is generated from the robot's Pinocchio model (:mod:`mobman_pin.sim.mjcf`). The plant
+maps MuJoCo's state to the package's ``(q, ż)`` — the chassis' position and (unwrapped) yaw, the
+wheel and arm angles, the wheel and arm rates — and records, at every step, what the ideal model
+hides (:meth:`MujocoPlant.diagnostics`): the contact forces on the tyres, the wheels' slip
+velocities, the supports' loads, the chassis tilt and wheel lift-off.
+
+MuJoCo recovers from a divergence by resetting its state silently (and clearing its warning);
+the plant checks the clock, the velocities and the tilt after every step and raises
+:class:`~mobman_pin.errors.SimulationError` with the time instead.
+
+Needs the ``mujoco`` extra (``pip install -e ".[mujoco]"``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import ConfigError, SimulationError
+from ..model.robot import MobileManipulator
+from ..validation import positive
+from .mjcf import CONTACT_TIMECONST, MjcfModel, mjcf_of
+
+__all__ = ["MujocoPlant"]
+
+#: Beyond these the run has diverged: |joint or chassis velocity| [rad/s or m/s], tilt [rad].
+MAX_SPEED = 1e3
+MAX_TILT = math.radians(60.0)
+#: Seconds the robot settles on its contacts before t = 0, joints held still.
+SETTLE_TIME = 0.5
+
+
+def _mujoco():
+    try:
+        import mujoco
+    except ImportError as exc:  # pragma: no cover - the extra is part of [test]
+        raise ConfigError("plant='mujoco' needs MuJoCo: pip install -e '.[mujoco]'") from exc
+    return mujoco
+
+
+class MujocoPlant:
+    """The robot on a floor in MuJoCo (module docstring): the :class:`~mobman_pin.sim.plant.Plant`
+    protocol, with diagnostics.
+
+    Args:
+        robot: The robot.
+        ground_friction: μ of the tyre-floor contact.
+        timestep: MuJoCo's timestep [s]; a control period is a whole number of them.
+        integrator: MuJoCo's integrator (``implicitfast``, ``implicit``, ``Euler``, ``RK4``).
+        timeconst: Time constant of the soft contacts [s].
+    """
+
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        ground_friction: float = 1.0,
+        timestep: float = 1e-3,
+        integrator: str = "implicitfast",
+        timeconst: float = CONTACT_TIMECONST,
+    ) -> None:
+        mujoco = _mujoco()
+        self.robot = robot
+        self.timestep = positive(timestep, "mujoco_timestep", "s")
+        self.spec: MjcfModel = mjcf_of(
+            robot,
+            ground_friction=positive(ground_friction, "ground_friction"),
+            timestep=timestep,
+            integrator=getattr(integrator, "value", integrator),
+            timeconst=timeconst,
+        )
+        self.model = mujoco.MjModel.from_xml_string(self.spec.xml)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        root = m.joint(self.spec.root)
+        self._root_q, self._root_v = int(root.qposadr[0]), int(root.dofadr[0])
+        self._qadr = np.array([int(m.joint(n).qposadr[0]) for n in self.spec.joints])
+        self._vadr = np.array([int(m.joint(n).dofadr[0]) for n in self.spec.joints])
+        self._act = np.array([m.actuator(n).id for n in self.spec.joints])
+        self._tyres = [m.geom(n).id for n in self.spec.tyres]
+        self._supports = [m.geom(n).id for n in self.spec.supports]
+        self._floor = m.geom("floor").id
+        self._yaw = 0.0
+        self._q = np.zeros(robot.nq)
+        self._dz = np.zeros(robot.h)
+        self._force = np.zeros(6)
+        self.time = 0.0
+
+    # ------------------------------------------------------------------ state
+    def _read(self) -> None:
+        d = self.data
+        p, v = self._root_q, self._root_v
+        x, y = d.qpos[p], d.qpos[p + 1]
+        w, qx, qy, qz = d.qpos[p + 3 : p + 7]
+        yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        self._yaw += math.remainder(yaw - self._yaw, 2.0 * math.pi)  # unwrapped between steps
+        q = self._q
+        q[0], q[1], q[2] = x, y, self._yaw
+        q[3:] = d.qpos[self._qadr]
+        self._dz = d.qvel[self._vadr].copy()
+        self._body_velocity = d.qvel[v : v + 6].copy()
+
+    def reset(self, q: np.ndarray, dz: np.ndarray) -> None:
+        """Place the robot at ``q`` at rest, let it settle on its contacts, then start at ``(q, ż)``."""
+        mujoco = _mujoco()
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        self._place(q)
+        # Settle: the joints braked by a strong viscous damping (implicit in MuJoCo, hence stable
+        # whatever the wheel's inertia), no torque, the chassis free on its contacts.
+        damping = m.dof_damping.copy()
+        m.dof_damping[self._vadr] = 100.0
+        d.ctrl[:] = 0.0
+        for _ in range(round(SETTLE_TIME / self.timestep)):
+            mujoco.mj_step(m, d)
+        m.dof_damping[:] = damping
+        if d.time < SETTLE_TIME - 2 * self.timestep:
+            raise SimulationError("MuJoCo diverged while the robot settled on its contacts")
+        p = self._root_q
+        z, quat = d.qpos[p + 2], d.qpos[p + 3 : p + 7].copy()
+        w, qx, qy, qz = quat
+        yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        # Keep the settled height and tilt; put the heading, the position and the joints back.
+        tilt = _quat_mul(_quat_z(-yaw), quat)
+        mujoco.mj_resetData(m, d)
+        self._place(q, z=z, tilt=tilt)
+        d.qvel[self._vadr] = np.asarray(dz, float)
+        mujoco.mj_forward(m, d)
+        self._yaw = float(q[2])
+        self.time = 0.0
+        self._read()
+
+    def _place(self, q: np.ndarray, z: float = 0.0, tilt: np.ndarray | None = None) -> None:
+        d = self.data
+        p = self._root_q
+        d.qpos[p : p + 3] = q[0], q[1], z
+        yaw_quat = _quat_z(float(q[2]))
+        d.qpos[p + 3 : p + 7] = yaw_quat if tilt is None else _quat_mul(yaw_quat, tilt)
+        d.qpos[self._qadr] = np.asarray(q, float)[3:]
+
+    def step(self, tau: np.ndarray, dt: float) -> None:
+        """``dt / timestep`` MuJoCo steps under the motor torques ``tau`` [N·m].
+
+        Raises:
+            SimulationError: If MuJoCo diverged (its clock was reset, a velocity exceeds
+                :data:`MAX_SPEED` or the chassis tilts more than :data:`MAX_TILT`).
+        """
+        mujoco = _mujoco()
+        m, d = self.model, self.data
+        n = round(dt / self.timestep)
+        d.ctrl[self._act] = tau
+        for _ in range(n):
+            before = d.time
+            mujoco.mj_step(m, d)
+            if not d.time > before:
+                raise SimulationError(
+                    f"MuJoCo diverged at t = {self.time + dt:.4f} s (it reset its state; "
+                    "try a smaller mujoco_timestep or softer gains)"
+                )
+        self.time += dt
+        speed = float(np.abs(d.qvel).max())
+        if not math.isfinite(speed) or speed > MAX_SPEED:
+            raise SimulationError(f"MuJoCo diverged at t = {self.time:.4f} s: a velocity reached {speed:.3g}")
+        tilt = self.tilt()
+        if tilt > MAX_TILT:
+            raise SimulationError(
+                f"the robot tipped over at t = {self.time:.4f} s (chassis tilt {math.degrees(tilt):.1f}°)"
+            )
+        self._read()
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The package's ``(q, ż)`` of MuJoCo's state."""
+        return self._q.copy(), self._dz.copy()
+
+    # ------------------------------------------------------------------ diagnostics
+    def tilt(self) -> float:
+        """Angle between the chassis' vertical and the world's [rad]."""
+        qx, qy = self.data.qpos[self._root_q + 4 : self._root_q + 6]
+        zz = 1.0 - 2.0 * (qx * qx + qy * qy)  # R[2, 2]
+        return math.acos(max(-1.0, min(1.0, zz)))
+
+    def _contact_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame forces of the floor on each tyre (2, 3) and each support (k, 3) [N]."""
+        mujoco = _mujoco()
+        m, d = self.model, self.data
+        tyres, supports = np.zeros((2, 3)), np.zeros((len(self._supports), 3))
+        f6 = self._force
+        for i in range(d.ncon):
+            c = d.contact[i]
+            pair = (c.geom1, c.geom2)
+            if self._floor not in pair:
+                continue
+            other = c.geom2 if c.geom1 == self._floor else c.geom1
+            mujoco.mj_contactForce(m, d, i, f6)
+            frame = c.frame.reshape(3, 3)  # rows: normal (from geom1 to geom2), tangents
+            f = frame.T @ f6[:3]  # the force geom1 exerts on geom2, world frame
+            if other == c.geom1:
+                f = -f
+            if other in self._tyres:
+                tyres[self._tyres.index(other)] += f
+            elif other in self._supports:
+                supports[self._supports.index(other)] += f
+        return tyres, supports
+
+    def diagnostics(self) -> dict[str, np.ndarray | float]:
+        """What the ideal model hides, at the current state.
+
+        Keys: ``ground_forces`` (2, 3) — the floor's force on each tyre, ``[longitudinal,
+        lateral, normal]`` [N] in the platform frame; ``support_loads`` (k,) [N];
+        ``slip`` (3,) — ``[lateral slip of the axle, longitudinal slip right, left]`` [m/s],
+        the residual of the rolling constraints ``A_pin v``; ``tilt`` [rad]; ``lift_off`` (2,) —
+        1.0 for a wheel without contact.
+        """
+        tyres, supports = self._contact_forces()
+        c, s = math.cos(self._yaw), math.sin(self._yaw)
+        R = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        wheels = tyres @ R.T
+        d = self.data
+        # Chassis twist in its own frame: MuJoCo's free joint has the linear velocity in the world
+        # frame and the angular velocity in the body frame.
+        vw, w = self._body_velocity[:3], self._body_velocity[3:]
+        xmat = d.xmat[self.model.body(self.spec.root).id].reshape(3, 3)
+        vb = xmat.T @ vw
+        g = self.robot.geometry
+        wr, wl = self._dz[0], self._dz[1]
+        slip = np.array(
+            [
+                vb[1] + w[2] * g.x_axle,
+                vb[0] - w[2] * g.y_right - g.s_right * g.r * wr,
+                vb[0] - w[2] * g.y_left - g.s_left * g.r * wl,
+            ]
+        )
+        return {
+            "ground_forces": wheels,
+            "support_loads": supports[:, 2].copy(),
+            "slip": slip,
+            "tilt": self.tilt(),
+            "lift_off": (wheels[:, 2] <= 0.0).astype(float),
+        }
+
+
+def _quat_z(yaw: float) -> np.ndarray:
+    return np.array([math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)])
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
