@@ -107,7 +107,7 @@ class MujocoPlant:
         mujoco = _mujoco()
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        self._place(q)
+        self.place(q)
         # Settle: the joints braked by a strong viscous damping (implicit in MuJoCo, hence stable
         # whatever the wheel's inertia), no torque, the chassis free on its contacts.
         damping = m.dof_damping.copy()
@@ -125,14 +125,20 @@ class MujocoPlant:
         # Keep the settled height and tilt; put the heading, the position and the joints back.
         tilt = _quat_mul(_quat_z(-yaw), quat)
         mujoco.mj_resetData(m, d)
-        self._place(q, z=z, tilt=tilt)
+        self.place(q, z=z, tilt=tilt)
         d.qvel[self._vadr] = np.asarray(dz, float)
         mujoco.mj_forward(m, d)
         self._yaw = float(q[2])
         self.time = 0.0
         self._read()
 
-    def _place(self, q: np.ndarray, z: float = 0.0, tilt: np.ndarray | None = None) -> None:
+    @property
+    def root_dof(self) -> int:
+        """Index in ``qvel`` of the chassis' free joint (world linear, then body angular velocity)."""
+        return self._root_v
+
+    def place(self, q: np.ndarray, z: float = 0.0, tilt: np.ndarray | None = None) -> None:
+        """Set MuJoCo's configuration to ``q`` (height ``z`` [m], roll/pitch quaternion ``tilt``); no step."""
         d = self.data
         p = self._root_q
         d.qpos[p : p + 3] = q[0], q[1], z
