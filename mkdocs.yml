@@ -50,6 +50,7 @@ nav:
       - mobman_pin.model.robots: api/model_robots.md
       - mobman_pin.model.registry: api/model_registry.md
       - mobman_pin.model.source: api/model_source.md
+      - mobman_pin.model.ground: api/model_ground.md
       - mobman_pin.control.redundancy: api/control_redundancy.md
       - mobman_pin.control.task_space: api/control_task_space.md
       - mobman_pin.control.fuzzy: api/control_fuzzy.md
@@ -62,6 +63,8 @@ nav:
       - mobman_pin.sim.assembly: api/sim_assembly.md
       - mobman_pin.sim.plant: api/sim_plant.md
       - mobman_pin.sim.simulate: api/sim_simulate.md
+      - mobman_pin.sim.mujoco_plant: api/sim_mujoco_plant.md
+      - mobman_pin.sim.mjcf: api/sim_mjcf.md
       - mobman_pin.sim.result: api/sim_result.md
       - mobman_pin.studies.sweeps: api/studies_sweeps.md
       - mobman_pin.studies.builtin: api/studies_builtin.md

@@ -16,11 +16,16 @@ Contact geometry (the known remedies for wheels that bounce and chatter on hard 
   frictionless (``condim=1``);
 - the floor is a plane with friction 0 (MuJoCo combines friction as the maximum of the two
   geoms, so the floor must not add any) and ``condim=1``;
-- both geoms of a contact get the same soft contact parameters, ``solref = (timeconst, 1)``
-  and ``solimp = (0.9, 0.95, 0.001)``: critically damped, time constant
-  :data:`CONTACT_TIMECONST` (20 ms; MuJoCo's default is 20 ms too — what changes is that the
-  parameters are the same on both geoms, so nothing is mixed).
+- both geoms of a contact get the same contact parameters, ``solref = (timeconst, 1)`` and
+  ``solimp = (0.9, 0.95, 0.001)``: critically damped, time constant :data:`CONTACT_TIMECONST`
+  (5 ms, against MuJoCo's default 20 ms), so nothing is mixed between the two;
+- elliptic friction cones (MuJoCo's pyramidal cones tip the robot over within 1 ms at μ = 100);
 - robot geoms never collide with each other (only with the floor).
+
+Measured on the paper scenario (inertia weighting, eq. 17, 20 s; docs/reproduction.md): with
+sphere tyres, elliptic cones and 5 ms contacts, μ = 100 reproduces the ideal run's end-effector
+RMS error to 0.1 %; cylinder tyres diverge at μ = 1 within 35 ms; 20 ms contacts leave the end
+effector 0.6 mm off over the last 2 s (5 ms: 0.06 mm).
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from ..model.robot import MobileManipulator
 __all__ = ["CONTACT_TIMECONST", "MjcfModel", "mjcf_of"]
 
 #: Time constant of the contacts' soft constraint [s] (``solref[0]``).
-CONTACT_TIMECONST = 0.02
+CONTACT_TIMECONST = 0.005
 #: Collision spheres on the chassis whose lowest point is below this height [m] become supports.
 _SUPPORT_HEIGHT = 0.02
 
@@ -94,6 +99,8 @@ def mjcf_of(
     timestep: float = 1e-3,
     integrator: str = "implicitfast",
     timeconst: float = CONTACT_TIMECONST,
+    tyre: str = "sphere",
+    cone: str = "elliptic",
 ) -> MjcfModel:
     """The MJCF of ``robot`` on a floor (module docstring).
 
@@ -103,6 +110,9 @@ def mjcf_of(
         timestep: MuJoCo's timestep [s].
         integrator: MuJoCo's integrator name.
         timeconst: Time constant of the soft contacts [s].
+        tyre: ``"sphere"`` (one contact point, the default) or ``"cylinder"`` (the wheel's own
+            shape, 25 mm wide: two rim contacts; for comparison).
+        cone: MuJoCo's friction cone, ``"elliptic"`` (the default) or ``"pyramidal"``.
 
     Raises:
         ModelError: If a joint is neither the planar root nor revolute.
@@ -118,9 +128,18 @@ def mjcf_of(
     solref = f'solref="{timeconst:.17g} 1" solimp="0.9 0.95 0.001"'
     supports: list[str] = []
     geoms_of: dict[int, list[str]] = {}
+    if tyre not in ("sphere", "cylinder") or cone not in ("elliptic", "pyramidal"):
+        raise ModelError(
+            f"tyre must be 'sphere' or 'cylinder' and cone 'elliptic' or 'pyramidal', got {tyre!r}, {cone!r}"
+        )
+    shape = (
+        f'type="sphere" size="{r:.17g}"'
+        if tyre == "sphere"
+        else f'type="cylinder" size="{r:.17g} 0.0125" quat="{_quat(pin.utils.rotate("x", math.pi / 2))}"'
+    )
     for j, side in wheels.items():
         geoms_of.setdefault(j, []).append(
-            f'<geom name="tyre_{side}" type="sphere" size="{r:.17g}" condim="3" '
+            f'<geom name="tyre_{side}" {shape} condim="3" '
             f'friction="{ground_friction:.17g} 0 0" {solref} contype="2" conaffinity="1" '
             'rgba="0.1 0.1 0.1 1"/>'
         )
@@ -174,7 +193,7 @@ def mjcf_of(
     motors = "\n".join(f'    <motor name="{n}" joint="{n}" gear="1"/>' for n in joints)
     xml = f"""<mujoco model={quoteattr(robot.name)}>
   <compiler angle="radian" inertiafromgeom="false" boundmass="0" boundinertia="0"/>
-  <option timestep="{timestep:.17g}" integrator="{integrator}" gravity="0 0 -9.81" cone="elliptic">
+  <option timestep="{timestep:.17g}" integrator="{integrator}" gravity="0 0 -9.81" cone="{cone}">
     <flag energy="enable"/>
   </option>
   <worldbody>

@@ -51,6 +51,8 @@ class MujocoPlant:
         timestep: MuJoCo's timestep [s]; a control period is a whole number of them.
         integrator: MuJoCo's integrator (``implicitfast``, ``implicit``, ``Euler``, ``RK4``).
         timeconst: Time constant of the soft contacts [s].
+        tyre: Tyre geometry, ``"sphere"`` or ``"cylinder"`` (:func:`~mobman_pin.sim.mjcf.mjcf_of`).
+        cone: MuJoCo's friction cone, ``"elliptic"`` or ``"pyramidal"``.
     """
 
     def __init__(
@@ -60,6 +62,8 @@ class MujocoPlant:
         timestep: float = 1e-3,
         integrator: str = "implicitfast",
         timeconst: float = CONTACT_TIMECONST,
+        tyre: str = "sphere",
+        cone: str = "elliptic",
     ) -> None:
         mujoco = _mujoco()
         self.robot = robot
@@ -70,6 +74,8 @@ class MujocoPlant:
             timestep=timestep,
             integrator=getattr(integrator, "value", integrator),
             timeconst=timeconst,
+            tyre=tyre,
+            cone=cone,
         )
         self.model = mujoco.MjModel.from_xml_string(self.spec.xml)
         self.data = mujoco.MjData(self.model)

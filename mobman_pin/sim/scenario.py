@@ -394,9 +394,13 @@ class Scenario:
 
     @property
     def label(self) -> str:
-        """``robot/weighting/law[/limits]``, for progress bars and reports."""
-        lim = f"/{self.limits.mechanism.value}" if self.limits.mechanism else ""
-        return f"{self.robot.name}/{self.control.weighting.value}/{self.control.law.value}{lim}"
+        """``robot/weighting/law[/limits[+traction μ]][/plant μ]``, for progress bars and reports."""
+        lc, pc = self.limits, self.plant
+        lim = f"/{lc.mechanism.value}" if lc.mechanism else ""
+        if lc.traction_limit is not None:
+            lim += f"+traction{lc.traction_limit:g}"
+        plant = "" if pc.kind is PlantKind.IDEAL else f"/{pc.kind.value}-mu{pc.ground_friction:g}"
+        return f"{self.robot.name}/{self.control.weighting.value}/{self.control.law.value}{lim}{plant}"
 
     # ---------------------------------------------------------------- flat names
     def get(self, name: str) -> Any:

@@ -45,9 +45,34 @@ class Run:
     scenario: Scenario
 
 
-def default_runs(duration: float | None = None, limits: Sequence[str] = ("scale", "qp")) -> list[Run]:
+#: The runs of the section "On real ground": label → overrides of the inertia/eq17 scenario.
+GROUND_RUNS: dict[str, dict] = {
+    "ground/ideal-qp-traction0.8": {"limits": "qp", "traction_limit": 0.8},
+    "ground/mujoco-mu100": {"plant": "mujoco", "ground_friction": 100.0},
+    "ground/mujoco-mu1": {"plant": "mujoco", "ground_friction": 1.0},
+    "ground/mujoco-mu1-qp": {"plant": "mujoco", "ground_friction": 1.0, "limits": "qp"},
+    "ground/mujoco-mu1-qp-traction0.8": {
+        "plant": "mujoco",
+        "ground_friction": 1.0,
+        "limits": "qp",
+        "traction_limit": 0.8,
+    },
+}
+
+
+def mujoco_available() -> bool:
+    """Whether the MuJoCo plant can run here (the ``mujoco`` extra is installed)."""
+    import importlib.util
+
+    return importlib.util.find_spec("mujoco") is not None
+
+
+def default_runs(
+    duration: float | None = None, limits: Sequence[str] = ("scale", "qp"), ground: bool = True
+) -> list[Run]:
     """The runs of the reproduction: each weighting with eq. 17 and with the acceleration-resolved
-    law, then the hard-limit mechanisms with the acceleration-resolved law."""
+    law, then the hard-limit mechanisms with the acceleration-resolved law, then (``ground``) the
+    runs "on real ground" (:data:`GROUND_RUNS`; the MuJoCo ones only where MuJoCo is installed)."""
     over = {} if duration is None else {"duration": duration}
     runs = [Run(f"{w}/eq17", paper_scenario(w, control_law="eq17", **over)) for w in WEIGHTINGS]
     runs += [
@@ -61,6 +86,11 @@ def default_runs(duration: float | None = None, limits: Sequence[str] = ("scale"
                     paper_scenario(w, control_law="acceleration", limits=mech, **over),
                 )
             )
+    if ground:
+        has_mujoco = mujoco_available()
+        for label, kw in GROUND_RUNS.items():
+            if kw.get("plant") != "mujoco" or has_mujoco:
+                runs.append(Run(label, paper_scenario("inertia", **kw, **over)))
     return runs
 
 
@@ -95,6 +125,14 @@ def run_metrics(res: SimulationResult) -> dict[str, float]:
     out["late_burst_time"] = _first_time(res.t[late], ratio[late].max(axis=1) > 2.0)
     out["late_peak_ratio"] = float(ratio[late].max()) if np.any(late) else math.nan
     out["late_peak_time"] = float(res.t[late][ratio[late].max(axis=1).argmax()]) if np.any(late) else math.nan
+    ee = np.linalg.norm(res.ee_error, axis=1)
+    tail = res.t >= res.t[-1] - 2.0
+    out["ee_max_error_last_2s"] = float(ee[tail].max())
+    d = res.diagnostics
+    if "slip" in d:  # a plant that can slip
+        out["max_slip"] = float(np.abs(d["slip"]).max())
+        out["lift_off_fraction"] = float(np.mean(d["lift_off"].max(axis=1)))
+        out["max_tilt_deg"] = float(np.degrees(d["tilt"].max()))
     out.update(m)
     return out
 
@@ -168,6 +206,7 @@ def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
                     "verdict": "holds" if ok else "does not hold",
                 }
             )
+    rows += _ground_rows(metrics, fmt)
     for label, m in metrics.items():
         if label.count("/") == 2:
             rows.append(
@@ -182,6 +221,50 @@ def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
                     "verdict": "holds" if m["max_torque_ratio"] <= 1 + 1e-9 else "does not hold",
                 }
             )
+    return rows
+
+
+def _ground_rows(metrics: dict[str, dict[str, float]], fmt) -> list[dict[str, str]]:
+    """The rows of "On real ground": what the paper's controller asks of the floor, and what happens
+    on MuJoCo's floor without and with traction limits."""
+    rows = []
+    if "inertia/eq17" in metrics:
+        m = metrics["inertia/eq17"]
+        rows.append(
+            {
+                "claim": "on real ground — the friction the paper's controller needs (inertia/eq17)",
+                "paper": "— (wheels never slip)",
+                "measured": f"peak ‖F_t‖/F_n = {m['peak_friction_required']:.3g} over the wheels",
+                "verdict": "needs a floor with μ ≥ that"
+                if m["peak_friction_required"] > 1
+                else "μ ≤ 1 suffices",
+            }
+        )
+    for label, m in metrics.items():
+        if not label.startswith("ground/"):
+            continue
+        slip = (
+            ""
+            if "max_slip" not in m
+            else (
+                f"; max slip {m['max_slip']:.3g} m/s, a wheel off the ground "
+                f"{100 * m['lift_off_fraction']:.3g}% of steps, tilt ≤ {m['max_tilt_deg']:.2g}°"
+            )
+        )
+        ok = m["ee_max_error_last_2s"] < 0.01
+        rows.append(
+            {
+                "claim": f"on real ground — {label.removeprefix('ground/')} (inertia/eq17)",
+                "paper": "—",
+                "measured": (
+                    f"ee RMS {m['ee_rms_error']:.4g} m, max ‖e_ee‖ over the last 2 s "
+                    f"{m['ee_max_error_last_2s']:.2g} m, "
+                    f"peak friction used {fmt(m['peak_friction_required'])}, max |τ|/τ_lim "
+                    f"{m['max_torque_ratio']:.3g}{slip}"
+                ),
+                "verdict": "tracks (< 1 cm over the last 2 s)" if ok else "does not track",
+            }
+        )
     return rows
 
 
