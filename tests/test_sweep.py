@@ -96,7 +96,11 @@ def test_run_id_is_a_stable_hash_and_scenarios_pickle():
     assert run_id(s) != run_id(s.replace(payload=1.25))
     for study in STUDIES.values():
         scenarios = study.scenarios(0.2)
-        assert len({run_id(x) for x in scenarios}) == len(scenarios) == 30
+        assert (
+            len({run_id(x) for x in scenarios})
+            == len(scenarios)
+            == (36 if study.scenarios.__name__ == "friction_study" else 30)
+        )
         back = pickle.loads(pickle.dumps(scenarios))
         assert back == scenarios and [run_id(x) for x in back] == [run_id(x) for x in scenarios]
     outcome = run_scenario(mobman_pin.paper_scenario(duration=0.05), keep_result=True)

@@ -559,7 +559,7 @@ def test_unconvertible_visual_is_reported(tmp_path):
     shape = coal.TriangleP(np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
     robot.visual_model.addGeometryObject(pin.GeometryObject("bogus", 0, pin.SE3.Identity(), shape))
     t, q = synthetic_trajectory(robot, duration=0.5)
-    with pytest.warns(UserWarning, match=r"1 of 11 visuals .* not shown: \['bogus'\]"):
+    with pytest.warns(UserWarning, match=r"1 of 12 visuals .* not shown: \['bogus'\]"):
         out = viz.export_html(robot, t, q, tmp_path / "a.html")
     assert out.is_file()
 

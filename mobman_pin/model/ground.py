@@ -191,8 +191,11 @@ class GroundModel:
         """``(f0, G)`` with ``f = f0 + G τ`` = ``[F_R, F_L, F_y, N_R, N_L, N_s…]`` [N] at ``(q, ż)``.
 
         Args:
-            q, dz: The state.
-            M: Reduced inertia (h, h); ``CG``: ``C + G`` (h,) [N·m]; ``Minv``: ``M⁻¹`` if known.
+            q: Configuration (5 + n,).
+            dz: Feasible velocity (h,) [rad/s].
+            M: Reduced inertia (h, h).
+            CG: ``C + G`` (h,) [N·m].
+            Minv: ``M⁻¹`` if already known.
         """
         W0, Wa = self._wrench(q, dz)
         Minv = np.linalg.inv(M) if Minv is None else Minv

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 from ..control.trajectory import PaperTrajectory
 from ..errors import ConfigError, MobmanError
 from ..sim.scenario import Scenario, paper_scenario
-from ..viz.figures import STUDY_PANELS, plot_study
+from ..viz.figures import STUDY_PANELS, SURVIVAL, plot_study
 from .executors import dask_executor
 from .sweeps import sweep
 
@@ -173,10 +173,10 @@ STUDIES: dict[str, Study] = {
         "ground friction μ (MuJoCo; traction runs limited to 0.8 μ)",
         lambda t: t["ground_friction"],
         (
+            (SURVIVAL, "which runs finished (●) and which diverged or were infeasible (×)"),
             ("ee_rms_error", "end-effector RMS error [m]"),
             ("peak_friction_required", "peak friction used (MuJoCo's contact forces)"),
             ("max_torque_ratio", "peak |τ| / τ_lim"),
-            ("settling_time", "settling time (error < 1 cm for good) [s]\n(never: at the duration)"),
         ),
     ),
 }

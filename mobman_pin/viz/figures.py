@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 __all__ = [
     "FIGURE_FILES",
     "STUDY_PANELS",
+    "SURVIVAL",
     "plot_ee_errors",
     "plot_overview",
     "plot_paths",
@@ -279,6 +280,9 @@ def plot_result(
     }
 
 
+#: A panel name of :func:`plot_study`: which runs finished (●) and which failed (×).
+SURVIVAL = "survival"
+
 #: Panels of a study's figure: metric column and its axis label.
 STUDY_PANELS: tuple[tuple[str, str], ...] = (
     ("max_torque_ratio", "peak |τ| / τ_lim"),
@@ -322,7 +326,21 @@ def plot_study(
     styles = {"inertia": "-", "torque": "--"}
     fig, grid = plt.subplots(2, 2, figsize=(11, 8), constrained_layout=True)
     axes = grid.ravel()
+    series = list(t.groupby(["weighting", "_mech"], sort=False).groups)
     for ax, (col, ylabel) in zip(axes, panels, strict=True):
+        if col == SURVIVAL:  # one row per series: ● finished, × failed
+            for row, (w, lim) in enumerate(series):
+                g = t[(t["weighting"] == w) & (t["_mech"] == lim)]
+                ok = (g["status"] == "ok").to_numpy()
+                color = colors.get(lim, "C4")
+                ax.plot(g["_x"][ok], np.full(ok.sum(), row), "o", color=color, ms=8)
+                ax.plot(g["_x"][~ok], np.full((~ok).sum(), row), "x", color=color, ms=9, mew=2)
+            ax.set_yticks(range(len(series)), [f"{w} / {lim}" for w, lim in series], fontsize=8)
+            ax.set_ylim(-0.7, len(series) - 0.3)
+            ax.set_xlabel(xlabel)
+            ax.set_title(ylabel, fontsize=9)
+            ax.grid(True, alpha=0.3)
+            continue
         for (w, lim), g in t.groupby(["weighting", "_mech"], sort=False):
             g = g.sort_values("_x")
             ok = g[g["status"] == "ok"]
@@ -357,7 +375,8 @@ def plot_study(
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
     n_bad = int((t["status"] != "ok").sum())
-    axes[0].legend(fontsize=8, title="weighting / limits", title_fontsize=8)
+    curves = next(ax for ax, (col, _) in zip(axes, panels, strict=True) if col != SURVIVAL)
+    curves.legend(fontsize=8, title="weighting / limits", title_fontsize=8)
     dur = ", ".join(f"{d:g}" for d in sorted(t["duration"].unique()))
     fig.suptitle(f"{title}: {len(t)} runs of {dur} s" + (f", {n_bad} failed (×)" if n_bad else ""))
     return _save(fig, path)
