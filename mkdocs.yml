@@ -38,6 +38,7 @@ nav:
   - Reproduction: reproduction.md
   - Performance: performance.md
   - Studies: studies.md
+  - TIAGo in 3D: tiago.md
   - CLI: cli.md
   - HTML animations: animation.md
   - Architecture: architecture.md

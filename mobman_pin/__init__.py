@@ -37,6 +37,7 @@ from .sim import (
     initial_state,
     paper_scenario,
     simulate,
+    tiago_scenario,
     torque_limits,
 )
 from .studies import sweep
@@ -75,5 +76,6 @@ __all__ = [
     "register_robot",
     "simulate",
     "sweep",
+    "tiago_scenario",
     "torque_limits",
 ]

@@ -260,7 +260,7 @@ _OWN_OPTIONS = {
 
 def _simulate_scenario(args):
     from .sim.assembly import initial_state, torque_limits
-    from .sim.scenario import paper_scenario
+    from .sim.scenario import paper_scenario, tiago_scenario
 
     over = _parse_set(args.set)
     clash = sorted(set(over) & set(_OWN_OPTIONS))
@@ -280,7 +280,9 @@ def _simulate_scenario(args):
     ):
         if value is not None:
             over[name] = value
-    scenario = paper_scenario(args.weighting, **over)
+    # TIAGo follows its own 3D path (tiago_scenario); any other robot the paper's planar one.
+    make = tiago_scenario if args.robot == "tiago" else paper_scenario
+    scenario = make(args.weighting, **over)
     # Does it fit the robot? (before any folder is created or any work is done)
     torque_limits(scenario)
     initial_state(scenario)

@@ -25,7 +25,7 @@ RTOL = 1e-12
 
 def _check(duration: float) -> None:
     expected = GOLDEN[f"{duration:g}"]
-    runs = default_runs(duration, ground=False)
+    runs = default_runs(duration, ground=False, tiago=False)
     assert {r.label for r in runs} == set(expected)
     for run in runs:
         want = expected[run.label]

@@ -11,8 +11,10 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
-from ..model.robot import MobileManipulator
+from ..errors import ConfigError
+from ..model.robot import TASK_DIMS, MobileManipulator
 from ..validation import non_negative
 from .limits import Limiter, LimiterInput
 from .parts import Law, PlatformController, Reference, TaskController
@@ -69,6 +71,11 @@ class Controller:
         limiter: :class:`~mobman_pin.control.limits.Limiter`, or ``None`` (torques unbounded).
         arm_damping: Null-space command of the arm, ``u_N,arm = −arm_damping · θ̇_arm`` [1/s]
             (the paper: 0).
+        task_dim: The task's dimension m: 2 (the end effector's (x, y), the paper), 3 (its
+            position) or 6 (position and orientation). With m = 6 the task coordinates are the
+            position and the rotation vector ``log₃(R)``; the orientation error is
+            ``log₃(R_d R_eeᵀ)`` (world axes, the rotation that takes the hand to its target) and
+            its rate error ``ω_d − ω``.
     """
 
     def __init__(
@@ -81,6 +88,7 @@ class Controller:
         law: Law,
         limiter: Limiter | None = None,
         arm_damping: float = 0.0,
+        task_dim: int = 2,
     ) -> None:
         self.robot = robot
         self.reference = reference
@@ -89,6 +97,9 @@ class Controller:
         self.law = law
         self.limiter = limiter
         self.arm_damping = non_negative(arm_damping, "arm_damping", "1/s")
+        if task_dim not in TASK_DIMS:
+            raise ConfigError(f"task_dim must be one of {TASK_DIMS}, got {task_dim!r}")
+        self.task_dim = task_dim
 
     @property
     def parts(self) -> dict[str, object]:
@@ -111,13 +122,18 @@ class Controller:
     def step(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
         """Torques at time ``t`` [s] for the state ``q`` (5 + n,), ``ż`` (h,) [rad/s]."""
         robot = self.robot
-        ct = robot.control_terms(q, dz)
-        M, CG, J, Jdot_dz, x_ee = ct
+        ct = robot.control_terms(q, dz, self.task_dim)
+        M, CG, J, Jdot_dz, x_ee, R_ee = ct
         Minv = np.linalg.inv(M)
         law = self.law.terms(robot, q, dz, ct, Minv)
 
         x_d, dx_d, ddx_d = self.reference.task_at(t)
-        e = x_d - x_ee
+        if self.task_dim == 6:  # position, then orientation by the log map (world axes)
+            R_d = pin.exp3(x_d[3:])
+            e = np.concatenate([x_d[:3] - x_ee, pin.log3(R_d @ R_ee.T)])
+            x_ee = np.concatenate([x_ee, pin.log3(R_ee)])
+        else:
+            e = x_d - x_ee
         de = dx_d - J @ dz
         fb = np.asarray(self.task_controller.feedback(e, de), dtype=float)
         u_T = ddx_d + fb

@@ -347,7 +347,13 @@ class QPLimiter:
             tau1 = self._solve(1, H1, f1, None, None, rows)
         if tau1 is None:
             self.fallbacks += 1
-            return self._scale.scaled(step)
+            try:
+                return self._scale.scaled(step)
+            except InfeasibleError as exc:
+                raise InfeasibleError(
+                    f"the QP failed at t = {step.t:.4f} s (the state is ill-conditioned) and its closed-form "
+                    f"fallback cannot help: {exc}"
+                ) from None
         tau1 = _clip(tau1, lim, self._nlim)  # the solver's tolerance, so that level 2 is exactly feasible
         tau2 = self._solve(2, P, P @ tau_law, JMi, JMi @ tau1, rows)
         if tau2 is None:

@@ -234,7 +234,7 @@ class PrioritizedLaw:
         res = resolve(self.weighting, J, Minv, lim, self.damping_threshold)
         Jbd_X = None
         if self.jbar_dot:
-            rates = robot.control_rates(q, dz)
+            rates = robot.control_rates(q, dz, J.shape[0])
             Jbd_X = jbar_dot(self.weighting, res, J, rates.Jdot, Minv, rates.Mdot, lim) @ (J @ dz)
         W = res.Lambda if self.weighting is Weighting.INERTIA else None
         return LawStep(law_terms(self.law, M, CG, J, Jdot_dz, Minv, res, Jbd_X, W), res)

@@ -10,6 +10,11 @@
 The paper gives only the platform's position; its reference heading is taken as the
 direction of that straight line (φ_d = atan2 of the velocity, 0 here), with reference
 velocities ``v_d = v_p = 0.2 m/s`` and ``w_d = 0`` (the inputs of eq. 20).
+
+**Beyond the plane** (this package): with ``ee_z0`` the task is the hand's 3D position (m = 3),
+``z_d(t) = z_0 + a_z sin(ω_z t)``; with ``ee_orientation`` too (a rotation vector, world axes,
+held constant) it is the full pose (m = 6). The task coordinates of m = 6 are the position and
+the rotation vector; the desired angular velocity and acceleration are zero.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..validation import finite, positive
 
 __all__ = ["PaperTrajectory", "PlatformReference", "TaskReference"]
@@ -29,9 +35,9 @@ class TaskReference(NamedTuple):
     """Desired end-effector motion at one time (or arrays over times, last axis = x, y).
 
     Attributes:
-        x: Position (2,) [m].
-        dx: Velocity (2,) [m/s].
-        ddx: Acceleration (2,) [m/s²].
+        x: Task coordinates (m,) [m; rad for the orientation of m = 6].
+        dx: Their rates (m,) [m/s; rad/s].
+        ddx: Their accelerations (m,) [m/s²; rad/s²].
     """
 
     x: np.ndarray
@@ -69,6 +75,11 @@ class PaperTrajectory:
         ee_omega: Angular frequency of the sinusoid [rad/s] (0.2π).
         platform_speed: Speed of the platform along x [m/s] (0.2).
         platform_y: Lateral position of the platform's line [m] (0).
+        ee_z0: Mean height of the hand [m]; ``None`` (the paper): a planar task (m = 2).
+        ee_z_amplitude: Amplitude of the vertical sinusoid [m].
+        ee_z_omega: Its angular frequency [rad/s].
+        ee_orientation: The hand's orientation, a rotation vector (3,) [rad] in world axes;
+            ``None``: position only. Needs ``ee_z0``.
     """
 
     ee_x0: float = 0.3
@@ -78,32 +89,89 @@ class PaperTrajectory:
     ee_omega: float = 0.2 * math.pi
     platform_speed: float = 0.2
     platform_y: float = 0.0
+    ee_z0: float | None = None
+    ee_z_amplitude: float = 0.0
+    ee_z_omega: float = 0.0
+    ee_orientation: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
-        for name in ("ee_x0", "ee_speed", "ee_y0", "ee_amplitude", "ee_omega", "platform_y"):
+        names = (
+            "ee_x0",
+            "ee_speed",
+            "ee_y0",
+            "ee_amplitude",
+            "ee_omega",
+            "platform_y",
+            "ee_z_amplitude",
+            "ee_z_omega",
+        )
+        for name in names:
             object.__setattr__(self, name, finite(getattr(self, name), f"trajectory parameter {name}"))
         object.__setattr__(self, "platform_speed", positive(self.platform_speed, "platform_speed", "m/s"))
+        if self.ee_z0 is not None:
+            object.__setattr__(self, "ee_z0", finite(self.ee_z0, "ee_z0", "m"))
+        if self.ee_orientation is not None:
+            if self.ee_z0 is None:
+                raise ConfigError("ee_orientation needs ee_z0: an orientation task is a 3D pose task (m = 6)")
+            try:
+                rv = tuple(finite(v, "ee_orientation", "rad") for v in self.ee_orientation)
+            except TypeError:
+                rv = ()
+            if len(rv) != 3:
+                raise ConfigError(
+                    f"ee_orientation must be a rotation vector of 3 numbers [rad], got "
+                    f"{self.ee_orientation!r}"
+                )
+            object.__setattr__(self, "ee_orientation", rv)
+
+    @property
+    def task_dim(self) -> int:
+        """The task's dimension m: 2 (planar, eq. 23), 3 (with ``ee_z0``) or 6 (with ``ee_orientation``)."""
+        if self.ee_z0 is None:
+            return 2
+        return 3 if self.ee_orientation is None else 6
 
     def task(self, t: float | np.ndarray) -> TaskReference:
-        """Desired end-effector position, velocity and acceleration at ``t`` [s]."""
+        """Desired task coordinates, rates and accelerations at ``t`` [s] (last axis: m)."""
         t = np.asarray(t, dtype=float)
         w, a = self.ee_omega, self.ee_amplitude
         s, c = np.sin(w * t), np.cos(w * t)
         one = np.ones_like(t)
-        x = np.stack([self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s], axis=-1)
-        dx = np.stack([self.ee_speed * one, a * w * c], axis=-1)
-        ddx = np.stack([0.0 * one, -a * w * w * s], axis=-1)
-        return TaskReference(x, dx, ddx)
+        x = [self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s]
+        dx = [self.ee_speed * one, a * w * c]
+        ddx = [0.0 * one, -a * w * w * s]
+        if self.ee_z0 is not None:
+            wz, az = self.ee_z_omega, self.ee_z_amplitude
+            x.append(self.ee_z0 + az * np.sin(wz * t))
+            dx.append(az * wz * np.cos(wz * t))
+            ddx.append(-az * wz * wz * np.sin(wz * t))
+        if self.ee_orientation is not None:
+            for v in self.ee_orientation:
+                x.append(v * one)
+                dx.append(0.0 * one)
+                ddx.append(0.0 * one)
+        return TaskReference(np.stack(x, axis=-1), np.stack(dx, axis=-1), np.stack(ddx, axis=-1))
 
     def task_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`task` at one time ``t`` [s], with scalar arithmetic (the control loop's path)."""
         w, a = self.ee_omega, self.ee_amplitude
         s, c = math.sin(w * t), math.cos(w * t)
-        return (
-            np.array([self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s]),
-            np.array([self.ee_speed, a * w * c]),
-            np.array([0.0, -a * w * w * s]),
-        )
+        if self.ee_z0 is None:
+            return (
+                np.array([self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s]),
+                np.array([self.ee_speed, a * w * c]),
+                np.array([0.0, -a * w * w * s]),
+            )
+        wz, az = self.ee_z_omega, self.ee_z_amplitude
+        sz, cz = math.sin(wz * t), math.cos(wz * t)
+        x = [self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s, self.ee_z0 + az * sz]
+        dx = [self.ee_speed, a * w * c, az * wz * cz]
+        ddx = [0.0, -a * w * w * s, -az * wz * wz * sz]
+        if self.ee_orientation is not None:
+            x += list(self.ee_orientation)
+            dx += [0.0, 0.0, 0.0]
+            ddx += [0.0, 0.0, 0.0]
+        return np.array(x), np.array(dx), np.array(ddx)
 
     def platform(self, t: float) -> PlatformReference:
         """Desired platform pose and velocities at ``t`` [s] (heading along the line)."""

@@ -40,7 +40,19 @@ from .constraints import DiffDriveGeometry, wheel_geometry_from_model
 from .source import RobotSource
 from .urdf import load_urdf_model
 
-__all__ = ["ControlTerms", "Dynamics", "DynamicsRates", "MobileManipulator", "UnconstrainedDynamics"]
+__all__ = [
+    "TASK_DIMS",
+    "ControlTerms",
+    "Dynamics",
+    "DynamicsRates",
+    "MobileManipulator",
+    "UnconstrainedDynamics",
+]
+
+#: Task dimensions of the end effector: 2 = planar (x, y) (the paper), 3 = position (x, y, z),
+#: 6 = position and orientation (the rows of J: linear velocity, then angular velocity, both in
+#: world-aligned axes at the end effector).
+TASK_DIMS: tuple[int, ...] = (2, 3, 6)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -53,10 +65,13 @@ class Dynamics(NamedTuple):
             wheel and joint angles).
         C: Centripetal and Coriolis vector ``Sᵀ (H Ṡ ż + V)``, (h,) [N·m].
         G: Gravity vector ``Sᵀ g``, (h,) [N·m] (zero for an arm moving in the horizontal plane).
-        J: Task Jacobian of the end-effector (x, y) with respect to ż (eq. 4), (2, h) [m/rad].
-        Jdot_dz: ``J̇ ż``, the end-effector acceleration when ``z̈ = 0`` (eq. 5), (2,) [m/s²].
+        J: Task Jacobian of the end effector with respect to ż (eq. 4), (m, h) [m/rad, rad/rad]:
+            m = 2 ``(x, y)`` (the paper), 3 ``(x, y, z)`` or 6 (position, then the angular
+            velocity, world-aligned axes); see :data:`TASK_DIMS`.
+        Jdot_dz: ``J̇ ż``, the task acceleration when ``z̈ = 0`` (eq. 5), (m,) [m/s², rad/s²].
         S: Feasible-velocity matrix ``q̇ = S ż`` (eq. 3), (5 + n, h).
-        x_ee: End-effector position (x, y) in the world plane, (2,) [m].
+        x_ee: End-effector position, (2,) in the world plane or (3,) for m ≥ 3 [m].
+        R_ee: End-effector orientation (3, 3) (world ← end effector).
     """
 
     M: np.ndarray
@@ -66,6 +81,7 @@ class Dynamics(NamedTuple):
     Jdot_dz: np.ndarray
     S: np.ndarray
     x_ee: np.ndarray
+    R_ee: np.ndarray | None = None
 
 
 class DynamicsRates(NamedTuple):
@@ -86,9 +102,10 @@ class ControlTerms(NamedTuple):
     Attributes:
         M: Reduced inertia ``Sᵀ H S`` (h, h) [kg·m²].
         CG: ``C + G`` (h,) [N·m] (the control laws only use the sum).
-        J: Task Jacobian of the end-effector (x, y) (2, h) [m/rad].
-        Jdot_dz: ``J̇ ż`` (2,) [m/s²].
-        x_ee: End-effector position (x, y) (2,) [m].
+        J: Task Jacobian (m, h) (see :class:`Dynamics`).
+        Jdot_dz: ``J̇ ż`` (m,).
+        x_ee: End-effector position, (2,) for m = 2, else (3,) [m].
+        R_ee: End-effector orientation (3, 3).
     """
 
     M: np.ndarray
@@ -96,6 +113,7 @@ class ControlTerms(NamedTuple):
     J: np.ndarray
     Jdot_dz: np.ndarray
     x_ee: np.ndarray
+    R_ee: np.ndarray
 
 
 class UnconstrainedDynamics(NamedTuple):
@@ -535,8 +553,8 @@ class MobileManipulator:
     # ------------------------------------------------------------------ unchecked fast path
     # The control loop's entry points: q and dz are trusted to be finite float arrays of the
     # right shapes (the checked methods above and below validate them first).
-    def control_terms(self, q: np.ndarray, dz: np.ndarray) -> ControlTerms:
-        """``M, C + G, J, J̇ż, x_ee`` for a controller: one CRBA, one RNEA, one kinematics pass.
+    def control_terms(self, q: np.ndarray, dz: np.ndarray, task_dim: int = 2) -> ControlTerms:
+        """``M, C + G, J, J̇ż, x_ee, R_ee`` for a controller: one CRBA, one RNEA, one kinematics pass.
 
         The same as :meth:`dynamics` without splitting ``G`` from ``C`` and without forming ``S``;
         unchecked (the control loop's path).
@@ -548,35 +566,41 @@ class MobileManipulator:
         pin.forwardKinematics(m, d, qp, v, self._a0)
         pin.computeJointJacobians(m, d)
         fid = self._ee_id
-        J = pin.getFrameJacobian(m, d, fid, _LWA)[:2] @ Sp
-        Jdot_dz = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear[:2]
-        x_ee = pin.updateFramePlacement(m, d, fid).translation[:2]
-        return ControlTerms(M, CG, J, Jdot_dz, x_ee)
+        placement = pin.updateFramePlacement(m, d, fid)
+        if task_dim == 2:
+            J = pin.getFrameJacobian(m, d, fid, _LWA)[:2] @ Sp
+            Jdot_dz = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear[:2]
+            return ControlTerms(M, CG, J, Jdot_dz, placement.translation[:2], placement.rotation)
+        J = pin.getFrameJacobian(m, d, fid, _LWA)[:task_dim] @ Sp
+        acc = pin.getFrameClassicalAcceleration(m, d, fid, _LWA)
+        Jdot_dz = acc.linear.copy() if task_dim == 3 else np.concatenate([acc.linear, acc.angular])
+        return ControlTerms(M, CG, J, Jdot_dz, placement.translation.copy(), placement.rotation.copy())
 
     def mass_and_bias(self, q: np.ndarray, dz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reduced ``M`` (h, h) and ``C + G`` (h,) [N·m] from CRBA and RNEA; unchecked."""
         return self._mass_bias(self._q_pin(q), self._S_pin @ dz)
 
-    def control_rates(self, q: np.ndarray, dz: np.ndarray) -> DynamicsRates:
+    def control_rates(self, q: np.ndarray, dz: np.ndarray, task_dim: int = 2) -> DynamicsRates:
         """:meth:`rates` without input validation (the control loop's path)."""
         m, d, Sp = self.model, self._data, self._S_pin
         qp, v = self._q_pin(q), Sp @ dz
         Cor = pin.computeCoriolisMatrix(m, d, qp, v)
         pin.computeJointJacobiansTimeVariation(m, d, qp, v)
-        Jd = pin.getFrameJacobianTimeVariation(m, d, self._ee_id, _LWA)[:2]
+        Jd = pin.getFrameJacobianTimeVariation(m, d, self._ee_id, _LWA)[:task_dim]
         return DynamicsRates(Mdot=Sp.T @ (Cor + Cor.T) @ Sp, Jdot=Jd @ Sp)
 
-    def _dynamics(self, q: np.ndarray, dz: np.ndarray) -> Dynamics:
-        M, CG, J, Jdot_dz, x_ee = self.control_terms(q, dz)
+    def _dynamics(self, q: np.ndarray, dz: np.ndarray, task_dim: int = 2) -> Dynamics:
+        M, CG, J, Jdot_dz, x_ee, R_ee = self.control_terms(q, dz, task_dim)
         G = self._S_pin.T @ pin.computeGeneralizedGravity(self.model, self._data, self._q_pin(q))
-        return Dynamics(M=M, C=CG - G, G=G, J=J, Jdot_dz=Jdot_dz, S=self._S(q[2]), x_ee=x_ee)
+        return Dynamics(M=M, C=CG - G, G=G, J=J, Jdot_dz=Jdot_dz, S=self._S(q[2]), x_ee=x_ee, R_ee=R_ee)
 
-    def dynamics(self, q: ArrayLike, dz: ArrayLike) -> Dynamics:
+    def dynamics(self, q: ArrayLike, dz: ArrayLike, task_dim: int = 2) -> Dynamics:
         """The reduced dynamics (eq. 6) and task kinematics (eqs. 4-5) at ``(q, ż)``.
 
         Args:
             q: Configuration (5 + n,) ``[x, y, φ, θ_R, θ_L, θ_1 … θ_n]`` [m, m, rad, rad…].
             dz: Feasible velocity (h,) ``[θ̇_R, θ̇_L, θ̇_1 … θ̇_n]`` [rad/s].
+            task_dim: The task's dimension m (:data:`TASK_DIMS`): 2 (the paper), 3 or 6.
 
         Returns:
             :class:`Dynamics` with ``M, C, G, J, Jdot_dz, S, x_ee``.
@@ -584,7 +608,9 @@ class MobileManipulator:
         Raises:
             InputError: On a wrong shape or a non-finite entry.
         """
-        d = self._dynamics(self._check_q(q), self._check_dz(dz))
+        if task_dim not in TASK_DIMS:
+            raise InputError(f"task_dim must be one of {TASK_DIMS}, got {task_dim!r}")
+        d = self._dynamics(self._check_q(q), self._check_dz(dz), task_dim)
         if not (np.isfinite(d.M).all() and np.isfinite(d.C).all() and np.isfinite(d.Jdot_dz).all()):
             raise InputError(
                 "the dynamics overflow at this state (C or J̇ż is not finite): "
@@ -592,13 +618,13 @@ class MobileManipulator:
             )
         return d
 
-    def rates(self, q, dz) -> DynamicsRates:
+    def rates(self, q, dz, task_dim: int = 2) -> DynamicsRates:
         """``Ṁ`` and ``J̇`` at ``(q, ż)`` (exact, from Pinocchio's Coriolis matrix and ``J̇``).
 
         Needed for ``d/dt J̄`` in eq. 17. ``S_pin`` is constant, so ``Ṁ = S_pinᵀ Ḣ_pin S_pin``
         and ``Ḣ_pin = C_pin + C_pinᵀ`` (Pinocchio's Coriolis matrix is skew-consistent).
         """
-        return self.control_rates(self._check_q(q), self._check_dz(dz))
+        return self.control_rates(self._check_q(q), self._check_dz(dz), task_dim)
 
     def unconstrained_dynamics(self, q: ArrayLike, dq: ArrayLike) -> UnconstrainedDynamics:
         """``H, V, g, A, E`` of eq. 1 in the paper's coordinates, from Pinocchio's CRBA and RNEA.

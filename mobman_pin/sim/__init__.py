@@ -16,6 +16,7 @@ from .scenario import (
     Scenario,
     field_names,
     paper_scenario,
+    tiago_scenario,
 )
 from .simulate import make_plant, simulate
 
@@ -40,5 +41,6 @@ __all__ = [
     "rk4_step",
     "scenario_robot",
     "simulate",
+    "tiago_scenario",
     "torque_limits",
 ]

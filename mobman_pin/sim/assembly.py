@@ -151,7 +151,7 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
     defaults = {
         "reference": lambda: scenario.trajectory,
         "task_controller": lambda: FuzzyTaskController(
-            scenario.fuzzy.scaling, resolution=scenario.fuzzy.resolution
+            scenario.fuzzy.scaling, m=scenario.trajectory.task_dim, resolution=scenario.fuzzy.resolution
         ),
         "platform_controller": lambda: BacksteppingController(robot.geometry, scenario.platform),
         "law": lambda: PrioritizedLaw(
@@ -168,4 +168,4 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
         ),
     }
     built = {name: parts[name] if name in parts else make() for name, make in defaults.items()}
-    return Controller(robot, arm_damping=c.arm_damping, **built)
+    return Controller(robot, arm_damping=c.arm_damping, task_dim=scenario.trajectory.task_dim, **built)

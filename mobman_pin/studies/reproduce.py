@@ -28,7 +28,7 @@ from ..control.redundancy import WEIGHTINGS
 from ..errors import InputError, SimulationError
 from ..files import atomic_write
 from ..sim.result import SimulationResult
-from ..sim.scenario import Scenario, paper_scenario
+from ..sim.scenario import Scenario, paper_scenario, tiago_scenario
 from ..sim.simulate import simulate
 
 __all__ = ["Run", "claims_table", "default_runs", "reproduce", "run_folder", "run_metrics"]
@@ -68,11 +68,16 @@ def mujoco_available() -> bool:
 
 
 def default_runs(
-    duration: float | None = None, limits: Sequence[str] = ("scale", "qp"), ground: bool = True
+    duration: float | None = None,
+    limits: Sequence[str] = ("scale", "qp"),
+    ground: bool = True,
+    tiago: bool = True,
 ) -> list[Run]:
     """The runs of the reproduction: each weighting with eq. 17 and with the acceleration-resolved
-    law, then the hard-limit mechanisms with the acceleration-resolved law, then (``ground``) the
-    runs "on real ground" (:data:`GROUND_RUNS`; the MuJoCo ones only where MuJoCo is installed)."""
+    law, then the hard-limit mechanisms with the acceleration-resolved law, then (``tiago``)
+    TIAGo's 3D scenario for each weighting without and with ``qp`` limits
+    (:func:`~mobman_pin.sim.scenario.tiago_scenario`), then (``ground``) the runs "on real ground"
+    (:data:`GROUND_RUNS`; the MuJoCo ones only where MuJoCo is installed)."""
     over = {} if duration is None else {"duration": duration}
     runs = [Run(f"{w}/eq17", paper_scenario(w, control_law="eq17", **over)) for w in WEIGHTINGS]
     runs += [
@@ -86,6 +91,10 @@ def default_runs(
                     paper_scenario(w, control_law="acceleration", limits=mech, **over),
                 )
             )
+    if tiago:
+        for w in WEIGHTINGS:
+            runs.append(Run(f"tiago/{w}", tiago_scenario(w, **over)))
+            runs.append(Run(f"tiago/{w}/qp", tiago_scenario(w, limits="qp", **over)))
     if ground:
         has_mujoco = mujoco_available()
         for label, kw in GROUND_RUNS.items():
@@ -206,9 +215,10 @@ def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
                     "verdict": "holds" if ok else "does not hold",
                 }
             )
+    rows += _tiago_rows(metrics)
     rows += _ground_rows(metrics, fmt)
     for label, m in metrics.items():
-        if label.count("/") == 2:
+        if label.count("/") == 2 and not label.startswith("tiago/"):
             rows.append(
                 {
                     "claim": f"(c) every |τ| ≤ 10 N·m — {label} (hard limits, this package)",
@@ -221,6 +231,28 @@ def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
                     "verdict": "holds" if m["max_torque_ratio"] <= 1 + 1e-9 else "does not hold",
                 }
             )
+    return rows
+
+
+def _tiago_rows(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
+    """The rows of "TIAGo in 3D": does the hand follow its 3D path, within TIAGo's torque limits?"""
+    rows = []
+    for label, m in metrics.items():
+        if not label.startswith("tiago/"):
+            continue
+        ok = m["ee_max_error_last_2s"] < 5e-3
+        rows.append(
+            {
+                "claim": f"TIAGo in 3D — {label.removeprefix('tiago/')} (this package)",
+                "paper": "—",
+                "measured": (
+                    f"ee RMS {m['ee_rms_error'] * 1e3:.3g} mm, max ‖e_ee‖ over the last 2 s "
+                    f"{m['ee_max_error_last_2s'] * 1e3:.2g} mm, max |τ|/τ_lim {m['max_torque_ratio']:.3g}, "
+                    f"limit active {100 * m['limit_active_fraction']:.3g}% of steps"
+                ),
+                "verdict": "tracks (< 5 mm)" if ok else "does not track",
+            }
+        )
     return rows
 
 
@@ -343,7 +375,7 @@ def reproduce(
             from ..viz.figures import plot_result
 
             plot_result(res, folder, title=run.label)
-        if html:
+        if html and (not run.label.startswith("tiago/") or run.label == "tiago/inertia"):
             from ..viz.html import animate_result
 
             key = res.robot_source.to_json() if res.robot_source is not None else ""
@@ -367,7 +399,11 @@ def reproduce(
                 zoom=0.15,
                 title="Arm torques: inertia (Fig. 10) vs eq. 13 (Fig. 11); paper = inertia exactly",
             )
-        sel = {k: v for k, v in results.items() if k.count("/") == 2 or k == "inertia/acceleration"}
+        sel = {
+            k: v
+            for k, v in results.items()
+            if (k.count("/") == 2 and not k.startswith("tiago/")) or k == "inertia/acceleration"
+        }
         if sel:
             plot_torque_comparison(
                 sel,

@@ -62,7 +62,7 @@ __all__ = ["RunOutcome", "run_id", "run_scenario", "scenario_columns", "sweep"]
 #: Columns after the metrics: the outcome of each run.
 STATUS_COLUMNS: tuple[str, ...] = ("status", "error", "error_type", "resumed")
 #: Flat parameters that hold a tuple (or a number or None): written as JSON text in the table.
-_JSON_FIELDS: frozenset[str] = frozenset(("tau_limits", "initial_pose", "initial_arm"))
+_JSON_FIELDS: frozenset[str] = frozenset(("tau_limits", "initial_pose", "initial_arm", "ee_orientation"))
 _RUNS = "runs"
 
 

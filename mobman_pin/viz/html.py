@@ -815,9 +815,9 @@ def animate_result(
     if robot is None:
         robot = result.resolve_robot(visuals=True)
     platform_desired = result.q[:, :2] + result.platform_error
-    paths = {
-        "end effector desired": result.ee_desired,
-        "end effector actual": result.ee,
+    paths = {  # the position part of the task (m = 6: its first three coordinates)
+        "end effector desired": result.ee_desired[:, :3],
+        "end effector actual": result.ee[:, :3],
         "platform desired": platform_desired,
         "platform actual": result.q[:, :2],
     }

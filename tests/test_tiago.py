@@ -1,0 +1,158 @@
+"""TIAGo in 3D: task Jacobians of dimension 3 and 6 by finite differences, energy with gravity,
+the arm's gravity torques against the unreduced model, and the 3D scenario tracking its path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import mobman_pin as mp
+from mobman_pin.model.robots import example_robot_data_share
+from mobman_pin.sim.plant import IdealPlant
+from mobman_pin.sim.scenario import TIAGO_HAND_ORIENTATION, TIAGO_HAND_START, tiago_scenario
+
+from _helpers import random_state
+
+
+@pytest.fixture(scope="module")
+def tiago():
+    return mp.load_robot("tiago")
+
+
+def _pose(robot, q):
+    d = robot.dynamics(q, np.zeros(robot.h), 6)
+    return d.x_ee, d.R_ee
+
+
+@pytest.mark.parametrize("m", [3, 6])
+def test_task_jacobian_and_jdot_by_finite_differences(tiago, m):
+    rng = np.random.default_rng(11)
+    eps = 1e-6
+    for _ in range(4):
+        q, dz = random_state(tiago, rng, speed=1.0)
+        d = tiago.dynamics(q, dz, m)
+        assert d.J.shape == (m, tiago.h) and d.Jdot_dz.shape == (m,)
+        qd = tiago.qdot(q, dz)
+        (p1, R1), (p0, R0) = _pose(tiago, q + eps * qd), _pose(tiago, q - eps * qd)
+        rate = (p1 - p0) / (2 * eps)
+        if m == 6:
+            rate = np.concatenate([rate, pin.log3(R1 @ R0.T) / (2 * eps)])  # ω, world axes
+        np.testing.assert_allclose(d.J @ dz, rate, atol=1e-7)
+        Jp = tiago.dynamics(q + eps * qd, dz, m).J @ dz
+        Jm = tiago.dynamics(q - eps * qd, dz, m).J @ dz
+        np.testing.assert_allclose(d.Jdot_dz, (Jp - Jm) / (2 * eps), atol=1e-6)
+
+
+def test_the_planar_task_is_the_first_two_rows(tiago):
+    q, dz = random_state(tiago, np.random.default_rng(1))
+    d2, d3 = tiago.dynamics(q, dz), tiago.dynamics(q, dz, 3)
+    np.testing.assert_array_equal(d2.J, d3.J[:2])
+    np.testing.assert_array_equal(d2.Jdot_dz, d3.Jdot_dz[:2])
+    with pytest.raises(mp.InputError, match="task_dim must be one of"):
+        tiago.dynamics(q, dz, 4)
+
+
+def test_gravity_torques_equal_the_unreduced_models(tiago):
+    """TIAGo with every joint (torso, head, hand free, at neutral): its generalized gravity on the
+    arm joints is the reduced model's G (Pinocchio's computeGeneralizedGravity on another model)."""
+    share = example_robot_data_share()
+    urdf = share / "example-robot-data" / "robots" / "tiago_description" / "robots" / "tiago.urdf"
+    full = pin.buildModelFromUrdf(str(urdf), pin.JointModelPlanar())
+    data = full.createData()
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q, dz = random_state(tiago, rng)
+        qf = pin.neutral(full)
+        p = full.joints[1].idx_q
+        qf[p : p + 4] = q[0], q[1], np.cos(q[2]), np.sin(q[2])
+        for k, name in enumerate(tiago.coordinate_names[3:]):
+            jm = full.joints[full.getJointId(name)]
+            angle = q[3 + k]
+            if jm.nq == 2:
+                qf[jm.idx_q : jm.idx_q + 2] = np.cos(angle), np.sin(angle)
+            else:
+                qf[jm.idx_q] = angle
+        g = pin.computeGeneralizedGravity(full, data, qf)
+        arm = [full.joints[full.getJointId(n)].idx_v for n in tiago.arm_joints]
+        G = tiago.dynamics(q, dz).G
+        np.testing.assert_allclose(G[2:], g[arm], rtol=1e-12, atol=1e-12)
+        assert np.abs(G[2:]).max() > 1.0  # gravity does act on the arm
+        np.testing.assert_allclose(G[:2], 0.0, atol=1e-12)  # and does no work on the wheels
+
+
+def _energies(robot, q, dz):
+    T = robot.kinetic_energy(q, dz)
+    V = pin.computePotentialEnergy(robot.model, robot.model.createData(), robot.to_pinocchio(q))
+    return T, V
+
+
+def _run(robot, q, dz, hold: bool, dt: float, duration: float):
+    plant = IdealPlant(robot, substeps=4)
+    plant.reset(q, dz)
+    for _ in range(round(duration / dt)):
+        qk, _ = plant.state()
+        tau = robot.dynamics(qk, np.zeros(robot.h)).G if hold else np.zeros(robot.h)
+        plant.step(tau, dt)
+    return _energies(robot, *plant.state())
+
+
+def test_energy_with_gravity_is_conserved_by_the_plant(tiago):
+    """τ = 0: kinetic + potential energy is conserved (to the integrator's error)."""
+    q, dz = random_state(tiago, np.random.default_rng(8), speed=0.5)
+    T0, V0 = _energies(tiago, q, dz)
+    T1, V1 = _run(tiago, q, dz, False, 1e-3, 0.5)
+    assert T1 + V1 == pytest.approx(T0 + V0, rel=1e-8, abs=1e-8)
+    assert abs(V1 - V0) > 1e-3  # the arm did fall: the check is not trivial
+
+
+def test_gravity_compensation_keeps_the_kinetic_energy():
+    """τ = G(q), held over each control period: T is conserved up to the hold's first-order error,
+    which shrinks tenfold with a tenfold shorter period."""
+    robot = mp.load_robot("tiago")
+    q, dz = random_state(robot, np.random.default_rng(8), speed=0.5)
+    T0, _ = _energies(robot, q, dz)
+    drift = [abs(_run(robot, q, dz, True, dt, 0.2)[0] - T0) / T0 for dt in (1e-3, 1e-4)]
+    assert drift[0] < 1e-3 and 5 < drift[0] / drift[1] < 20, drift
+
+
+def test_the_scenario_starts_at_the_hand():
+    sc = tiago_scenario()
+    robot = mp.load_robot("tiago")
+    q, _ = mp.initial_state(sc, robot)
+    x, R = _pose(robot, q)
+    np.testing.assert_allclose(x, TIAGO_HAND_START, atol=1e-3)
+    np.testing.assert_allclose(pin.log3(R), TIAGO_HAND_ORIENTATION, atol=1e-3)
+    assert sc.trajectory.task_dim == 3 and tiago_scenario(orientation=True).trajectory.task_dim == 6
+    ref = sc.trajectory.task(np.linspace(0, 20, 2001)).x
+    assert np.ptp(ref[:, 2]) >= 0.2 - 1e-9 and np.ptp(ref[:, 1]) >= 0.2 - 1e-9  # ±10 cm in z and y
+
+
+@pytest.mark.parametrize("limits", [None, "qp"])
+def test_tiago_follows_the_3d_path(limits):
+    r = mp.simulate(tiago_scenario(duration=10.0, limits=limits))
+    assert r.ee.shape[1] == 3 and r.ee_desired.shape[1] == 3
+    ee = np.linalg.norm(r.ee_error, axis=1)
+    assert ee[r.t >= 9.0].max() < 5e-3
+    assert r.torque_ratio.max() <= 1 + 1e-9
+    assert np.abs(r.tau[:, 2:]).max() > 10.0  # the arm holds itself up against gravity
+
+
+def test_tiago_holds_the_hand_orientation_too():
+    r = mp.simulate(tiago_scenario(duration=3.0, orientation=True))
+    assert r.ee_error.shape[1] == 6
+    assert np.linalg.norm(r.ee_error[r.t >= 2.0], axis=1).max() < 5e-3
+
+
+def test_the_cli_runs_tiagos_scenario(tmp_path):
+    from mobman_pin.cli import main
+
+    assert (
+        main(
+            ["simulate", "--robot", "tiago", "--out", str(tmp_path), "--duration", "0.2", "--quiet", "--csv"]
+        )
+        == 0
+    )
+    r = mp.SimulationResult.load(tmp_path / "result.npz")
+    assert r.scenario.robot.name == "tiago" and r.ee.shape[1] == 3
+    assert "ee_z_desired" in (tmp_path / "result.csv").read_text().splitlines()[0]
