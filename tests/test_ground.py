@@ -135,8 +135,15 @@ def test_traction_limits_hold_on_the_ideal_plant(weighting, law):
 @pytest.mark.parametrize("weighting", ["identity", "inertia", "paper", "torque"])
 @pytest.mark.parametrize("law", ["eq17", "acceleration"])
 def test_traction_limits_hold_over_the_full_run(weighting, law):
+    """Where the QP is feasible the limits hold at every step; where it is not (the torque
+    weighting's null-space drift with the acceleration-resolved law, at 5.84 s) the run says so."""
     sc = mp.paper_scenario(weighting, control_law=law, limits="qp", traction_limit=0.8)
-    r = mp.simulate(sc)
+    try:
+        r = mp.simulate(sc)
+    except InfeasibleError as exc:
+        assert (weighting, law) == ("torque", "acceleration"), exc
+        assert "traction limit μ = 0.8 cannot be met at t = " in str(exc)
+        return
     assert r.friction_required.max() <= 0.8 * (1 + 1e-6) and r.torque_ratio.max() <= 1 + 1e-6
 
 
