@@ -61,6 +61,8 @@ nav:
       - mobman_pin.control.parts: api/control_parts.md
       - mobman_pin.control.controller: api/control_controller.md
       - mobman_pin.sim.scenario: api/sim_scenario.md
+      - mobman_pin.sim.configs: api/sim_configs.md
+      - mobman_pin.sim.presets: api/sim_presets.md
       - mobman_pin.sim.assembly: api/sim_assembly.md
       - mobman_pin.sim.plant: api/sim_plant.md
       - mobman_pin.sim.simulate: api/sim_simulate.md

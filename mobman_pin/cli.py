@@ -14,7 +14,7 @@ from .control.task_space import CONTROL_LAWS
 from .errors import ConfigError, MobmanError
 from .files import MANIFEST, finish_run_folder
 from .model.registry import robot_names
-from .sim.scenario import PlantKind
+from .sim.configs import PlantKind
 from .studies.builtin import STUDIES
 
 __all__ = ["main"]
@@ -260,7 +260,7 @@ _OWN_OPTIONS = {
 
 def _simulate_scenario(args):
     from .sim.assembly import initial_state, torque_limits
-    from .sim.scenario import paper_scenario, tiago_scenario
+    from .sim.presets import paper_scenario, tiago_scenario
 
     over = _parse_set(args.set)
     clash = sorted(set(over) & set(_OWN_OPTIONS))

@@ -46,6 +46,8 @@ API_MODULES = (
     "mobman_pin.control.limits",
     "mobman_pin.control.trajectory",
     "mobman_pin.sim.scenario",
+    "mobman_pin.sim.presets",
+    "mobman_pin.sim.configs",
     "mobman_pin.sim.assembly",
     "mobman_pin.sim.plant",
     "mobman_pin.sim.simulate",

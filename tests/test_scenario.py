@@ -9,7 +9,8 @@ import pytest
 
 import mobman_pin
 from mobman_pin import ConfigError
-from mobman_pin.sim.scenario import Scenario, paper_scenario
+from mobman_pin.sim.presets import paper_scenario
+from mobman_pin.sim.scenario import Scenario
 
 
 def test_paper_defaults():
@@ -41,7 +42,7 @@ def test_overrides_by_name():
 def test_nested_configs_are_typed_and_replaceable_whole():
     from mobman_pin.control.limits import LimitMechanism
     from mobman_pin.control.redundancy import Weighting
-    from mobman_pin.sim.scenario import LimitsConfig
+    from mobman_pin.sim.configs import LimitsConfig
 
     s = paper_scenario("paper", limits="qp", tau_limits=5)
     assert s.control.weighting is Weighting.PAPER and s.limits.mechanism is LimitMechanism.QP

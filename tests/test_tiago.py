@@ -10,7 +10,7 @@ import pytest
 import mobman_pin as mp
 from mobman_pin.model.robots import example_robot_data_share
 from mobman_pin.sim.plant import IdealPlant
-from mobman_pin.sim.scenario import TIAGO_HAND_ORIENTATION, TIAGO_HAND_START, tiago_scenario
+from mobman_pin.sim.presets import TIAGO_HAND_ORIENTATION, TIAGO_HAND_START, tiago_scenario
 
 from _helpers import random_state
 

@@ -3,21 +3,11 @@ controller, plants (the :class:`~mobman_pin.sim.plant.Plant` protocol and the id
 closed loop and its recorded result."""
 
 from .assembly import PARTS, build_controller, initial_state, scenario_robot, torque_limits
+from .configs import ControlConfig, FuzzyConfig, LimitsConfig, PlantConfig, PlantKind, RobotConfig
 from .plant import IdealPlant, Plant, rk4_step
+from .presets import paper_scenario, tiago_scenario
 from .result import SimulationResult
-from .scenario import (
-    FLAT_FIELDS,
-    ControlConfig,
-    FuzzyConfig,
-    LimitsConfig,
-    PlantConfig,
-    PlantKind,
-    RobotConfig,
-    Scenario,
-    field_names,
-    paper_scenario,
-    tiago_scenario,
-)
+from .scenario import FLAT_FIELDS, Scenario, field_names
 from .simulate import make_plant, simulate
 
 __all__ = [

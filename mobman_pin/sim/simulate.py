@@ -13,9 +13,10 @@ from ..errors import ConfigError, SimulationError
 from ..model.robot import MobileManipulator
 from ..progress import Progress
 from .assembly import build_controller, initial_state, scenario_robot, torque_limits
+from .configs import PlantKind
 from .plant import IdealPlant, Plant
 from .result import SimulationResult
-from .scenario import PlantKind, Scenario
+from .scenario import Scenario
 
 __all__ = ["make_plant", "simulate"]
 

@@ -18,7 +18,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 from ..control.trajectory import PaperTrajectory
 from ..errors import ConfigError, MobmanError
-from ..sim.scenario import Scenario, paper_scenario
+from ..sim.presets import paper_scenario
+from ..sim.scenario import Scenario
 from ..viz.figures import STUDY_PANELS, SURVIVAL, plot_study
 from .executors import dask_executor
 from .sweeps import sweep

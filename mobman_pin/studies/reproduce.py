@@ -27,8 +27,9 @@ import numpy as np
 from ..control.redundancy import WEIGHTINGS
 from ..errors import InputError, SimulationError
 from ..files import atomic_write
+from ..sim.presets import paper_scenario, tiago_scenario
 from ..sim.result import SimulationResult
-from ..sim.scenario import Scenario, paper_scenario, tiago_scenario
+from ..sim.scenario import Scenario
 from ..sim.simulate import simulate
 
 __all__ = ["Run", "claims_table", "default_runs", "reproduce", "run_folder", "run_metrics"]
@@ -76,7 +77,7 @@ def default_runs(
     """The runs of the reproduction: each weighting with eq. 17 and with the acceleration-resolved
     law, then the hard-limit mechanisms with the acceleration-resolved law, then (``tiago``)
     TIAGo's 3D scenario for each weighting without and with ``qp`` limits
-    (:func:`~mobman_pin.sim.scenario.tiago_scenario`), then (``ground``) the runs "on real ground"
+    (:func:`~mobman_pin.sim.presets.tiago_scenario`), then (``ground``) the runs "on real ground"
     (:data:`GROUND_RUNS`; the MuJoCo ones only where MuJoCo is installed)."""
     over = {} if duration is None else {"duration": duration}
     runs = [Run(f"{w}/eq17", paper_scenario(w, control_law="eq17", **over)) for w in WEIGHTINGS]
