@@ -152,3 +152,19 @@ def test_initial_state_and_torque_limits_are_public():
     assert len(mp.initial_state(mp.paper_scenario(robot="tiago"))[0]) == 12
     with pytest.raises(ConfigError, match="tau_limits must be one number or 9"):
         mp.torque_limits(mp.paper_scenario(robot="tiago", tau_limits=(1.0, 2.0)))
+
+
+def test_the_ideal_plant_uses_the_controllers_prediction_bit_for_bit():
+    """``step_predicted`` with the controller's z̈ is exactly ``step`` (which computes it itself)."""
+    sc = mp.paper_scenario("torque", duration=0.1)
+    c = mp.build_controller(sc)
+    q, dz = mp.initial_state(sc)
+    a, b = mp.IdealPlant(c.robot), mp.IdealPlant(c.robot)
+    a.reset(q, dz)
+    b.reset(q, dz)
+    for k in range(50):
+        out = c.step(k * 1e-3, *a.state())
+        a.step(out.tau, 1e-3)
+        b.step_predicted(out.tau, 1e-3, out.ddz)
+        np.testing.assert_array_equal(a.state()[0], b.state()[0])
+        np.testing.assert_array_equal(a.state()[1], b.state()[1])

@@ -135,7 +135,7 @@ class Controller:
         else:
             e = x_d - x_ee
         de = dx_d - J @ dz
-        fb = np.asarray(self.task_controller.feedback(e, de), dtype=float)
+        fb = self.task_controller.feedback(e, de)
         u_T = ddx_d + fb
 
         cmd = self.platform_controller.command(q, dz, self.reference.platform(t))

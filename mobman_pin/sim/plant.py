@@ -27,9 +27,15 @@ __all__ = ["IdealPlant", "Plant", "rk4_step"]
 
 @runtime_checkable
 class Plant(Protocol):
-    """The plant protocol. ``diagnostics() -> dict`` is optional: if a plant has it, it is called
-    after :meth:`reset` and after every :meth:`step`, and each key is recorded as an array over time
-    (``SimulationResult.diagnostics``)."""
+    """The plant protocol. Two methods are optional:
+
+    - ``diagnostics() -> dict``: if a plant has it, it is called after :meth:`reset` and after
+      every step, and each key is recorded as an array over time (``SimulationResult.diagnostics``);
+    - ``step_predicted(tau, dt, ddz)``: if a plant has it, :func:`mobman_pin.simulate` calls it
+      instead of :meth:`step`, with the controller's model-based accelerations ``ddz`` (h,) at the
+      current state under ``tau`` — a plant integrating the same model may use them as its first
+      stage (the ideal plant does: they are bit for bit what it would compute).
+    """
 
     def reset(self, q: np.ndarray, dz: np.ndarray) -> None:
         """Start from ``q`` (5 + n,) and ``ż`` (h,) [rad/s]."""
@@ -101,12 +107,17 @@ class IdealPlant:
 
     def step(self, tau: np.ndarray, dt: float) -> None:
         """``substeps`` RK4 steps of ``dt / substeps`` [s] under ``tau`` [N·m]."""
+        M, CG = self.robot.mass_and_bias(self._q, self._dz)
+        self.step_predicted(tau, dt, np.linalg.inv(M) @ (tau - CG))
+
+    def step_predicted(self, tau: np.ndarray, dt: float, ddz: np.ndarray) -> None:
+        """:meth:`step` with the first stage's ``z̈ = M⁻¹ (τ − C − G)`` at the current state given
+        (the controller's prediction, which is the same number: it saves a CRBA, an RNEA and an
+        inverse per control period)."""
         robot, q, dz = self.robot, self._q, self._dz
         h = dt / self.substeps
-        M, CG = robot.mass_and_bias(q, dz)
-        ddz0 = np.linalg.inv(M) @ (tau - CG)  # the reduction, bit for bit the controller's prediction
         for k in range(self.substeps):
-            q, dz = rk4_step(robot, q, dz, tau, h, ddz0 if k == 0 else None)
+            q, dz = rk4_step(robot, q, dz, tau, h, ddz if k == 0 else None)
         self._q, self._dz = q, dz
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:

@@ -113,6 +113,8 @@ def simulate(
     plant.reset(q, dz)
     diagnose = getattr(plant, "diagnostics", None)
     diagnose = diagnose if callable(diagnose) else None
+    predicted = getattr(plant, "step_predicted", None)  # optional: the plant reuses the prediction
+    predicted = predicted if callable(predicted) else None
 
     n = scenario.n_steps + 1
     dt = scenario.dt
@@ -144,7 +146,10 @@ def simulate(
                 rec.record(i, q, dz, out)
                 if i == n - 1:
                     break
-                plant.step(tau, dt)
+                if predicted is not None:
+                    predicted(tau, dt, out.ddz)
+                else:
+                    plant.step(tau, dt)
                 q, dz = plant.state()
                 if diagnose is not None:
                     rec.record_diagnostics(diagnose())

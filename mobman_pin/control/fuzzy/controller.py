@@ -370,8 +370,12 @@ class FuzzyTaskController:
         Raises:
             InputError: If ``e`` or ``de`` does not have m entries, or one is not finite.
         """
-        ev, dv = np.asarray(e, dtype=float).tolist(), np.asarray(de, dtype=float).tolist()
-        if np.ndim(ev) != 1 or len(ev) != self.m or np.ndim(dv) != 1 or len(dv) != self.m:
+        try:
+            ev = e.tolist() if isinstance(e, np.ndarray) else list(e)
+            dv = de.tolist() if isinstance(de, np.ndarray) else list(de)
+        except TypeError:
+            ev = dv = []
+        if len(ev) != self.m or len(dv) != self.m or isinstance(ev[0], list) or isinstance(dv[0], list):
             raise InputError(
                 f"e and de must each have {self.m} entries (one per task axis), got {e!r}, {de!r}"
             )
