@@ -156,3 +156,37 @@ def test_the_cli_runs_tiagos_scenario(tmp_path):
     r = mp.SimulationResult.load(tmp_path / "result.npz")
     assert r.scenario.robot.name == "tiago" and r.ee.shape[1] == 3
     assert "ee_z_desired" in (tmp_path / "result.csv").read_text().splitlines()[0]
+
+
+@pytest.mark.parametrize("m", [3, 6])
+def test_both_limit_mechanisms_hold_for_a_3d_and_a_6d_task(tiago, m):
+    """TIAGo's limits against a law that asks far too much: both mechanisms return admissible
+    torques; the QP's task acceleration is the best achievable (scipy's bounded least squares)."""
+    from scipy.optimize import lsq_linear
+
+    from mobman_pin.control.limits import LimiterInput, make_limiter
+    from mobman_pin.control.redundancy import resolve
+    from mobman_pin.control.task_space import law_terms
+
+    rng = np.random.default_rng(21)
+    lim = tiago.tau_limits
+    for _ in range(5):
+        q, dz = random_state(tiago, rng, speed=0.5)
+        d = tiago.dynamics(q, dz, m)
+        Minv = np.linalg.inv(d.M)
+        CG = d.C + d.G
+        terms = law_terms("acceleration", d.M, CG, d.J, d.Jdot_dz, Minv, resolve("inertia", d.J, Minv, lim))
+        ddx_d, fb, u_N = rng.normal(size=m), 300.0 * rng.normal(size=m), 300.0 * rng.normal(size=tiago.h)
+        tau_law = terms.torque(ddx_d + fb, u_N)
+        assert np.any(np.abs(tau_law) > lim)  # the law asks too much
+        step = LimiterInput(0.0, q, dz, tau_law, terms, ddx_d, fb, u_N, d.M, Minv, CG, d.J, d.Jdot_dz)
+        for mech in ("scale", "qp"):
+            out = make_limiter(mech, lim, fallback="clip").limit(step)
+            assert np.all(np.abs(out.tau) <= lim * (1 + 1e-9)) and out.active
+        out = make_limiter("qp", lim).limit(step)
+        A = d.J @ Minv
+        b = ddx_d + fb - d.Jdot_dz + A @ CG
+        best = lsq_linear(A, b, bounds=(-lim, lim), method="bvls", tol=1e-12).x
+        assert np.linalg.norm(A @ out.tau - b) <= np.linalg.norm(A @ best - b) + 1e-6 * max(
+            1.0, np.linalg.norm(b)
+        )
