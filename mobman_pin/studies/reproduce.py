@@ -268,9 +268,9 @@ def _ground_rows(metrics: dict[str, dict[str, float]], fmt) -> list[dict[str, st
                 "claim": "on real ground — the friction the paper's controller needs (inertia/eq17)",
                 "paper": "— (wheels never slip)",
                 "measured": f"peak ‖F_t‖/F_n = {m['peak_friction_required']:.3g} over the wheels",
-                "verdict": "needs a floor with μ ≥ that"
+                "verdict": "more than a floor gives (μ ≈ 0.6–1)"
                 if m["peak_friction_required"] > 1
-                else "μ ≤ 1 suffices",
+                else "a floor with μ ≤ 1 suffices",
             }
         )
     for label, m in metrics.items():
