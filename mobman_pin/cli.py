@@ -52,6 +52,8 @@ class _OutDir:
 
     def __enter__(self) -> Path:
         p = self.path
+        if p.exists() and not p.is_dir():
+            raise MobmanError(f"cannot write into output folder {str(p)!r}: it is a file, not a folder")
         self._created = not p.exists()
         try:
             p.mkdir(parents=True, exist_ok=True)

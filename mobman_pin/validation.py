@@ -26,6 +26,7 @@ __all__ = [
     "non_negative",
     "parse_enum",
     "positive",
+    "require_methods",
 ]
 
 E = TypeVar("E", bound=Enum)
@@ -145,3 +146,19 @@ def parse_enum(enum: type[E], value, name: str) -> E:
             return member
     valid = ", ".join(repr(m.value) for m in enum)
     raise ConfigError(f"unknown {name} {value!r}; valid choices: {valid}")
+
+
+def require_methods(obj: object, methods: Iterable[str], what: str, protocol: str) -> None:
+    """:class:`ConfigError` naming the missing methods unless ``obj`` has every one of ``methods``.
+
+    Args:
+        obj: The object given for a part.
+        methods: The protocol's method names.
+        what: What the object is for (``"plant"``, ``"task_controller"``), for the message.
+        protocol: The protocol's signature, for the message (``"feedback(e, de)"``).
+    """
+    missing = [m for m in methods if not callable(getattr(obj, m, None))]
+    if missing:
+        raise ConfigError(
+            f"{what} must implement {protocol}; {type(obj).__name__} lacks {', '.join(missing)}"
+        )

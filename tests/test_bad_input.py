@@ -334,3 +334,72 @@ def test_zip_module_is_the_container():  # the .npz container is a zip: the load
     buf = io.BytesIO()
     np.savez(buf, a=np.zeros(1))
     assert zipfile.is_zipfile(io.BytesIO(buf.getvalue()))
+
+
+# ----------------------------------------------------------------------------- found in review
+def test_every_registered_robot_loads_and_runs():
+    from mobman_pin.model.registry import robot_names
+
+    for name in robot_names():
+        r = mp.simulate(mp.paper_scenario(robot=name, duration=0.01))
+        assert r.robot_source.name == name and np.isfinite(r.q).all()
+
+
+def test_a_registered_robot_starts_from_its_own_default_arm_and_is_recorded_by_name():
+    from mobman_pin.model.registry import _REGISTRY
+
+    try:
+        mp.register_robot(
+            "paper_test_heavy",
+            lambda load_geometry=False: mp.load_paper_robot(load_geometry=load_geometry).with_payload(1.0),
+            default_arm=(0.5, -1.0),
+        )
+        run = mp.simulate(mp.paper_scenario(robot="paper_test_heavy", duration=0.01))
+        np.testing.assert_array_equal(run.q[0, 5:], [0.5, -1.0])
+        assert run.robot_source.name == "paper_test_heavy"
+        with pytest.raises(ConfigError, match="registered already; pass replace=True"):
+            mp.register_robot("paper_test_heavy", mp.load_paper_robot, default_arm=(0.0, 0.0))
+        mp.register_robot("paper_test_none", lambda **kw: None, default_arm=(0.0, 0.0))
+        with pytest.raises(ConfigError, match="returned NoneType, not a MobileManipulator"):
+            mp.simulate(mp.paper_scenario(robot="paper_test_none", duration=0.01))
+    finally:
+        _REGISTRY.pop("paper_test_heavy", None)
+        _REGISTRY.pop("paper_test_none", None)
+
+
+@pytest.mark.parametrize("part", ["law", "task_controller", "platform_controller", "reference", "limiter"])
+def test_build_controller_refuses_a_part_without_its_protocol(part):
+    sc = mp.paper_scenario(duration=0.01)
+    bad = object() if part == "limiter" else None
+    with pytest.raises(ConfigError, match=f"{part} must implement"):
+        mp.build_controller(sc, **{part: bad})
+
+
+def test_more_values_found_in_review():
+    with pytest.raises(ConfigError, match=r"sweep\(\) takes an iterable of Scenario objects; for one"):
+        mp.sweep(mp.paper_scenario(duration=0.01))
+    with pytest.raises(ConfigError, match="can move its end effector in 2 of them"):
+        mp.build_controller(mp.paper_scenario(ee_z0=0.7))
+    with pytest.raises(ConfigError, match="need ee_z0"):
+        mp.paper_scenario(ee_z_amplitude=0.1)
+    with pytest.raises(ConfigError, match="rotation vector of 3 numbers"):
+        mp.paper_scenario(ee_z0=0.7, ee_orientation="yes")
+    with pytest.raises(ConfigError, match="orientation must be a boolean"):
+        mp.tiago_scenario(orientation="maybe")
+    with pytest.raises(ConfigError, match="on the command line --limits qp"):
+        mp.paper_scenario(traction_limit=0.5)
+
+
+def test_a_text_file_is_not_a_result(tmp_path):
+    text = tmp_path / "notes.txt"
+    text.write_text("not a result\n")
+    with pytest.raises(InputError, match=r"not an \.npz archive of arrays") as err:
+        SimulationResult.load(text)
+    assert "pickle" not in str(err.value)
+
+
+def test_an_output_path_that_is_a_file_is_refused(tmp_path):
+    f = tmp_path / "file"
+    f.write_text("x")
+    p = _cli("simulate", "--out", str(f), "--duration", "0.01", "--quiet")
+    assert p.returncode == 2 and "it is a file, not a folder" in p.stderr

@@ -148,9 +148,9 @@ def test_traction_limits_hold_over_the_full_run(weighting, law):
 
 
 def test_traction_limits_need_the_qp_mechanism():
-    with pytest.raises(ConfigError, match="use limits='qp'"):
+    with pytest.raises(ConfigError, match=r"traction_limit needs the qp mechanism .* got limits='scale'"):
         mp.paper_scenario(limits="scale", traction_limit=0.8)
-    with pytest.raises(ConfigError, match="use limits='qp'"):
+    with pytest.raises(ConfigError, match=r"traction_limit needs the qp mechanism .* got limits=None"):
         mp.paper_scenario(traction_limit=0.8)
     with pytest.raises(ConfigError, match="traction_min_load must be a fraction"):
         mp.paper_scenario(limits="qp", traction_limit=0.8, traction_min_load=1.5)

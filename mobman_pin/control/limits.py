@@ -244,6 +244,8 @@ class ScaleLimiter:
         self._nlim = -self.lim
         self.fallback = parse_enum(Fallback, fallback, "limits_fallback")
         self.joint_names = joint_names or tuple(f"joint {k}" for k in range(self.lim.size))
+        #: What the infeasibility error advises.
+        self.advice = "use limits='qp', larger tau_limits, or limits_fallback='clip'"
 
     def limit(self, step: LimiterInput) -> LimitResult:
         """An admissible torque; the law's own torque when it already is admissible."""
@@ -273,7 +275,7 @@ class ScaleLimiter:
         raise InfeasibleError(
             f"torque limits too small to hold the bias forces at t = {step.t:.4f} s: "
             f"|C + G| = {abs(CG[k]):.4g} N·m on {self.joint_names[k]} exceeds its limit {lim[k]:.4g} N·m "
-            "(use limits='qp', larger tau_limits, or limits_fallback='clip')"
+            f"({self.advice})"
         )
 
 
@@ -306,6 +308,7 @@ class QPLimiter:
         self.weighting = as_weighting(weighting)
         self.solver = parse_enum(QPSolver, solver, "qp_solver")
         self._scale = ScaleLimiter(self.lim, fallback, joint_names)
+        self._scale.advice = "larger tau_limits, or limits_fallback='clip'"
         self._qps: dict = {}
         self._eye = np.eye(self.lim.size)
         #: Steps at which a QP did not converge and the closed form (or level 1) was used.

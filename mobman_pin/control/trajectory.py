@@ -110,7 +110,16 @@ class PaperTrajectory:
         object.__setattr__(self, "platform_speed", positive(self.platform_speed, "platform_speed", "m/s"))
         if self.ee_z0 is not None:
             object.__setattr__(self, "ee_z0", finite(self.ee_z0, "ee_z0", "m"))
+        elif self.ee_z_amplitude or self.ee_z_omega:
+            raise ConfigError(
+                "ee_z_amplitude and ee_z_omega need ee_z0 (a 3D task); without it the task is planar"
+            )
         if self.ee_orientation is not None:
+            if isinstance(self.ee_orientation, (str, bytes)):
+                raise ConfigError(
+                    "ee_orientation must be a rotation vector of 3 numbers [rad], got "
+                    f"{self.ee_orientation!r}"
+                )
             if self.ee_z0 is None:
                 raise ConfigError("ee_orientation needs ee_z0: an orientation task is a 3D pose task (m = 6)")
             try:

@@ -16,8 +16,10 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 from ..errors import ConfigError
+from ..validation import non_negative
 from .robot import MobileManipulator
 from .robots import load_paper_robot, load_tiago, planar_chain_robot
+from .source import RobotSource
 
 __all__ = ["RobotEntry", "default_arm", "load_robot", "register_robot", "robot_entry", "robot_names"]
 
@@ -53,20 +55,24 @@ def register_robot(
     *,
     default_arm: tuple[float, ...] | Callable[[MobileManipulator], tuple[float, ...]],
     description: str = "",
+    replace: bool = False,
 ) -> RobotEntry:
-    """Add (or replace) a robot of the registry; scenarios can then name it.
+    """Add a robot to the registry; scenarios can then name it, and results record the name.
 
     Args:
         name: The name scenarios use.
         loader: Called as ``loader(load_geometry=bool, **options)``; returns the robot.
         default_arm: Arm angles at t = 0 [rad], or a function of the robot giving them.
         description: One line for reports.
+        replace: Replace a robot of the same name (otherwise that is an error).
 
     Raises:
-        ConfigError: If the name is not a non-empty string.
+        ConfigError: If the name is not a non-empty string, or is taken and ``replace`` is false.
     """
     if not isinstance(name, str) or not name:
         raise ConfigError(f"a robot's registry name must be a non-empty string, got {name!r}")
+    if name in _REGISTRY and not replace:
+        raise ConfigError(f"a robot named {name!r} is registered already; pass replace=True to replace it")
     entry = RobotEntry(name, loader, default_arm, description)
     _REGISTRY[name] = entry
     _cached.cache_clear()
@@ -88,10 +94,21 @@ def robot_entry(name: str) -> RobotEntry:
         ) from None
 
 
+def _load(name: str, payload: float, load_geometry: bool, options: dict[str, Any]) -> MobileManipulator:
+    """The robot of a registry entry, recording its registry name, options and payload."""
+    robot = robot_entry(name).loader(load_geometry=load_geometry, **options)
+    if not isinstance(robot, MobileManipulator):
+        raise ConfigError(
+            f"the loader of robot {name!r} returned {type(robot).__name__}, not a MobileManipulator"
+        )
+    robot = robot.with_payload(payload) if payload else robot
+    robot.source = RobotSource.registry(name, options, payload)
+    return robot
+
+
 @functools.lru_cache(maxsize=16)
 def _cached(name: str, payload: float, options: str) -> MobileManipulator:
-    robot = robot_entry(name).loader(load_geometry=False, **json.loads(options))
-    return robot.with_payload(payload) if payload else robot
+    return _load(name, payload, False, json.loads(options))
 
 
 def load_robot(
@@ -105,11 +122,11 @@ def load_robot(
     Raises:
         ConfigError: For an unknown name.
     """
-    entry = robot_entry(name)
+    robot_entry(name)
+    payload = non_negative(payload, "payload", "kg")
     if load_geometry:
-        robot = entry.loader(load_geometry=True, **options)
-        return robot.with_payload(payload) if payload else robot
-    return _cached(name, float(payload), json.dumps(options, sort_keys=True))
+        return _load(name, payload, True, options)
+    return _cached(name, payload, json.dumps(options, sort_keys=True))
 
 
 def default_arm(name: str, robot: MobileManipulator | None = None) -> tuple[float, ...]:
@@ -134,7 +151,7 @@ register_robot(
 )
 register_robot(
     "planar_chain",
-    lambda load_geometry=False, **kw: planar_chain_robot(**kw),
+    lambda load_geometry=False, n=4, **kw: planar_chain_robot(n, **kw),
     default_arm=lambda robot: tuple(0.5 * (-1) ** k for k in range(robot.n_arm)),
-    description="the paper's platform with an n-link planar arm (option n), no URDF",
+    description="the paper's platform with an n-link planar arm (option n, default 4), no URDF",
 )

@@ -21,6 +21,7 @@ from ..model.ground import GroundModel
 from ..model.registry import default_arm, load_robot
 from ..model.robot import MobileManipulator
 from ..model.source import SourceKind
+from ..validation import require_methods
 from .scenario import Scenario
 
 __all__ = [
@@ -34,6 +35,17 @@ __all__ = [
 
 #: Names of the parts :func:`build_controller` accepts as keyword arguments.
 PARTS: tuple[str, ...] = ("reference", "task_controller", "platform_controller", "law", "limiter")
+#: Each part's protocol (:mod:`mobman_pin.control.parts`): its methods, and a signature for messages.
+_PROTOCOLS: dict[str, tuple[tuple[str, ...], str]] = {
+    "reference": (
+        ("task_at", "task", "platform", "platform_path"),
+        "task_at(t), task(t), platform(t), platform_path(t)",
+    ),
+    "task_controller": (("feedback",), "feedback(e, de)"),
+    "platform_controller": (("command",), "command(pose, wheel_rates, ref)"),
+    "law": (("terms",), "terms(robot, q, dz, ct, Minv)"),
+    "limiter": (("limit",), "limit(step) (or None: no limits)"),
+}
 
 
 def _check_scenario(scenario: Any, who: str) -> Scenario:
@@ -123,6 +135,19 @@ def traction_constraint(
     )
 
 
+def _check_task(scenario: Scenario, robot: MobileManipulator) -> None:
+    """ConfigError unless the robot's end effector can move in every task direction at the start."""
+    m = scenario.trajectory.task_dim
+    q, dz = initial_state(scenario, robot)
+    J = robot.dynamics(q, dz, m).J
+    rank = np.linalg.matrix_rank(J, tol=1e-9 * max(1.0, float(np.abs(J).max())))
+    if rank < m:
+        raise ConfigError(
+            f"the task has {m} dimensions but {robot.name!r} can move its end effector in {rank} of them "
+            "at the start (the task Jacobian's rank); a planar arm cannot follow ee_z0 or ee_orientation"
+        )
+
+
 def build_controller(scenario: Scenario, robot: MobileManipulator | None = None, **parts: Any) -> Controller:
     """The controller of a scenario, assembled from its parts; any part can be given instead.
 
@@ -147,6 +172,7 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
         raise ConfigError(f"unknown controller part(s) {unknown}; valid names: {', '.join(PARTS)}")
     robot = scenario_robot(scenario, robot)
     lim = torque_limits(scenario, robot)
+    _check_task(scenario, robot)
     c, lc = scenario.control, scenario.limits
     defaults = {
         "reference": lambda: scenario.trajectory,
@@ -168,4 +194,8 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
         ),
     }
     built = {name: parts[name] if name in parts else make() for name, make in defaults.items()}
+    for name, part in built.items():
+        if not (name == "limiter" and part is None):
+            methods, signature = _PROTOCOLS[name]
+            require_methods(part, methods, name, signature)
     return Controller(robot, arm_damping=c.arm_damping, task_dim=scenario.trajectory.task_dim, **built)

@@ -192,8 +192,8 @@ class LimitsConfig:
             object.__setattr__(self, "traction_limit", positive(self.traction_limit, "traction_limit"))
             if mech is not LimitMechanism.QP:
                 raise ConfigError(
-                    f"traction_limit is enforced by limits='qp' only, got limits={mech and mech.value!r}: "
-                    "use limits='qp'"
+                    f"traction_limit needs the qp mechanism (limits='qp'; on the command line --limits qp), "
+                    f"got limits={mech and mech.value!r}"
                 )
         load = non_negative(self.traction_min_load, "traction_min_load")
         if load >= 1.0:

@@ -9,6 +9,7 @@ from typing import Any
 
 from ..control.fuzzy import FuzzyScaling
 from ..control.redundancy import Weighting
+from ..validation import as_bool
 from .configs import PAPER_FUZZY_SCALING
 from .scenario import Scenario, check_names
 
@@ -97,6 +98,6 @@ def tiago_scenario(
     """
     check_names(overrides)
     base = dict(TIAGO_SCENARIO)
-    if orientation:
+    if as_bool(orientation, "orientation"):
         base["ee_orientation"] = TIAGO_HAND_ORIENTATION
     return Scenario().replace(weighting=weighting, **{**base, **overrides})

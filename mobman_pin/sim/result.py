@@ -196,7 +196,11 @@ class SimulationResult:
                 diag = {k[len(_DIAG) :]: z[k] for k in z.files if k.startswith(_DIAG)}
         except InputError:
             raise
-        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+        except ValueError:  # numpy's "pickled data" guess for anything that is not an archive
+            raise InputError(
+                f"{where} is not a readable mobman_pin result (not an .npz archive of arrays)"
+            ) from None
+        except (OSError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
             raise InputError(f"{where} is not a readable mobman_pin result (.npz): {exc}") from None
         try:
             scenario = Scenario.from_json(scenario_text)

@@ -12,6 +12,7 @@ from ..control.controller import Controller
 from ..errors import ConfigError, SimulationError
 from ..model.robot import MobileManipulator
 from ..progress import Progress
+from ..validation import require_methods
 from .assembly import build_controller, initial_state, scenario_robot, torque_limits
 from .configs import PlantKind
 from .plant import IdealPlant, Plant
@@ -34,12 +35,9 @@ def make_plant(scenario: Scenario, robot: MobileManipulator) -> Plant:
 
 
 def _check_plant(plant: object) -> Plant:
-    missing = [m for m in _PLANT_METHODS if not callable(getattr(plant, m, None))]
-    if missing:
-        raise ConfigError(
-            f"plant must implement the Plant protocol (reset(q, dz), step(tau, dt), state()); "
-            f"{type(plant).__name__} lacks {', '.join(missing)}"
-        )
+    require_methods(
+        plant, _PLANT_METHODS, "plant", "the Plant protocol (reset(q, dz), step(tau, dt), state())"
+    )
     return plant  # type: ignore[return-value]
 
 

@@ -292,7 +292,9 @@ def _ground_rows(metrics: dict[str, dict[str, float]], fmt) -> list[dict[str, st
                 "measured": (
                     f"ee RMS {m['ee_rms_error']:.4g} m, max ‖e_ee‖ over the last 2 s "
                     f"{m['ee_max_error_last_2s']:.2g} m, "
-                    f"peak friction used {fmt(m['peak_friction_required'])}, max |τ|/τ_lim "
+                    f"peak friction used {fmt(m['peak_friction_required'])}"
+                    + (" (∞: a wheel left the ground)" if math.isinf(m["peak_friction_required"]) else "")
+                    + ", max |τ|/τ_lim "
                     f"{m['max_torque_ratio']:.3g}{slip}"
                 ),
                 "verdict": "tracks (< 1 cm over the last 2 s)" if ok else "does not track",
@@ -410,7 +412,7 @@ def reproduce(
                 sel,
                 out / "torques_with_limits.png",
                 zoom=0.3,
-                title="Arm torques with hard limits (this package)",
+                title="Arm torques with hard limits (this package), first 0.3 s",
             )
         if "inertia/eq17" in results:
             sel = {

@@ -275,7 +275,14 @@ def sweep(
     """
     import pandas as pd
 
-    scenarios = list(scenarios)
+    if isinstance(scenarios, Scenario):
+        raise ConfigError("sweep() takes an iterable of Scenario objects; for one scenario pass [scenario]")
+    try:
+        scenarios = list(scenarios)
+    except TypeError:
+        raise ConfigError(
+            f"sweep() takes an iterable of Scenario objects, got {type(scenarios).__name__}"
+        ) from None
     for i, s in enumerate(scenarios):
         if not isinstance(s, Scenario):
             raise ConfigError(
