@@ -145,10 +145,28 @@ def plot_paths(
     result, path, robot: MobileManipulator | None = None, snapshots: int = 5, title: str = ""
 ) -> Path:
     """Paths in the plane (like Fig. 7): end effector and platform, desired and actual,
-    with the robot drawn at a few instants."""
-    fig, ax = plt.subplots(figsize=(8, 4.8))
+    with the robot drawn at a few instants. For a 3D task (m ≥ 3) a side view of the hand's
+    height against x follows the top view."""
+    three_d = result.ee.shape[1] >= 3
+    if not three_d:
+        fig, ax = plt.subplots(figsize=(8, 4.8))
+    else:
+        fig, (ax, side) = plt.subplots(2, 1, figsize=(9, 6.4), sharex=True)
     _draw_paths(ax, result, _robot(result, robot), snapshots)
     ax.set_title(title or "Tracking the prescribed trajectories (cf. Fig. 7)")
+    if three_d:
+        ax.set_aspect("auto")
+        ax.set_xlabel("")
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        side.plot(
+            result.ee_desired[:, 0], result.ee_desired[:, 2], "--", color="tab:red", lw=1.2, label="desired"
+        )
+        side.plot(result.ee[:, 0], result.ee[:, 2], "-", color="tab:red", lw=1.8, alpha=0.8, label="actual")
+        side.set_xlabel("x [m]")
+        side.set_ylabel("end-effector height z [m]")
+        side.grid(alpha=0.3)
+        side.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        side.set_title("side view of the hand", fontsize=9)
     return _save(fig, path)
 
 
