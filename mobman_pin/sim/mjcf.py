@@ -31,6 +31,7 @@ effector 0.6 mm off over the last 2 s (5 ms: 0.06 mm).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 from xml.sax.saxutils import quoteattr
 
@@ -39,8 +40,9 @@ import pinocchio as pin
 
 from ..errors import ModelError
 from ..model.robot import MobileManipulator
+from ..validation import choice, positive
 
-__all__ = ["CONTACT_TIMECONST", "MjcfModel", "mjcf_of"]
+__all__ = ["CONTACT_TIMECONST", "MjcfModel", "MjcfOptions", "mjcf_of"]
 
 #: Time constant of the contacts' soft constraint [s] (``solref[0]``).
 CONTACT_TIMECONST = 0.005
@@ -92,31 +94,51 @@ def _axes(model: pin.Model) -> dict[int, np.ndarray]:
     return out
 
 
-def mjcf_of(
-    robot: MobileManipulator,
-    *,
-    ground_friction: float = 1.0,
-    timestep: float = 1e-3,
-    integrator: str = "implicitfast",
-    timeconst: float = CONTACT_TIMECONST,
-    tyre: str = "sphere",
-    cone: str = "elliptic",
-) -> MjcfModel:
+@dataclass(frozen=True)
+class MjcfOptions:
+    """How the MuJoCo model is made (module docstring), validated once.
+
+    Attributes:
+        ground_friction: Sliding friction μ of the tyres on the floor.
+        timestep: MuJoCo's timestep [s].
+        integrator: MuJoCo's integrator name (``implicitfast``, ``implicit``, ``Euler``, ``RK4``).
+        timeconst: Time constant of the contacts [s] (:data:`CONTACT_TIMECONST`).
+        tyre: ``"sphere"`` (one contact point, the default) or ``"cylinder"`` (the wheel's own
+            shape, 25 mm wide: two rim contacts; for comparison).
+        cone: MuJoCo's friction cone, ``"elliptic"`` (the default) or ``"pyramidal"``.
+    """
+
+    ground_friction: float = 1.0
+    timestep: float = 1e-3
+    integrator: str = "implicitfast"
+    timeconst: float = CONTACT_TIMECONST
+    tyre: str = "sphere"
+    cone: str = "elliptic"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "ground_friction", positive(self.ground_friction, "ground_friction"))
+        object.__setattr__(self, "timestep", positive(self.timestep, "mujoco_timestep", "s"))
+        object.__setattr__(self, "timeconst", positive(self.timeconst, "contact timeconst", "s"))
+        object.__setattr__(self, "integrator", getattr(self.integrator, "value", self.integrator))
+        choice(self.integrator, ("implicitfast", "implicit", "Euler", "RK4"), "mujoco_integrator")
+        choice(self.tyre, ("sphere", "cylinder"), "tyre")
+        choice(self.cone, ("elliptic", "pyramidal"), "cone")
+
+
+def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> MjcfModel:
     """The MJCF of ``robot`` on a floor (module docstring).
 
     Args:
         robot: The robot (its collision model gives the supports).
-        ground_friction: Sliding friction μ of the tyres on the floor.
-        timestep: MuJoCo's timestep [s].
-        integrator: MuJoCo's integrator name.
-        timeconst: Time constant of the soft contacts [s].
-        tyre: ``"sphere"`` (one contact point, the default) or ``"cylinder"`` (the wheel's own
-            shape, 25 mm wide: two rim contacts; for comparison).
-        cone: MuJoCo's friction cone, ``"elliptic"`` (the default) or ``"pyramidal"``.
+        options: How to make it (:class:`MjcfOptions`; the defaults by default).
 
     Raises:
         ModelError: If a joint is neither the planar root nor revolute.
     """
+    o = options or MjcfOptions()
+    ground_friction, timestep, integrator, timeconst, tyre, cone = (
+        o.ground_friction, o.timestep, o.integrator, o.timeconst, o.tyre, o.cone
+    )  # fmt: skip
     m = robot.model
     axes = _axes(m)
     planar = next(j for j in range(1, m.njoints) if m.joints[j].shortname() == "JointModelPlanar")
@@ -206,6 +228,4 @@ def mjcf_of(
   </actuator>
 </mujoco>
 """
-    if not math.isfinite(timestep) or timestep <= 0:
-        raise ModelError(f"timestep must be positive, got {timestep!r}")
     return MjcfModel(xml, m.names[planar], joints, ("tyre_right", "tyre_left"), tuple(supports))

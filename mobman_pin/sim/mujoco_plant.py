@@ -15,14 +15,14 @@ Needs the ``mujoco`` extra (``pip install -e ".[mujoco]"``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from ..errors import ConfigError, SimulationError
 from ..model.robot import MobileManipulator
-from ..validation import positive
-from .mjcf import CONTACT_TIMECONST, MjcfModel, mjcf_of
+from .mjcf import MjcfModel, MjcfOptions, mjcf_of
 
 __all__ = ["MujocoPlant"]
 
@@ -47,36 +47,20 @@ class MujocoPlant:
 
     Args:
         robot: The robot.
-        ground_friction: μ of the tyre-floor contact.
-        timestep: MuJoCo's timestep [s]; a control period is a whole number of them.
-        integrator: MuJoCo's integrator (``implicitfast``, ``implicit``, ``Euler``, ``RK4``).
-        timeconst: Time constant of the soft contacts [s].
-        tyre: Tyre geometry, ``"sphere"`` or ``"cylinder"`` (:func:`~mobman_pin.sim.mjcf.mjcf_of`).
-        cone: MuJoCo's friction cone, ``"elliptic"`` or ``"pyramidal"``.
+        options: How the MuJoCo model is made (:class:`~mobman_pin.sim.mjcf.MjcfOptions`: friction,
+            timestep, integrator, contacts), or its fields as keywords.
     """
 
-    def __init__(
-        self,
-        robot: MobileManipulator,
-        ground_friction: float = 1.0,
-        timestep: float = 1e-3,
-        integrator: str = "implicitfast",
-        timeconst: float = CONTACT_TIMECONST,
-        tyre: str = "sphere",
-        cone: str = "elliptic",
-    ) -> None:
+    def __init__(self, robot: MobileManipulator, options: MjcfOptions | None = None, **fields) -> None:
         mujoco = _mujoco()
         self.robot = robot
-        self.timestep = positive(timestep, "mujoco_timestep", "s")
-        self.spec: MjcfModel = mjcf_of(
-            robot,
-            ground_friction=positive(ground_friction, "ground_friction"),
-            timestep=timestep,
-            integrator=getattr(integrator, "value", integrator),
-            timeconst=timeconst,
-            tyre=tyre,
-            cone=cone,
-        )
+        if options is None:
+            options = MjcfOptions(**fields)
+        elif fields:
+            options = dataclasses.replace(options, **fields)
+        self.options = options
+        self.timestep = options.timestep
+        self.spec: MjcfModel = mjcf_of(robot, options)
         self.model = mujoco.MjModel.from_xml_string(self.spec.xml)
         self.data = mujoco.MjData(self.model)
         m = self.model

@@ -29,9 +29,10 @@ def make_plant(scenario: Scenario, robot: MobileManipulator) -> Plant:
     pc = scenario.plant
     if pc.kind is PlantKind.IDEAL:
         return IdealPlant(robot, pc.substeps)
+    from .mjcf import MjcfOptions
     from .mujoco_plant import MujocoPlant
 
-    return MujocoPlant(robot, pc.ground_friction, pc.timestep, pc.integrator)
+    return MujocoPlant(robot, MjcfOptions(pc.ground_friction, pc.timestep, pc.integrator))
 
 
 def _check_plant(plant: object) -> Plant:
