@@ -76,6 +76,8 @@ nav:
       - mobman_pin.studies.reproduce: api/studies_reproduce.md
       - mobman_pin.viz.figures: api/viz_figures.md
       - mobman_pin.viz.html: api/viz_html.md
+      - mobman_pin.viz.scene: api/viz_scene.md
+      - mobman_pin.viz.page: api/viz_page.md
       - mobman_pin.validation: api/validation.md
       - mobman_pin.files: api/files.md
       - mobman_pin.progress: api/progress.md

@@ -56,6 +56,8 @@ API_MODULES = (
     "mobman_pin.sim.mujoco_plant",
     "mobman_pin.viz.figures",
     "mobman_pin.viz.html",
+    "mobman_pin.viz.scene",
+    "mobman_pin.viz.page",
     "mobman_pin.studies.reproduce",
     "mobman_pin.studies.sweeps",
     "mobman_pin.studies.builtin",
