@@ -346,13 +346,13 @@ def _reproduce(args) -> int:
 
 def _sweep(args) -> int:
     from .studies.builtin import run_study, study_named
-    from .studies.executors import dask_executor
+    from .studies.executors import check_scheduler_address
 
     study_named(args.study).scenarios(args.duration)  # validates the study and the duration first
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be a positive integer, got {args.workers}")
-    if args.scheduler is not None and "://" not in args.scheduler:
-        dask_executor(args.scheduler)  # refuses a malformed address before any folder exists
+    if args.scheduler is not None:
+        check_scheduler_address(args.scheduler)  # before any folder exists
     with _OutDir(args.out) as out:
         table = run_study(
             args.study,

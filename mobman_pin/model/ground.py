@@ -48,7 +48,7 @@ import pinocchio as pin
 from ..errors import ModelError
 from .robot import MobileManipulator
 
-__all__ = ["GroundForces", "GroundModel", "support_points"]
+__all__ = ["ChassisSphere", "GroundForces", "GroundModel", "chassis_spheres", "support_points"]
 
 #: Gravitational acceleration [m/s²] (Pinocchio's default model.gravity).
 _G = 9.81
@@ -78,29 +78,39 @@ class GroundForces(NamedTuple):
         return float(np.max(t / n))
 
 
-def support_points(robot: MobileManipulator) -> np.ndarray:
-    """The passive supports (k, 2): ``(x, y)`` [m] in the platform frame of every collision sphere
-    that touches the ground at the neutral pose and is not on a driven wheel (module docstring)."""
+class ChassisSphere(NamedTuple):
+    """A collision sphere on the chassis (a caster, a tip-stop).
+
+    Attributes:
+        name: The collision object's name.
+        center: Its centre (3,) [m] in the platform frame (the planar joint's, on the ground).
+        radius: Its radius [m].
+    """
+
+    name: str
+    center: np.ndarray
+    radius: float
+
+
+def chassis_spheres(robot: MobileManipulator) -> list[ChassisSphere]:
+    """The collision spheres attached to the chassis (the planar joint's body, locked joints merged)."""
     cm = robot.collision_model
     if cm is None:
-        return np.zeros((0, 2))
+        return []
     m = robot.model
-    data = m.createData()
-    q = pin.neutral(m)
-    pin.forwardKinematics(m, data, q)
-    pin.updateFramePlacements(m, data)
-    gdata = pin.GeometryData(cm)
-    pin.updateGeometryPlacements(m, data, cm, gdata)
-    wheels = {m.getJointId(robot.right_wheel), m.getJointId(robot.left_wheel)}
-    out = []
-    for k, obj in enumerate(cm.geometryObjects):
-        geom = obj.geometry
-        if obj.parentJoint in wheels or type(geom).__name__ != "Sphere":
-            continue
-        p = gdata.oMg[k].translation
-        if abs(p[2] - geom.radius) <= _TOUCH:
-            out.append((float(p[0]), float(p[1])))
-    return np.array(out, dtype=float).reshape(-1, 2)
+    planar = next(j for j in range(1, m.njoints) if m.joints[j].shortname() == "JointModelPlanar")
+    return [
+        ChassisSphere(obj.name, obj.placement.translation.copy(), float(obj.geometry.radius))
+        for obj in cm.geometryObjects
+        if obj.parentJoint == planar and type(obj.geometry).__name__ == "Sphere"
+    ]
+
+
+def support_points(robot: MobileManipulator) -> np.ndarray:
+    """The passive supports (k, 2): ``(x, y)`` [m] in the platform frame of every collision sphere
+    on the chassis that touches the ground (within 1 mm) at the neutral pose (module docstring)."""
+    pts = [s.center[:2] for s in chassis_spheres(robot) if abs(s.center[2] - s.radius) <= _TOUCH]
+    return np.array(pts, dtype=float).reshape(-1, 2)
 
 
 class GroundModel:

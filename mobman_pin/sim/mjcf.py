@@ -39,8 +39,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ModelError
+from ..model.ground import chassis_spheres
 from ..model.robot import MobileManipulator
-from ..validation import choice, positive
+from ..validation import choice, parse_enum, positive
+from .configs import MujocoIntegrator
 
 __all__ = ["CONTACT_TIMECONST", "MjcfModel", "MjcfOptions", "mjcf_of"]
 
@@ -119,8 +121,8 @@ class MjcfOptions:
         object.__setattr__(self, "ground_friction", positive(self.ground_friction, "ground_friction"))
         object.__setattr__(self, "timestep", positive(self.timestep, "mujoco_timestep", "s"))
         object.__setattr__(self, "timeconst", positive(self.timeconst, "contact timeconst", "s"))
-        object.__setattr__(self, "integrator", getattr(self.integrator, "value", self.integrator))
-        choice(self.integrator, ("implicitfast", "implicit", "Euler", "RK4"), "mujoco_integrator")
+        integrator = parse_enum(MujocoIntegrator, self.integrator, "mujoco_integrator")
+        object.__setattr__(self, "integrator", integrator.value)
         choice(self.tyre, ("sphere", "cylinder"), "tyre")
         choice(self.cone, ("elliptic", "pyramidal"), "cone")
 
@@ -165,21 +167,14 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
             f'friction="{ground_friction:.17g} 0 0" {solref} contype="2" conaffinity="1" '
             'rgba="0.1 0.1 0.1 1"/>'
         )
-    if robot.collision_model is not None:
-        data = m.createData()
-        pin.forwardKinematics(m, data, pin.neutral(m))
-        for obj in robot.collision_model.geometryObjects:
-            geom = obj.geometry
-            if obj.parentJoint != planar or type(geom).__name__ != "Sphere":
-                continue
-            p = obj.placement.translation
-            if p[2] - geom.radius > _SUPPORT_HEIGHT:
-                continue
-            name = f"support_{len(supports)}_{obj.name}"
+    for sphere in chassis_spheres(robot):
+        if sphere.center[2] - sphere.radius <= _SUPPORT_HEIGHT:
+            name = f"support_{len(supports)}_{sphere.name}"
             supports.append(name)
             geoms_of.setdefault(planar, []).append(
-                f'<geom name={quoteattr(name)} type="sphere" size="{geom.radius:.17g}" pos="{_v(p)}" '
-                f'condim="1" friction="0 0 0" {solref} contype="2" conaffinity="1" rgba="0.3 0.3 0.3 1"/>'
+                f'<geom name={quoteattr(name)} type="sphere" size="{sphere.radius:.17g}" '
+                f'pos="{_v(sphere.center)}" condim="1" friction="0 0 0" {solref} contype="2" '
+                'conaffinity="1" rgba="0.3 0.3 0.3 1"/>'
             )
 
     joints: list[str] = []

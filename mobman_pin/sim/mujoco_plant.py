@@ -83,8 +83,7 @@ class MujocoPlant:
         d = self.data
         p, v = self._root_q, self._root_v
         x, y = d.qpos[p], d.qpos[p + 1]
-        w, qx, qy, qz = d.qpos[p + 3 : p + 7]
-        yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        yaw = _yaw(d.qpos[p + 3 : p + 7])
         self._yaw += math.remainder(yaw - self._yaw, 2.0 * math.pi)  # unwrapped between steps
         q = self._q
         q[0], q[1], q[2] = x, y, self._yaw
@@ -110,8 +109,7 @@ class MujocoPlant:
             raise SimulationError("MuJoCo diverged while the robot settled on its contacts")
         p = self._root_q
         z, quat = d.qpos[p + 2], d.qpos[p + 3 : p + 7].copy()
-        w, qx, qy, qz = quat
-        yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        yaw = _yaw(quat)
         # Keep the settled height and tilt; put the heading, the position and the joints back.
         tilt = _quat_mul(_quat_z(-yaw), quat)
         mujoco.mj_resetData(m, d)
@@ -235,6 +233,12 @@ class MujocoPlant:
             "tilt": self.tilt(),
             "lift_off": (wheels[:, 2] <= 0.0).astype(float),
         }
+
+
+def _yaw(quat: np.ndarray) -> float:
+    """The heading [rad] of a (w, x, y, z) quaternion, in (−π, π]."""
+    w, qx, qy, qz = quat
+    return math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 def _quat_z(yaw: float) -> np.ndarray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import functools
 import math
 import os
 import zipfile
@@ -91,9 +92,8 @@ class SimulationResult:
     robot_source: RobotSource | None = None
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     robot: MobileManipulator | None = field(default=None, repr=False)
-    _ground: list = field(default_factory=list, repr=False)  # cache of ground_forces
 
-    @property
+    @functools.cached_property
     def ground_forces(self) -> np.ndarray:
         """The floor's forces on the driven wheels (N, 2, 3): ``[longitudinal, lateral, normal]`` [N]
         per wheel (right, left), in the platform frame.
@@ -105,13 +105,11 @@ class SimulationResult:
         """
         if "ground_forces" in self.diagnostics:
             return self.diagnostics["ground_forces"]
-        if not self._ground:
-            model = GroundModel(self.resolve_robot())
-            out = np.empty((self.t.size, 2, 3))
-            for i in range(self.t.size):
-                out[i] = model.forces(self.q[i], self.dz[i], self.tau[i]).wheels
-            self._ground.append(out)
-        return self._ground[0]
+        model = GroundModel(self.resolve_robot())
+        out = np.empty((self.t.size, 2, 3))
+        for i in range(self.t.size):
+            out[i] = model.forces(self.q[i], self.dz[i], self.tau[i]).wheels
+        return out
 
     @property
     def friction_required(self) -> np.ndarray:

@@ -20,7 +20,7 @@ from pathlib import Path
 from ..errors import ConfigError, MobmanError
 from ..validation import integer
 
-__all__ = ["check_main_guard", "cores", "dask_executor", "local_executor"]
+__all__ = ["check_main_guard", "check_scheduler_address", "cores", "dask_executor", "local_executor"]
 
 _PREFERRED_START_METHODS = ("forkserver", "spawn")
 
@@ -124,6 +124,14 @@ def check_main_guard() -> None:
             f'{path} starts a process pool (sweep) without `if __name__ == "__main__":`: each worker '
             "imports the script again; put the code that calls sweep() under that guard"
         )
+
+
+def check_scheduler_address(address: object) -> str:
+    """``address`` if it looks like a Dask scheduler address (``tcp://host:port`` or ``host:port``),
+    else :class:`ConfigError`; nothing is contacted."""
+    if not isinstance(address, str) or ("://" not in address and ":" not in address):
+        raise ConfigError(f"scheduler must be an address such as tcp://127.0.0.1:8786, got {address!r}")
+    return address
 
 
 def dask_executor(address: str) -> tuple[Executor, object]:
