@@ -52,6 +52,7 @@ nav:
       - mobman_pin.model.registry: api/model_registry.md
       - mobman_pin.model.source: api/model_source.md
       - mobman_pin.model.ground: api/model_ground.md
+      - mobman_pin.model.symbolic: api/model_symbolic.md
       - mobman_pin.control.redundancy: api/control_redundancy.md
       - mobman_pin.control.task_space: api/control_task_space.md
       - mobman_pin.control.fuzzy: api/control_fuzzy.md
@@ -65,6 +66,9 @@ nav:
       - mobman_pin.sim.presets: api/sim_presets.md
       - mobman_pin.sim.assembly: api/sim_assembly.md
       - mobman_pin.sim.plant: api/sim_plant.md
+      - mobman_pin.sim.engine.program: api/sim_engine_program.md
+      - mobman_pin.sim.engine.compiler: api/sim_engine_compiler.md
+      - mobman_pin.sim.engine.runner: api/sim_engine_runner.md
       - mobman_pin.sim.simulate: api/sim_simulate.md
       - mobman_pin.sim.mujoco_plant: api/sim_mujoco_plant.md
       - mobman_pin.sim.mjcf: api/sim_mjcf.md
@@ -81,6 +85,7 @@ nav:
       - mobman_pin.validation: api/validation.md
       - mobman_pin.files: api/files.md
       - mobman_pin.progress: api/progress.md
+      - mobman_pin.ops: api/ops.md
       - mobman_pin.errors: api/errors.md
 
 theme:

@@ -40,7 +40,34 @@ TARGETS = [
         "<=",
     ),
     ("qp step (active) / unconstrained step", "test_limited_step[qp]", "test_limited_step[none]", 2.0, "<="),
+    # the fast engine (issue 12): per step against the floor, the 20 s run, a 30-run study sweep
+    ("fast engine step, CasADi VM / floor", "test_engine_steps[vm-paper]", "test_floor_steps", 0.35, "<="),
+    (
+        "fast engine step, compiled C / floor",
+        "test_engine_steps[compiled-paper]",
+        "test_floor_steps",
+        0.1,
+        "<=",
+    ),
+    ("TIAGo compiled step / floor", "test_engine_steps[compiled-tiago]", "test_floor_steps", 1.0, "<="),
+    (
+        "20 s paper run: reference / compiled",
+        "test_paper_run_20s[reference]",
+        "test_paper_run_20s[compiled]",
+        10.0,
+        ">=",
+    ),
+    (
+        "30-run study sweep: reference / fast",
+        "test_study_sweep_30_runs[reference]",
+        "test_study_sweep_30_runs[fast]",
+        10.0,
+        ">=",
+    ),
 ]
+
+#: Absolute targets (seconds, medians): reported beside the ratios.
+ABSOLUTE = [("20 s paper run, compiled [s]", "test_paper_run_20s[compiled]", 0.1)]
 
 
 class StepRig:
@@ -91,6 +118,11 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
             f"  {what}: {ratio:.3g} (target {op} {bound:g}) {'met' if ok else 'MISSED'}"
             f"   [{med[num] * 1e6:.1f} µs / {med[den] * 1e6:.1f} µs]"
         )
+    for what, name, bound in ABSOLUTE:
+        if name in med:
+            ok = med[name] <= bound
+            missed += not ok
+            tr.write_line(f"  {what}: {med[name]:.3g} (target <= {bound:g}) {'met' if ok else 'MISSED'}")
     if missed and os.environ.get("MOBMAN_BENCH_STRICT") == "1":
         tr.write_line(f"  {missed} target(s) missed and MOBMAN_BENCH_STRICT=1")
         config._mobman_bench_failed = True

@@ -24,21 +24,20 @@ def _state(robot, seed=0):
 
 
 # ----------------------------------------------------------------------------- floor
-@pytest.mark.benchmark(group="floor")
-def test_floor_step(benchmark, paper_robot):
-    """The bare calls one closed-loop step cannot avoid, in a plain loop.
+def floor_function(robot):
+    """The bare calls one closed-loop step cannot avoid, as a function of nothing.
 
     Controller: crba, nonLinearEffects, the frame Jacobian, the classical acceleration (J̇q̇)
     and two small solves. RK4 plant: four times crba + nonLinearEffects + one h×h solve.
     """
-    m = paper_robot.model
+    m = robot.model
     d = m.createData()
-    q, dz = _state(paper_robot)
-    qp, v = paper_robot.to_pinocchio(q), paper_robot.velocity_to_pinocchio(dz)
+    q, dz = _state(robot)
+    qp, v = robot.to_pinocchio(q), robot.velocity_to_pinocchio(dz)
     a0 = np.zeros(m.nv)
-    fid = m.getFrameId("ee")
+    fid = m.getFrameId(robot.ee_frame)
     lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-    Mh, bh = np.eye(paper_robot.h) * 2.0, np.ones(paper_robot.h)
+    Mh, bh = np.eye(robot.h) * 2.0, np.ones(robot.h)
     M2, b2 = np.eye(2) * 3.0, np.ones(2)
 
     def floor():
@@ -55,7 +54,13 @@ def test_floor_step(benchmark, paper_robot):
             pin.nonLinearEffects(m, d, qp, v)
             np.linalg.solve(Mh, bh)
 
-    benchmark(floor)
+    return floor
+
+
+@pytest.mark.benchmark(group="floor")
+def test_floor_step(benchmark, paper_robot):
+    """One floor step (:func:`floor_function`)."""
+    benchmark(floor_function(paper_robot))
 
 
 # ----------------------------------------------------------------------------- dynamics

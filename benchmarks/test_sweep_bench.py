@@ -34,8 +34,8 @@ def _warm(executor, n: int) -> None:
     warm = [mobman_pin.paper_scenario(duration=0.3, k1=0.5 + 0.01 * i) for i in range(n)]
     for f in [executor.submit(time.sleep, 0.3) for _ in range(n)]:  # make the pool start n processes
         f.result()
-    sweep(warm, executor=executor)
-    sweep(warm, executor=executor)
+    sweep(warm, executor=executor, engine="reference")
+    sweep(warm, executor=executor, engine="reference")
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +45,7 @@ def pools(request) -> dict[int, object]:
         out[n] = local_executor(n)
         request.addfinalizer(out[n].shutdown)
         _warm(out[n], n)
-    mobman_pin.simulate(OVERHEAD_RUNS[0])  # the plain loop's process warms up too
+    mobman_pin.simulate(OVERHEAD_RUNS[0], engine="reference")  # the plain loop's process warms up too
     return out
 
 
@@ -57,7 +57,11 @@ def _min_time(benchmark) -> float | None:
 @pytest.mark.benchmark(group="sweep")
 def test_throughput_1_worker(benchmark, pools):
     table = benchmark.pedantic(
-        sweep, args=(THROUGHPUT_RUNS,), kwargs={"executor": pools[1]}, rounds=3, iterations=1
+        sweep,
+        args=(THROUGHPUT_RUNS,),
+        kwargs={"executor": pools[1], "engine": "reference"},
+        rounds=3,
+        iterations=1,
     )
     assert (table["status"] == "ok").all()
     t = _min_time(benchmark)
@@ -69,7 +73,11 @@ def test_throughput_1_worker(benchmark, pools):
 @pytest.mark.benchmark(group="sweep")
 def test_throughput_2_workers(benchmark, pools):
     table = benchmark.pedantic(
-        sweep, args=(THROUGHPUT_RUNS,), kwargs={"executor": pools[2]}, rounds=3, iterations=1
+        sweep,
+        args=(THROUGHPUT_RUNS,),
+        kwargs={"executor": pools[2], "engine": "reference"},
+        rounds=3,
+        iterations=1,
     )
     assert (table["status"] == "ok").all()
     t = _min_time(benchmark)
@@ -83,7 +91,7 @@ def test_throughput_2_workers(benchmark, pools):
 
 
 def _plain_loop(scenarios):
-    return [mobman_pin.simulate(s).metrics() for s in scenarios]
+    return [mobman_pin.simulate(s, engine="reference").metrics() for s in scenarios]
 
 
 @pytest.mark.benchmark(group="overhead")
@@ -99,7 +107,11 @@ def test_plain_loop_of_simulate(benchmark, pools):
 @pytest.mark.benchmark(group="overhead")
 def test_executor_path_1_worker(benchmark, pools):
     table = benchmark.pedantic(
-        sweep, args=(OVERHEAD_RUNS,), kwargs={"executor": pools[1]}, rounds=5, iterations=1
+        sweep,
+        args=(OVERHEAD_RUNS,),
+        kwargs={"executor": pools[1], "engine": "reference"},
+        rounds=5,
+        iterations=1,
     )
     assert (table["status"] == "ok").all()
     t = _min_time(benchmark)

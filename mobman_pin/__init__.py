@@ -6,8 +6,8 @@ Layers, each importing only those below it (``docs/architecture.md``):
   the robot registry (:func:`load_robot`, :func:`register_robot`);
 - control (Sec. 3): :mod:`mobman_pin.control` — redundancy resolution, laws, fuzzy task control,
   backstepping, hard limits, and :class:`Controller` assembled from parts;
-- sim (Sec. 4): :func:`paper_scenario`, :func:`build_controller`, :class:`Plant`, :func:`simulate`,
-  :class:`SimulationResult`;
+- sim (Sec. 4): :func:`paper_scenario`, :func:`build_controller`, :class:`Plant`, :func:`simulate`
+  (with the fast engine, :class:`Engine`), :class:`SimulationResult`;
 - studies: :func:`sweep`, the built-in studies, the reproduction; viz: HTML animations and figures;
 - the ``mobman-pin`` command line.
 """
@@ -29,6 +29,9 @@ from .model import (
     register_robot,
 )
 from .sim import (
+    ENGINES,
+    Engine,
+    EngineFallbackWarning,
     IdealPlant,
     Plant,
     Scenario,
@@ -45,6 +48,7 @@ from .studies import sweep
 __version__ = "0.2.0"
 
 __all__ = [
+    "ENGINES",
     "WEIGHTINGS",
     "ConfigError",
     "ControlOutput",
@@ -52,6 +56,8 @@ __all__ = [
     "DiffDriveGeometry",
     "Dynamics",
     "DynamicsRates",
+    "Engine",
+    "EngineFallbackWarning",
     "IdealPlant",
     "InfeasibleError",
     "InputError",

@@ -15,6 +15,7 @@ from .errors import ConfigError, MobmanError
 from .files import MANIFEST, finish_run_folder
 from .model.registry import robot_names
 from .sim.configs import PlantKind
+from .sim.engine import ENGINES
 from .studies.builtin import STUDIES
 
 __all__ = ["main"]
@@ -98,6 +99,13 @@ def _add_common_run_options(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="S",
         help="simulated time [s] (default: the paper's 20 s)",
+    )
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default=None,
+        help="simulation engine: fast (compiled C, or CasADi's VM without a C compiler), compiled, vm, "
+        "or reference (Pinocchio and NumPy, the oracle); default: $MOBMAN_PIN_ENGINE, else fast",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars or messages")
 
@@ -297,7 +305,7 @@ def _simulate(args) -> int:
     scenario = _simulate_scenario(args)
     folder = _OutDir(args.out)
     with folder as out:
-        result = simulate(scenario, progress=not args.quiet)
+        result = simulate(scenario, progress=not args.quiet, engine=args.engine)
         written = [result.save(out / "result.npz")]
         if args.csv:
             written.append(result.to_csv(out / "result.csv"))
@@ -329,7 +337,13 @@ def _reproduce(args) -> int:
     log = None if args.quiet else (lambda line: print(line, flush=True))
     with folder as out:
         metrics = reproduce(
-            out, runs=runs, html=args.html, plots=args.plots, progress=not args.quiet, log=log
+            out,
+            runs=runs,
+            html=args.html,
+            plots=args.plots,
+            progress=not args.quiet,
+            log=log,
+            engine=args.engine,
         )
         folder.finish([p for p in out.rglob("*") if p.is_file() and p.name != MANIFEST])
     if not args.quiet:
@@ -361,6 +375,7 @@ def _sweep(args) -> int:
             workers=args.workers,
             duration=args.duration,
             progress=not args.quiet,
+            engine=args.engine,
         )
     if not args.quiet:
         ok = int((table["status"] == "ok").sum())

@@ -1,8 +1,21 @@
-"""Shared fixtures: robots are loaded once per test session."""
+"""Shared fixtures: robots are loaded once per test session.
+
+The behaviour tests run on the reference engine (``MOBMAN_PIN_ENGINE=reference``): they test what a
+run does, and the reference is the oracle. The fast engine is held equal to it by
+tests/test_engine.py (every combination, explicitly ``engine=``), which also runs the behaviour
+that differs between engines (divergence, fallback, limits, sweeps, the CLI). Compiled steps go to
+a cache folder of the session, so a run of the suite never reads a stale one.
+"""
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import pytest
+
+os.environ.setdefault("MOBMAN_PIN_ENGINE", "reference")
+os.environ.setdefault("MOBMAN_PIN_CACHE", tempfile.mkdtemp(prefix="mobman-pin-test-cache-"))
 
 import mobman_pin
 

@@ -31,10 +31,10 @@ def _check(duration: float) -> None:
         want = expected[run.label]
         if "error" in want:
             with pytest.raises(SimulationError) as err:
-                simulate(run.scenario)
+                simulate(run.scenario, engine="reference")
             assert str(err.value) == want["error"], run.label
             continue
-        res = simulate(run.scenario)
+        res = simulate(run.scenario, engine="reference")
         got = run_metrics(res)
         got.pop("wall_time")
         got["q_final"], got["tau_final"] = res.q[-1].tolist(), res.tau[-1].tolist()

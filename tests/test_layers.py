@@ -22,7 +22,7 @@ FORBIDDEN = {
     "viz": ("studies", "cli"),
     "studies": ("cli",),
 }
-SHARED = ("errors", "validation", "files", "progress")
+SHARED = ("errors", "validation", "files", "progress", "ops")
 
 
 def _imports(path: Path) -> list[tuple[int, str]]:

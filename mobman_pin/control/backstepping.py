@@ -24,13 +24,15 @@ accelerations, the inverse of ``[v, ω] = [[r/2, r/2], [r/(2b), −r/(2b)]] [θ�
 
 from __future__ import annotations
 
+import copy
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
 
 from ..model.constraints import DiffDriveGeometry
+from ..ops import ops_of
 from ..validation import positive
 from .trajectory import PlatformReference
 
@@ -38,7 +40,14 @@ __all__ = ["BacksteppingController", "BacksteppingGains", "PlatformCommand", "wr
 
 
 def wrap_angle(a: float) -> float:
-    """``a`` wrapped to (−π, π] [rad]."""
+    """``a`` wrapped to (−π, π] [rad].
+
+    Symbolically (the fast engine) ``a − 2π ⌊a/2π + ½⌋``: exactly ``a`` for ``|a| < π``, the
+    reference's ``math.remainder`` to one rounding beyond.
+    """
+    o = ops_of(a)
+    if o.symbolic:
+        return a - 2.0 * math.pi * o.floor(a / (2.0 * math.pi) + 0.5)
     w = math.remainder(a, 2.0 * math.pi)  # in [−π, π]
     return math.pi if w == -math.pi else w
 
@@ -102,8 +111,11 @@ class BacksteppingController:
 
     def errors(self, pose: np.ndarray, ref: PlatformReference) -> tuple[float, float, float]:
         """``(e_1, e_2, e_3)`` of eq. 21 for the pose ``(x, y, φ)``."""
-        x, y, phi = float(pose[0]), float(pose[1]), float(pose[2])
-        c, s = math.cos(phi), math.sin(phi)
+        o = ops_of(pose, ref.x)
+        x, y, phi = pose[0], pose[1], pose[2]
+        if not o.symbolic:
+            x, y, phi = float(x), float(y), float(phi)
+        c, s = o.cos(phi), o.sin(phi)
         dx, dy = ref.x - x, ref.y - y
         return c * dx + s * dy, -s * dx + c * dy, wrap_angle(ref.phi - phi)
 
@@ -123,11 +135,29 @@ class BacksteppingController:
             ref: The platform reference at this time.
         """
         g = self.gains
+        o = ops_of(pose, wheel_rates, g.k1)
         e1, e2, e3 = self.errors(pose, ref)
-        v_c = ref.v * math.cos(e3) + g.k1 * e1
-        w_c = ref.w + g.k2 * ref.v * e2 + g.k3 * ref.v * math.sin(e3)
+        v_c = ref.v * o.cos(e3) + g.k1 * e1
+        w_c = ref.w + g.k2 * ref.v * e2 + g.k3 * ref.v * o.sin(e3)
         (a, b), (c, d) = self._vw, self._R
-        wr, wl = float(wheel_rates[0]), float(wheel_rates[1])
+        wr, wl = wheel_rates[0], wheel_rates[1]
+        if not o.symbolic:
+            wr, wl = float(wr), float(wl)
         dv, dw = g.K_pv * (v_c - (a[0] * wr + a[1] * wl)), g.K_pw * (w_c - (b[0] * wr + b[1] * wl))
-        u = np.array([c[0] * dv + c[1] * dw, d[0] * dv + d[1] * dw])
+        u = o.vector([c[0] * dv + c[1] * dw, d[0] * dv + d[1] * dw])
         return PlatformCommand(u, (e1, e2, e3), v_c, w_c)
+
+    # ---- the fast engine's parameter protocol (docs/performance.md) ----------------------------
+    def parameters(self) -> dict[str, float]:
+        """The gains ``k1, k2, k3, K_pv, K_pw``: run-time parameters of the compiled step (the
+        wheel geometry is the robot's structure)."""
+        return {f.name: getattr(self.gains, f.name) for f in fields(self.gains)}
+
+    def with_parameters(self, values: dict) -> BacksteppingController:
+        """A copy whose gains are ``values`` (e.g. CasADi symbols), without validation."""
+        new = copy.copy(self)
+        gains = copy.copy(self.gains)
+        for k, v in values.items():
+            object.__setattr__(gains, k, v)
+        new.gains = gains
+        return new

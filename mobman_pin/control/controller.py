@@ -7,19 +7,18 @@ directly from parts (:mod:`mobman_pin.control.parts` documents their protocols).
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
-import pinocchio as pin
 
 from ..errors import ConfigError
 from ..model.robot import TASK_DIMS, MobileManipulator
+from ..ops import ops_of
 from ..validation import non_negative
 from .limits import Limiter, LimiterInput
 from .parts import Law, PlatformController, Reference, TaskController
 
-__all__ = ["ControlOutput", "Controller"]
+__all__ = ["Command", "ControlOutput", "Controller"]
 
 
 class ControlOutput(NamedTuple):
@@ -53,6 +52,28 @@ class ControlOutput(NamedTuple):
     limit_active: bool
     task_error: float
     ddz: np.ndarray
+
+
+class Command(NamedTuple):
+    """A control step before the limiter (:meth:`Controller.command`).
+
+    Attributes:
+        limiter_input: What a limiter sees, the law's torque ``tau`` among it.
+        u_T: Task acceleration command (m,) [m/s²].
+        ee: End-effector task coordinates (m,).
+        ee_error: ``x_d − x_ee`` (m,).
+        ee_rate_error: ``ẋ_d − J ż`` (m,).
+        platform_e: ``(e_1, e_2, e_3)`` of eq. 21.
+        damping: ``λ²`` of the damped pseudo-inverse.
+    """
+
+    limiter_input: LimiterInput
+    u_T: np.ndarray
+    ee: np.ndarray
+    ee_error: np.ndarray
+    ee_rate_error: np.ndarray
+    platform_e: tuple[float, float, float]
+    damping: float
 
 
 class Controller:
@@ -119,19 +140,21 @@ class Controller:
             if callable(reset):
                 reset()
 
-    def step(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
-        """Torques at time ``t`` [s] for the state ``q`` (5 + n,), ``ż`` (h,) [rad/s]."""
+    def command(self, t: float, q: np.ndarray, dz: np.ndarray) -> Command:
+        """Everything before the limiter at time ``t`` [s] and state ``(q, ż)``: the law's torque
+        and the terms a limiter needs (numeric or symbolic: the fast engine compiles this)."""
         robot = self.robot
+        o = ops_of(q, dz)
         ct = robot.control_terms(q, dz, self.task_dim)
         M, CG, J, Jdot_dz, x_ee, R_ee = ct
-        Minv = np.linalg.inv(M)
+        Minv = o.inv(M)
         law = self.law.terms(robot, q, dz, ct, Minv)
 
         x_d, dx_d, ddx_d = self.reference.task_at(t)
         if self.task_dim == 6:  # position, then orientation by the log map (world axes)
-            R_d = pin.exp3(x_d[3:])
-            e = np.concatenate([x_d[:3] - x_ee, pin.log3(R_d @ R_ee.T)])
-            x_ee = np.concatenate([x_ee, pin.log3(R_ee)])
+            R_d = o.exp3(x_d[3:])
+            e = o.concat([x_d[:3] - x_ee, o.log3(R_d @ R_ee.T)])
+            x_ee = o.concat([x_ee, o.log3(R_ee)])
         else:
             e = x_d - x_ee
         de = dx_d - J @ dz
@@ -139,34 +162,47 @@ class Controller:
         u_T = ddx_d + fb
 
         cmd = self.platform_controller.command(q, dz, self.reference.platform(t))
-        u_N = np.zeros(robot.h)
-        u_N[:2] = cmd.u_wheels
-        if self.arm_damping:
-            u_N[2:] = -self.arm_damping * dz[2:]
+        if o.symbolic:
+            arm = -self.arm_damping * dz[2:] if self.arm_damping else o.zeros(robot.h - 2)
+            u_N = o.concat([cmd.u_wheels, arm])
+        else:
+            u_N = np.zeros(robot.h)
+            u_N[:2] = cmd.u_wheels
+            if self.arm_damping:
+                u_N[2:] = -self.arm_damping * dz[2:]
+        tau = law.terms.torque(u_T, u_N)
+        limiter_input = LimiterInput(t, q, dz, tau, law.terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz)
+        return Command(limiter_input, u_T, x_ee, e, de, cmd.e, law.resolution.damping)
 
-        terms = law.terms
-        tau = terms.torque(u_T, u_N)
-        tau_applied, active = tau, False
-        if self.limiter is not None:
-            step = LimiterInput(t, q, dz, tau, terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz)
-            tau_applied, active = self.limiter.limit(step)
-        # The task acceleration the applied torques produce, against the command.
-        ddz = Minv @ (tau_applied - CG)
-        r = J @ ddz + Jdot_dz - u_T
+    def output(self, c: Command, tau: np.ndarray, active: bool) -> ControlOutput:
+        """The step's :class:`ControlOutput` for the applied torques ``tau``: the accelerations
+        they produce and the task error they leave."""
+        step = c.limiter_input
+        o = ops_of(tau, step.Minv)
+        ddz = step.Minv @ (tau - step.CG)
+        r = step.J @ ddz + step.Jdot_dz - c.u_T
         return ControlOutput(
-            tau=tau_applied,
-            tau_unlimited=tau,
-            u_T=u_T,
-            u_N=u_N,
-            ee=x_ee,
-            ee_error=e,
-            ee_rate_error=de,
-            platform_e=cmd.e,
-            damping=law.resolution.damping,
+            tau=tau,
+            tau_unlimited=step.tau,
+            u_T=c.u_T,
+            u_N=step.u_N,
+            ee=c.ee,
+            ee_error=c.ee_error,
+            ee_rate_error=c.ee_rate_error,
+            platform_e=c.platform_e,
+            damping=c.damping,
             limit_active=active,
-            task_error=math.hypot(*r.tolist()),
+            task_error=o.norm(r),
             ddz=ddz,
         )
+
+    def step(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
+        """Torques at time ``t`` [s] for the state ``q`` (5 + n,), ``ż`` (h,) [rad/s]."""
+        c = self.command(t, q, dz)
+        tau, active = c.limiter_input.tau, False
+        if self.limiter is not None:
+            tau, active = self.limiter.limit(c.limiter_input)
+        return self.output(c, tau, active)
 
     __call__ = step
 

@@ -45,6 +45,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import InputError
+from ..ops import ops_of
 from ..validation import parse_enum
 
 __all__ = [
@@ -136,30 +137,34 @@ def _eye(n: int) -> np.ndarray:
 
 
 def damped_inverse(W: np.ndarray, threshold: float = DEFAULT_DAMPING_THRESHOLD) -> tuple[np.ndarray, float]:
-    """``W⁻¹``, or ``(W + λ² I)⁻¹`` near a singularity (module docstring); returns it and ``λ²``."""
+    """``W⁻¹``, or ``(W + λ² I)⁻¹`` near a singularity (module docstring); returns it and ``λ²``.
+
+    Numeric or symbolic (:mod:`mobman_pin.ops`): a symbolic ``W`` gives the same formula as
+    CasADi expressions, the damping switched by ``if_else`` (the fast engine).
+    """
+    o = ops_of(W)
     if W.shape == (2, 2):  # closed form (the planar task): σ² are the eigenvalues of WᵀW
-        a, b, c, d = float(W[0, 0]), float(W[0, 1]), float(W[1, 0]), float(W[1, 1])
+        a, b, c, d = W[0, 0], W[0, 1], W[1, 0], W[1, 1]
+        if not o.symbolic:
+            a, b, c, d = float(a), float(b), float(c), float(d)
         s1 = a * a + b * b + c * c + d * d
-        det = abs(a * d - b * c)
-        smax = math.sqrt(0.5 * (s1 + math.sqrt(max(s1 * s1 - 4.0 * det * det, 0.0))))
-        smin = det / smax if smax > 0.0 else 0.0
-        if not (math.isfinite(smax) and smax > 0.0):
-            raise InputError("J Q⁻¹ Jᵀ is zero or not finite: the task Jacobian has no rank")
-        lam2 = threshold * smax - smin
-        if lam2 <= 0.0:
-            lam2 = 0.0
-        else:
-            a, d = a + lam2, d + lam2
-        det = a * d - b * c
-        return np.array([[d / det, -b / det], [-c / det, a / det]]), lam2
-    sv = np.linalg.svd(W, compute_uv=False)
-    smax, smin = float(sv[0]), float(sv[-1])
-    if not np.isfinite(smax) or smax <= 0:
+        det = o.fabs(a * d - b * c)
+        smax = o.sqrt(0.5 * (s1 + o.sqrt(o.fmax(s1 * s1 - 4.0 * det * det, 0.0))))
+        smin = o.select(smax > 0.0, det / smax, 0.0)
+    else:
+        sv = o.singular_values(W)
+        smax, smin = o.vmax(sv), o.vmin(sv)
+    if not o.symbolic and not (math.isfinite(smax) and smax > 0.0):
         raise InputError("J Q⁻¹ Jᵀ is zero or not finite: the task Jacobian has no rank")
     lam2 = threshold * smax - smin
-    if lam2 <= 0.0:
+    lam2 = o.select(lam2 <= 0.0, 0.0, lam2)
+    if W.shape == (2, 2):
+        a, d = a + lam2, d + lam2
+        det = a * d - b * c
+        return o.matrix([[d / det, -b / det], [-c / det, a / det]]), lam2
+    if not o.symbolic and lam2 == 0.0:
         return np.linalg.inv(W), 0.0
-    return np.linalg.inv(W + lam2 * np.eye(W.shape[0])), lam2
+    return o.inv(W + lam2 * o.eye(W.shape[0])), lam2
 
 
 def weighted_pseudo_inverse(
@@ -175,7 +180,8 @@ def weighted_pseudo_inverse(
     QJt = Qinv @ J.T
     Lam, lam2 = damped_inverse(J @ QJt, damping_threshold)
     Jbar = QJt @ Lam
-    Nbar = _eye(J.shape[1]) - Jbar @ J
+    o = ops_of(J)
+    Nbar = (o.eye(J.shape[1]) if o.symbolic else _eye(J.shape[1])) - Jbar @ J
     return Resolution(Jbar=Jbar, Nbar=Nbar, Qinv=Qinv, Lambda=Lam, damping=lam2)
 
 
@@ -184,7 +190,9 @@ def pseudo_inverse(J: np.ndarray, damping_threshold: float = DEFAULT_DAMPING_THR
     return weighted_pseudo_inverse(J, np.eye(J.shape[1]), damping_threshold)
 
 
-def weight_inverse(weighting: Weighting | str, Minv: np.ndarray, tau_limits: np.ndarray) -> np.ndarray:
+def weight_inverse(
+    weighting: Weighting | str, Minv: np.ndarray, tau_limits: np.ndarray | None, L2: np.ndarray | None = None
+) -> np.ndarray:
     """``Q⁻¹`` of a weighting from ``M⁻¹`` and the torque limits, without inverting ``Q``.
 
     ``I``; ``M⁻¹``; ``(M L⁻²)⁻¹ = L² M⁻¹``; ``(M L⁻² M)⁻¹ = M⁻¹ L² M⁻¹``.
@@ -193,16 +201,18 @@ def weight_inverse(weighting: Weighting | str, Minv: np.ndarray, tau_limits: np.
         weighting: One of :data:`WEIGHTINGS`.
         Minv: ``M⁻¹`` (h, h).
         tau_limits: Diagonal of ``L`` (h,) [N·m].
+        L2: :func:`limits_squared` of ``tau_limits`` if already known (it is then not needed).
     """
     w = as_weighting(weighting)
+    o = ops_of(Minv)
     if w is Weighting.IDENTITY:
-        return _eye(Minv.shape[0])
+        return o.eye(Minv.shape[0]) if o.symbolic else _eye(Minv.shape[0])
     if w is Weighting.INERTIA:
         return Minv
-    L2 = limits_squared(tau_limits)
+    L2 = limits_squared(tau_limits) if L2 is None else L2
     if w is Weighting.PAPER:
-        return L2[:, None] * Minv
-    return Minv @ (L2[:, None] * Minv)
+        return o.scale_rows(L2, Minv)
+    return Minv @ o.scale_rows(L2, Minv)
 
 
 def weight_matrix(weighting: Weighting | str, M: np.ndarray, tau_limits: np.ndarray) -> np.ndarray:
@@ -220,8 +230,9 @@ def resolve(
     weighting: Weighting | str,
     J: np.ndarray,
     Minv: np.ndarray,
-    tau_limits: np.ndarray,
+    tau_limits: np.ndarray | None,
     damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
+    L2: np.ndarray | None = None,
 ) -> Resolution:
     """The weighted pseudo-inverse ``J̄`` and projector ``N̄`` of a named weighting (eq. 13).
 
@@ -231,8 +242,9 @@ def resolve(
         Minv: Inverse of the reduced inertia matrix ``M⁻¹`` (h, h).
         tau_limits: Torque limits, the diagonal of ``L`` (h,) [N·m].
         damping_threshold: Relative singular-value threshold of the damped inverse.
+        L2: :func:`limits_squared` of ``tau_limits`` if already known.
     """
-    return weighted_pseudo_inverse(J, weight_inverse(weighting, Minv, tau_limits), damping_threshold)
+    return weighted_pseudo_inverse(J, weight_inverse(weighting, Minv, tau_limits, L2), damping_threshold)
 
 
 def coupling(res: Resolution, M: np.ndarray) -> float:

@@ -25,6 +25,7 @@ command never moves the task. For ``Q = M`` it equals eq. 17 without the ``J̄̇
 
 from __future__ import annotations
 
+import copy
 from enum import Enum
 from typing import NamedTuple
 
@@ -32,6 +33,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..model.robot import ControlTerms, MobileManipulator
+from ..ops import ops_of
 from ..validation import parse_enum
 from .redundancy import (
     DEFAULT_DAMPING_THRESHOLD,
@@ -73,7 +75,8 @@ def jbar_dot(
     Jdot: np.ndarray,
     Minv: np.ndarray,
     Mdot: np.ndarray,
-    tau_limits: np.ndarray,
+    tau_limits: np.ndarray | None,
+    L2: np.ndarray | None = None,
 ) -> np.ndarray:
     """Time derivative of ``J̄ = Q⁻¹ Jᵀ Λ``, ``Λ = (J Q⁻¹ Jᵀ)⁻¹``, (h, m).
 
@@ -89,20 +92,22 @@ def jbar_dot(
         Minv: ``M⁻¹`` (h, h).
         Mdot: ``Ṁ`` (h, h).
         tau_limits: Diagonal of ``L`` (h,) [N·m].
+        L2: :func:`~mobman_pin.control.redundancy.limits_squared` of ``tau_limits`` if known.
     """
     Qi, Lam = res.Qinv, res.Lambda
     w = as_weighting(weighting)
+    o = ops_of(J)
+    if w in (Weighting.PAPER, Weighting.TORQUE) and L2 is None:
+        L2 = limits_squared(tau_limits)
     if w is Weighting.IDENTITY:
-        dQi = np.zeros_like(Qi)
+        dQi = o.zeros(Qi.shape)
     elif w is Weighting.INERTIA:
         dQi = -Minv @ Mdot @ Minv
     elif w is Weighting.PAPER:
-        L2 = limits_squared(tau_limits)
-        dQi = L2[:, None] * (-Minv @ Mdot @ Minv)  # Q⁻¹ = L² M⁻¹
+        dQi = o.scale_rows(L2, -Minv @ Mdot @ Minv)  # Q⁻¹ = L² M⁻¹
     else:
-        L2 = limits_squared(tau_limits)
         dMi = -Minv @ Mdot @ Minv  # Q⁻¹ = M⁻¹ L² M⁻¹
-        dQi = dMi @ (L2[:, None] * Minv) + Minv @ (L2[:, None] * dMi)
+        dQi = dMi @ o.scale_rows(L2, Minv) + Minv @ o.scale_rows(L2, dMi)
     dLam = -Lam @ (Jdot @ Qi @ J.T + J @ dQi @ J.T + J @ Qi @ Jdot.T) @ Lam
     return dQi @ J.T @ Lam + Qi @ Jdot.T @ Lam + Qi @ J.T @ dLam
 
@@ -224,20 +229,36 @@ class PrioritizedLaw:
             raise ConfigError(f"the {self.weighting.value!r} weighting needs tau_limits (L of eq. 10)")
         self.jbar_dot = bool(jbar_dot) and self.law is ControlLaw.EQ17
         self.damping_threshold = float(damping_threshold)
+        #: ``limits_squared(tau_limits)`` (the weights of eq. 10), or ``None``.
+        self.L2 = None if self.tau_limits is None else limits_squared(self.tau_limits)
 
     def terms(
         self, robot: MobileManipulator, q: np.ndarray, dz: np.ndarray, ct: ControlTerms, Minv: np.ndarray
     ) -> LawStep:
         """The law's terms at the state ``(q, ż)`` with the controller's terms ``ct`` and ``M⁻¹``."""
         M, CG, J, Jdot_dz = ct.M, ct.CG, ct.J, ct.Jdot_dz
-        lim = self.tau_limits
-        res = resolve(self.weighting, J, Minv, lim, self.damping_threshold)
+        lim, L2 = self.tau_limits, self.L2
+        res = resolve(self.weighting, J, Minv, lim, self.damping_threshold, L2)
         Jbd_X = None
         if self.jbar_dot:
             rates = robot.control_rates(q, dz, J.shape[0])
-            Jbd_X = jbar_dot(self.weighting, res, J, rates.Jdot, Minv, rates.Mdot, lim) @ (J @ dz)
+            Jbd_X = jbar_dot(self.weighting, res, J, rates.Jdot, Minv, rates.Mdot, lim, L2) @ (J @ dz)
         W = res.Lambda if self.weighting is Weighting.INERTIA else None
         return LawStep(law_terms(self.law, M, CG, J, Jdot_dz, Minv, res, Jbd_X, W), res)
+
+    # ---- the fast engine's parameter protocol (docs/performance.md) ----------------------------
+    def parameters(self) -> dict[str, np.ndarray]:
+        """``L2`` (the squared, power-of-two scaled torque limits of eq. 10) when the weighting
+        uses them: a run-time parameter of the compiled step. The law, the weighting and the
+        damping threshold are structure."""
+        return {} if self.L2 is None else {"L2": self.L2}
+
+    def with_parameters(self, values: dict) -> PrioritizedLaw:
+        """A copy whose ``L2`` is ``values["L2"]`` (e.g. a CasADi symbol)."""
+        new = copy.copy(self)
+        if "L2" in values:
+            new.L2 = values["L2"]
+        return new
 
     def __repr__(self) -> str:
         return f"PrioritizedLaw({self.law.value!r}, {self.weighting.value!r}, jbar_dot={self.jbar_dot})"

@@ -19,13 +19,15 @@ the rotation vector; the desired angular velocity and acceleration are zero.
 
 from __future__ import annotations
 
+import copy
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import ConfigError
+from ..ops import ops_of
 from ..validation import finite, positive
 
 __all__ = ["PaperTrajectory", "PlatformReference", "TaskReference"]
@@ -162,17 +164,19 @@ class PaperTrajectory:
         return TaskReference(np.stack(x, axis=-1), np.stack(dx, axis=-1), np.stack(ddx, axis=-1))
 
     def task_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`task` at one time ``t`` [s], with scalar arithmetic (the control loop's path)."""
+        """:meth:`task` at one time ``t`` [s], with scalar arithmetic (the control loop's path;
+        symbolic too, for the fast engine)."""
+        o = ops_of(t, self.ee_x0)
         w, a = self.ee_omega, self.ee_amplitude
-        s, c = math.sin(w * t), math.cos(w * t)
+        s, c = o.sin(w * t), o.cos(w * t)
         if self.ee_z0 is None:
             return (
-                np.array([self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s]),
-                np.array([self.ee_speed, a * w * c]),
-                np.array([0.0, -a * w * w * s]),
+                o.vector([self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s]),
+                o.vector([self.ee_speed, a * w * c]),
+                o.vector([0.0, -a * w * w * s]),
             )
         wz, az = self.ee_z_omega, self.ee_z_amplitude
-        sz, cz = math.sin(wz * t), math.cos(wz * t)
+        sz, cz = o.sin(wz * t), o.cos(wz * t)
         x = [self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s, self.ee_z0 + az * sz]
         dx = [self.ee_speed, a * w * c, az * wz * cz]
         ddx = [0.0, -a * w * w * s, -az * wz * wz * sz]
@@ -180,11 +184,30 @@ class PaperTrajectory:
             x += list(self.ee_orientation)
             dx += [0.0, 0.0, 0.0]
             ddx += [0.0, 0.0, 0.0]
-        return np.array(x), np.array(dx), np.array(ddx)
+        return o.vector(x), o.vector(dx), o.vector(ddx)
 
     def platform(self, t: float) -> PlatformReference:
         """Desired platform pose and velocities at ``t`` [s] (heading along the line)."""
         return PlatformReference(self.platform_speed * t, self.platform_y, 0.0, self.platform_speed, 0.0)
+
+    # ---- the fast engine's parameter protocol (docs/performance.md) ----------------------------
+    def parameters(self) -> dict[str, float | tuple[float, ...]]:
+        """The trajectory's numbers, which the compiled step takes as run-time parameters.
+
+        Whether ``ee_z0`` and ``ee_orientation`` are given is structure (it sets m); their values
+        are parameters.
+        """
+        names = [f.name for f in fields(self)]
+        return {n: getattr(self, n) for n in names if getattr(self, n) is not None}
+
+    def with_parameters(self, values: dict) -> PaperTrajectory:
+        """A copy whose numbers are ``values`` (e.g. CasADi symbols), without validation."""
+        new = copy.copy(self)
+        for k, v in values.items():
+            if k == "ee_orientation":
+                v = tuple(v[i] for i in range(3))
+            object.__setattr__(new, k, v)
+        return new
 
     def platform_path(self, t: np.ndarray) -> np.ndarray:
         """Desired platform positions at times ``t`` (N,) → (N, 2) [m]."""

@@ -12,9 +12,20 @@ from ..control.controller import Controller
 from ..errors import ConfigError, SimulationError
 from ..model.robot import MobileManipulator
 from ..progress import Progress
-from ..validation import require_methods
+from ..validation import parse_enum, require_methods
 from .assembly import build_controller, initial_state, scenario_robot, torque_limits
 from .configs import PlantKind
+from .engine import (
+    Engine,
+    FastController,
+    FastPlant,
+    UntraceableError,
+    default_engine,
+    load_program,
+    parameter_vector,
+    roll,
+)
+from .engine.runner import fallback_warning
 from .plant import IdealPlant, Plant
 from .result import SimulationResult
 from .scenario import Scenario
@@ -72,6 +83,7 @@ def simulate(
     plant: Plant | None = None,
     controller: Controller | None = None,
     progress: bool = False,
+    engine: Engine | str | None = None,
 ) -> SimulationResult:
     """Run a scenario: the controller at ``1/dt`` with zero-order hold on a plant, recorded.
 
@@ -84,6 +96,14 @@ def simulate(
         controller: A controller to use instead of :func:`mobman_pin.build_controller`'s (for
             example with a part of your own).
         progress: Show a progress bar (tqdm) on standard error.
+        engine: :class:`~mobman_pin.sim.engine.Engine` (or its name); ``None``: the environment
+            variable ``MOBMAN_PIN_ENGINE`` if set, else ``"fast"`` (the
+            step traced from the controller's parts and compiled to C, or run on CasADi's VM
+            without a compiler), ``"compiled"``, ``"vm"``, or ``"reference"`` (Pinocchio and
+            NumPy, the oracle). A part the fast engine cannot trace makes ``"fast"`` fall back to
+            the reference with an :class:`~mobman_pin.sim.engine.EngineFallbackWarning` naming it
+            (``"compiled"`` and ``"vm"`` raise instead). The limiter always runs in Python, between
+            the compiled command and the compiled plant.
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -96,6 +116,8 @@ def simulate(
         raise ConfigError(
             f"simulate() takes a Scenario (see mobman_pin.paper_scenario), got {type(scenario).__name__}"
         )
+    engine = default_engine() if engine is None else parse_enum(Engine, engine, "engine")
+    structure = None if controller is not None else _structure(scenario)
     if controller is not None:
         if not isinstance(controller, Controller):
             raise ConfigError(
@@ -108,6 +130,28 @@ def simulate(
     if controller is None:
         controller = build_controller(scenario, robot)
     controller.reset()
+    ideal = plant is None and scenario.plant.kind is PlantKind.IDEAL
+    loaded = None
+    if engine is not Engine.REFERENCE:
+        try:
+            loaded = load_program(
+                controller,
+                scenario.plant.substeps,
+                engine,
+                structure,
+                controller.limiter is not None or not ideal,
+            )
+        except UntraceableError as exc:
+            if engine is not Engine.FAST:
+                raise
+            fallback_warning(exc)
+    if loaded is not None:
+        p = parameter_vector(loaded.program, controller, scenario.dt)
+        if ideal and controller.limiter is None:
+            return _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress)
+        controller = FastController(controller, loaded, p)  # type: ignore[assignment]
+        if ideal:
+            plant = FastPlant(robot, loaded, p)
     plant = _check_plant(make_plant(scenario, robot) if plant is None else plant)
     plant.reset(q, dz)
     diagnose = getattr(plant, "diagnostics", None)
@@ -164,7 +208,39 @@ def simulate(
         bar.close()
     wall = time.perf_counter() - start
     assert rec is not None
-    reference = controller.reference
+    return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
+
+
+def _structure(scenario: Scenario) -> tuple:
+    """What of a scenario, besides the robot, fixes the fast engine's graph (its memo key)."""
+    c, tr = scenario.control, scenario.trajectory
+    return (
+        c.law,
+        c.weighting,
+        c.jbar_dot,
+        c.damping_threshold,
+        scenario.fuzzy.resolution,
+        tr.ee_z0 is None,
+        tr.ee_orientation is None,
+    )
+
+
+def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> SimulationResult:
+    """The run without a limiter on the ideal plant: the whole loop in compiled calls."""
+    n = scenario.n_steps + 1
+    t_arr = scenario.dt * np.arange(n)
+    rec = _Recorder(n, robot.nq, robot.h, loaded.program.row.slots["ee"][1][0])
+    bar = Progress(n, scenario.label, "step", enabled=progress)
+    start = time.perf_counter()
+    try:
+        roll(loaded, np.concatenate([q, dz, [0.0], p]), n, scenario.dt, rec, bar.update)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - start
+    return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
+
+
+def _result(scenario, robot, reference, rec, t_arr, lim, wall) -> SimulationResult:
     return SimulationResult(
         t=t_arr,
         q=rec.q,

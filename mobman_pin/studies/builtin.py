@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 from ..control.trajectory import PaperTrajectory
 from ..errors import ConfigError, MobmanError
+from ..sim.engine import Engine
 from ..sim.presets import paper_scenario
 from ..sim.scenario import Scenario
 from ..viz.figures import STUDY_PANELS, SURVIVAL, plot_study
@@ -197,6 +198,7 @@ def run_study(
     workers: int | None = None,
     duration: float | None = None,
     progress: bool = True,
+    engine: Engine | str | None = None,
 ) -> pd.DataFrame:
     """Run a built-in study into ``out_dir``: the runs, ``{study}.csv`` (and ``.parquet``) and
     the figure ``{study}.png``. Finished runs already in ``out_dir`` are not run again.
@@ -208,6 +210,7 @@ def run_study(
         workers: Local worker processes (default: all cores); not with ``scheduler``.
         duration: Simulated time of each run [s] (default: the paper's 20 s).
         progress: Show a progress bar over the runs.
+        engine: The simulation engine (:func:`mobman_pin.simulate`).
 
     Returns:
         The study's table (:func:`sweep`).
@@ -229,7 +232,7 @@ def run_study(
         raise MobmanError(f"cannot create the output folder {str(out)!r}: {exc.strerror or exc}") from exc
     executor, client = (None, None) if scheduler is None else dask_executor(scheduler)
     try:
-        table = sweep(scenarios, executor, out, progress, workers=workers, name=study)
+        table = sweep(scenarios, executor, out, progress, workers=workers, name=study, engine=engine)
     finally:
         if client is not None:
             client.close()

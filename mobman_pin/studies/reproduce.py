@@ -27,6 +27,7 @@ import numpy as np
 from ..control.redundancy import WEIGHTINGS
 from ..errors import InputError, SimulationError
 from ..files import atomic_write
+from ..sim.engine import Engine
 from ..sim.presets import paper_scenario, tiago_scenario
 from ..sim.result import SimulationResult
 from ..sim.scenario import Scenario
@@ -332,6 +333,7 @@ def reproduce(
     plots: bool = True,
     progress: bool = False,
     log: Callable[[str], None] | None = None,
+    engine: Engine | str | None = None,
 ) -> dict[str, dict[str, float]]:
     """Run the reproduction and write its files into ``out_dir``.
 
@@ -348,6 +350,7 @@ def reproduce(
         plots: Write the PNG figures.
         progress: Show progress bars.
         log: Called with one line per finished run.
+        engine: The simulation engine (:func:`mobman_pin.simulate`).
 
     Returns:
         The metrics of each run, keyed by label (a run that diverged has ``status`` = error).
@@ -362,7 +365,7 @@ def reproduce(
     metrics: dict[str, dict[str, float]] = {}
     for run in runs:
         try:
-            res = simulate(run.scenario, progress=progress)
+            res = simulate(run.scenario, progress=progress, engine=engine)
         except SimulationError as exc:
             metrics[run.label] = {"status": f"error: {exc}"}
             if log:

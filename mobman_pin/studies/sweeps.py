@@ -47,10 +47,11 @@ from ..files import atomic_write
 from ..model.robot import MobileManipulator
 from ..progress import Progress
 from ..sim.assembly import scenario_robot, torque_limits
+from ..sim.engine import Engine, default_engine
 from ..sim.result import SimulationResult
 from ..sim.scenario import FLAT_FIELDS, Scenario
 from ..sim.simulate import simulate
-from ..validation import integer
+from ..validation import integer, parse_enum
 from .executors import check_main_guard, cores, local_executor
 from .metrics import METRIC_COLUMNS, result_metrics
 
@@ -136,7 +137,9 @@ def _failure(rid: str, exc: BaseException, metrics: dict[str, float], remember: 
     return RunOutcome(rid, "error", metrics, msg, type(exc).__name__, remember)
 
 
-def run_scenario(scenario: Scenario, keep_result: bool = False) -> RunOutcome:
+def run_scenario(
+    scenario: Scenario, keep_result: bool = False, engine: Engine | str | None = None
+) -> RunOutcome:
     """Run one scenario and measure it: the worker function of :func:`sweep` (module-level, picklable).
 
     Never raises for a failing run: a :class:`MobmanError` (diverged, infeasible limits, a
@@ -146,6 +149,7 @@ def run_scenario(scenario: Scenario, keep_result: bool = False) -> RunOutcome:
     Args:
         scenario: What to run.
         keep_result: Return the :class:`SimulationResult` too (the sweep saves it).
+        engine: The simulation engine (:func:`mobman_pin.simulate`).
 
     Returns:
         The run's :class:`RunOutcome`.
@@ -155,7 +159,7 @@ def run_scenario(scenario: Scenario, keep_result: bool = False) -> RunOutcome:
     robot = None
     try:
         robot = scenario_robot(scenario)
-        result = simulate(scenario, robot=robot)
+        result = simulate(scenario, robot=robot, engine=engine)
         metrics = result_metrics(result, robot)
     except Exception as exc:
         # A MobmanError is the scenario's (remembered); anything else, a bug or a resource
@@ -241,6 +245,7 @@ def sweep(
     workers: int | None = None,
     name: str = "sweep",
     retry_errors: bool = False,
+    engine: Engine | str | None = None,
 ) -> pd.DataFrame:
     """Run many scenarios, in parallel, and tabulate them: one row per scenario, in input order.
 
@@ -264,6 +269,10 @@ def sweep(
         workers: Processes of the default executor (default: all cores); ignored with ``executor``.
         name: Base name of the table files in ``out_dir`` (``name.csv``, ``name.parquet``).
         retry_errors: Run again the failures remembered in ``out_dir``.
+        engine: The simulation engine of every run (:func:`mobman_pin.simulate`): ``"fast"``
+            (the default, or ``$MOBMAN_PIN_ENGINE``), ``"compiled"``, ``"vm"`` or
+            ``"reference"``. Each worker compiles a robot's step at most once; the compiled
+            library is shared through the user's cache folder.
 
     Returns:
         The table as a :class:`pandas.DataFrame`.
@@ -291,6 +300,7 @@ def sweep(
             )
     if workers is not None:
         integer(workers, "workers", 1)
+    engine = default_engine() if engine is None else parse_enum(Engine, engine, "engine")
     ids = [run_id(s) for s in scenarios]
     unique: dict[str, Scenario] = dict(zip(ids, scenarios, strict=True))
     runs: Path | None = None
@@ -320,7 +330,7 @@ def sweep(
     try:
         keep = runs is not None
         for rid, s in todo.items():
-            pending[executor.submit(run_scenario, s, keep)] = rid
+            pending[executor.submit(run_scenario, s, keep, engine)] = rid
         for fut in as_completed(list(pending)):
             rid = pending.pop(fut)
             try:

@@ -3,12 +3,14 @@ assembled controller uses, :class:`FuzzyTaskController`)."""
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 
 import numpy as np
 
 from ...errors import ConfigError, InputError
+from ...ops import ops_of
 from .inference import mamdani_normalized
 from .lookup import DEFAULT_RESOLUTION, compiled_table, validate_resolution
 from .reference import ReferenceEvaluator
@@ -24,6 +26,23 @@ from .rules import (
 )
 
 __all__ = ["FuzzyController", "FuzzyTaskController"]
+
+
+def _union_jack(select, p, q, m, a, b, c, d):
+    """The lookup table's interpolant on one cell: linear on the triangle of ``(p, q)``.
+
+    ``(p, q)`` is the position relative to the cell's centre (in cells, ``[-1/2, 1/2]``), ``m`` the
+    value at the centre and ``a, b, c, d`` the values at the nodes ``(i, j), (i, j+1), (i+1, j),
+    (i+1, j+1)``; ``select(cond, x, y)`` picks a triangle (``np.where``, a Python conditional, or
+    ``casadi.if_else``).
+    """
+    upper = p >= q
+    right = p >= -q
+    return select(
+        upper,
+        select(right, m + (c + d - 2.0 * m) * p + (d - c) * q, m + (c - a) * p + (2.0 * m - a - c) * q),
+        select(right, m + (d - b) * p + (b + d - 2.0 * m) * q, m + (2.0 * m - a - b) * p + (b - a) * q),
+    )
 
 
 def _raise_non_finite(e: float, de: float) -> None:
@@ -141,6 +160,14 @@ class FuzzyController:
         hi = max(float(t.nodes.max()), float(t.centres.max()))
         return lo * self._u_max, hi * self._u_max
 
+    def with_parameters(self, values: dict) -> FuzzyController:
+        """A copy whose scaling is ``values["scaling"] = (e_max, de_max, u_max)`` (e.g. CasADi
+        symbols: the fast engine's parameters), without validation; the table is shared."""
+        e_max, de_max, u_max = (values["scaling"][i] for i in range(3))
+        new = copy.copy(self)
+        vars(new).update(_inv_e=1.0 / e_max, _inv_de=1.0 / de_max, _u_max=u_max)  # the hot path's constants
+        return new
+
     # ---- compiled evaluators ---------------------------------------------------------------
 
     def __call__(self, e: float, de: float) -> float:
@@ -148,7 +175,9 @@ class FuzzyController:
 
         Plain Python floats, no NumPy per call: the inputs are normalized and clipped to
         ``[-1, 1]``, then the value is linear on the triangle of the union-jack triangulation
-        of the table cell (see :func:`lookup_table`).
+        of the table cell (see :func:`lookup_table`). Called with CasADi expressions it builds
+        the same evaluation symbolically (the fast engine's; the table is read by a parametric
+        index).
 
         Args:
             e: Position error ``x_d − x`` [m].
@@ -160,50 +189,24 @@ class FuzzyController:
         Raises:
             InputError: If ``e`` or ``de`` is not finite.
         """
-        if not (math.isfinite(e) and math.isfinite(de)):
-            _raise_non_finite(e, de)
-        x = float(e) * self._inv_e
-        y = float(de) * self._inv_de
-        if x > 1.0:
-            x = 1.0
-        elif x < -1.0:
-            x = -1.0
-        if y > 1.0:
-            y = 1.0
-        elif y < -1.0:
-            y = -1.0
+        o = ops_of(e, de, self._inv_e)
+        if not o.symbolic:
+            if not (math.isfinite(e) and math.isfinite(de)):
+                _raise_non_finite(e, de)
+            e, de = float(e), float(de)
+        x = o.fmin(o.fmax(e * self._inv_e, -1.0), 1.0)
+        y = o.fmin(o.fmax(de * self._inv_de, -1.0), 1.0)
         tx = (x + 1.0) * self._half_cells
         ty = (y + 1.0) * self._half_cells
-        i = int(tx)
-        j = int(ty)
-        if i > self._last_cell:
-            i = self._last_cell
-        if j > self._last_cell:
-            j = self._last_cell
+        i = o.fmin(o.floor(tx), self._last_cell)
+        j = o.fmin(o.floor(ty), self._last_cell)
         p = tx - i - 0.5  # position in the cell, relative to its centre, in [-1/2, 1/2]
         q = ty - j - 0.5
         r = self._resolution
         k = i * r + j
-        t = self._flat_nodes
-        m = self._flat_centres[k - i]  # centre of cell (i, j): index i·(R−1) + j
-        if p >= q:
-            if p >= -q:  # triangle towards node row i+1
-                c = t[k + r]
-                d = t[k + r + 1]
-                v = m + (c + d - 2.0 * m) * p + (d - c) * q
-            else:  # triangle towards node column j
-                a = t[k]
-                c = t[k + r]
-                v = m + (c - a) * p + (2.0 * m - a - c) * q
-        elif p >= -q:  # triangle towards node column j+1
-            b = t[k + 1]
-            d = t[k + r + 1]
-            v = m + (d - b) * p + (b + d - 2.0 * m) * q
-        else:  # triangle towards node row i
-            a = t[k]
-            b = t[k + 1]
-            v = m + (2.0 * m - a - b) * p + (b - a) * q
-        return v * self._u_max
+        a, b, c, d = o.gather(self._flat_nodes, (k, k + 1, k + r, k + r + 1))
+        (m,) = o.gather(self._flat_centres, (k - i,))  # centre of cell (i, j): index i·(R−1) + j
+        return _union_jack(o.select, p, q, m, a, b, c, d) * self._u_max
 
     def evaluate(self, e: np.ndarray | float, de: np.ndarray | float) -> np.ndarray:
         """Vectorized compiled evaluator (the same interpolation as :meth:`__call__`).
@@ -228,22 +231,7 @@ class FuzzyController:
         t = self._table.nodes
         a, b, c, d = t[i, j], t[i, j + 1], t[i + 1, j], t[i + 1, j + 1]
         m = self._table.centres[i, j]
-        upper = p >= q
-        right = p >= -q
-        v = np.where(
-            upper,
-            np.where(
-                right,
-                m + (c + d - 2.0 * m) * p + (d - c) * q,
-                m + (c - a) * p + (2.0 * m - a - c) * q,
-            ),
-            np.where(
-                right,
-                m + (d - b) * p + (b + d - 2.0 * m) * q,
-                m + (2.0 * m - a - b) * p + (b - a) * q,
-            ),
-        )
-        return v * self._u_max
+        return _union_jack(np.where, p, q, m, a, b, c, d) * self._u_max
 
     def task_acceleration(self, ddx_d: float, e: float, de: float) -> float:
         """Task-space control law of one axis, ``u_T = ẍ_d + fuzzy(e, ė)`` [m/s²] (eq. 18).
@@ -370,6 +358,9 @@ class FuzzyTaskController:
         Raises:
             InputError: If ``e`` or ``de`` does not have m entries, or one is not finite.
         """
+        o = ops_of(e, de)
+        if o.symbolic:
+            return o.vector([f(e[k], de[k]) for k, f in enumerate(self.axes)])
         try:
             ev = e.tolist() if isinstance(e, np.ndarray) else list(e)
             dv = de.tolist() if isinstance(de, np.ndarray) else list(de)
@@ -380,6 +371,21 @@ class FuzzyTaskController:
                 f"e and de must each have {self.m} entries (one per task axis), got {e!r}, {de!r}"
             )
         return np.array([f(a, b) for f, a, b in zip(self.axes, ev, dv, strict=True)])
+
+    # ---- the fast engine's parameter protocol (docs/performance.md) ----------------------------
+    def parameters(self) -> dict[str, np.ndarray]:
+        """The scalings ``(e_max, de_max, u_max)`` of each axis, (m, 3): run-time parameters of the
+        compiled step. The lookup table (resolution and rule table) is structure."""
+        return {
+            "scalings": np.array([[a.scaling.e_max, a.scaling.de_max, a.scaling.u_max] for a in self.axes])
+        }
+
+    def with_parameters(self, values: dict) -> FuzzyTaskController:
+        """A copy whose scalings are ``values["scalings"]`` (m, 3) (e.g. CasADi symbols)."""
+        S = values["scalings"]
+        new = copy.copy(self)
+        new.axes = tuple(a.with_parameters({"scaling": S[k, :]}) for k, a in enumerate(self.axes))
+        return new
 
     def reset(self) -> None:
         """Stateless: nothing to reset."""

@@ -1,0 +1,88 @@
+"""The fast engine: steps, the 20 s run and a 30-run study sweep, against the reference engine and
+the floor, in the same run (conftest.TARGETS reads the ratios).
+
+The per-step benchmarks run :data:`STEPS` steps in one rolled call (the fast engine's own loop)
+and the floor :data:`STEPS` times, so their ratio is per step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mobman_pin as mp
+from mobman_pin.sim.engine import Engine, find_compiler, load_program, parameter_vector, roll
+from mobman_pin.studies import local_executor, sweep
+from mobman_pin.studies.builtin import study_named
+
+STEPS = 1000
+ENGINES = ["vm", "compiled"] if find_compiler() else ["vm"]
+
+
+class _Sink:
+    """A recorder that keeps nothing (the benchmark times the steps only)."""
+
+    def __init__(self, n: int, nq: int, h: int, m: int) -> None:
+        self.q, self.dz, self.tau, self.tau_unlimited = (np.empty((n, k)) for k in (nq, h, h, h))
+        self.ee, self.ee_error, self.u_T = (np.empty((n, m)) for _ in range(3))
+        self.heading_error, self.damping, self.task_error = np.empty(n), np.empty(n), np.empty(n)
+
+
+@pytest.mark.benchmark(group="engine-step")
+@pytest.mark.parametrize("robot_name", ["paper", "tiago"])
+@pytest.mark.parametrize("engine", ENGINES)
+def test_engine_steps(benchmark, engine, robot_name):
+    """STEPS closed-loop steps (controller + RK4) in one rolled call."""
+    sc = mp.paper_scenario("inertia") if robot_name == "paper" else mp.tiago_scenario("inertia")
+    ctrl = mp.build_controller(sc)
+    loaded = load_program(ctrl, 1, Engine(engine), None, False)
+    q, dz = mp.initial_state(sc)
+    x0 = np.concatenate([q, dz, [0.0], parameter_vector(loaded.program, ctrl, sc.dt)])
+    sink = _Sink(STEPS, ctrl.robot.nq, ctrl.robot.h, ctrl.task_dim)
+    benchmark(roll, loaded, x0, STEPS, sc.dt, sink, lambda n: None)
+
+
+@pytest.mark.benchmark(group="engine-step")
+def test_floor_steps(benchmark, paper_robot):
+    """The floor (bench_core.test_floor_step) STEPS times."""
+    from test_bench_core import floor_function
+
+    f = floor_function(paper_robot)
+
+    def many():
+        for _ in range(STEPS):
+            f()
+
+    benchmark.pedantic(many, rounds=5, iterations=1, warmup_rounds=1)
+
+
+@pytest.mark.benchmark(group="engine-run")
+@pytest.mark.parametrize("engine", ["reference", *ENGINES])
+def test_paper_run_20s(benchmark, engine):
+    """The 20 s paper run (20 000 steps), recorded, as ``simulate`` returns it."""
+    sc = mp.paper_scenario("inertia")
+    mp.simulate(sc, engine=engine)  # compiled once (cached), outside the rounds
+    rounds = 1 if engine == "reference" else 5
+    result = benchmark.pedantic(
+        mp.simulate, args=(sc,), kwargs={"engine": engine}, rounds=rounds, iterations=1
+    )
+    assert result.t.size == 20001
+
+
+@pytest.mark.benchmark(group="engine-sweep")
+@pytest.mark.parametrize("engine", ["reference", "fast"])
+def test_study_sweep_30_runs(benchmark, engine):
+    """The payload study (30 runs of 20 s) on 2 local workers, pool start included."""
+    runs = study_named("payload").scenarios(None)
+    assert len(runs) == 30
+    mp.simulate(runs[0], engine=engine if engine != "reference" else "reference")  # compile once, outside
+
+    def run():
+        ex = local_executor(2)
+        try:
+            return sweep(runs, executor=ex, engine=engine)
+        finally:
+            ex.shutdown()
+
+    table = benchmark.pedantic(run, rounds=1, iterations=1)
+    assert (table["status"] == "ok").sum() >= 1

@@ -1,0 +1,349 @@
+"""The robot's reduced dynamics and task kinematics as CasADi expressions, generated from its
+Pinocchio model (the fast engine's model, :mod:`mobman_pin.sim.engine`).
+
+Pinocchio stays the source of truth: the kinematic tree, every joint placement, each joint's
+motion subspace (read from Pinocchio's own joint data), the frames and the body inertias come
+from ``robot.model``; nothing is typed in by hand. From them, in the paper's coordinates
+``q = [x, y, φ, θ_R, θ_L, θ_1 … θ_n]`` and ``ż``:
+
+- the recursive Newton-Euler algorithm (RNEA, Featherstone's form in Pinocchio's conventions:
+  motions ``(v, ω)`` and forces ``(f, n)`` in the local frame of each joint, gravity as the
+  base's acceleration) gives ``C + G = S_pinᵀ rnea(q, S_pin ż, 0)``;
+- ``M = S_pinᵀ H S_pin`` column by column, ``M e_k = S_pinᵀ rnea(q, 0, S_pin e_k)`` without
+  gravity (Walker and Orin's unit-vector method), mirrored from its upper triangle;
+- the end effector's pose ``(x_ee, R_ee)`` by forward kinematics; ``J = ∂x_ee/∂q · S(q)`` (and
+  the angular rows from ``vee(Ṙ Rᵀ)``), ``J̇ż``, ``J̇`` and ``Ṁ`` as directional derivatives along
+  ``q̇ = S(q) ż`` (algorithmic differentiation, exact: tests/test_engine.py compares them with
+  ``crba``, ``nonLinearEffects``, the KKT ``forwardDynamics``, ``getFrameJacobian``,
+  ``getFrameClassicalAcceleration``, ``getFrameJacobianTimeVariation`` and
+  ``computeCoriolisMatrix`` at random states, to 1e-12 relative).
+
+The body inertias enter as *parameters* (Pinocchio's ten dynamic parameters per body,
+``Inertia.toDynamicParameters``), so one compiled step serves a robot and every payload on it.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ModelError
+from .robot import TASK_DIMS, ControlTerms, DynamicsRates, MobileManipulator
+
+__all__ = ["SymbolicRobot", "dynamic_parameters", "structure_key"]
+
+_GRAVITY = 9.81
+
+
+def dynamic_parameters(robot: MobileManipulator) -> np.ndarray:
+    """The body inertias of ``robot.model`` as one vector (10·(njoints − 1),): per body Pinocchio's
+    ``[m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` about the joint frame."""
+    m = robot.model
+    return np.concatenate([m.inertias[j].toDynamicParameters() for j in range(1, m.njoints)])
+
+
+class _Joint(NamedTuple):
+    parent: int
+    R0: np.ndarray  # joint placement in the parent joint's frame
+    p0: np.ndarray
+    kind: str  # "planar", "revolute" or "prismatic"
+    axis: np.ndarray  # unit axis (revolute: angular, prismatic: linear); unused for planar
+    coord: int  # index in z (−1 for the planar root)
+
+
+def _joint_table(robot: MobileManipulator) -> list[_Joint]:
+    m = robot.model
+    z_of = {
+        m.getJointId(n): k for k, n in enumerate((robot.right_wheel, robot.left_wheel, *robot.arm_joints))
+    }
+    joints = [_Joint(-1, np.eye(3), np.zeros(3), "universe", np.zeros(3), -1)]
+    for j in range(1, m.njoints):
+        jm = m.joints[j]
+        P = m.jointPlacements[j]
+        if jm.shortname() == "JointModelPlanar":
+            kind, axis = "planar", np.zeros(3)
+        else:
+            jd = jm.createData()
+            jm.calc(jd, pin.neutral(m))
+            S = np.asarray(jd.S).reshape(6, -1)
+            if S.shape[1] != 1:
+                raise ModelError(f"joint {m.names[j]!r} ({jm.shortname()}) is not a 1-DoF joint")
+            lin, ang = S[:3, 0], S[3:, 0]
+            if np.linalg.norm(ang) > 0.5 and np.linalg.norm(lin) < 1e-12:
+                kind, axis = "revolute", ang
+            elif np.linalg.norm(lin) > 0.5 and np.linalg.norm(ang) < 1e-12:
+                kind, axis = "prismatic", lin
+            else:
+                raise ModelError(
+                    f"joint {m.names[j]!r} ({jm.shortname()}) is neither revolute nor prismatic; "
+                    "the fast engine supports planar, revolute, continuous and prismatic joints"
+                )
+        joints.append(
+            _Joint(m.parents[j], P.rotation.copy(), P.translation.copy(), kind, axis, z_of.get(j, -1))
+        )
+    return joints
+
+
+def structure_key(robot: MobileManipulator) -> tuple:
+    """Everything of the robot the compiled step bakes in (not its inertias): the tree, the joint
+    placements and axes, the end-effector frame, the wheel geometry and the coordinates."""
+    m = robot.model
+    f = m.frames[m.getFrameId(robot.ee_frame)]
+    rows = [
+        (j.parent, j.kind, j.coord, *np.round(j.R0, 15).ravel(), *np.round(j.p0, 15), *np.round(j.axis, 15))
+        for j in _joint_table(robot)
+    ]
+    g = robot.geometry
+    return (
+        tuple(rows),
+        f.parentJoint,
+        tuple(np.round(f.placement.homogeneous, 15).ravel()),
+        float(g.r),
+        float(g.half_track),
+        tuple(np.round(g.body_twist_map(), 15).ravel()),
+        robot.h,
+    )
+
+
+def _rot(axis: np.ndarray, c, s):
+    """Rodrigues' rotation about a constant unit ``axis`` by the angle of cosine ``c``, sine ``s``."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    K2 = K @ K
+    rows = []
+    for i in range(3):
+        row = []
+        for k in range(3):
+            e = 1.0 if i == k else 0.0
+            if K[i, k]:
+                e = e + float(K[i, k]) * s
+            if K2[i, k]:
+                e = e + float(K2[i, k]) * (1.0 - c)
+            row.append(e)
+        rows.append(ca.horzcat(*row))
+    return ca.vertcat(*rows)
+
+
+def _motion_inv(R, p, v, w):
+    """``M.actInv`` of a motion ``(v, ω)``: ``(Rᵀ (v − p × ω), Rᵀ ω)``."""
+    return R.T @ (v - ca.cross(p, w)), R.T @ w
+
+
+def _force_act(R, p, f, n):
+    """``M.act`` of a force ``(f, n)``: ``(R f, R n + p × R f)``."""
+    Rf = R @ f
+    return Rf, R @ n + ca.cross(p, Rf)
+
+
+def _inertia_mul(pi, v, w):
+    """Spatial inertia (dynamic parameters ``pi`` (10,)) times a motion: ``(m v − h × ω, I ω + h × v)``."""
+    mass, hh = pi[0], pi[1:4]
+    Ixx, Ixy, Iyy, Ixz, Iyz, Izz = pi[4], pi[5], pi[6], pi[7], pi[8], pi[9]
+    Iw = ca.vertcat(
+        Ixx * w[0] + Ixy * w[1] + Ixz * w[2],
+        Ixy * w[0] + Iyy * w[1] + Iyz * w[2],
+        Ixz * w[0] + Iyz * w[1] + Izz * w[2],
+    )
+    return mass * v - ca.cross(hh, w), Iw + ca.cross(hh, v)
+
+
+def _cross_motion(v1, w1, v2, w2):
+    return ca.cross(w1, v2) + ca.cross(v1, w2), ca.cross(w1, w2)
+
+
+class SymbolicRobot:
+    """A :class:`~mobman_pin.model.robot.MobileManipulator`'s fast-path methods on CasADi ``SX``.
+
+    It has the methods the controller's parts call on a robot — :meth:`control_terms`,
+    :meth:`control_rates`, :meth:`qdot`, :meth:`mass_and_bias`, :meth:`constrained_acceleration`
+    — and the attributes ``h``, ``nq``, ``n_arm``, ``geometry``, ``name``; each returns
+    expressions in its arguments.
+
+    Args:
+        robot: The robot; its model is read, never changed.
+        inertia: The body inertias (:func:`dynamic_parameters`), an ``SX`` symbol to make them
+            parameters or numbers (default: the model's own).
+    """
+
+    def __init__(self, robot: MobileManipulator, inertia: Any = None) -> None:
+        self.robot = robot
+        self.h, self.nq, self.n_arm = robot.h, robot.nq, robot.n_arm
+        self.geometry = robot.geometry
+        self.name = robot.name
+        self.inertia = dynamic_parameters(robot) if inertia is None else inertia
+        self._joints = _joint_table(robot)
+        m = robot.model
+        f = m.frames[m.getFrameId(robot.ee_frame)]
+        self._ee_joint = f.parentJoint
+        self._ee_R, self._ee_p = f.placement.rotation.copy(), f.placement.translation.copy()
+        self._B = robot.geometry.body_twist_map()
+        self._cache: dict = {}
+
+    # ---- joint motion ------------------------------------------------------------------------
+    def _placements(self, q) -> list:
+        """``(R, p)`` of each joint in its parent's frame, for the configuration ``q``."""
+        key = ("place", id(q))
+        if key not in self._cache:
+            out: list = [None]
+            for j in self._joints[1:]:
+                if j.kind == "planar":
+                    RJ = _rot(np.array([0.0, 0.0, 1.0]), ca.cos(q[2]), ca.sin(q[2]))
+                    pJ = ca.vertcat(q[0], q[1], 0.0)
+                elif j.coord < 0:
+                    RJ, pJ = ca.SX.eye(3), ca.SX.zeros(3)
+                elif j.kind == "revolute":
+                    th = q[3 + j.coord]
+                    RJ, pJ = _rot(j.axis, ca.cos(th), ca.sin(th)), ca.SX.zeros(3)
+                else:
+                    RJ, pJ = ca.SX.eye(3), ca.DM(j.axis) * q[3 + j.coord]
+                out.append((ca.DM(j.R0) @ RJ, ca.DM(j.p0) + ca.DM(j.R0) @ pJ))
+            self._cache[key] = (out, q)
+        return self._cache[key][0]
+
+    def _joint_rate(self, j: _Joint, z):
+        """The joint's velocity ``(v, ω)`` in its own frame for the rates ``z`` (planar: ``B z[:2]``)."""
+        if j.kind == "planar":
+            t = self._B @ z[:2]
+            return ca.vertcat(t[0], t[1], 0.0), ca.vertcat(0.0, 0.0, t[2])
+        if j.coord < 0:
+            return ca.SX.zeros(3), ca.SX.zeros(3)
+        if j.kind == "revolute":
+            return ca.SX.zeros(3), ca.DM(j.axis) * z[j.coord]
+        return ca.DM(j.axis) * z[j.coord], ca.SX.zeros(3)
+
+    def _rnea(self, q, dz, ddz, gravity: bool):
+        """``S_pinᵀ rnea(q, S_pin ż, S_pin z̈)`` (h,), with or without gravity."""
+        joints, pi = self._joints, self.inertia
+        place = self._placements(q)
+        n = len(joints)
+        vel = [(ca.SX.zeros(3), ca.SX.zeros(3))] * n
+        acc = [(ca.vertcat(0.0, 0.0, _GRAVITY if gravity else 0.0), ca.SX.zeros(3))] * n
+        frc: list = [None] * n
+        for i in range(1, n):
+            j = joints[i]
+            R, p = place[i]
+            vJ, wJ = self._joint_rate(j, dz)
+            aJ, bJ = self._joint_rate(j, ddz)
+            vp, wp = vel[j.parent]
+            v, w = _motion_inv(R, p, vp, wp)
+            v, w = v + vJ, w + wJ
+            ap, bp = acc[j.parent]
+            a, b = _motion_inv(R, p, ap, bp)
+            cv, cw = _cross_motion(v, w, vJ, wJ)
+            a, b = a + aJ + cv, b + bJ + cw
+            vel[i], acc[i] = (v, w), (a, b)
+            body = pi[10 * (i - 1) : 10 * i]
+            fa, na = _inertia_mul(body, a, b)
+            fv, nv = _inertia_mul(body, v, w)
+            # f = I a + v ×* (I v), with v ×* (f, n) = (ω × f, ω × n + v × f)
+            frc[i] = [fa + ca.cross(w, fv), na + ca.cross(w, nv) + ca.cross(v, fv)]
+        tau = [ca.SX(0.0)] * self.h
+        planar = ca.SX.zeros(3)
+        for i in range(n - 1, 0, -1):
+            j = joints[i]
+            f, nn = frc[i]
+            if j.kind == "planar":
+                planar = ca.vertcat(f[0], f[1], nn[2])
+            elif j.coord >= 0:
+                tau[j.coord] = ca.dot(ca.DM(j.axis), nn if j.kind == "revolute" else f)
+            if j.parent > 0:
+                R, p = place[i]
+                fp, np_ = _force_act(R, p, f, nn)
+                frc[j.parent][0] = frc[j.parent][0] + fp
+                frc[j.parent][1] = frc[j.parent][1] + np_
+        wheels = self._B.T @ planar
+        tau[0], tau[1] = tau[0] + wheels[0], tau[1] + wheels[1]
+        return ca.vertcat(*tau)
+
+    def _ee_pose(self, q):
+        joints = self._joints
+        chain = []
+        i = self._ee_joint
+        while i > 0:
+            chain.append(i)
+            i = joints[i].parent
+        R, p = ca.SX.eye(3), ca.SX.zeros(3)
+        place = self._placements(q)
+        for i in reversed(chain):
+            Ri, pi = place[i]
+            p = p + R @ pi
+            R = R @ Ri
+        return R @ ca.DM(self._ee_R), p + R @ ca.DM(self._ee_p)
+
+    # ---- the fast-path methods of MobileManipulator --------------------------------------------
+    def S(self, q):
+        """``S(q)`` of eq. 3 (5 + n, h)."""
+        c, s = ca.cos(q[2]), ca.sin(q[2])
+        B = self._B
+        top = ca.vertcat(
+            ca.horzcat(c * B[0, 0] - s * B[1, 0], c * B[0, 1] - s * B[1, 1]),
+            ca.horzcat(s * B[0, 0] + c * B[1, 0], s * B[0, 1] + c * B[1, 1]),
+            ca.horzcat(B[2, 0], B[2, 1]),
+        )
+        top = ca.horzcat(top, ca.SX.zeros(3, self.h - 2))
+        return ca.vertcat(top, ca.SX.eye(self.h))
+
+    def qdot(self, q, dz):
+        """``q̇ = S(q) ż`` (5 + n,)."""
+        B = self._B
+        wr, wl = dz[0], dz[1]
+        vx, vy = B[0, 0] * wr + B[0, 1] * wl, B[1, 0] * wr + B[1, 1] * wl
+        c, s = ca.cos(q[2]), ca.sin(q[2])
+        return ca.vertcat(c * vx - s * vy, s * vx + c * vy, B[2, 0] * wr + B[2, 1] * wl, dz)
+
+    def mass_and_bias(self, q, dz):
+        """Reduced ``M`` (h, h) and ``C + G`` (h,)."""
+        key = ("mb", id(q), id(dz))
+        if key not in self._cache:
+            h = self.h
+            zero = ca.SX.zeros(h)
+            cols = [self._rnea(q, zero, ca.DM(np.eye(h)[:, k]), False) for k in range(h)]
+            Mraw = ca.horzcat(*cols)
+            M = ca.triu(Mraw) + ca.triu(Mraw, False).T
+            self._cache[key] = (M, self._rnea(q, dz, zero, True), q, dz)
+        return self._cache[key][:2]
+
+    def constrained_acceleration(self, q, dz, tau):
+        """``z̈ = M⁻¹ (τ − C − G)`` (h,): the constrained dynamics reduced onto ``ż``."""
+        M, CG = self.mass_and_bias(q, dz)
+        return ca.solve(M, tau - CG)
+
+    def _task(self, q, dz, task_dim: int):
+        key = ("task", id(q), id(dz), task_dim)
+        if key not in self._cache:
+            R, p = self._ee_pose(q)
+            S = self.S(q)
+            qd = S @ dz
+            Jp = ca.jacobian(p, q) @ S
+            if task_dim == 6:
+                Rd = ca.reshape(ca.jtimes(ca.vec(R), q, qd), 3, 3)
+                Om = Rd @ R.T
+                w = 0.5 * ca.vertcat(Om[2, 1] - Om[1, 2], Om[0, 2] - Om[2, 0], Om[1, 0] - Om[0, 1])
+                J = ca.vertcat(Jp, ca.jacobian(w, dz))
+            else:
+                J = Jp[:task_dim, :]
+            Jdz = J @ dz
+            self._cache[key] = (R, p, J, ca.jtimes(Jdz, q, qd), qd, q, dz)
+        return self._cache[key][:5]
+
+    def control_terms(self, q, dz, task_dim: int = 2) -> ControlTerms:
+        """``M, C + G, J, J̇ż, x_ee, R_ee`` as expressions (see ``MobileManipulator.control_terms``)."""
+        if task_dim not in TASK_DIMS:
+            raise ModelError(f"task_dim must be one of {TASK_DIMS}, got {task_dim!r}")
+        M, CG = self.mass_and_bias(q, dz)
+        R, p, J, Jdot_dz, _ = self._task(q, dz, task_dim)
+        return ControlTerms(M, CG, J, Jdot_dz, p[:2] if task_dim == 2 else p, R)
+
+    def control_rates(self, q, dz, task_dim: int = 2) -> DynamicsRates:
+        """``Ṁ`` and ``J̇`` along ``q̇ = S(q) ż``, by forward-mode differentiation."""
+        M, _ = self.mass_and_bias(q, dz)
+        _, _, J, _, qd = self._task(q, dz, task_dim)
+        h = self.h
+        Mdot = ca.reshape(ca.jtimes(ca.vec(M), q, qd), h, h)
+        Jdot = ca.reshape(ca.jtimes(ca.vec(J), q, qd), J.shape[0], h)
+        return DynamicsRates(Mdot, Jdot)
+
+    def __repr__(self) -> str:
+        return f"SymbolicRobot({self.name!r}, h={self.h})"

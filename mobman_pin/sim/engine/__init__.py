@@ -1,0 +1,34 @@
+"""The fast engine: the closed-loop step traced from the controller's parts into CasADi, run on
+its VM or as compiled C (docs/performance.md)."""
+
+from .compiler import CompileError, cache_dir, find_compiler
+from .program import TRACED_PARTS, Program, UntraceableError, build_program, parameter_vector
+from .runner import (
+    ENGINES,
+    Engine,
+    EngineFallbackWarning,
+    FastController,
+    FastPlant,
+    default_engine,
+    load_program,
+    roll,
+)
+
+__all__ = [
+    "ENGINES",
+    "TRACED_PARTS",
+    "CompileError",
+    "Engine",
+    "EngineFallbackWarning",
+    "FastController",
+    "FastPlant",
+    "Program",
+    "UntraceableError",
+    "build_program",
+    "cache_dir",
+    "default_engine",
+    "find_compiler",
+    "load_program",
+    "parameter_vector",
+    "roll",
+]

@@ -1,0 +1,122 @@
+"""Generated C for the fast engine: compiled once per program, cached on disk, safe to share.
+
+The program's three functions (:mod:`~mobman_pin.sim.engine.program`) are written as C by
+CasADi's code generator and compiled by the system's C compiler into one shared library, in
+the user's cache directory, named by a SHA-256 of everything it depends on: the functions'
+serialized graphs (which hold the robot's structure, the baked constants and the fuzzy table),
+CasADi's version and the compiler command. Several processes that need the same library at
+once (sweep workers) take a file lock: one compiles, the others wait and load its result. The
+library is written under a temporary name and renamed into place, so a crash never leaves a
+half-written one.
+
+Environment: ``MOBMAN_PIN_CACHE`` (the cache folder; default ``$XDG_CACHE_HOME/mobman_pin`` or
+``~/.cache/mobman_pin``), ``CC`` (the compiler; default ``gcc``, then ``cc``).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from ...errors import MobmanError
+
+__all__ = ["CFLAGS", "CompileError", "cache_dir", "compiled_functions", "find_compiler", "library_key"]
+
+#: Flags of the compilation (``-O1``: on these straight-line graphs ``-O2``/``-O3`` take several
+#: times longer to compile for a few per cent of speed; docs/performance.md).
+CFLAGS: tuple[str, ...] = ("-O1", "-fPIC", "-shared", "-fno-math-errno")
+
+
+class CompileError(MobmanError):
+    """The C compiler failed on the generated step (the message holds its first error lines)."""
+
+
+def cache_dir() -> Path:
+    """The folder of the compiled steps (created on first use)."""
+    root = os.environ.get("MOBMAN_PIN_CACHE")
+    if root:
+        base = Path(root)
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        base = (Path(xdg) if xdg else Path.home() / ".cache") / "mobman_pin"
+    path = base / "engine"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def find_compiler() -> list[str] | None:
+    """The C compiler command (``$CC``, else ``gcc``, else ``cc``), or ``None`` if there is none."""
+    cc = os.environ.get("CC")
+    if cc:
+        cmd = shlex.split(cc)
+        return cmd if cmd and shutil.which(cmd[0]) else None
+    for name in ("gcc", "cc"):
+        found = shutil.which(name)
+        if found:
+            return [found]
+    return None
+
+
+def library_key(functions: list[ca.Function], compiler: list[str]) -> str:
+    """The SHA-256 naming the library of ``functions`` built by ``compiler``."""
+    h = hashlib.sha256()
+    h.update(ca.__version__.encode())
+    h.update(" ".join([os.path.basename(compiler[0]), *compiler[1:], *CFLAGS]).encode())
+    for f in functions:
+        h.update(f.name().encode())
+        h.update(f.serialize().encode())
+    return h.hexdigest()[:32]
+
+
+def _compile(functions: list[ca.Function], compiler: list[str], target: Path) -> None:
+    with tempfile.TemporaryDirectory(prefix="mobman-cg-") as tmp:
+        cg = ca.CodeGenerator("mobman_step.c", {"with_header": False})
+        for f in functions:
+            cg.add(f)
+        cg.generate(tmp + os.sep)
+        src = Path(tmp) / "mobman_step.c"
+        partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+        cmd = [*compiler, *CFLAGS, str(src), "-o", str(partial), "-lm"]
+        try:
+            run = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if run.returncode != 0:
+                first = "\n".join(run.stderr.strip().splitlines()[:5])
+                raise CompileError(
+                    f"the C compiler failed on the generated step ({' '.join(cmd[:1])}): {first}"
+                )
+            os.replace(partial, target)
+        finally:
+            partial.unlink(missing_ok=True)
+
+
+def compiled_functions(
+    functions: list[ca.Function], compiler: list[str]
+) -> tuple[list[ca.Function], Path, bool]:
+    """The ``functions`` as compiled C, from the cache or compiled now.
+
+    Returns:
+        The loaded functions (same names and signatures), the library's path, and whether it was
+        compiled by this call (``False``: found in the cache).
+    """
+    folder = cache_dir()
+    key = library_key(functions, compiler)
+    lib = folder / f"step-{key}.so"
+    built = False
+    if not lib.exists():
+        with open(folder / f"step-{key}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # one process compiles; the others wait for it
+            try:
+                if not lib.exists():
+                    _compile(functions, compiler, lib)
+                    built = True
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)
+    return [ca.external(f.name(), str(lib)) for f in functions], lib, built

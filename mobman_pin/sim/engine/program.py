@@ -1,0 +1,258 @@
+"""The closed-loop step as CasADi functions, traced from the very parts the reference runs.
+
+:func:`build_program` takes an assembled (numeric) :class:`~mobman_pin.control.controller.Controller`
+and calls its own methods with CasADi ``SX`` arguments: the robot becomes a
+:class:`~mobman_pin.model.symbolic.SymbolicRobot` (generated from its Pinocchio model), each
+part that has the parameter protocol (``parameters()`` / ``with_parameters(values)``) gets
+symbols for its numbers, and the result is the step's expression graph — no second copy of any
+law. Three functions come out of one graph, over ``x = [q, ż, k, p]`` (state, step index ``k``
+with ``t = k·dt``, parameters ``p``):
+
+- ``step(x) → (x⁺, row)``: control, then ``substeps`` RK4 steps (no limiter): rolled over many
+  steps by ``mapaccum`` in one call;
+- ``command(x) → c``: everything before the limiter (the law's torque and the limiter's terms),
+  for a limiter that stays a Python call;
+- ``plant(x, τ, z̈₀) → x⁺``: the ideal plant under given torques.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import casadi as ca
+import numpy as np
+
+from ...control.controller import Controller
+from ...errors import MobmanError
+from ...model.symbolic import SymbolicRobot, dynamic_parameters
+from ..plant import rk4_step
+
+__all__ = ["TRACED_PARTS", "Layout", "Program", "UntraceableError", "build_program", "parameter_vector"]
+
+#: The parts traced into the symbolic step (the limiter stays numeric: a Python call).
+TRACED_PARTS: tuple[str, ...] = ("reference", "task_controller", "platform_controller", "law")
+
+
+class UntraceableError(MobmanError):
+    """A part cannot be traced into the fast engine's symbolic step (the message names it)."""
+
+
+class Layout:
+    """Named slots of a flat vector: symbols when built, NumPy values when packed (column-major)."""
+
+    def __init__(self) -> None:
+        self.slots: dict[str, tuple[int, tuple[int, ...]]] = {}
+        self.size = 0
+        self._symbols: list = []
+
+    def add(self, name: str, shape: tuple[int, ...]) -> Any:
+        shape = tuple(int(s) for s in shape)
+        if len(shape) > 2:
+            raise UntraceableError(f"parameter {name!r} has {len(shape)} dimensions; at most 2 are supported")
+        rows, cols = (*shape, 1, 1)[:2]
+        self.slots[name] = (self.size, shape)
+        self.size += rows * cols
+        sym = ca.SX.sym(name.replace(".", "_"), rows, cols)
+        self._symbols.append(sym)
+        return sym[0, 0] if shape == () else sym
+
+    def vector(self) -> Any:
+        """The symbols added, as one column (their column-major entries, in order)."""
+        return ca.vertcat(*[ca.vec(s) for s in self._symbols]) if self._symbols else ca.SX(0, 1)
+
+    def pack(self, values: dict[str, Any]) -> np.ndarray:
+        out = np.zeros(self.size)
+        for name, (off, shape) in self.slots.items():
+            v = np.asarray(values[name], dtype=float)
+            if v.shape != shape:
+                raise MobmanError(
+                    f"parameter {name!r} has shape {v.shape}, the compiled step expects {shape}"
+                )
+            out[off : off + v.size] = v.ravel(order="F")
+        return out
+
+    def unpack(self, vec: np.ndarray) -> dict[str, np.ndarray]:
+        """The slots of ``vec`` as arrays of their shapes (views; scalars as floats)."""
+        cuts = self.__dict__.get("_cuts")
+        if cuts is None or len(cuts) != len(self.slots):
+            cuts = self.__dict__["_cuts"] = [
+                (name, off, off + (math.prod(shape) if shape else 1), shape)
+                for name, (off, shape) in self.slots.items()
+            ]
+        out: dict[str, np.ndarray] = {}
+        for name, a, b, shape in cuts:
+            if not shape:
+                out[name] = float(vec[a])
+            elif len(shape) == 1:
+                out[name] = vec[a:b]
+            else:
+                out[name] = vec[a:b].reshape(shape, order="F")
+        return out
+
+
+class Program(NamedTuple):
+    """The fast engine's functions for one controller structure.
+
+    Attributes:
+        step: ``x → (x⁺, row)`` (control and plant, no limiter).
+        command: ``x → c`` (the law's torque and the limiter's terms, :attr:`outputs` layout).
+        plant: ``(x, τ, z̈₀) → x⁺``.
+        params: The parameter layout (names and shapes).
+        outputs: The layout of ``command``'s output.
+        row: The layout of ``step``'s row.
+        nq, h, m: Sizes of ``q``, ``ż`` and the task.
+    """
+
+    step: ca.Function
+    command: ca.Function
+    plant: ca.Function
+    params: Layout
+    outputs: Layout
+    row: Layout
+    nq: int
+    h: int
+    m: int
+
+    @property
+    def nx(self) -> int:
+        return self.nq + self.h + 1 + self.params.size
+
+
+def _parameters(part: Any) -> dict[str, Any] | None:
+    get, put = getattr(part, "parameters", None), getattr(part, "with_parameters", None)
+    return get() if callable(get) and callable(put) else None
+
+
+def parameter_vector(program: Program, controller: Controller, dt: float) -> np.ndarray:
+    """``p`` for a controller with the program's structure and the control period ``dt`` [s]."""
+    values: dict[str, Any] = {"dt": dt, "robot.inertia": dynamic_parameters(controller.robot)}
+    for name in TRACED_PARTS:
+        for k, v in (_parameters(getattr(controller, name)) or {}).items():
+            values[f"{name}.{k}"] = v
+    return program.params.pack(values)
+
+
+class _Guard:
+    """A part seen through its methods: an exception while tracing names the part."""
+
+    def __init__(self, name: str, part: Any) -> None:
+        self._name, self._part = name, part
+
+    def __getattr__(self, attr: str) -> Any:
+        value = getattr(self._part, attr)
+        if not callable(value):
+            return value
+        name, part = self._name, self._part
+
+        def traced(*args: Any, **kwargs: Any) -> Any:
+            try:
+                return value(*args, **kwargs)
+            except UntraceableError:
+                raise
+            except Exception as exc:
+                raise UntraceableError(
+                    f"the fast engine cannot trace the {name} ({type(part).__name__}.{attr}): "
+                    f"{type(exc).__name__}: {exc}. Write it with arithmetic that also works on CasADi "
+                    "expressions (see docs/performance.md), or run engine='reference'"
+                ) from exc
+
+        return traced
+
+
+def _lift(name: str, part: Any, layout: Layout) -> Any:
+    values = _parameters(part)
+    if values is None:
+        return _Guard(name, part)  # its numbers are baked into the program
+    symbols = {k: layout.add(f"{name}.{k}", np.shape(v)) for k, v in values.items()}
+    return _Guard(name, part.with_parameters(symbols))
+
+
+def build_program(controller: Controller, substeps: int = 1) -> Program:
+    """Trace ``controller`` (with its robot and parts) into the fast engine's functions.
+
+    Raises:
+        UntraceableError: If a part's methods do not work on CasADi expressions (the message names it).
+    """
+    robot = controller.robot
+    nq, h, m = robot.nq, robot.h, controller.task_dim
+    params = Layout()
+    dt = params.add("dt", ())
+    inertia = params.add("robot.inertia", dynamic_parameters(robot).shape)
+    lifted = {name: _lift(name, getattr(controller, name), params) for name in TRACED_PARTS}
+    sym_robot = SymbolicRobot(robot, inertia)
+    sym = Controller(
+        sym_robot,  # type: ignore[arg-type]
+        **lifted,
+        limiter=None,
+        arm_damping=controller.arm_damping,
+        task_dim=m,
+    )
+    q, dz, k = ca.SX.sym("q", nq), ca.SX.sym("dz", h), ca.SX.sym("k")
+    p = params.vector()
+    x = ca.vertcat(q, dz, k, p)
+    c = sym.command(k * dt, q, dz)
+    li = c.limiter_input
+    out = sym.output(c, li.tau, False)
+
+    def advance(tau, ddz0) -> tuple[Any, Any]:
+        qn, dzn = q, dz
+        hstep = dt / substeps
+        for s in range(substeps):
+            qn, dzn = rk4_step(sym_robot, qn, dzn, tau, hstep, ddz0 if s == 0 else None)  # type: ignore[arg-type]
+        return qn, dzn
+
+    qn, dzn = advance(li.tau, out.ddz)
+    row = Layout()
+    row_items = {
+        "tau": li.tau,
+        "ee": out.ee,
+        "ee_error": out.ee_error,
+        "u_T": out.u_T,
+        "heading_error": out.platform_e[2],
+        "damping": out.damping,
+        "task_error": out.task_error,
+    }
+    opts = {"cse": True}
+    step = ca.Function(
+        "mobman_step", [x], [ca.densify(ca.vertcat(qn, dzn, k + 1.0, p)), _flat(row, row_items)], opts
+    )
+    outputs = Layout()
+    cmd_items = {
+        "tau": li.tau,
+        "A_T": li.terms.A_T,
+        "A_N": li.terms.A_N,
+        "b": li.terms.b,
+        "ddx_d": li.ddx_d,
+        "feedback": li.feedback,
+        "u_N": li.u_N,
+        "M": li.M,
+        "Minv": li.Minv,
+        "CG": li.CG,
+        "J": li.J,
+        "Jdot_dz": li.Jdot_dz,
+        "u_T": c.u_T,
+        "ee": c.ee,
+        "ee_error": c.ee_error,
+        "ee_rate_error": c.ee_rate_error,
+        "platform_e": ca.vertcat(*c.platform_e),
+        "damping": c.damping,
+    }
+    command = ca.Function("mobman_command", [x], [_flat(outputs, cmd_items)], opts)
+    tau_in, ddz_in = ca.SX.sym("tau", h), ca.SX.sym("ddz", h)
+    qp, dzp = advance(tau_in, ddz_in)
+    plant = ca.Function("mobman_plant", [x, tau_in, ddz_in], [ca.densify(ca.vertcat(qp, dzp))], opts)
+    return Program(step, command, plant, params, outputs, row, nq, h, m)
+
+
+def _flat(layout: Layout, items: dict[str, Any]) -> Any:
+    parts = []
+    for name, value in items.items():
+        value = ca.SX(value) if not isinstance(value, ca.SX) else value
+        shape = (value.shape[0],) if value.shape[1] == 1 else tuple(value.shape)
+        if value.shape == (1, 1):
+            shape = ()
+        layout.slots[name] = (layout.size, shape)
+        layout.size += value.numel()
+        parts.append(ca.densify(ca.vec(value)))  # structural zeros would shift the buffer
+    return ca.vertcat(*parts)

@@ -1,0 +1,314 @@
+"""Running a scenario on the fast engine: the program for a controller (memoized per process and
+compiled once per structure), the rolled loop, and the Python loop around a numeric limiter."""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from enum import Enum
+from typing import Any, NamedTuple
+
+import casadi as ca
+import numpy as np
+
+from ...control.controller import Command, Controller, ControlOutput
+from ...control.limits import LimiterInput
+from ...control.task_space import LawTerms
+from ...errors import ConfigError, SimulationError
+from ...model.robot import MobileManipulator
+from ...model.symbolic import structure_key
+from ...validation import parse_enum
+from .compiler import compiled_functions, find_compiler
+from .program import Program, UntraceableError, build_program
+
+__all__ = [
+    "CHUNK",
+    "ENGINES",
+    "Engine",
+    "EngineFallbackWarning",
+    "FastController",
+    "FastPlant",
+    "Loaded",
+    "default_engine",
+    "fallback_warning",
+    "load_program",
+    "program_key",
+    "roll",
+]
+
+#: Steps per call of the rolled loop (the progress bar and the divergence check run between calls).
+CHUNK = 1000
+
+
+class Engine(str, Enum):
+    """How :func:`mobman_pin.simulate` runs the closed loop."""
+
+    FAST = "fast"  #: compiled C if a C compiler is found, else the CasADi VM (the default)
+    COMPILED = "compiled"  #: generated C, compiled once per robot and controller structure, cached
+    VM = "vm"  #: the same symbolic step on CasADi's virtual machine (no compiler needed)
+    REFERENCE = "reference"  #: Pinocchio and NumPy, part by part: the oracle
+
+
+#: Names of the engines.
+ENGINES: tuple[str, ...] = tuple(e.value for e in Engine)
+
+
+def default_engine() -> Engine:
+    """The engine of a run that names none: ``$MOBMAN_PIN_ENGINE`` if set, else ``fast``.
+
+    Raises:
+        ConfigError: If the variable names no engine.
+    """
+    name = os.environ.get("MOBMAN_PIN_ENGINE")
+    return Engine.FAST if not name else parse_enum(Engine, name, "MOBMAN_PIN_ENGINE")
+
+
+class EngineFallbackWarning(UserWarning):
+    """``engine="fast"`` could not trace a part and ran the reference engine instead."""
+
+
+class Loaded(NamedTuple):
+    """A program ready to run: its functions on one backend, and that backend's name."""
+
+    program: Program
+    step: ca.Function
+    command: ca.Function
+    plant: ca.Function
+    backend: Engine
+
+
+_PROGRAMS: dict[Any, Program] = {}
+_LOADED: dict[tuple, tuple[Program, tuple[ca.Function, ...]]] = {}
+_ROLLS: dict[tuple, Any] = {}
+
+
+def program_key(controller: Controller, substeps: int, structure: tuple | None) -> tuple | None:
+    """The memo key of a controller's program, or ``None`` (not memoized: always traced)."""
+    if structure is None:
+        return None
+    return (structure_key(controller.robot), controller.task_dim, controller.arm_damping, substeps, structure)
+
+
+def load_program(
+    controller: Controller, substeps: int, engine: Engine, structure: tuple | None, limited: bool
+) -> Loaded:
+    """The program of ``controller`` on the backend ``engine`` asks for (compiled if it can).
+
+    Args:
+        controller: The assembled numeric controller (its parts are traced).
+        substeps: RK4 steps per control period.
+        engine: ``fast``, ``compiled`` or ``vm``.
+        structure: What besides the robot fixes the graph (from the scenario), to reuse a program
+            within the process; ``None`` traces again.
+        limited: Whether the run needs ``command`` and ``plant`` (a limiter between them) rather
+            than ``step``: only those are compiled.
+
+    Raises:
+        UntraceableError: If a part cannot be traced.
+        ConfigError: For ``engine="compiled"`` without a C compiler.
+    """
+    key = program_key(controller, substeps, structure)
+    program = _PROGRAMS.get(key) if key is not None else None
+    if program is None:
+        program = build_program(controller, substeps)
+        if key is not None:
+            _PROGRAMS[key] = program
+    compiler = find_compiler() if engine is not Engine.VM else None
+    if engine is Engine.COMPILED and compiler is None:
+        raise ConfigError(
+            "engine='compiled' needs a C compiler and none was found (set CC, or install gcc); "
+            "engine='vm' or 'fast' run without one"
+        )
+    names = ("command", "plant") if limited else ("step",)
+    fns = {"step": program.step, "command": program.command, "plant": program.plant}
+    if compiler is None:
+        return Loaded(program, program.step, program.command, program.plant, Engine.VM)
+    lkey = (id(program), names)
+    hit = _LOADED.get(lkey)
+    if hit is None or hit[0] is not program:
+        hit = _LOADED[lkey] = (program, tuple(compiled_functions([fns[n] for n in names], compiler)[0]))
+    fns.update(zip(names, hit[1], strict=True))
+    return Loaded(program, fns["step"], fns["command"], fns["plant"], Engine.COMPILED)
+
+
+def fallback_warning(exc: UntraceableError) -> None:
+    """Warn that ``engine="fast"`` runs the reference engine, and why."""
+    warnings.warn(f"{exc}; running the reference engine", EngineFallbackWarning, stacklevel=3)
+
+
+def _first_bad(tau: np.ndarray, states: np.ndarray) -> tuple[int, str] | None:
+    """The first step whose torque (``"tau"``) or following state (``"state"``) is not finite."""
+    bad_tau = ~np.isfinite(tau).all(axis=0)
+    bad_x = ~np.isfinite(states).all(axis=0)
+    if not (bad_tau.any() or bad_x.any()):
+        return None
+    jt = int(np.argmax(bad_tau)) if bad_tau.any() else math.inf
+    jx = int(np.argmax(bad_x)) if bad_x.any() else math.inf
+    return (int(jt), "tau") if jt <= jx else (int(jx), "state")
+
+
+def roll(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: Any) -> None:
+    """Run ``n`` control steps of ``loaded.step`` from ``x0 = [q, ż, 0, p]`` in calls of
+    :data:`CHUNK` steps, filling ``record`` (the simulator's recorder) and calling ``tick(steps)``.
+
+    Raises:
+        SimulationError: If the torque or the state becomes non-finite (with its time).
+    """
+    prog = loaded.program
+    nq, h = prog.nq, prog.h
+    lay = prog.row.slots
+    x = np.asarray(x0, dtype=float)
+    i = 0
+    while i < n:
+        c = min(CHUNK, n - i)
+        key = (id(loaded.step), c)
+        r = _ROLLS.get(key)
+        if r is None or r.step is not loaded.step:  # (an id is reused once its function is gone)
+            r = _ROLLS[key] = _Roll(loaded.step, c)
+        r.x[:] = x
+        r.run()
+        X, rows = r.X.T, r.rows.T  # (nx, c) and (nrow, c) views of the column-major outputs
+        before = np.column_stack([x[: nq + h], X[: nq + h, : c - 1]])
+        tau = rows[lay["tau"][0] : lay["tau"][0] + h]
+        after = X[: nq + h]
+        bad = _first_bad(tau, after if i + c < n else after[:, : c - 1])
+        if bad is not None:
+            j, what = bad
+            t = (i + j) * dt
+            if what == "tau":
+                raise SimulationError(f"the controller's torque became non-finite at t = {t:.4f} s")
+            raise SimulationError(
+                f"the state became non-finite at t = {t + dt:.4f} s (step {i + j + 1} of {n - 1}); "
+                "try a smaller dt or lower gains"
+            )
+        record.q[i : i + c] = before[:nq].T
+        record.dz[i : i + c] = before[nq:].T
+        record.tau[i : i + c] = tau.T
+        record.tau_unlimited[i : i + c] = tau.T
+        for name in ("ee", "ee_error", "u_T"):
+            off, shape = lay[name]
+            getattr(record, name)[i : i + c] = rows[off : off + shape[0]].T
+        for name in ("heading_error", "damping", "task_error"):
+            getattr(record, name)[i : i + c] = rows[lay[name][0]]
+        x = X[:, c - 1].copy()
+        i += c
+        tick(c)
+
+
+class _Roll:
+    """``c`` steps in one buffered call: the input ``x`` and the outputs, preallocated."""
+
+    def __init__(self, step: ca.Function, c: int) -> None:
+        self.step = step
+        f = self.f = step.mapaccum(f"roll{c}", c)
+        self.x = np.zeros(f.nnz_in(0))
+        self.X = np.zeros((c, f.size1_out(0)))  # row k: column k of the (nx, c) output
+        self.rows = np.zeros((c, f.size1_out(1)))
+        self.buf, self.run = f.buffer()
+        self.buf.set_arg(0, memoryview(self.x))
+        self.buf.set_res(0, memoryview(self.X))
+        self.buf.set_res(1, memoryview(self.rows))
+
+
+class FastController:
+    """The fast engine's ``command`` in the simulator's loop, with the controller's own limiter
+    (a Python call) between it and the plant. It has the controller's ``step``, ``reset``,
+    ``reference`` and ``robot``.
+
+    Args:
+        controller: The numeric controller (its limiter and :meth:`Controller.output` are used).
+        loaded: Its loaded program.
+        p: The parameter vector.
+    """
+
+    def __init__(self, controller: Controller, loaded: Loaded, p: np.ndarray) -> None:
+        prog = loaded.program
+        self._controller = controller
+        self.robot: MobileManipulator = controller.robot
+        self.reference = controller.reference
+        self.limiter = controller.limiter
+        self._nq, self._h = prog.nq, prog.h
+        self._dt = float(prog.params.unpack(p)["dt"])
+        self._x = np.concatenate([np.zeros(prog.nq + prog.h + 1), p])
+        self._out = np.zeros(prog.outputs.size)
+        self._layout = prog.outputs
+        self._buf, self._run = loaded.command.buffer()
+        self._buf.set_arg(0, memoryview(self._x))
+        self._buf.set_res(0, memoryview(self._out))
+
+    def reset(self) -> None:
+        self._controller.reset()
+
+    def step(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
+        nq, h, x = self._nq, self._h, self._x
+        x[:nq], x[nq : nq + h], x[nq + h] = q, dz, round(t / self._dt)
+        self._run()
+        o = self._layout.unpack(self._out.copy())
+        terms = LawTerms(o["A_T"], o["A_N"], o["b"])
+        li = LimiterInput(
+            t,
+            q,
+            dz,
+            o["tau"],
+            terms,
+            o["ddx_d"],
+            o["feedback"],
+            o["u_N"],
+            o["M"],
+            o["Minv"],
+            o["CG"],
+            o["J"],
+            o["Jdot_dz"],
+        )
+        e = o["platform_e"]
+        c = Command(
+            li, o["u_T"], o["ee"], o["ee_error"], o["ee_rate_error"], (e[0], e[1], e[2]), float(o["damping"])
+        )
+        tau, active = li.tau, False
+        if self.limiter is not None:
+            tau, active = self.limiter.limit(li)
+        return self._controller.output(c, tau, active)
+
+
+class FastPlant:
+    """The ideal plant (RK4 on the reduced dynamics) as the fast engine's ``plant`` function.
+
+    Args:
+        robot: The robot (for :meth:`step` without a prediction).
+        loaded: The loaded program.
+        p: The parameter vector (its ``dt`` is the step length).
+    """
+
+    def __init__(self, robot: MobileManipulator, loaded: Loaded, p: np.ndarray) -> None:
+        prog = loaded.program
+        self.robot = robot
+        self._nq, self._h = prog.nq, prog.h
+        self._dt = float(prog.params.unpack(p)["dt"])
+        self._x = np.concatenate([np.zeros(prog.nq + prog.h + 1), p])
+        self._tau, self._ddz = np.zeros(prog.h), np.zeros(prog.h)
+        self._next = np.zeros(prog.nq + prog.h)
+        self._buf, self._run = loaded.plant.buffer()
+        for i, a in enumerate((self._x, self._tau, self._ddz)):
+            self._buf.set_arg(i, memoryview(a))
+        self._buf.set_res(0, memoryview(self._next))
+
+    def reset(self, q: np.ndarray, dz: np.ndarray) -> None:
+        self._x[: self._nq] = q
+        self._x[self._nq : self._nq + self._h] = dz
+
+    def step(self, tau: np.ndarray, dt: float) -> None:
+        q, dz = self.state()
+        M, CG = self.robot.mass_and_bias(q, dz)
+        self.step_predicted(tau, dt, np.linalg.solve(M, tau - CG))
+
+    def step_predicted(self, tau: np.ndarray, dt: float, ddz: np.ndarray) -> None:
+        if dt != self._dt:
+            raise ConfigError(f"this plant was compiled for dt = {self._dt} s, got dt = {dt} s")
+        self._tau[:], self._ddz[:] = tau, ddz
+        self._run()
+        self._x[: self._nq + self._h] = self._next
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        nq, h = self._nq, self._h
+        return self._x[:nq].copy(), self._x[nq : nq + h].copy()
