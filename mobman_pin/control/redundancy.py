@@ -150,7 +150,7 @@ def damped_inverse(W: np.ndarray, threshold: float = DEFAULT_DAMPING_THRESHOLD) 
         s1 = a * a + b * b + c * c + d * d
         det = o.fabs(a * d - b * c)
         smax = o.sqrt(0.5 * (s1 + o.sqrt(o.fmax(s1 * s1 - 4.0 * det * det, 0.0))))
-        smin = o.select(smax > 0.0, det / smax, 0.0)
+        smin = o.select(smax > 0.0, det / o.select(smax > 0.0, smax, 1.0), 0.0)
     else:
         sv = o.singular_values(W)
         smax, smin = o.vmax(sv), o.vmin(sv)
