@@ -52,6 +52,7 @@ nav:
       - mobman_pin.model.registry: api/model_registry.md
       - mobman_pin.model.source: api/model_source.md
       - mobman_pin.model.ground: api/model_ground.md
+      - mobman_pin.model.terms: api/model_terms.md
       - mobman_pin.model.symbolic: api/model_symbolic.md
       - mobman_pin.control.redundancy: api/control_redundancy.md
       - mobman_pin.control.task_space: api/control_task_space.md

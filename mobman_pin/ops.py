@@ -22,6 +22,7 @@ its results are bit for bit unchanged (tests/test_golden.py).
 
 from __future__ import annotations
 
+import functools
 import math
 from types import SimpleNamespace
 from typing import Any
@@ -50,6 +51,14 @@ def _np_select(c, a, b):
     return a if c else b
 
 
+@functools.lru_cache(maxsize=16)
+def _np_eye(n: int) -> np.ndarray:
+    """The identity (n, n), made once and read-only (the projectors' hot path)."""
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
+
+
 def _np_scale_rows(d, A):
     return d[:, None] * A
 
@@ -71,7 +80,7 @@ NUMERIC = SimpleNamespace(
     vmin=lambda v: float(v.min()),
     gather=lambda table, idx: [table[k] for k in idx],
     zeros=np.zeros,
-    eye=np.eye,
+    eye=_np_eye,
     inv=np.linalg.inv,
     scale_rows=_np_scale_rows,
     norm=lambda v: math.hypot(*v.tolist()),

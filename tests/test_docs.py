@@ -37,6 +37,7 @@ API_MODULES = (
     "mobman_pin.model.constraints",
     "mobman_pin.model.registry",
     "mobman_pin.model.ground",
+    "mobman_pin.model.terms",
     "mobman_pin.model.symbolic",
     "mobman_pin.control.redundancy",
     "mobman_pin.control.fuzzy",

@@ -12,7 +12,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ConfigError
-from ..model.robot import TASK_DIMS, MobileManipulator
+from ..model.robot import MobileManipulator
+from ..model.terms import TASK_DIMS
 from ..ops import ops_of
 from ..validation import non_negative
 from .limits import Limiter, LimiterInput
@@ -162,14 +163,8 @@ class Controller:
         u_T = ddx_d + fb
 
         cmd = self.platform_controller.command(q, dz, self.reference.platform(t))
-        if o.symbolic:
-            arm = -self.arm_damping * dz[2:] if self.arm_damping else o.zeros(robot.h - 2)
-            u_N = o.concat([cmd.u_wheels, arm])
-        else:
-            u_N = np.zeros(robot.h)
-            u_N[:2] = cmd.u_wheels
-            if self.arm_damping:
-                u_N[2:] = -self.arm_damping * dz[2:]
+        arm = -self.arm_damping * dz[2:] if self.arm_damping else o.zeros(robot.h - 2)
+        u_N = o.concat([cmd.u_wheels, arm])
         tau = law.terms.torque(u_T, u_N)
         limiter_input = LimiterInput(t, q, dz, tau, law.terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz)
         return Command(limiter_input, u_T, x_ee, e, de, cmd.e, law.resolution.damping)

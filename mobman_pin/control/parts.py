@@ -33,7 +33,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..model.robot import ControlTerms, MobileManipulator
+from ..model.robot import MobileManipulator
+from ..model.terms import ControlTerms
 from .backstepping import BacksteppingController, PlatformCommand
 from .fuzzy import FuzzyTaskController
 from .limits import Limiter, LimiterInput, LimitResult, QPLimiter, ScaleLimiter

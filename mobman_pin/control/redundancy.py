@@ -37,7 +37,6 @@ finite; ``Resolution.damping`` reports ``λ²``.
 
 from __future__ import annotations
 
-import functools
 import math
 from enum import Enum
 from typing import NamedTuple
@@ -45,7 +44,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import InputError
-from ..ops import ops_of
+from ..ops import NUMERIC, ops_of
 from ..validation import parse_enum
 
 __all__ = [
@@ -125,17 +124,6 @@ def torque_normalization(tau_limits) -> np.ndarray:
     return np.diag(lim)
 
 
-@functools.lru_cache(maxsize=16)
-def _identity(n: int) -> np.ndarray:
-    eye = np.eye(n)
-    eye.flags.writeable = False
-    return eye
-
-
-def _eye(n: int) -> np.ndarray:
-    return _identity(n)
-
-
 def damped_inverse(W: np.ndarray, threshold: float = DEFAULT_DAMPING_THRESHOLD) -> tuple[np.ndarray, float]:
     """``W⁻¹``, or ``(W + λ² I)⁻¹`` near a singularity (module docstring); returns it and ``λ²``.
 
@@ -181,7 +169,7 @@ def weighted_pseudo_inverse(
     Lam, lam2 = damped_inverse(J @ QJt, damping_threshold)
     Jbar = QJt @ Lam
     o = ops_of(J)
-    Nbar = (o.eye(J.shape[1]) if o.symbolic else _eye(J.shape[1])) - Jbar @ J
+    Nbar = o.eye(J.shape[1]) - Jbar @ J
     return Resolution(Jbar=Jbar, Nbar=Nbar, Qinv=Qinv, Lambda=Lam, damping=lam2)
 
 
@@ -206,7 +194,7 @@ def weight_inverse(
     w = as_weighting(weighting)
     o = ops_of(Minv)
     if w is Weighting.IDENTITY:
-        return o.eye(Minv.shape[0]) if o.symbolic else _eye(Minv.shape[0])
+        return o.eye(Minv.shape[0])
     if w is Weighting.INERTIA:
         return Minv
     L2 = limits_squared(tau_limits) if L2 is None else L2
@@ -219,7 +207,7 @@ def weight_matrix(weighting: Weighting | str, M: np.ndarray, tau_limits: np.ndar
     """``Q`` itself (for reports, tests and the QP limits): ``I``, ``M``, ``M L⁻²`` or ``M L⁻² M``."""
     w = as_weighting(weighting)
     if w is Weighting.IDENTITY:
-        return _eye(M.shape[0])
+        return NUMERIC.eye(M.shape[0])
     if w is Weighting.INERTIA:
         return M
     ML = M * (1.0 / limits_squared(tau_limits))[None, :]

@@ -32,7 +32,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ConfigError
-from ..model.robot import ControlTerms, MobileManipulator
+from ..model.robot import MobileManipulator
+from ..model.terms import ControlTerms
 from ..ops import ops_of
 from ..validation import parse_enum
 from .redundancy import (
