@@ -29,6 +29,7 @@ from mobman_pin.errors import ConfigError, SimulationError
 from mobman_pin.model.symbolic import SymbolicRobot, dynamic_parameters
 from mobman_pin.ops import NUMERIC, SYMBOLIC
 from mobman_pin.sim.engine import (
+    CompileError,
     Engine,
     EngineFallbackWarning,
     UntraceableError,
@@ -119,6 +120,27 @@ def test_inertias_are_parameters(paper_robot, payload):
     for name, g, want in zip(NAMES, got, _reference_model(heavy, q, dz, tau), strict=True):
         assert _rel(g, want) < 1e-12, name
     assert _rel(got[0], paper_robot.mass_and_bias(q, dz)[0]) > 1e-6  # the payload does matter
+
+
+def test_floor_wrench_matches_the_centroidal_ground_model(any_robot):
+    """Newton-Euler of the whole tree (the root joint's force) against GroundModel's centroidal
+    dynamics: the per-wheel forces at random motions."""
+    from mobman_pin.model.ground import GroundModel
+
+    sr = SymbolicRobot(any_robot)
+    q, dz, ddz = ca.SX.sym("q", any_robot.nq), ca.SX.sym("dz", any_robot.h), ca.SX.sym("a", any_robot.h)
+    f = ca.Function("w", [q, dz, ddz], [sr.floor_wrench(q, dz, ddz)])
+    ground = GroundModel(any_robot, supports=np.array([[-0.3, 0.0], [-0.3, 0.1]]))
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        qn, dzn, an = (
+            rng.normal(size=any_robot.nq),
+            rng.normal(size=any_robot.h),
+            rng.normal(size=any_robot.h),
+        )
+        want = ground.of_accelerations(qn, dzn, an).wheels
+        got = ground.wheel_forces(np.asarray(f(qn, dzn, an)).ravel())[0]
+        assert np.abs(got - want).max() <= 1e-10 * max(1.0, np.abs(want).max())
 
 
 # ------------------------------------------------------------------------------- the ops
@@ -320,6 +342,21 @@ def test_without_a_compiler_fast_runs_on_the_vm_and_compiled_refuses(monkeypatch
     with pytest.raises(ConfigError, match="C compiler"):
         mp.simulate(sc, engine="compiled")
     mp.simulate(sc, engine="fast")  # runs
+
+
+def test_a_failing_compiler_makes_fast_fall_back_to_the_vm(tmp_path, monkeypatch):
+    bad = tmp_path / "cc"
+    bad.write_text("#!/bin/sh\necho 'cc: internal error: no space' >&2\nexit 1\n")
+    bad.chmod(0o755)
+    monkeypatch.setenv("CC", str(bad))
+    monkeypatch.setenv("MOBMAN_PIN_CACHE", str(tmp_path / "cache"))
+    sc = mp.paper_scenario(duration=0.2)
+    ctrl = mp.build_controller(sc)
+    with pytest.warns(EngineFallbackWarning, match="no space.*VM"):
+        assert load_program(ctrl, 1, Engine.FAST, None, False).backend is Engine.VM
+    with pytest.raises(CompileError, match="no space"):
+        load_program(mp.build_controller(sc), 1, Engine.COMPILED, None, False)
+    assert not list((tmp_path / "cache" / "engine").glob("*.so"))
 
 
 _RACE = """

@@ -231,6 +231,20 @@ class GroundModel:
         wheels = np.array([[FR, Fy * share[0], NR], [FL, Fy * share[1], NL]])
         return GroundForces(wheels, np.asarray(f[5:], dtype=float))
 
+    def wheel_forces(self, W: np.ndarray) -> np.ndarray:
+        """Per-wheel forces (n, 2, 3) ``[longitudinal, lateral, normal]`` [N] of floor wrenches
+        ``W`` (n, 6) in the platform frame about ``o``: :meth:`forces_of` for many steps at once
+        (the lateral force shared in proportion to the loads; equally where they sum to ≤ 0)."""
+        W = np.asarray(W, dtype=float).reshape(-1, 6)
+        FR, FL, Fy, NR, NL = self._split(W.T)[:5]
+        total = NR + NL
+        loaded = total > 0
+        safe = np.where(loaded, total, 1.0)
+        out = np.empty((len(W), 2, 3))
+        out[:, 0] = np.column_stack([FR, Fy * np.where(loaded, NR / safe, 0.5), NR])
+        out[:, 1] = np.column_stack([FL, Fy * np.where(loaded, NL / safe, 0.5), NL])
+        return out
+
     def static_loads(self, q: np.ndarray) -> np.ndarray:
         """Normal loads ``[N_R, N_L, N_s…]`` [N] at rest at ``q``."""
         f = self.of_accelerations(q, np.zeros(self.robot.h), np.zeros(self.robot.h))

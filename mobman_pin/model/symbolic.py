@@ -31,7 +31,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ModelError
-from .robot import TASK_DIMS, ControlTerms, DynamicsRates, MobileManipulator
+from .robot import MobileManipulator
+from .terms import TASK_DIMS, ControlTerms, DynamicsRates
 
 __all__ = ["SymbolicRobot", "dynamic_parameters", "structure_key"]
 
@@ -165,10 +166,13 @@ class SymbolicRobot:
         robot: The robot; its model is read, never changed.
         inertia: The body inertias (:func:`dynamic_parameters`), an ``SX`` symbol to make them
             parameters or numbers (default: the model's own).
+        outline: Build :meth:`constrained_acceleration` as a call of one shared function (for
+            generated C) rather than inline (for the VM).
     """
 
-    def __init__(self, robot: MobileManipulator, inertia: Any = None) -> None:
+    def __init__(self, robot: MobileManipulator, inertia: Any = None, *, outline: bool = False) -> None:
         self.robot = robot
+        self.outline = bool(outline)
         self.h, self.nq, self.n_arm = robot.h, robot.nq, robot.n_arm
         self.geometry = robot.geometry
         self.name = robot.name
@@ -180,6 +184,7 @@ class SymbolicRobot:
         self._ee_R, self._ee_p = f.placement.rotation.copy(), f.placement.translation.copy()
         self._B = robot.geometry.body_twist_map()
         self._cache: dict = {}
+        self._accel: ca.Function | None = None
 
     # ---- joint motion ------------------------------------------------------------------------
     def _placements(self, q) -> list:
@@ -213,8 +218,9 @@ class SymbolicRobot:
             return ca.SX.zeros(3), ca.DM(j.axis) * z[j.coord]
         return ca.DM(j.axis) * z[j.coord], ca.SX.zeros(3)
 
-    def _rnea(self, q, dz, ddz, gravity: bool):
-        """``S_pinᵀ rnea(q, S_pin ż, S_pin z̈)`` (h,), with or without gravity."""
+    def _rnea(self, q, dz, ddz, gravity: bool, root: bool = False):
+        """``S_pinᵀ rnea(q, S_pin ż, S_pin z̈)`` (h,), with or without gravity; with ``root``, the
+        spatial force ``(f, n)`` (6,) the world exerts through the planar root joint instead."""
         joints, pi = self._joints, self.inertia
         place = self._placements(q)
         n = len(joints)
@@ -245,6 +251,8 @@ class SymbolicRobot:
             j = joints[i]
             f, nn = frc[i]
             if j.kind == "planar":
+                if root:
+                    return ca.vertcat(f, nn)
                 planar = ca.vertcat(f[0], f[1], nn[2])
             elif j.coord >= 0:
                 tau[j.coord] = ca.dot(ca.DM(j.axis), nn if j.kind == "revolute" else f)
@@ -305,10 +313,40 @@ class SymbolicRobot:
             self._cache[key] = (M, self._rnea(q, dz, zero, True), q, dz)
         return self._cache[key][:2]
 
+    def floor_wrench(self, q, dz, ddz):
+        """The floor's wrench on the robot ``[Σ F, Σ (p − o) × F]`` (6,) [N, N·m] for the motion
+        ``(q, ż, z̈)``: the root joint's force in its own frame, the platform frame about its
+        origin ``o`` on the ground (what :class:`~mobman_pin.model.ground.GroundModel` computes
+        from the centroidal dynamics; the same number by Newton-Euler for the whole tree).
+
+        Raises:
+            ModelError: If the planar joint's placement is not the identity (the platform frame
+                would not be the joint's).
+        """
+        planar = next(j for j in self._joints if j.kind == "planar")
+        if not (np.allclose(planar.R0, np.eye(3), atol=0) and not planar.p0.any()):
+            raise ModelError(f"the planar root joint of {self.name!r} has a placement: no floor wrench")
+        return self._rnea(q, dz, ddz, True, root=True)
+
     def constrained_acceleration(self, q, dz, tau):
-        """``z̈ = M⁻¹ (τ − C − G)`` (h,): the constrained dynamics reduced onto ``ż``."""
-        M, CG = self.mass_and_bias(q, dz)
-        return ca.solve(M, tau - CG)
+        """``z̈ = M⁻¹ (τ − C − G)`` (h,): the constrained dynamics reduced onto ``ż``.
+
+        With ``outline``, a call of one CasADi function ``(q, ż, τ, inertias) → z̈`` kept out of
+        line (``never_inline``): the plant's RK4 stages and the ground forces share one copy of
+        its code, which halves the generated C of the larger robots and their compile time (on
+        CasADi's VM the calls cost more than they save: there it is inlined).
+        """
+        if not self.outline:
+            M, CG = self.mass_and_bias(q, dz)
+            return ca.solve(M, tau - CG)
+        if self._accel is None:
+            qs, dzs, ts = ca.SX.sym("q", self.nq), ca.SX.sym("dz", self.h), ca.SX.sym("tau", self.h)
+            pi = ca.SX.sym("inertia", dynamic_parameters(self.robot).size)
+            M, CG = SymbolicRobot(self.robot, pi).mass_and_bias(qs, dzs)
+            self._accel = ca.Function(
+                "mobman_accel", [qs, dzs, ts, pi], [ca.solve(M, ts - CG)], {"never_inline": True, "cse": True}
+            )
+        return self._accel(q, dz, tau, self.inertia)
 
     def _task(self, q, dz, task_dim: int):
         key = ("task", id(q), id(dz), task_dim)

@@ -70,6 +70,9 @@ class SimulationResult:
             for a robot built in code.
         diagnostics: What the plant reported at every step (``Plant.diagnostics``), name → (N, …).
         robot: The robot the run used (in memory only: not saved; see :meth:`resolve_robot`).
+        floor_wrench: The floor's wrench on the robot (N, 6) ``[Σ F, Σ (p − o) × F]`` [N, N·m]
+            in the platform frame, as the fast engine computed it with the run (the ideal model's,
+            under each step's torque); in memory only, ``None`` otherwise.
     """
 
     t: np.ndarray
@@ -92,6 +95,7 @@ class SimulationResult:
     robot_source: RobotSource | None = None
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     robot: MobileManipulator | None = field(default=None, repr=False)
+    floor_wrench: np.ndarray | None = field(default=None, repr=False)
 
     @functools.cached_property
     def ground_forces(self) -> np.ndarray:
@@ -101,11 +105,13 @@ class SimulationResult:
         Measured by the plant when it reports them (``diagnostics["ground_forces"]``, e.g. MuJoCo's
         contact forces); otherwise those the ideal model needs for the recorded motion
         (:class:`~mobman_pin.model.ground.GroundModel`, at each step's state and torque), computed
-        on first use.
+        on first use — from :attr:`floor_wrench` when the fast engine computed it with the run.
         """
         if "ground_forces" in self.diagnostics:
             return self.diagnostics["ground_forces"]
         model = GroundModel(self.resolve_robot())
+        if self.floor_wrench is not None:
+            return model.wheel_forces(self.floor_wrench)
         out = np.empty((self.t.size, 2, 3))
         for i in range(self.t.size):
             out[i] = model.forces(self.q[i], self.dz[i], self.tau[i]).wheels

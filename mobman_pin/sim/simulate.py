@@ -25,7 +25,7 @@ from .engine import (
     parameter_vector,
     roll,
 )
-from .engine.runner import fallback_warning
+from .engine.runner import fallback_warning, floor_wrenches
 from .plant import IdealPlant, Plant
 from .result import SimulationResult
 from .scenario import Scenario
@@ -63,6 +63,8 @@ class _Recorder:
         self.heading_error, self.damping, self.task_error = np.empty(n), np.empty(n), np.empty(n)
         self.limit_active = np.zeros(n, dtype=bool)
         self.diagnostics: dict[str, list] = {}
+        #: The floor's wrench (n, 6) when the fast engine computes it with the step, else None.
+        self.floor_wrench: np.ndarray | None = None
 
     def record(self, i: int, q, dz, out) -> None:
         self.q[i], self.dz[i] = q, dz
@@ -208,6 +210,8 @@ def simulate(
         bar.close()
     wall = time.perf_counter() - start
     assert rec is not None
+    if loaded is not None and loaded.ground is not None and "ground_forces" not in rec.diagnostics:
+        rec.floor_wrench = floor_wrenches(loaded, rec.q, rec.dz, rec.tau, p)
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
 
 
@@ -230,6 +234,8 @@ def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> Sim
     n = scenario.n_steps + 1
     t_arr = scenario.dt * np.arange(n)
     rec = _Recorder(n, robot.nq, robot.h, loaded.program.row.slots["ee"][1][0])
+    if "floor_wrench" in loaded.program.row.slots:
+        rec.floor_wrench = np.empty((n, 6))
     bar = Progress(n, scenario.label, "step", enabled=progress)
     start = time.perf_counter()
     try:
@@ -261,5 +267,6 @@ def _result(scenario, robot, reference, rec, t_arr, lim, wall) -> SimulationResu
         wall_time=wall,
         robot_source=robot.source,
         diagnostics={k: np.stack(v) for k, v in rec.diagnostics.items()},
+        floor_wrench=rec.floor_wrench,
         robot=robot,
     )

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ...control.controller import Controller
-from ...errors import MobmanError
+from ...errors import MobmanError, ModelError
 from ...model.symbolic import SymbolicRobot, dynamic_parameters
 from ..plant import rk4_step
 
@@ -98,6 +98,9 @@ class Program(NamedTuple):
         step: ``x → (x⁺, row)`` (control and plant, no limiter).
         command: ``x → c`` (the law's torque and the limiter's terms, :attr:`outputs` layout).
         plant: ``(x, τ, z̈₀) → x⁺``.
+        ground: ``(x, τ) → W``, the floor's wrench (6,) the ideal model needs under ``τ``
+            (:meth:`~mobman_pin.model.symbolic.SymbolicRobot.floor_wrench`), or ``None`` (the
+            robot's root joint has a placement); ``step``'s row holds it too.
         params: The parameter layout (names and shapes).
         outputs: The layout of ``command``'s output.
         row: The layout of ``step``'s row.
@@ -107,16 +110,13 @@ class Program(NamedTuple):
     step: ca.Function
     command: ca.Function
     plant: ca.Function
+    ground: ca.Function | None
     params: Layout
     outputs: Layout
     row: Layout
     nq: int
     h: int
     m: int
-
-    @property
-    def nx(self) -> int:
-        return self.nq + self.h + 1 + self.params.size
 
 
 def _parameters(part: Any) -> dict[str, Any] | None:
@@ -168,8 +168,11 @@ def _lift(name: str, part: Any, layout: Layout) -> Any:
     return _Guard(name, part.with_parameters(symbols))
 
 
-def build_program(controller: Controller, substeps: int = 1) -> Program:
+def build_program(controller: Controller, substeps: int = 1, outline: bool = False) -> Program:
     """Trace ``controller`` (with its robot and parts) into the fast engine's functions.
+
+    ``outline``: the accelerations of the plant's stages as calls of one shared function (smaller
+    generated C; :class:`~mobman_pin.model.symbolic.SymbolicRobot`), for a compiled program.
 
     Raises:
         UntraceableError: If a part's methods do not work on CasADi expressions (the message names it).
@@ -180,7 +183,7 @@ def build_program(controller: Controller, substeps: int = 1) -> Program:
     dt = params.add("dt", ())
     inertia = params.add("robot.inertia", dynamic_parameters(robot).shape)
     lifted = {name: _lift(name, getattr(controller, name), params) for name in TRACED_PARTS}
-    sym_robot = SymbolicRobot(robot, inertia)
+    sym_robot = SymbolicRobot(robot, inertia, outline=outline)
     sym = Controller(
         sym_robot,  # type: ignore[arg-type]
         **lifted,
@@ -213,6 +216,10 @@ def build_program(controller: Controller, substeps: int = 1) -> Program:
         "damping": out.damping,
         "task_error": out.task_error,
     }
+    try:
+        row_items["floor_wrench"] = sym_robot.floor_wrench(q, dz, out.ddz)
+    except ModelError:
+        pass  # the ground forces are then computed from the recorded motion
     opts = {"cse": True}
     step = ca.Function(
         "mobman_step", [x], [ca.densify(ca.vertcat(qn, dzn, k + 1.0, p)), _flat(row, row_items)], opts
@@ -242,7 +249,11 @@ def build_program(controller: Controller, substeps: int = 1) -> Program:
     tau_in, ddz_in = ca.SX.sym("tau", h), ca.SX.sym("ddz", h)
     qp, dzp = advance(tau_in, ddz_in)
     plant = ca.Function("mobman_plant", [x, tau_in, ddz_in], [ca.densify(ca.vertcat(qp, dzp))], opts)
-    return Program(step, command, plant, params, outputs, row, nq, h, m)
+    ground = None
+    if "floor_wrench" in row_items:
+        W = sym_robot.floor_wrench(q, dz, sym_robot.constrained_acceleration(q, dz, tau_in))
+        ground = ca.Function("mobman_ground", [x, tau_in], [ca.densify(W)], opts)
+    return Program(step, command, plant, ground, params, outputs, row, nq, h, m)
 
 
 def _flat(layout: Layout, items: dict[str, Any]) -> Any:

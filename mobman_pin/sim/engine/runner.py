@@ -19,7 +19,7 @@ from ...errors import ConfigError, SimulationError
 from ...model.robot import MobileManipulator
 from ...model.symbolic import structure_key
 from ...validation import parse_enum
-from .compiler import compiled_functions, find_compiler
+from .compiler import CompileError, compiled_functions, find_compiler
 from .program import Program, UntraceableError, build_program
 
 __all__ = [
@@ -32,6 +32,7 @@ __all__ = [
     "Loaded",
     "default_engine",
     "fallback_warning",
+    "floor_wrenches",
     "load_program",
     "program_key",
     "roll",
@@ -65,7 +66,8 @@ def default_engine() -> Engine:
 
 
 class EngineFallbackWarning(UserWarning):
-    """``engine="fast"`` could not trace a part and ran the reference engine instead."""
+    """``engine="fast"`` fell back: to the reference engine (a part it cannot trace), or to the VM
+    (the C compiler failed)."""
 
 
 class Loaded(NamedTuple):
@@ -75,6 +77,7 @@ class Loaded(NamedTuple):
     step: ca.Function
     command: ca.Function
     plant: ca.Function
+    ground: ca.Function | None
     backend: Engine
 
 
@@ -107,29 +110,44 @@ def load_program(
     Raises:
         UntraceableError: If a part cannot be traced.
         ConfigError: For ``engine="compiled"`` without a C compiler.
+        CompileError: If the compiler fails with ``engine="compiled"`` (``"fast"`` then warns
+            and runs on the VM).
     """
-    key = program_key(controller, substeps, structure)
-    program = _PROGRAMS.get(key) if key is not None else None
-    if program is None:
-        program = build_program(controller, substeps)
-        if key is not None:
-            _PROGRAMS[key] = program
     compiler = find_compiler() if engine is not Engine.VM else None
     if engine is Engine.COMPILED and compiler is None:
         raise ConfigError(
             "engine='compiled' needs a C compiler and none was found (set CC, or install gcc); "
             "engine='vm' or 'fast' run without one"
         )
+    outline = compiler is not None
+    key = program_key(controller, substeps, structure)
+    key = None if key is None else (*key, outline)
+    program = _PROGRAMS.get(key) if key is not None else None
+    if program is None:
+        program = build_program(controller, substeps, outline)
+        if key is not None:
+            _PROGRAMS[key] = program
     names = ("command", "plant") if limited else ("step",)
-    fns = {"step": program.step, "command": program.command, "plant": program.plant}
+    if limited and program.ground is not None:
+        names += ("ground",)
+    fns = {"step": program.step, "command": program.command, "plant": program.plant, "ground": program.ground}
+    vm = Loaded(program, program.step, program.command, program.plant, program.ground, Engine.VM)
     if compiler is None:
-        return Loaded(program, program.step, program.command, program.plant, Engine.VM)
+        return vm
     lkey = (id(program), names)
     hit = _LOADED.get(lkey)
     if hit is None or hit[0] is not program:
-        hit = _LOADED[lkey] = (program, tuple(compiled_functions([fns[n] for n in names], compiler)[0]))
+        try:
+            hit = _LOADED[lkey] = (program, tuple(compiled_functions([fns[n] for n in names], compiler)[0]))
+        except CompileError as exc:
+            if engine is not Engine.FAST:
+                raise
+            warnings.warn(
+                f"{exc}; running the fast engine on CasADi's VM", EngineFallbackWarning, stacklevel=3
+            )
+            return vm
     fns.update(zip(names, hit[1], strict=True))
-    return Loaded(program, fns["step"], fns["command"], fns["plant"], Engine.COMPILED)
+    return Loaded(program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.COMPILED)
 
 
 def fallback_warning(exc: UntraceableError) -> None:
@@ -191,9 +209,39 @@ def roll(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: A
             getattr(record, name)[i : i + c] = rows[off : off + shape[0]].T
         for name in ("heading_error", "damping", "task_error"):
             getattr(record, name)[i : i + c] = rows[lay[name][0]]
+        if record.floor_wrench is not None:
+            off = lay["floor_wrench"][0]
+            record.floor_wrench[i : i + c] = rows[off : off + 6].T
         x = X[:, c - 1].copy()
         i += c
         tick(c)
+
+
+def floor_wrenches(
+    loaded: Loaded, q: np.ndarray, dz: np.ndarray, tau: np.ndarray, p: np.ndarray
+) -> np.ndarray:
+    """The ideal model's floor wrench (N, 6) at each recorded ``(q, ż, τ)``, :data:`CHUNK` steps
+    per buffered call of the mapped ``ground`` function."""
+    n, nz = len(q), q.shape[1] + dz.shape[1]
+    key = (id(loaded.ground), "ground")
+    hit = _ROLLS.get(key)
+    if hit is None or hit[0] is not loaded.ground:
+        f = loaded.ground.map(CHUNK)
+        X, T, W = np.zeros((CHUNK, f.size1_in(0))), np.zeros((CHUNK, f.size1_in(1))), np.zeros((CHUNK, 6))
+        buf, run = f.buffer()
+        for i, a in enumerate((X, T)):
+            buf.set_arg(i, memoryview(a))
+        buf.set_res(0, memoryview(W))
+        hit = _ROLLS[key] = (loaded.ground, (buf, run, X, T, W))
+    _, (_, run, X, T, W) = hit
+    X[:, nz + 1 :] = p
+    out = np.empty((n, 6))
+    for i in range(0, n, CHUNK):
+        c = min(CHUNK, n - i)
+        X[:c, : q.shape[1]], X[:c, q.shape[1] : nz], T[:c] = q[i : i + c], dz[i : i + c], tau[i : i + c]
+        run()
+        out[i : i + c] = W[:c]
+    return out
 
 
 class _Roll:
@@ -236,34 +284,33 @@ class FastController:
         self._buf, self._run = loaded.command.buffer()
         self._buf.set_arg(0, memoryview(self._x))
         self._buf.set_res(0, memoryview(self._out))
+        # Views of the output buffer, made once: each call of the command refreshes them.
+        self._views = self._layout.unpack(self._out)
+        self._terms = LawTerms(self._views["A_T"], self._views["A_N"], self._views["b"])
+        self._damping = self._layout.slots["damping"][0]
 
     def reset(self) -> None:
         self._controller.reset()
 
     def step(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
+        """The controller's step; its arrays are views of one buffer, valid until the next step
+        (the simulator records them at once)."""
         nq, h, x = self._nq, self._h, self._x
         x[:nq], x[nq : nq + h], x[nq + h] = q, dz, round(t / self._dt)
         self._run()
-        o = self._layout.unpack(self._out.copy())
-        terms = LawTerms(o["A_T"], o["A_N"], o["b"])
+        o, e = self._views, self._views["platform_e"]
         li = LimiterInput(
-            t,
-            q,
-            dz,
-            o["tau"],
-            terms,
-            o["ddx_d"],
-            o["feedback"],
-            o["u_N"],
-            o["M"],
-            o["Minv"],
-            o["CG"],
-            o["J"],
-            o["Jdot_dz"],
-        )
-        e = o["platform_e"]
+            t, q, dz, o["tau"], self._terms, o["ddx_d"], o["feedback"], o["u_N"], o["M"], o["Minv"], o["CG"],
+            o["J"], o["Jdot_dz"],
+        )  # fmt: skip
         c = Command(
-            li, o["u_T"], o["ee"], o["ee_error"], o["ee_rate_error"], (e[0], e[1], e[2]), float(o["damping"])
+            li,
+            o["u_T"],
+            o["ee"],
+            o["ee_error"],
+            o["ee_rate_error"],
+            (e[0], e[1], e[2]),
+            self._out[self._damping],
         )
         tau, active = li.tau, False
         if self.limiter is not None:
