@@ -18,7 +18,7 @@ from mobman_pin import build_controller, initial_state, load_robot
 #: (description, numerator benchmark, denominator benchmark, bound, "<=" or ">=")
 TARGETS = [
     (
-        "closed-loop step (controller + RK4 plant) / floor",
+        "reference engine step (controller + RK4 plant) / floor (first round; the fast engine's below)",
         "test_closed_loop_step[paper]",
         "test_floor_step",
         1.2,
