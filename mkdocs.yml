@@ -3,7 +3,7 @@
 #   mkdocs build --strict        # -> site/ (open site/index.html, works offline from file://)
 #   mkdocs serve                 # live preview on http://127.0.0.1:8000
 # Nothing is fetched from the network at build or view time: no web fonts, no CDN scripts,
-# no object inventories; equations are plain Unicode text.
+# no object inventories; equations are LaTeX typeset as MathML at build time (docs/hooks/mathml.py).
 site_name: mobman_pin
 site_description: >-
   Dynamics and control of nonholonomic mobile manipulators on Pinocchio: a reproduction of
@@ -28,6 +28,11 @@ validation:
 # Working notes of the developers; kept in the repository, not part of the site's navigation.
 exclude_docs: |
   /griffe_rst.py
+  /hooks/
+
+# LaTeX math ($$ … $$ blocks, \( … \) inline) → MathML when the site is built: offline, no script.
+hooks:
+  - docs/hooks/mathml.py
 
 nav:
   - Home: index.md
@@ -83,6 +88,8 @@ nav:
       - mobman_pin.viz.html: api/viz_html.md
       - mobman_pin.viz.scene: api/viz_scene.md
       - mobman_pin.viz.page: api/viz_page.md
+      - mobman_pin.settings: api/settings.md
+      - mobman_pin.version: api/version.md
       - mobman_pin.validation: api/validation.md
       - mobman_pin.files: api/files.md
       - mobman_pin.progress: api/progress.md

@@ -44,8 +44,7 @@ from .sim import (
     torque_limits,
 )
 from .studies import sweep
-
-__version__ = "0.2.0"
+from .version import __version__ as __version__
 
 __all__ = [
     "ENGINES",

@@ -4,23 +4,23 @@ from __future__ import annotations
 
 import argparse
 import ast
+import signal
 import sys
+import threading
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
-from .control.limits import LimitMechanism
-from .control.redundancy import WEIGHTINGS
-from .control.task_space import CONTROL_LAWS
-from .errors import ConfigError, MobmanError
-from .files import MANIFEST, finish_run_folder
+from .errors import ConfigError, MobmanError, MobmanWarning
+from .files import LOCK_NAME, MANIFEST, FolderLock, finish_run_folder, remove_temporaries
 from .model.registry import robot_names
-from .sim.configs import PlantKind
+from .settings import Limits, Setting
 from .sim.engine import ENGINES
+from .sim.scenario import SETTINGS
 from .studies.builtin import STUDIES
+from .version import __version__
 
 __all__ = ["main"]
-
-_LIMITS = ("none", *(m.value for m in LimitMechanism))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -28,6 +28,9 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    #: The subcommands' parsers, by name (the top-level parser's).
+    commands: dict[str, argparse.ArgumentParser]
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -44,12 +47,17 @@ def _fmt(prog):
 
 
 class _OutDir:
-    """The output folder of a command: created when the run starts (after every check), removed
-    again if the run fails and leaves it empty; :meth:`finish` keeps exactly this run's files."""
+    """The output folder of a command: created when the run starts (after every check) and locked
+    for the run (a second run into it is refused); the temporary files of an interrupted earlier
+    run are removed, and so are this run's own if it fails; a folder the failed run created is
+    removed again if it is left empty. :meth:`finish` keeps exactly this run's files."""
 
     def __init__(self, path: str) -> None:
+        if not str(path).strip():
+            raise ConfigError("--out must name a folder, got an empty path")
         self.path = Path(path)
         self._created = False
+        self._lock = FolderLock(self.path)
 
     def __enter__(self) -> Path:
         p = self.path
@@ -63,9 +71,18 @@ class _OutDir:
             probe.unlink()
         except OSError as exc:
             raise MobmanError(f"cannot write into output folder {str(p)!r}: {exc.strerror or exc}") from None
+        try:
+            self._lock.acquire()
+        except MobmanError:
+            self._created = False  # not ours to remove
+            raise
+        remove_temporaries(p)
         return p
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            remove_temporaries(self.path)
+        self._lock.release()
         if exc_type is not None and self._created:
             try:
                 self.path.rmdir()  # only if the failed run left it empty
@@ -92,13 +109,35 @@ def _parse_set(items: Sequence[str]) -> dict:
     return out
 
 
+def _setting_help(setting: Setting) -> str:
+    unit = f" [{setting.unit}]" if setting.unit else ""
+    return f"{setting.doc}{unit}"
+
+
+def _add_setting_option(p: argparse.ArgumentParser, setting: Setting) -> None:
+    """The command-line option of a setting, from its declaration (mobman_pin.settings)."""
+    check = setting.check
+    choices = check.choices()
+    kwargs: dict = {"default": None, "help": _setting_help(setting) + " (default: the scenario's)"}
+    if choices is not None:
+        kwargs["choices"] = choices
+    else:
+        kwargs["metavar"] = (setting.unit or "VALUE").replace("·", "").replace("/", "_").upper()
+        if check.cli_type is not None:
+            kwargs["type"] = check.cli_type
+    if isinstance(getattr(check, "inner", check), Limits):
+        kwargs["nargs"] = "+"
+    p.add_argument(setting.flag, dest=setting.name, **kwargs)
+
+
 def _add_common_run_options(p: argparse.ArgumentParser) -> None:
+    duration = SETTINGS["duration"]
     p.add_argument(
-        "--duration",
+        duration.flag,
         type=float,
         default=None,
         metavar="S",
-        help="simulated time [s] (default: the paper's 20 s)",
+        help=f"{_setting_help(duration)} (default: the paper's 20 s)",
     )
     p.add_argument(
         "--engine",
@@ -119,8 +158,6 @@ def _build_parser() -> argparse.ArgumentParser:
         ),
         formatter_class=_fmt,
     )
-    from . import __version__
-
     parser.add_argument("--version", action="version", version=f"mobman-pin {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
@@ -131,57 +168,9 @@ def _build_parser() -> argparse.ArgumentParser:
         description="Run one closed-loop simulation of the paper's scenario.",
     )
     s.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
-    s.add_argument(
-        "--robot", choices=robot_names(), default="paper", help="robot model (the registry's names)"
-    )
-    s.add_argument(
-        "--weighting",
-        choices=WEIGHTINGS,
-        default="inertia",
-        help="pseudo-inverse weighting of eq. 13: identity (J#), inertia (Q=M), paper (Q=ML⁻²), "
-        "torque (Q=ML⁻²M)",
-    )
-    s.add_argument(
-        "--law",
-        choices=CONTROL_LAWS,
-        default="eq17",
-        help="control law: the paper's eq. 17, or τ = M[J̄(u_T − J̇ż) + N̄u_N] + C + G",
-    )
-    s.add_argument(
-        "--limits",
-        choices=_LIMITS,
-        default="none",
-        help="hard torque-limit mechanism (none: the paper's, torques unbounded)",
-    )
-    s.add_argument("--dt", type=float, default=None, metavar="S", help="control period [s] (default 0.001)")
-    s.add_argument(
-        "--tau-limit",
-        type=float,
-        nargs="+",
-        default=None,
-        metavar="NM",
-        help="torque limits [N·m]: one for every joint, or one per joint (default: the URDF's)",
-    )
-    s.add_argument(
-        "--plant",
-        choices=[k.value for k in PlantKind],
-        default="ideal",
-        help="what the torques act on: the ideal model (wheels never slip) or MuJoCo (real ground)",
-    )
-    s.add_argument(
-        "--ground-friction",
-        type=float,
-        default=None,
-        metavar="MU",
-        help="friction coefficient of the tyre-floor contact (MuJoCo plant; default 1.0)",
-    )
-    s.add_argument(
-        "--traction-limit",
-        type=float,
-        default=None,
-        metavar="MU",
-        help="friction coefficient the controller may ask of the floor (needs --limits qp; default: none)",
-    )
+    for name, setting in SETTINGS.items():
+        if setting.flag is not None and name != "duration":  # --duration: a common run option
+            _add_setting_option(s, setting)
     s.add_argument(
         "--set",
         action="append",
@@ -215,7 +204,13 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     _add_common_run_options(r)
 
-    i = sub.add_parser("info", help="print a robot model's summary", formatter_class=_fmt)
+    i = sub.add_parser(
+        "info",
+        help="print a robot model's summary",
+        formatter_class=_fmt,
+        description="Print a robot model's summary: its coordinates, feasible velocities, wheel "
+        "geometry and torque limits.",
+    )
     i.add_argument("--robot", choices=robot_names(), default="paper", help="robot model")
 
     w = sub.add_parser(
@@ -236,6 +231,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "--workers", type=int, default=None, metavar="N", help="local worker processes (default: all cores)"
     )
     _add_common_run_options(w)
+    parser.commands = dict(sub.choices)
     return parser
 
 
@@ -253,19 +249,8 @@ def _info(args) -> int:
     return 0
 
 
-#: Options of ``simulate`` that set a scenario parameter, and that parameter's flat name.
-_OWN_OPTIONS = {
-    "robot": "--robot",
-    "weighting": "--weighting",
-    "control_law": "--law",
-    "limits": "--limits",
-    "duration": "--duration",
-    "dt": "--dt",
-    "tau_limits": "--tau-limit",
-    "plant": "--plant",
-    "ground_friction": "--ground-friction",
-    "traction_limit": "--traction-limit",
-}
+#: Flat names the ``simulate`` command sets with an option of its own, and that option.
+_OWN_OPTIONS = {name: st.flag for name, st in SETTINGS.items() if st.flag is not None}
 
 
 def _simulate_scenario(args):
@@ -276,27 +261,38 @@ def _simulate_scenario(args):
     clash = sorted(set(over) & set(_OWN_OPTIONS))
     if clash:
         raise ConfigError(f"use {_OWN_OPTIONS[clash[0]]} instead of --set {clash[0]}=...")
-    over["robot"] = args.robot
-    over["control_law"] = args.law
-    over["limits"] = None if args.limits == "none" else args.limits
-    if args.tau_limit is not None:
-        over["tau_limits"] = args.tau_limit[0] if len(args.tau_limit) == 1 else tuple(args.tau_limit)
-    over["plant"] = args.plant
-    for name, value in (
-        ("duration", args.duration),
-        ("dt", args.dt),
-        ("ground_friction", args.ground_friction),
-        ("traction_limit", args.traction_limit),
-    ):
+    for name in _OWN_OPTIONS:
+        value = getattr(args, name)
+        if isinstance(value, list):  # nargs="+": one value for every joint, or one per joint
+            value = value[0] if len(value) == 1 else tuple(value)
         if value is not None:
             over[name] = value
+    weighting = over.pop("weighting", "inertia")
     # TIAGo follows its own 3D path (tiago_scenario); any other robot the paper's planar one.
-    make = tiago_scenario if args.robot == "tiago" else paper_scenario
-    scenario = make(args.weighting, **over)
+    make = tiago_scenario if over.get("robot") == "tiago" else paper_scenario
+    scenario = make(weighting, **over)
+    _check_effective(scenario, over)
     # Does it fit the robot? (before any folder is created or any work is done)
     torque_limits(scenario)
     initial_state(scenario)
     return scenario
+
+
+def _check_effective(scenario, over: dict) -> None:
+    """ConfigError for a setting given where it has no effect (``--ground-friction`` on the ideal plant)."""
+    for name in over:
+        only = SETTINGS[name].only if name in SETTINGS else None
+        if only is not None and scenario.get(only[0]) != only[1]:
+            flag = _OWN_OPTIONS.get(name, f"--set {name}")
+            value = only[1].value if hasattr(only[1], "value") else only[1]
+            raise ConfigError(
+                f"{flag} applies only with {only[0]}={value!r} (add {_OWN_OPTIONS.get(only[0], only[0])} "
+                f"{value}); this scenario has {only[0]}={_plain(scenario.get(only[0]))!r}"
+            )
+
+
+def _plain(value):
+    return value.value if hasattr(value, "value") else value
 
 
 def _simulate(args) -> int:
@@ -345,11 +341,11 @@ def _reproduce(args) -> int:
             log=log,
             engine=args.engine,
         )
-        folder.finish([p for p in out.rglob("*") if p.is_file() and p.name != MANIFEST])
+        folder.finish([p for p in out.rglob("*") if p.is_file() and p.name not in (MANIFEST, LOCK_NAME)])
     if not args.quiet:
         claims = (out / "claims.md").read_text(encoding="utf-8")
         print(claims)
-        n_claims = sum(1 for line in claims.splitlines()[2:] if line.startswith("|"))
+        n_claims = sum(1 for line in claims.splitlines() if line.startswith("|")) - 2  # less the header
         ok = sum("status" not in m for m in metrics.values())
         print(
             f"wrote {len(metrics)} runs ({ok} finished), {n_claims} claims in claims.md and claims.csv, "
@@ -383,24 +379,57 @@ def _sweep(args) -> int:
     return 0
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, so that it ends as on Ctrl-C: files whole or absent."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise _Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``mobman-pin``; returns the exit status."""
     parser = _build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
     if args.command is None:
+        if extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
         parser.print_help()
         return 2
+    if extra:
+        parser.commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     handler = {"info": _info, "simulate": _simulate, "reproduce": _reproduce, "sweep": _sweep}[args.command]
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        return handler(args)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore" if getattr(args, "quiet", False) else "always", MobmanWarning)
+            warnings.showwarning = _one_line_warning(args.command)
+            return handler(args)
     except MobmanError as exc:
         print(f"mobman-pin {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(
-            f"mobman-pin {args.command}: interrupted; files are written whole or not at all", file=sys.stderr
-        )
-        return 130
+    except KeyboardInterrupt as exc:
+        how = "terminated (SIGTERM)" if isinstance(exc, _Terminated) else "interrupted"
+        print(f"mobman-pin {args.command}: {how}; files are written whole or not at all", file=sys.stderr)
+        return 128 + signal.SIGTERM if isinstance(exc, _Terminated) else 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _one_line_warning(command: str):
+    """``warnings.showwarning`` for the command line: the package's warnings as one line each."""
+    default = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, MobmanWarning):
+            print(f"mobman-pin {command}: warning: {message}", file=sys.stderr, flush=True)
+        else:
+            default(message, category, filename, lineno, file, line)
+
+    return show
 
 
 if __name__ == "__main__":  # pragma: no cover

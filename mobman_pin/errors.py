@@ -11,6 +11,7 @@ __all__ = [
     "InfeasibleError",
     "InputError",
     "MobmanError",
+    "MobmanWarning",
     "ModelError",
     "SimulationError",
 ]
@@ -33,8 +34,21 @@ class ConfigError(MobmanError, ValueError):
 
 
 class SimulationError(MobmanError, RuntimeError):
-    """A simulation could not go on (for example the state became non-finite)."""
+    """A simulation could not go on (for example the state became non-finite).
+
+    Attributes:
+        result: The run up to its last finite step, a
+            :class:`~mobman_pin.sim.result.SimulationResult` whose scenario's duration is cut to
+            it (``None`` when the run stopped before its second step, or the error did not come
+            from a run).
+    """
+
+    result = None
 
 
 class InfeasibleError(SimulationError):
     """A torque-limited command has no admissible solution (limits below the bias forces)."""
+
+
+class MobmanWarning(UserWarning):
+    """Root of every warning mobman_pin issues (the command line prints each as one line)."""

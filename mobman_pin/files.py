@@ -9,7 +9,18 @@ from pathlib import Path
 
 from .errors import InputError, MobmanError
 
-__all__ = ["MANIFEST", "atomic_write", "file_mode", "finish_run_folder"]
+__all__ = [
+    "LOCK_NAME",
+    "MANIFEST",
+    "FolderLock",
+    "atomic_write",
+    "file_mode",
+    "finish_run_folder",
+    "remove_temporaries",
+]
+
+#: Suffix of the temporary files :func:`atomic_write` writes beside their target.
+_TMP_SUFFIX = ".tmp"
 
 
 def file_mode() -> int:
@@ -35,7 +46,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
     if not folder.is_dir():
         raise InputError(f"cannot write {str(path)!r}: folder {str(folder)!r} does not exist")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix + ".tmp", dir=folder)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix + _TMP_SUFFIX, dir=folder)
     except OSError as exc:
         raise MobmanError(f"cannot create a file in {str(folder)!r}: {exc}") from exc
     os.close(fd)
@@ -96,3 +107,85 @@ def finish_run_folder(folder: str | os.PathLike, written: list[str | os.PathLike
     text = json.dumps({"files": mine}, indent=1)
     atomic_write(manifest, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
     return removed
+
+
+def remove_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Remove the temporary files an interrupted :func:`atomic_write` left in ``folder`` (recursively).
+
+    They are the hidden files ``.<name>.<random><suffix>.tmp``; call it only on a folder that no
+    other run is writing into (one that this process holds a :class:`FolderLock` on).
+
+    Returns:
+        The files removed.
+    """
+    removed = []
+    for p in Path(folder).rglob(f".*{_TMP_SUFFIX}"):
+        if p.is_file() and not p.is_symlink() and p.name.count(".") >= 3:
+            try:
+                p.unlink()
+            except OSError:
+                continue
+            removed.append(p)
+    return removed
+
+
+#: Name of the lock file a command holds in its output folder while it runs.
+LOCK_NAME = ".mobman-pin.lock"
+
+
+class FolderLock:
+    """An exclusive lock on an output folder, held while one run writes into it.
+
+    A second run into a held folder is refused at once (no waiting). The lock is an ``flock`` on
+    :data:`LOCK_NAME` in the folder, so it is released however the holder ends (a crash or
+    ``kill -9`` included); the file names the holder's process id for the message and is removed
+    when the holder releases it.
+
+    Raises:
+        MobmanError: From :meth:`acquire`, if another process holds the folder.
+    """
+
+    def __init__(self, folder: str | os.PathLike) -> None:
+        self.path = Path(folder) / LOCK_NAME
+        self._fd: int | None = None
+
+    def acquire(self) -> FolderLock:
+        import fcntl
+
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
+                os.close(fd)
+                raise MobmanError(
+                    f"output folder {str(self.path.parent)!r} is in use by another mobman-pin run "
+                    f"(process {holder}); wait for it to end, or choose another --out"
+                ) from None
+            try:  # the holder before may have removed the file between our open and our lock
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            self.path.unlink(missing_ok=True)
+        finally:
+            os.close(self._fd)  # closing releases the flock
+            self._fd = None
+
+    def __enter__(self) -> FolderLock:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()

@@ -40,6 +40,7 @@ class Progress:
         self._enabled = enabled
         self._start = self._last = time.perf_counter()
         self._printed = False
+        self._printed_n = -1
         self._postfix = ""
         if enabled and _isatty(self._stream):
             from tqdm import tqdm
@@ -71,7 +72,7 @@ class Progress:
             file=self._stream,
             flush=True,
         )
-        self._last, self._printed = now, True
+        self._last, self._printed, self._printed_n = now, True, self.n
 
     def set_postfix(self, **values: Any) -> None:
         """Extra information shown with the progress (e.g. ``errors=2``)."""
@@ -85,7 +86,8 @@ class Progress:
             self._bar.close()
             self._bar = None
         elif self._printed and self._enabled:
-            self._line(time.perf_counter())
+            if self._printed_n != self.n:  # the last line said less than what is done
+                self._line(time.perf_counter())
             self._printed = False
 
     def __enter__(self) -> Progress:

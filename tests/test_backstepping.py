@@ -13,6 +13,8 @@ from mobman_pin import ConfigError
 from mobman_pin.control.backstepping import BacksteppingController, BacksteppingGains, wrap_angle
 from mobman_pin.control.trajectory import PlatformReference
 
+pytestmark = pytest.mark.quick  # the quick tier: pytest -m quick
+
 
 @settings(max_examples=300, deadline=None)
 @given(st.floats(-1e3, 1e3))

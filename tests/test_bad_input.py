@@ -24,6 +24,8 @@ from mobman_pin import ConfigError, InputError, MobmanError, ModelError, Simulat
 from mobman_pin.cli import main
 from mobman_pin.sim.scenario import FLAT_FIELDS, Scenario
 
+from _helpers import run_main
+
 CLI = [sys.executable, "-m", "mobman_pin.cli"]
 
 
@@ -52,16 +54,18 @@ def _cli(*args: str, timeout: float = 120, env=None) -> subprocess.CompletedProc
         (["--robot", "tiago", "--tau-limit", "1", "2"], "tau_limits must be one number or 9"),
     ],
 )
+@pytest.mark.quick
 def test_simulate_refuses_bad_values_in_one_line(tmp_path, args, words):
     out = tmp_path / "never"
-    p = _cli("simulate", "--out", str(out), "--quiet", *args)
-    assert p.returncode == 2, p.stderr
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("mobman-pin simulate: error: "), p.stderr
+    code, stderr = run_main("simulate", "--out", str(out), "--quiet", *args)
+    assert code == 2, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mobman-pin simulate: error: "), stderr
     assert words in lines[0]
     assert not out.exists(), "a refused run must not create its output folder"
 
 
+@pytest.mark.quick
 def test_jbar_dot_booleans_are_parsed(tmp_path):
     for text, value in (("no", False), ("yes", True), ("0", False), ("true", True), ("False", False)):
         assert mp.paper_scenario(jbar_dot=text).control.jbar_dot is value
@@ -403,3 +407,128 @@ def test_an_output_path_that_is_a_file_is_refused(tmp_path):
     f.write_text("x")
     p = _cli("simulate", "--out", str(f), "--duration", "0.01", "--quiet")
     assert p.returncode == 2 and "it is a file, not a folder" in p.stderr
+
+
+# ----------------------------------------------------------------------------- parts returning wrong things
+class _ArrayLimiter:
+    def limit(self, step):
+        return step.tau  # the torque alone, not (tau, active)
+
+
+class _ShortPlant:
+    """A plant whose state() has the wrong shape."""
+
+    def reset(self, q, dz):
+        self.q, self.dz = np.asarray(q), np.asarray(dz)
+
+    def step(self, tau, dt):
+        pass
+
+    def state(self):
+        return self.q[:5], self.dz
+
+
+@pytest.mark.quick
+@pytest.mark.parametrize("engine", ["reference", "vm"])
+def test_a_part_that_returns_the_wrong_thing_is_named(engine):
+    sc = mp.paper_scenario(duration=0.01)
+    ctrl = mp.build_controller(sc, limiter=_ArrayLimiter())
+    with pytest.raises(
+        ConfigError, match=r"^limiter _ArrayLimiter\.limit\(step\) must return \(tau, active\)"
+    ):
+        mp.simulate(sc, controller=ctrl, engine=engine)
+    with pytest.raises(
+        ConfigError, match=r"^plant _ShortPlant\.state\(\) must return \(q, dz\) of shapes \(7,\)"
+    ):
+        mp.simulate(sc, plant=_ShortPlant(), engine=engine)
+
+
+@pytest.mark.quick
+@pytest.mark.parametrize("executor", [1, "pool", object()])
+def test_sweep_refuses_what_is_not_an_executor(executor):
+    with pytest.raises(ConfigError, match=r"^executor must be a concurrent\.futures\.Executor"):
+        mp.sweep([mp.paper_scenario(duration=0.01)], executor=executor)
+
+
+# ----------------------------------------------------------------------------- inertias a body cannot have
+_LINK = """<link name="{name}"><inertial><origin xyz="0 0 0"/><mass value="{m}"/>
+<inertia ixx="{ixx}" ixy="0" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/></inertial></link>"""
+
+
+def _urdf_with(tmp_path, link: str) -> Path:
+    from mobman_pin.model.robots import paper_urdf_path
+
+    text = paper_urdf_path().read_text(encoding="utf-8")
+    path = tmp_path / "robot.urdf"
+    path.write_text(text.replace("</robot>", link + "\n</robot>"), encoding="utf-8")
+    return path
+
+
+@pytest.mark.quick
+@pytest.mark.parametrize(
+    "m, moments, words",
+    [
+        (-1.0, (1e-3, 1e-3, 1e-3), "link 'bad' has mass -1 kg; a link's mass must be > 0"),
+        (0.0, (1e-3, 1e-3, 1e-3), "has mass 0 kg"),
+        (1.0, (-0.1, 0.2, 0.2), "negative principal moment"),
+        (1.0, (0.01, 0.01, 0.5), "break the triangle inequality"),
+        (float("nan"), (1e-3, 1e-3, 1e-3), "non-finite mass or inertia"),
+    ],
+)
+def test_a_urdf_with_an_impossible_inertia_is_refused(tmp_path, m, moments, words):
+    link = _LINK.format(name="bad", m=m, ixx=moments[0], iyy=moments[1], izz=moments[2])
+    with pytest.raises(ModelError, match=r"robot\.urdf") as err:
+        mp.load_paper_robot().__class__.from_urdf(
+            _urdf_with(tmp_path, link), right_wheel="right_wheel_joint", left_wheel="left_wheel_joint",
+            ee_frame="ee", add_planar_root=False,
+        )  # fmt: skip
+    assert words in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.quick
+def test_point_masses_and_massless_frames_load(tmp_path):
+    """A point mass (zero inertia) and a massless frame are physical limits, and real URDFs
+    (TIAGo's) have them: they load."""
+    from mobman_pin.model.urdf import check_inertias
+
+    check_inertias(_urdf_with(tmp_path, _LINK.format(name="tip", m=0.1, ixx=0, iyy=0, izz=0)))
+    check_inertias(_urdf_with(tmp_path, _LINK.format(name="frame", m=0.0, ixx=0, iyy=0, izz=0)))
+    # the triangle inequality's edge: a thin rod (I₁ = 0, I₂ = I₃)
+    check_inertias(_urdf_with(tmp_path, _LINK.format(name="rod", m=1.0, ixx=0, iyy=0.1, izz=0.1)))
+
+
+def test_a_malformed_urdf_prints_nothing_but_the_error(tmp_path):
+    """urdfdom's C++ messages on a malformed file go into the error, not onto standard error."""
+    bad = tmp_path / "bad.urdf"
+    bad.write_text(
+        '<robot name="x"><link name="a"/><joint name="j" type="revolute"><parent link="a"/></joint></robot>'
+    )
+    code = (
+        "import mobman_pin as mp\n"
+        f"mp.MobileManipulator.from_urdf({str(bad)!r}, right_wheel='r', left_wheel='l', ee_frame='e')\n"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    last = p.stderr.strip().splitlines()
+    assert p.returncode == 1 and last[-1].startswith("mobman_pin.errors.ModelError: cannot parse URDF")
+    assert not any(line.startswith(("Error:", "         at line")) for line in last), p.stderr
+
+
+# ----------------------------------------------------------------------------- result files of other versions
+@pytest.mark.quick
+def test_a_result_of_a_newer_format_names_the_versions(tmp_path):
+    from mobman_pin.sim.result import FORMAT_VERSION
+
+    r = mp.simulate(mp.paper_scenario(duration=0.01), engine="reference")
+    path = r.save(tmp_path / "r.npz")
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    assert int(arrays["format_version"]) == FORMAT_VERSION
+    arrays["format_version"] = np.array(FORMAT_VERSION + 1)
+    arrays["package_version"] = np.array("9.0.0")
+    arrays["scenario"] = np.array(arrays["scenario"].item().replace("{", '{"new_setting": 1, ', 1))
+    np.savez(tmp_path / "newer.npz", **arrays)
+    with pytest.raises(InputError) as err:
+        SimulationResult.load(tmp_path / "newer.npz")
+    msg = str(err.value)
+    assert f"is a result of format {FORMAT_VERSION + 1}, written by mobman_pin 9.0.0" in msg
+    assert f"reads formats 1 to {FORMAT_VERSION}: upgrade it" in msg and "valid names" not in msg

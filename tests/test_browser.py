@@ -177,6 +177,7 @@ def test_animation_plays_and_loops(shots):
     assert xc < xb - 30, f"no loop: chassis at {xc:.0f} px after 13 s, {xb:.0f} px after {late / 1000} s"
 
 
+@pytest.mark.slow  # TIAGo's meshes in a browser (~10 s)
 def test_tiago_meshes_render(chromium, tiago, tmp_path):
     t, q = trajectory(tiago, duration=6.0)
     page = viz.export_html(tiago, t, q, tmp_path / "tiago.html", paths={"platform actual": q[:, :2]})

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -10,6 +11,8 @@ import pytest
 
 from mobman_pin import SimulationResult
 from mobman_pin.cli import main
+
+from _helpers import run_main
 
 
 def run_cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -99,14 +102,26 @@ def test_simulate_html_and_set(tmp_path):
         (["frobnicate"], "invalid choice: 'frobnicate'"),
     ],
 )
+@pytest.mark.quick
 def test_bad_input_is_one_line_without_traceback(tmp_path, args, message):
     args = [a.replace("X", str(tmp_path / "o")) for a in args]
-    p = run_cli(*args)
-    assert p.returncode == 2
-    assert "Traceback" not in p.stderr
-    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, p.stderr
+    code, stderr = run_main(*args)
+    assert code == 2
+    assert "Traceback" not in stderr
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, stderr
     assert message in lines[0]
+
+
+def test_a_usage_error_of_the_process_is_one_line(tmp_path):
+    """The same in a real process: exit status 2, one line, no traceback, and the subcommand named
+    (an unknown option after it is the subcommand's error, not the top level's)."""
+    p = run_cli("simulate", "--bogus", "--out", str(tmp_path / "o"))
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith(
+        "mobman-pin simulate: error: unrecognized arguments: --bogus"
+    )
 
 
 def test_unwritable_output_folder(tmp_path):
@@ -131,6 +146,7 @@ def test_info(capsys):
     assert "h=4" in out and "r = 0.0508 m" in out and "b = 0.182 m" in out
 
 
+@pytest.mark.slow  # every run of the reproduction with its figures (~40 s)
 def test_reproduce_short(tmp_path, capsys):
     """The main job, shortened: every run, the claims table and the figures."""
     out = tmp_path / "repro"
@@ -150,6 +166,34 @@ def test_claims_markdown_escapes_pipes(tmp_path):
     out = tmp_path / "repro"
     args = ["reproduce", "--out", str(out), "--duration", "0.05", "--no-html", "--no-plots", "--quiet"]
     assert main(args) == 0
-    for line in (out / "claims.md").read_text().splitlines():
+    text = (out / "claims.md").read_text()
+    head, table = text.split("\n\n| claim |", 1)
+    assert head.startswith("# The paper's claims") and "Runs of 0.05 s (the paper: 20 s)" in head
+    assert "mobman_pin 0." in head and "engine" in head
+    for line in ("| claim |" + table).strip().splitlines():
         cells = line.replace("\\|", "").split("|")[1:-1]
         assert len(cells) == 4, line
+    assert "not judged: the run is 0.05 s" in table  # claim (a) on a run cut short
+
+
+def test_a_failing_compiler_is_one_warning_line_and_quiet_hides_it(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "MOBMAN_PIN_ENGINE"}
+    env.update(CC="/bin/false", MOBMAN_PIN_CACHE=str(tmp_path / "cache"))
+    args = [sys.executable, "-m", "mobman_pin.cli", "simulate", "--duration", "0.01", "--no-plots"]
+    p = subprocess.run(
+        [*args, "--out", str(tmp_path / "a")], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert p.returncode == 0, p.stderr
+    warned = [ln for ln in p.stderr.splitlines() if "warning" in ln]
+    assert warned == [
+        "mobman-pin simulate: warning: the C compiler failed on the generated step (/bin/false): it exited "
+        "with status 1 and said nothing; running the fast engine on CasADi's VM"
+    ], p.stderr
+    quiet = [*args, "--quiet", "--out", str(tmp_path / "b")]
+    p = subprocess.run(quiet, capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0 and p.stderr == ""
+
+
+def test_info_has_a_description():
+    p = run_cli("info", "--help")
+    assert "Print a robot model's summary" in p.stdout

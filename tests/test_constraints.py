@@ -11,6 +11,8 @@ from mobman_pin import DiffDriveGeometry, ModelError
 
 from _helpers import random_state
 
+pytestmark = pytest.mark.quick  # the quick tier: pytest -m quick
+
 finite = st.floats(-10, 10, allow_nan=False)
 
 

@@ -180,7 +180,11 @@ def _run_script(code: str, folder: Path, name: str) -> subprocess.CompletedProce
     )
 
 
-@pytest.mark.parametrize("page", _pages_with_examples())
+@pytest.mark.parametrize(
+    "page",
+    # studies.md runs a sweep over a process pool (~15 s): in the slow group
+    [pytest.param(p, marks=pytest.mark.slow) if p == "studies.md" else p for p in _pages_with_examples()],
+)
 def test_every_python_example_runs_as_a_saved_script(page, tmp_path):
     """The ```python blocks of a page, in order, saved as one script and run with ``python file.py``
     (not ``-c``: a process pool re-imports a saved script, which is how users run them)."""
@@ -281,3 +285,17 @@ def test_generated_reference_is_complete(site):
     api_html = (site / "api.html").read_text(encoding="utf-8")
     for name in mobman_pin.__all__:
         assert f"<code>{name}</code>" in api_html, f"api.html does not list mobman_pin.{name}"
+
+
+def test_equations_are_typeset_offline(site):
+    """The equations are MathML in the built pages (typeset at build time, no script), none is left
+    as LaTeX source, and eq. 13 reads as written: J̄ = Q⁻¹ Jᵀ (J Q⁻¹ Jᵀ)⁻¹."""
+    for page, at_least in (("model.html", 5), ("controllers.html", 10)):
+        html = (site / page).read_text(encoding="utf-8")
+        assert html.count("<math") >= at_least, page
+        text = re.sub(r"<(pre|code)\b.*?</\1>", "", html, flags=re.S)
+        assert "$$" not in text and "\\(" not in text and "MOBMANMATH" not in text, page
+    html = (site / "controllers.html").read_text(encoding="utf-8")
+    eq13 = next(m for m in re.findall(r"<math\b.*?</math>", html, re.S) if "(eq.&#x000A0;13)" in m)
+    q_inverse = "<msup><mi>Q</mi><mrow><mo>&#x02212;</mo><mn>1</mn></mrow></msup>"
+    assert eq13.count(q_inverse) == 2 and "<mover><mi>J</mi>" in eq13

@@ -255,7 +255,13 @@ def test_vm_equals_reference_short(case):
     assert_engines_agree(_paper(case, 2.0), "vm")
 
 
-@pytest.mark.parametrize("case", ["traction", "tiago 3d", "tiago 6d", "chain 2 substeps"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "traction",
+        *(pytest.param(c, marks=pytest.mark.slow) for c in ("tiago 3d", "tiago 6d", "chain 2 substeps")),
+    ],
+)
 def test_vm_equals_reference_short_other(case):
     # the chain's torques reach hundreds of N·m: its Δτ is held relative to them
     assert_engines_agree(

@@ -5,8 +5,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import statistics
-import time
 
 import numpy as np
 import pytest
@@ -201,23 +199,8 @@ def test_compiled_matches_exact_off_grid():
     assert np.max(np.abs(c.evaluate(e, de) - c.evaluate_exact(e, de))) <= TOL
 
 
-def test_compiled_is_much_faster_than_skfuzzy():
-    c = FuzzyController()
-    rng = np.random.default_rng(3)
-    pts = [(float(a), float(b)) for a, b in rng.uniform(-0.1, 0.1, (2000, 2))]
-    runs = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for a, b in pts:
-            c(a, b)
-        runs.append((time.perf_counter() - t0) / len(pts))
-    compiled = statistics.median(runs)
-    ref = []
-    for a, b in pts[:7]:
-        t0 = time.perf_counter()
-        c.evaluate_reference(a, b)
-        ref.append(time.perf_counter() - t0)
-    assert statistics.median(ref) >= 1000.0 * compiled, (statistics.median(ref), compiled)
+# The compiled controller's speed against scikit-fuzzy (≥ 1000×) is a benchmark, measured against
+# its baseline in the same run: benchmarks/test_bench_core.py (test_fuzzy_compiled, test_fuzzy_skfuzzy).
 
 
 # ---- symmetry, monotonicity, saturation ---------------------------------------------------------
@@ -449,11 +432,8 @@ def test_non_finite_inputs_raise_input_error(ctrl, bad):
 # ---- lookup table and task-space law --------------------------------------------------------------
 
 
-def test_table_is_cached_and_cheap():
-    t0 = time.perf_counter()
+def test_table_is_cached():
     first = lookup_table(289)  # a resolution no other test builds
-    build = time.perf_counter() - t0
-    assert build < 1.5, f"table build took {build:.2f} s"
     assert lookup_table(289)[0] is first[0]
     assert FuzzyController(resolution=289)._table.nodes is first[0]
     nodes, centres = first

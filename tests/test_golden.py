@@ -5,6 +5,13 @@ the final torque of each run of ``default_runs`` for 2 s and 20 s, recorded with
 commit 5e5e0cd, before the layers were split (the composition-root issue). They are a regression
 record, not a physical truth: the physics is checked elsewhere against independent models.
 The 2 s runs are in the default suite, the 20 s runs in the ``slow`` group.
+
+The record holds across machines to physical tolerances, not bit for bit: OpenBLAS picks its
+kernels per CPU, and the same code differs by ~1e-14 between an Intel and an AMD core (a 2 s
+``identity/acceleration`` torque by 1.03e-14 N·m). The tolerances are :data:`ATOL` in each
+quantity's unit, and a relative :data:`RTOL` for the metrics; a peak's time is any step whose
+torque reaches the recorded peak (a saturated torque has many); bit-identity is checked where it
+holds, on one machine (:func:`test_a_run_is_bit_for_bit_repeatable`).
 """
 
 from __future__ import annotations
@@ -20,7 +27,10 @@ from mobman_pin import SimulationError, simulate
 from mobman_pin.studies.reproduce import default_runs, run_metrics
 
 GOLDEN = json.loads((Path(__file__).parent / "data" / "golden_reproduction.json").read_text(encoding="utf-8"))
-RTOL = 1e-12
+#: Absolute tolerances across machines: final state [m, rad] and final torque [N·m].
+ATOL = {"q_final": 1e-10, "tau_final": 1e-9}
+#: Relative tolerance of the metrics (errors [m], torque ratios, settling times [s], …).
+RTOL = 1e-9
 
 
 def _check(duration: float) -> None:
@@ -45,8 +55,13 @@ def _check(duration: float) -> None:
                 assert math.isnan(g), (run.label, key)
             elif value == "inf":
                 assert math.isinf(g), (run.label, key)
+            elif key.startswith("peak_time_"):  # where the peak is: any step that reaches it
+                k = int(key.rsplit("_", 1)[1])
+                at = round(value / run.scenario.dt)
+                assert abs(abs(res.tau[at, k]) - want[f"peak_{k}"]) <= ATOL["tau_final"], (run.label, key)
             else:
-                np.testing.assert_allclose(g, value, rtol=RTOL, atol=0, err_msg=f"{run.label}: {key}")
+                rtol, atol = (0.0, ATOL[key]) if key in ATOL else (RTOL, 1e-12)
+                np.testing.assert_allclose(g, value, rtol=rtol, atol=atol, err_msg=f"{run.label}: {key}")
 
 
 def test_two_second_runs_are_unchanged():
@@ -56,3 +71,14 @@ def test_two_second_runs_are_unchanged():
 @pytest.mark.slow
 def test_twenty_second_runs_are_unchanged():
     _check(20.0)
+
+
+@pytest.mark.quick
+def test_a_run_is_bit_for_bit_repeatable():
+    """On one machine the same run gives the same bits (no hidden state, no threading race)."""
+    scenario = next(
+        r.scenario for r in default_runs(0.3, ground=False, tiago=False) if r.label.startswith("torque")
+    )
+    a, b = (simulate(scenario, engine="reference") for _ in range(2))
+    for name in ("q", "dz", "tau", "ee_error"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name

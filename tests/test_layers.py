@@ -13,6 +13,8 @@ import pytest
 
 import mobman_pin
 
+pytestmark = pytest.mark.quick  # the quick tier: pytest -m quick
+
 PACKAGE = Path(mobman_pin.__file__).resolve().parent
 #: Each layer, and the layers it must never import.
 FORBIDDEN = {
@@ -22,7 +24,7 @@ FORBIDDEN = {
     "viz": ("studies", "cli"),
     "studies": ("cli",),
 }
-SHARED = ("errors", "validation", "files", "progress", "ops")
+SHARED = ("errors", "validation", "settings", "files", "progress", "ops", "version")
 
 
 def _imports(path: Path) -> list[tuple[int, str]]:
@@ -85,7 +87,9 @@ def test_no_private_name_crosses_modules():
                 and "mobman_pin" in (node.module + "mobman_pin")
             ):
                 bad += [
-                    f"{f.name}:{node.lineno} imports {a.name}" for a in node.names if a.name.startswith("_")
+                    f"{f.name}:{node.lineno} imports {a.name}"
+                    for a in node.names
+                    if a.name.startswith("_") and not a.name.startswith("__")
                 ]
             if (
                 isinstance(node, ast.Attribute)

@@ -152,8 +152,19 @@ def unlimited():
     return simulate(paper_scenario("inertia", control_law="acceleration"))
 
 
-@pytest.mark.parametrize("mechanism", ["scale", "qp"])
-@pytest.mark.parametrize("weighting", mobman_pin.WEIGHTINGS)
+#: The default suite runs two of the eight (the slow group all): the qp mechanism where eq. 17's
+#: weighting is exact, the scale mechanism where it is not.
+_WHOLE = [("qp", "inertia"), ("scale", "torque")]
+
+
+@pytest.mark.parametrize(
+    "mechanism, weighting",
+    [
+        pytest.param(m, w, marks=() if (m, w) in _WHOLE else pytest.mark.slow)
+        for m in ("scale", "qp")
+        for w in mobman_pin.WEIGHTINGS
+    ],
+)
 def test_whole_paper_scenario_never_exceeds_the_limits(mechanism, weighting):
     sc = paper_scenario(weighting, control_law="acceleration", limits=mechanism)
     try:
@@ -170,7 +181,7 @@ def test_whole_paper_scenario_never_exceeds_the_limits(mechanism, weighting):
     np.testing.assert_array_equal(r.tau[free], r.tau_unlimited[free])
 
 
-@pytest.mark.parametrize("mechanism", ["scale", "qp"])
+@pytest.mark.parametrize("mechanism", [pytest.param("scale", marks=pytest.mark.slow), "qp"])
 def test_task_exact_while_the_command_is_feasible(unlimited, mechanism):
     # limits that never bind: the run is the unlimited run, bit for bit
     loose = simulate(paper_scenario("inertia", control_law="acceleration", limits=mechanism, tau_limits=1e3))

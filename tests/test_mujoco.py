@@ -5,6 +5,8 @@ divergences reported instead of MuJoCo's silent reset."""
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -146,3 +148,25 @@ def test_traction_limits_let_the_paper_controller_live_on_real_ground():
 def test_tiago_stands_and_drives_on_mujoco():
     r = mp.simulate(mp.paper_scenario("inertia", robot="tiago", plant="mujoco", duration=5.0))
     assert r.diagnostics["tilt"].max() < 0.05 and np.isfinite(r.q).all()
+
+
+def test_mujoco_warnings_leave_no_log_file(tmp_path):
+    """A MuJoCo warning (here a divergence) goes to the package's handler, not to MUJOCO_LOG.TXT
+    in the working directory."""
+    code = (
+        "import mujoco\n"
+        "from mobman_pin.sim.mujoco_plant import MUJOCO_WARNINGS, _mujoco\n"
+        "_mujoco()\n"
+        "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><freejoint/>"
+        '<geom size="0.1"/></body></worldbody></mujoco>\')\n'
+        "d = mujoco.MjData(m)\n"
+        "d.qvel[:] = 1e300\n"
+        "mujoco.mj_step(m, d)\n"
+        "print(MUJOCO_WARNINGS[-1])\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "unstable" in proc.stdout
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -6,8 +6,12 @@ import io
 import subprocess
 import sys
 
+import pytest
+
 import mobman_pin.progress as progress
 from mobman_pin.progress import Progress
+
+pytestmark = pytest.mark.quick  # the quick tier: pytest -m quick
 
 
 def test_a_log_gets_plain_throttled_lines(monkeypatch):
@@ -21,6 +25,7 @@ def test_a_log_gets_plain_throttled_lines(monkeypatch):
     lines = text.splitlines()
     assert lines[0].startswith("paper/inertia/eq17: 10% (2/20 steps")
     assert lines[-1].startswith("paper/inertia/eq17: 100% (20/20 steps")
+    assert sum("100%" in line for line in lines) == 1  # the last line once, not again on close
 
 
 def test_short_work_prints_nothing_on_a_log():

@@ -21,6 +21,8 @@ from mobman_pin.control.redundancy import (
 
 from _helpers import random_state
 
+pytestmark = pytest.mark.quick  # the quick tier: pytest -m quick
+
 
 def _spd(rng, h):
     A = rng.normal(size=(h, h))

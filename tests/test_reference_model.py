@@ -17,6 +17,8 @@ import pytest
 
 from reference_model import N_Q, N_Z, PaperParams, ReferenceModel, reference_model
 
+pytestmark = pytest.mark.quick  # the quick tier: pytest -m quick
+
 SEED = 20240613
 N_STATES = 64
 

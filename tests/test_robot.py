@@ -17,6 +17,8 @@ from mobman_pin import InputError, MobileManipulator, ModelError
 
 from _helpers import random_state
 
+pytestmark = pytest.mark.quick  # the quick tier: pytest -m quick
+
 N_STATES = 50
 
 

@@ -92,16 +92,19 @@ def test_errors_tend_to_zero_for_inertia_weighting():
     assert pl[-1] < 0.2 * pl[:2000].max()
 
 
+@pytest.mark.quick
 def test_divergence_raises_with_the_time():
     with pytest.raises(SimulationError, match=r"at t = \d+\.\d+ s"):
         simulate(paper_scenario(duration=3.0, dt=0.1))
 
 
+@pytest.mark.quick
 def test_simulate_rejects_non_scenarios():
     with pytest.raises(mobman_pin.ConfigError, match="Scenario"):
         simulate({"duration": 1})
 
 
+@pytest.mark.quick
 def test_tau_limits_per_joint_must_match_the_robot():
     with pytest.raises(mobman_pin.ConfigError, match="one number or 4 numbers"):
         simulate(paper_scenario(duration=0.01, tau_limits=(10.0, 10.0)))
@@ -119,6 +122,7 @@ def test_save_load_round_trip(tmp_path, short_runs):
     assert not [f for f in tmp_path.iterdir() if f.name.endswith(".tmp")]
 
 
+@pytest.mark.quick
 def test_load_rejects_other_files(tmp_path):
     with pytest.raises(mobman_pin.InputError, match="no result file"):
         SimulationResult.load(tmp_path / "missing.npz")

@@ -90,6 +90,7 @@ def local_table(pool) -> pd.DataFrame:
     return sweep(_scenarios(), executor=pool)
 
 
+@pytest.mark.quick
 def test_run_id_is_a_stable_hash_and_scenarios_pickle():
     s = mobman_pin.paper_scenario("torque", payload=1.5, tau_limits=(5.0, 5.0, 8.0, 8.0))
     assert run_id(s) == hashlib.sha256(s.to_json().encode()).hexdigest()[:16]
@@ -192,6 +193,7 @@ def test_resume_skips_finished_and_remembered_runs(pool, tmp_path):
         pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "sweep.parquet"), t3)
 
 
+@pytest.mark.quick
 def test_a_lost_run_is_reported_and_run_again_next_time(tmp_path):
     s = [mobman_pin.paper_scenario(duration=0.05)]
     lost = sweep(s, executor=LosingExecutor(), out_dir=tmp_path)
@@ -203,6 +205,7 @@ def test_a_lost_run_is_reported_and_run_again_next_time(tmp_path):
     assert counting.submitted == [run_id(s[0])] and again.loc[0, "status"] == "ok"
 
 
+@pytest.mark.quick
 def test_order_duplicates_and_any_executor():
     a = mobman_pin.paper_scenario(duration=0.1)
     b = a.replace(weighting="torque")
@@ -217,6 +220,7 @@ def test_order_duplicates_and_any_executor():
     assert sweep([]).empty
 
 
+@pytest.mark.quick
 def test_progress_bar_over_runs(capfd, monkeypatch):
     import mobman_pin.progress
 

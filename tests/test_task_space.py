@@ -10,6 +10,8 @@ from mobman_pin.control.task_space import jbar_dot, law_terms, torque_accelerati
 
 from _helpers import random_state
 
+pytestmark = pytest.mark.quick  # the quick tier: pytest -m quick
+
 
 def torque_eq17(M, CG, J, Jdot_dz, Minv, res, u_T, u_N, Jbar_dot_X=None):
     """Eq. 17's torque from the law's affine terms."""

@@ -3,6 +3,9 @@ the arm's gravity torques against the unreduced model, and the 3D scenario track
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -128,7 +131,7 @@ def test_the_scenario_starts_at_the_hand():
     assert np.ptp(ref[:, 2]) >= 0.2 - 1e-9 and np.ptp(ref[:, 1]) >= 0.2 - 1e-9  # ±10 cm in z and y
 
 
-@pytest.mark.parametrize("limits", [None, "qp"])
+@pytest.mark.parametrize("limits", [pytest.param(None, marks=pytest.mark.slow), "qp"])
 def test_tiago_follows_the_3d_path(limits):
     r = mp.simulate(tiago_scenario(duration=10.0, limits=limits))
     assert r.ee.shape[1] == 3 and r.ee_desired.shape[1] == 3
@@ -190,3 +193,21 @@ def test_both_limit_mechanisms_hold_for_a_3d_and_a_6d_task(tiago, m):
         assert np.linalg.norm(A @ out.tau - b) <= np.linalg.norm(A @ best - b) + 1e-6 * max(
             1.0, np.linalg.norm(b)
         )
+
+
+def test_the_tiago_page_quotes_the_paper_weighting_runs_as_they_end():
+    """docs/tiago.md states when the paper's weighting stops on TIAGo, without and with the QP:
+    the times (2 decimals) and the joint it names are what the runs give now."""
+    page = (Path(__file__).parents[1] / "docs" / "tiago.md").read_text(encoding="utf-8")
+    ends = {}
+    for limits in (None, "qp"):
+        with pytest.raises(mp.SimulationError) as err:
+            mp.simulate(mp.tiago_scenario("paper", limits=limits), engine="reference")
+        ends[limits] = err.value
+        assert err.value.result is not None and err.value.result.t[-1] > 4.0  # the run up to there
+    t_none = float(re.search(r"t = ([0-9.]+) s", str(ends[None])).group(1))
+    t_qp = float(re.search(r"t = ([0-9.]+) s", str(ends["qp"])).group(1))
+    assert f"diverged at {t_none:.2f} s" in page
+    assert f"stopped at {t_qp:.2f} s" in page
+    joint = re.search(r"on (\w+_joint) exceeds", str(ends["qp"])).group(1)
+    assert f"`{joint}`" in page

@@ -10,6 +10,8 @@ import pytest
 from mobman_pin import ConfigError
 from mobman_pin.control.trajectory import PaperTrajectory
 
+pytestmark = pytest.mark.quick  # the quick tier: pytest -m quick
+
 
 def test_eq23_values():
     tr = PaperTrajectory()

@@ -21,6 +21,8 @@ from mobman_pin import viz
 from mobman_pin.errors import ConfigError, InputError, MobmanError, ModelError
 from mobman_pin.files import atomic_write
 
+pytestmark = pytest.mark.quick  # the quick tier: pytest -m quick
+
 VISUALS = "/meshcat/robot/visuals"
 
 

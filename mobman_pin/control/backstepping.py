@@ -33,7 +33,7 @@ import numpy as np
 
 from ..model.constraints import DiffDriveGeometry
 from ..ops import ops_of
-from ..validation import positive
+from ..settings import Positive, Settings, setting
 from .trajectory import PlatformReference
 
 __all__ = ["BacksteppingController", "BacksteppingGains", "PlatformCommand", "wrap_angle"]
@@ -53,7 +53,7 @@ def wrap_angle(a: float) -> float:
 
 
 @dataclass(frozen=True)
-class BacksteppingGains:
+class BacksteppingGains(Settings):
     """Gains of eqs. 20 and 22 (the paper gives none; these defaults are documented choices).
 
     Attributes:
@@ -64,16 +64,11 @@ class BacksteppingGains:
         K_pw: Angular-velocity loop gain [1/s].
     """
 
-    k1: float = 1.0
-    k2: float = 25.0
-    k3: float = 10.0
-    K_pv: float = 10.0
-    K_pw: float = 10.0
-
-    def __post_init__(self) -> None:
-        units = {"k1": "1/s", "k2": "1/m²", "k3": "1/m", "K_pv": "1/s", "K_pw": "1/s"}
-        for name, unit in units.items():
-            object.__setattr__(self, name, positive(getattr(self, name), f"backstepping gain {name}", unit))
+    k1: float = setting(1.0, "k1", Positive("1/s"), "along-track gain of eq. 20")
+    k2: float = setting(25.0, "k2", Positive("1/m²"), "cross-track gain of eq. 20")
+    k3: float = setting(10.0, "k3", Positive("1/m"), "heading gain of eq. 20")
+    K_pv: float = setting(10.0, "K_pv", Positive("1/s"), "linear-velocity loop gain of eq. 22")
+    K_pw: float = setting(10.0, "K_pw", Positive("1/s"), "angular-velocity loop gain of eq. 22")
 
 
 class PlatformCommand(NamedTuple):

@@ -19,7 +19,7 @@ from ..validation import non_negative
 from .limits import Limiter, LimiterInput
 from .parts import Law, PlatformController, Reference, TaskController
 
-__all__ = ["Command", "ControlOutput", "Controller"]
+__all__ = ["Command", "ControlOutput", "Controller", "apply_limiter"]
 
 
 class ControlOutput(NamedTuple):
@@ -194,9 +194,7 @@ class Controller:
     def step(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
         """Torques at time ``t`` [s] for the state ``q`` (5 + n,), ``ż`` (h,) [rad/s]."""
         c = self.command(t, q, dz)
-        tau, active = c.limiter_input.tau, False
-        if self.limiter is not None:
-            tau, active = self.limiter.limit(c.limiter_input)
+        tau, active = apply_limiter(self.limiter, c.limiter_input)
         return self.output(c, tau, active)
 
     __call__ = step
@@ -204,3 +202,29 @@ class Controller:
     def __repr__(self) -> str:
         parts = ", ".join(f"{k}={type(v).__name__}" for k, v in self.parts.items())
         return f"Controller({self.robot.name!r}, {parts})"
+
+
+def apply_limiter(limiter: Limiter | None, step: LimiterInput) -> tuple[np.ndarray, bool]:
+    """``limiter.limit(step)`` checked: ``(τ, active)`` with τ of the law's shape; the law's own
+    torque without a limiter.
+
+    Raises:
+        ConfigError: If the limiter returns anything else (the message names the part).
+    """
+    if limiter is None:
+        return step.tau, False
+    out = limiter.limit(step)
+    try:
+        tau, active = out
+        ok = isinstance(tau, np.ndarray) and tau.shape == step.tau.shape and tau.dtype.kind == "f"
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        got = f"an array of shape {out.shape}" if isinstance(out, np.ndarray) else type(out).__name__
+        if isinstance(out, tuple) and len(out) == 2 and isinstance(out[0], np.ndarray):
+            got = f"(array of shape {out[0].shape} and dtype {out[0].dtype}, {type(out[1]).__name__})"
+        raise ConfigError(
+            f"limiter {type(limiter).__name__}.limit(step) must return (tau, active): tau a float array "
+            f"of shape {step.tau.shape} [N·m] and active a bool; it returned {got}"
+        )
+    return tau, bool(active)

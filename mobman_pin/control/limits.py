@@ -73,6 +73,7 @@ __all__ = [
     "TractionConstraint",
     "largest_admissible_scale",
     "make_limiter",
+    "require_qp_for_traction",
 ]
 
 
@@ -405,6 +406,15 @@ class QPLimiter:
         return x if np.all(np.isfinite(x)) else None
 
 
+def require_qp_for_traction(mechanism: LimitMechanism | None) -> None:
+    """ConfigError unless ``mechanism`` is ``qp``: the one mechanism that enforces traction limits."""
+    if mechanism is not LimitMechanism.QP:
+        raise ConfigError(
+            "traction_limit needs the qp mechanism (limits='qp'; on the command line --limits qp), "
+            f"got limits={mechanism and mechanism.value!r}"
+        )
+
+
 def make_limiter(
     mechanism: LimitMechanism | str | None,
     tau_limits: np.ndarray,
@@ -421,11 +431,8 @@ def make_limiter(
         ConfigError: For traction limits with another mechanism than ``qp``.
     """
     mech = None if mechanism is None else parse_enum(LimitMechanism, mechanism, "limits")
-    if traction is not None and mech is not LimitMechanism.QP:
-        raise ConfigError(
-            f"traction limits are enforced by the qp mechanism only, not by limits={mech and mech.value!r}: "
-            "use limits='qp'"
-        )
+    if traction is not None:
+        require_qp_for_traction(mech)
     if mech is None:
         return None
     if mech is LimitMechanism.SCALE:

@@ -59,6 +59,7 @@ __all__ = [
     "resolve",
     "torque_normalization",
     "weight_inverse",
+    "weight_inverse_of",
     "weighted_pseudo_inverse",
 ]
 
@@ -191,7 +192,13 @@ def weight_inverse(
         tau_limits: Diagonal of ``L`` (h,) [N·m].
         L2: :func:`limits_squared` of ``tau_limits`` if already known (it is then not needed).
     """
-    w = as_weighting(weighting)
+    return weight_inverse_of(as_weighting(weighting), Minv, tau_limits, L2)
+
+
+def weight_inverse_of(
+    w: Weighting, Minv: np.ndarray, tau_limits: np.ndarray | None, L2: np.ndarray | None = None
+) -> np.ndarray:
+    """:func:`weight_inverse` of a parsed :class:`Weighting` (the per-step call: nothing is parsed)."""
     o = ops_of(Minv)
     if w is Weighting.IDENTITY:
         return o.eye(Minv.shape[0])

@@ -43,7 +43,8 @@ from .redundancy import (
     as_weighting,
     damped_inverse,
     limits_squared,
-    resolve,
+    weight_inverse_of,
+    weighted_pseudo_inverse,
 )
 
 __all__ = [
@@ -53,7 +54,9 @@ __all__ = [
     "LawTerms",
     "PrioritizedLaw",
     "jbar_dot",
+    "jbar_dot_of",
     "law_terms",
+    "law_terms_of",
     "torque_acceleration",
 ]
 
@@ -95,8 +98,21 @@ def jbar_dot(
         tau_limits: Diagonal of ``L`` (h,) [N·m].
         L2: :func:`~mobman_pin.control.redundancy.limits_squared` of ``tau_limits`` if known.
     """
+    return jbar_dot_of(as_weighting(weighting), res, J, Jdot, Minv, Mdot, tau_limits, L2)
+
+
+def jbar_dot_of(
+    w: Weighting,
+    res: Resolution,
+    J: np.ndarray,
+    Jdot: np.ndarray,
+    Minv: np.ndarray,
+    Mdot: np.ndarray,
+    tau_limits: np.ndarray | None,
+    L2: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`jbar_dot` of a parsed :class:`Weighting` (the per-step call: nothing is parsed)."""
     Qi, Lam = res.Qinv, res.Lambda
-    w = as_weighting(weighting)
     o = ops_of(J)
     if w in (Weighting.PAPER, Weighting.TORQUE) and L2 is None:
         L2 = limits_squared(tau_limits)
@@ -159,7 +175,24 @@ def law_terms(
         W: ``(J M⁻¹ Jᵀ)⁻¹`` for eq. 17 if already known (``res.Lambda`` of the inertia
             weighting); otherwise computed, damped near singularities like the pseudo-inverses.
     """
-    if parse_enum(ControlLaw, law, "control_law") is ControlLaw.EQ17:
+    return law_terms_of(
+        parse_enum(ControlLaw, law, "control_law"), M, CG, J, Jdot_dz, Minv, res, Jbar_dot_X, W
+    )
+
+
+def law_terms_of(
+    law: ControlLaw,
+    M: np.ndarray,
+    CG: np.ndarray,
+    J: np.ndarray,
+    Jdot_dz: np.ndarray,
+    Minv: np.ndarray,
+    res: Resolution,
+    Jbar_dot_X: np.ndarray | None = None,
+    W: np.ndarray | None = None,
+) -> LawTerms:
+    """:func:`law_terms` of a parsed :class:`ControlLaw` (the per-step call: nothing is parsed)."""
+    if law is ControlLaw.EQ17:
         if W is None:
             W = damped_inverse(J @ Minv @ J.T)[0]
         A_T, A_N = J.T @ W, res.Nbar.T @ M
@@ -239,13 +272,14 @@ class PrioritizedLaw:
         """The law's terms at the state ``(q, ż)`` with the controller's terms ``ct`` and ``M⁻¹``."""
         M, CG, J, Jdot_dz = ct.M, ct.CG, ct.J, ct.Jdot_dz
         lim, L2 = self.tau_limits, self.L2
-        res = resolve(self.weighting, J, Minv, lim, self.damping_threshold, L2)
+        w = self.weighting
+        res = weighted_pseudo_inverse(J, weight_inverse_of(w, Minv, lim, L2), self.damping_threshold)
         Jbd_X = None
         if self.jbar_dot:
             rates = robot.control_rates(q, dz, J.shape[0])
-            Jbd_X = jbar_dot(self.weighting, res, J, rates.Jdot, Minv, rates.Mdot, lim, L2) @ (J @ dz)
-        W = res.Lambda if self.weighting is Weighting.INERTIA else None
-        return LawStep(law_terms(self.law, M, CG, J, Jdot_dz, Minv, res, Jbd_X, W), res)
+            Jbd_X = jbar_dot_of(w, res, J, rates.Jdot, Minv, rates.Mdot, lim, L2) @ (J @ dz)
+        W = res.Lambda if w is Weighting.INERTIA else None
+        return LawStep(law_terms_of(self.law, M, CG, J, Jdot_dz, Minv, res, Jbd_X, W), res)
 
     # ---- the fast engine's parameter protocol (docs/performance.md) ----------------------------
     def parameters(self) -> dict[str, np.ndarray]:

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..ops import ops_of
-from ..validation import finite, positive
+from ..settings import Angles, Finite, Optional, Positive, Settings, setting
 
 __all__ = ["PaperTrajectory", "PlatformReference", "TaskReference"]
 
@@ -66,7 +66,7 @@ class PlatformReference(NamedTuple):
 
 
 @dataclass(frozen=True)
-class PaperTrajectory:
+class PaperTrajectory(Settings):
     """The trajectory of eq. 23, with its numbers as parameters.
 
     Attributes:
@@ -84,56 +84,32 @@ class PaperTrajectory:
             ``None``: position only. Needs ``ee_z0``.
     """
 
-    ee_x0: float = 0.3
-    ee_speed: float = 0.2
-    ee_y0: float = 0.5
-    ee_amplitude: float = 0.25
-    ee_omega: float = 0.2 * math.pi
-    platform_speed: float = 0.2
-    platform_y: float = 0.0
-    ee_z0: float | None = None
-    ee_z_amplitude: float = 0.0
-    ee_z_omega: float = 0.0
-    ee_orientation: tuple[float, float, float] | None = None
+    ee_x0: float = setting(0.3, "ee_x0", Finite("m"), "x_d at t = 0")
+    ee_speed: float = setting(0.2, "ee_speed", Finite("m/s"), "forward speed of the hand's reference")
+    ee_y0: float = setting(0.5, "ee_y0", Finite("m"), "mean of y_d")
+    ee_amplitude: float = setting(0.25, "ee_amplitude", Finite("m"), "amplitude of y_d's sinusoid")
+    ee_omega: float = setting(0.2 * math.pi, "ee_omega", Finite("rad/s"), "angular frequency of y_d")
+    platform_speed: float = setting(0.2, "platform_speed", Positive("m/s"), "speed of the platform along x")
+    platform_y: float = setting(0.0, "platform_y", Finite("m"), "lateral position of the platform's line")
+    ee_z0: float | None = setting(
+        None, "ee_z0", Optional(Finite("m")), "mean height of the hand (none: a planar task, m = 2)"
+    )
+    ee_z_amplitude: float = setting(0.0, "ee_z_amplitude", Finite("m"), "amplitude of z_d's sinusoid")
+    ee_z_omega: float = setting(0.0, "ee_z_omega", Finite("rad/s"), "angular frequency of z_d")
+    ee_orientation: tuple[float, float, float] | None = setting(
+        None,
+        "ee_orientation",
+        Optional(Angles(3, "a rotation vector of 3 numbers [rad]")),
+        "the hand's orientation, a rotation vector in world axes (needs ee_z0; m = 6)",
+    )
 
-    def __post_init__(self) -> None:
-        names = (
-            "ee_x0",
-            "ee_speed",
-            "ee_y0",
-            "ee_amplitude",
-            "ee_omega",
-            "platform_y",
-            "ee_z_amplitude",
-            "ee_z_omega",
-        )
-        for name in names:
-            object.__setattr__(self, name, finite(getattr(self, name), f"trajectory parameter {name}"))
-        object.__setattr__(self, "platform_speed", positive(self.platform_speed, "platform_speed", "m/s"))
-        if self.ee_z0 is not None:
-            object.__setattr__(self, "ee_z0", finite(self.ee_z0, "ee_z0", "m"))
-        elif self.ee_z_amplitude or self.ee_z_omega:
+    def check(self) -> None:
+        if self.ee_z0 is None and (self.ee_z_amplitude or self.ee_z_omega):
             raise ConfigError(
                 "ee_z_amplitude and ee_z_omega need ee_z0 (a 3D task); without it the task is planar"
             )
-        if self.ee_orientation is not None:
-            if isinstance(self.ee_orientation, (str, bytes)):
-                raise ConfigError(
-                    "ee_orientation must be a rotation vector of 3 numbers [rad], got "
-                    f"{self.ee_orientation!r}"
-                )
-            if self.ee_z0 is None:
-                raise ConfigError("ee_orientation needs ee_z0: an orientation task is a 3D pose task (m = 6)")
-            try:
-                rv = tuple(finite(v, "ee_orientation", "rad") for v in self.ee_orientation)
-            except TypeError:
-                rv = ()
-            if len(rv) != 3:
-                raise ConfigError(
-                    f"ee_orientation must be a rotation vector of 3 numbers [rad], got "
-                    f"{self.ee_orientation!r}"
-                )
-            object.__setattr__(self, "ee_orientation", rv)
+        if self.ee_orientation is not None and self.ee_z0 is None:
+            raise ConfigError("ee_orientation needs ee_z0: an orientation task is a 3D pose task (m = 6)")
 
     @property
     def task_dim(self) -> int:

@@ -227,7 +227,8 @@ class MobileManipulator:
             package_dirs: Folders that ``package://`` mesh paths resolve against.
             add_planar_root: Add a ``JointModelPlanar`` root (for URDFs without a ``planar``
                 joint, such as TIAGo's). Otherwise the URDF itself must have one.
-            load_geometry: Also load the visual and collision geometry (for animation).
+            load_geometry: Also load the visual geometry (for animation); the collision geometry
+                (the ground contacts) is always loaded.
             wheel_radius: Wheel radius [m] (default: from the URDF).
             half_track: Half the axle track [m] (default: from the URDF).
             name: A name for reports (default: the URDF's robot name).

@@ -9,22 +9,37 @@ from dataclasses import dataclass
 from enum import Enum
 
 from ..control.fuzzy import DEFAULT_RESOLUTION, FuzzyScaling
-from ..control.limits import Fallback, LimitMechanism, QPSolver
+from ..control.limits import Fallback, LimitMechanism, QPSolver, require_qp_for_traction
 from ..control.redundancy import DEFAULT_DAMPING_THRESHOLD, Weighting
 from ..control.task_space import ControlLaw
-from ..errors import ConfigError
-from ..model.registry import robot_entry
-from ..validation import as_bool, finite, integer, non_negative, parse_enum, positive
+from ..model.registry import robot_entry, robot_names
+from ..settings import (
+    Angles,
+    Boolean,
+    Choice,
+    Fraction,
+    Integer,
+    Limits,
+    NonNegative,
+    Optional,
+    Positive,
+    Settings,
+    Text,
+    setting,
+)
 
 __all__ = [
+    "CONTACT_TIMECONST",
     "PAPER_FUZZY_SCALING",
     "ControlConfig",
+    "FrictionCone",
     "FuzzyConfig",
     "LimitsConfig",
     "MujocoIntegrator",
     "PlantConfig",
     "PlantKind",
     "RobotConfig",
+    "TyreShape",
 ]
 
 #: Fuzzy scalings of the paper scenario: chosen so that the paper's claim (b) — initial torques of
@@ -49,18 +64,26 @@ class MujocoIntegrator(str, Enum):
     RK4 = "RK4"
 
 
-def _angles(value, name: str, n: int | None, what: str) -> tuple[float, ...]:
-    try:
-        items = tuple(value)
-    except TypeError:
-        raise ConfigError(f"{name} must be {what}, got {value!r}") from None
-    if isinstance(value, (str, bytes)) or (n is not None and len(items) != n):
-        raise ConfigError(f"{name} must be {what}, got {value!r}")
-    return tuple(finite(v, name, "rad" if n is None else "") for v in items)
+class TyreShape(str, Enum):
+    """The contact geometry of a driven wheel's tyre in the MuJoCo plant."""
+
+    SPHERE = "sphere"  #: a sphere of the wheel's radius: one contact point below the axle
+    CYLINDER = "cylinder"  #: the wheel's own shape, 25 mm wide: two rim contacts that scrub
+
+
+class FrictionCone(str, Enum):
+    """MuJoCo's friction cones."""
+
+    ELLIPTIC = "elliptic"
+    PYRAMIDAL = "pyramidal"
+
+
+#: Time constant of the MuJoCo plant's contacts [s] (``solref[0]``; MuJoCo's default is 20 ms).
+CONTACT_TIMECONST = 0.005
 
 
 @dataclass(frozen=True)
-class RobotConfig:
+class RobotConfig(Settings):
     """The robot and its state at t = 0.
 
     Attributes:
@@ -71,23 +94,30 @@ class RobotConfig:
             (the paper's (π/4, −π/2) for ``"paper"``).
     """
 
-    name: str = "paper"
-    payload: float = 0.0
-    initial_pose: tuple[float, float, float] = (0.0, 0.0, math.pi / 2)
-    initial_arm: tuple[float, ...] | None = None
-
-    def __post_init__(self) -> None:
-        robot_entry(self.name)
-        object.__setattr__(self, "payload", non_negative(self.payload, "payload", "kg"))
-        pose = _angles(self.initial_pose, "initial_pose", 3, "3 finite numbers (x [m], y [m], φ [rad])")
-        object.__setattr__(self, "initial_pose", pose)
-        if self.initial_arm is not None:
-            arm = _angles(self.initial_arm, "initial_arm", None, "a sequence of finite angles [rad]")
-            object.__setattr__(self, "initial_arm", arm)
+    name: str = setting(
+        "paper",
+        "robot",
+        Text(robot_entry, robot_names),
+        "robot model (a name of the registry)",
+        flag="--robot",
+    )
+    payload: float = setting(0.0, "payload", NonNegative("kg"), "mass added at the end effector")
+    initial_pose: tuple[float, float, float] = setting(
+        (0.0, 0.0, math.pi / 2),
+        "initial_pose",
+        Angles(3, "3 finite numbers (x [m], y [m], φ [rad])"),
+        "platform pose (x, y, φ) at t = 0",
+    )
+    initial_arm: tuple[float, ...] | None = setting(
+        None,
+        "initial_arm",
+        Optional(Angles(None, "a sequence of finite angles", "rad")),
+        "arm angles at t = 0 (none: the robot's default)",
+    )
 
 
 @dataclass(frozen=True)
-class FuzzyConfig:
+class FuzzyConfig(Settings):
     """The fuzzy task controller's scalings (Sec. 3.1) and lookup-table resolution.
 
     Attributes:
@@ -97,26 +127,23 @@ class FuzzyConfig:
         resolution: Nodes per axis of the compiled lookup table.
     """
 
-    e_max: float = PAPER_FUZZY_SCALING.e_max
-    de_max: float = PAPER_FUZZY_SCALING.de_max
-    u_max: float = PAPER_FUZZY_SCALING.u_max
-    resolution: int = DEFAULT_RESOLUTION
-
-    def __post_init__(self) -> None:
-        s = self.scaling
-        object.__setattr__(self, "e_max", s.e_max)
-        object.__setattr__(self, "de_max", s.de_max)
-        object.__setattr__(self, "u_max", s.u_max)
-        object.__setattr__(self, "resolution", integer(self.resolution, "fuzzy_resolution", 2, 4001))
+    e_max: float = setting(PAPER_FUZZY_SCALING.e_max, "fuzzy_e_max", Positive("m"), "position-error scaling")
+    de_max: float = setting(
+        PAPER_FUZZY_SCALING.de_max, "fuzzy_de_max", Positive("m/s"), "velocity-error scaling"
+    )
+    u_max: float = setting(PAPER_FUZZY_SCALING.u_max, "fuzzy_u_max", Positive("m/s²"), "output scaling")
+    resolution: int = setting(
+        DEFAULT_RESOLUTION, "fuzzy_resolution", Integer(2, 4001), "nodes per axis of the lookup table"
+    )
 
     @property
     def scaling(self) -> FuzzyScaling:
-        """The :class:`~mobman_pin.control.fuzzy.FuzzyScaling` (validated)."""
+        """The :class:`~mobman_pin.control.fuzzy.FuzzyScaling`."""
         return FuzzyScaling(self.e_max, self.de_max, self.u_max)
 
 
 @dataclass(frozen=True)
-class ControlConfig:
+class ControlConfig(Settings):
     """Redundancy resolution, control law and null-space command (Secs. 3.2-3.3).
 
     Attributes:
@@ -127,22 +154,33 @@ class ControlConfig:
         damping_threshold: Relative singular-value threshold of the damped pseudo-inverse.
     """
 
-    weighting: Weighting = Weighting.INERTIA
-    law: ControlLaw = ControlLaw.EQ17
-    jbar_dot: bool = True
-    arm_damping: float = 0.0
-    damping_threshold: float = DEFAULT_DAMPING_THRESHOLD
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "weighting", parse_enum(Weighting, self.weighting, "weighting"))
-        object.__setattr__(self, "law", parse_enum(ControlLaw, self.law, "control_law"))
-        object.__setattr__(self, "jbar_dot", as_bool(self.jbar_dot, "jbar_dot"))
-        object.__setattr__(self, "arm_damping", non_negative(self.arm_damping, "arm_damping", "1/s"))
-        object.__setattr__(self, "damping_threshold", positive(self.damping_threshold, "damping_threshold"))
+    weighting: Weighting = setting(
+        Weighting.INERTIA,
+        "weighting",
+        Choice(Weighting),
+        "pseudo-inverse weighting of eq. 13: identity (J#), inertia (Q = M), paper (Q = ML⁻²), "
+        "torque (Q = ML⁻²M)",
+        flag="--weighting",
+    )
+    law: ControlLaw = setting(
+        ControlLaw.EQ17,
+        "control_law",
+        Choice(ControlLaw),
+        "control law: the paper's eq. 17, or τ = M[J̄(u_T − J̇ż) + N̄u_N] + C + G",
+        flag="--law",
+    )
+    jbar_dot: bool = setting(True, "jbar_dot", Boolean(), "include J̄̇Ẋ in eq. 17's null-space part")
+    arm_damping: float = setting(0.0, "arm_damping", NonNegative("1/s"), "null-space damping of the arm")
+    damping_threshold: float = setting(
+        DEFAULT_DAMPING_THRESHOLD,
+        "damping_threshold",
+        Positive(),
+        "relative singular-value threshold of the damped pseudo-inverse",
+    )
 
 
 @dataclass(frozen=True)
-class LimitsConfig:
+class LimitsConfig(Settings):
     """Torque limits and the hard mechanism that enforces them.
 
     Attributes:
@@ -159,53 +197,53 @@ class LimitsConfig:
             force of at least this fraction of the robot's weight shared by its supports.
     """
 
-    mechanism: LimitMechanism | None = None
-    tau_limits: float | tuple[float, ...] | None = None
-    fallback: Fallback = Fallback.RAISE
-    qp_solver: QPSolver = QPSolver.QUADPROG
-    traction_limit: float | None = None
-    traction_min_load: float = 0.1
+    mechanism: LimitMechanism | None = setting(
+        None,
+        "limits",
+        Optional(Choice(LimitMechanism)),
+        "hard torque-limit mechanism (none: the paper's, torques unbounded)",
+        flag="--limits",
+    )
+    tau_limits: float | tuple[float, ...] | None = setting(
+        None,
+        "tau_limits",
+        Optional(Limits("N·m")),
+        "torque limits: one for every joint, or one per joint (none: the URDF's)",
+        flag="--tau-limit",
+    )
+    fallback: Fallback = setting(
+        Fallback.RAISE,
+        "limits_fallback",
+        Choice(Fallback),
+        "what a limiter does when no torque is admissible",
+    )
+    qp_solver: QPSolver = setting(QPSolver.QUADPROG, "qp_solver", Choice(QPSolver), "solver of limits='qp'")
+    traction_limit: float | None = setting(
+        None,
+        "traction_limit",
+        Optional(Positive()),
+        "friction coefficient the controller may ask of the floor (needs limits='qp'; none: unlimited)",
+        flag="--traction-limit",
+    )
+    traction_min_load: float = setting(
+        0.1,
+        "traction_min_load",
+        Fraction(),
+        "lift-off margin: each support keeps this fraction of its share of the weight",
+    )
 
-    def __post_init__(self) -> None:
-        if self.mechanism in (None, "none"):
-            mech = None
-        elif isinstance(self.mechanism, LimitMechanism) or self.mechanism in tuple(
-            m.value for m in LimitMechanism
-        ):
-            mech = LimitMechanism(self.mechanism)
-        else:
-            valid = ", ".join(["None", *(repr(m.value) for m in LimitMechanism)])
-            raise ConfigError(f"unknown limits {self.mechanism!r}; valid choices: {valid}")
-        object.__setattr__(self, "mechanism", mech)
-        object.__setattr__(self, "fallback", parse_enum(Fallback, self.fallback, "limits_fallback"))
-        object.__setattr__(self, "qp_solver", parse_enum(QPSolver, self.qp_solver, "qp_solver"))
-        lim = self.tau_limits
-        if lim is not None:
-            if isinstance(lim, (str, bytes)) or not hasattr(lim, "__iter__") or getattr(lim, "ndim", 1) == 0:
-                lim = positive(lim, "tau_limits", "N·m")
-            else:
-                lim = tuple(positive(v, "tau_limits", "N·m") for v in lim)
-                if not lim:
-                    raise ConfigError("tau_limits must be one positive number or one per joint [N·m], got ()")
-            object.__setattr__(self, "tau_limits", lim)
+    def check(self) -> None:
         if self.traction_limit is not None:
-            object.__setattr__(self, "traction_limit", positive(self.traction_limit, "traction_limit"))
-            if mech is not LimitMechanism.QP:
-                raise ConfigError(
-                    f"traction_limit needs the qp mechanism (limits='qp'; on the command line --limits qp), "
-                    f"got limits={mech and mech.value!r}"
-                )
-        load = non_negative(self.traction_min_load, "traction_min_load")
-        if load >= 1.0:
-            raise ConfigError(
-                f"traction_min_load must be a fraction in [0, 1), got {self.traction_min_load!r}"
-            )
-        object.__setattr__(self, "traction_min_load", load)
+            require_qp_for_traction(self.mechanism)
+
+
+_MUJOCO = ("plant", PlantKind.MUJOCO)
 
 
 @dataclass(frozen=True)
-class PlantConfig:
-    """What is simulated when :func:`mobman_pin.simulate` is given no plant object.
+class PlantConfig(Settings):
+    """What is simulated when :func:`mobman_pin.simulate` is given no plant object, and how the
+    MuJoCo model is made (:mod:`mobman_pin.sim.mjcf`).
 
     Attributes:
         kind: :class:`PlantKind`: ``ideal`` or ``mujoco``.
@@ -213,19 +251,39 @@ class PlantConfig:
         ground_friction: μ of the tyre-floor contact (MuJoCo plant).
         timestep: MuJoCo's timestep [s] (a whole fraction of the control period).
         integrator: MuJoCo's integrator (:class:`MujocoIntegrator`).
+        tyre: The tyres' contact geometry (:class:`TyreShape`).
+        cone: MuJoCo's friction cone (:class:`FrictionCone`; pyramidal cones tip the robot over
+            within 1 ms at μ = 100).
+        timeconst: Time constant of the contacts [s] (:data:`CONTACT_TIMECONST`).
     """
 
-    kind: PlantKind = PlantKind.IDEAL
-    substeps: int = 1
-    ground_friction: float = 1.0
-    timestep: float = 1e-3
-    integrator: MujocoIntegrator = MujocoIntegrator.IMPLICITFAST
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "kind", parse_enum(PlantKind, self.kind, "plant"))
-        object.__setattr__(self, "substeps", integer(self.substeps, "plant_substeps", 1, 1000))
-        object.__setattr__(self, "ground_friction", positive(self.ground_friction, "ground_friction"))
-        object.__setattr__(self, "timestep", positive(self.timestep, "mujoco_timestep", "s"))
-        object.__setattr__(
-            self, "integrator", parse_enum(MujocoIntegrator, self.integrator, "mujoco_integrator")
-        )
+    kind: PlantKind = setting(
+        PlantKind.IDEAL,
+        "plant",
+        Choice(PlantKind),
+        "what the torques act on: the ideal model (wheels never slip) or MuJoCo (real ground)",
+        flag="--plant",
+    )
+    substeps: int = setting(1, "plant_substeps", Integer(1, 1000), "RK4 steps of the ideal plant per period")
+    ground_friction: float = setting(
+        1.0,
+        "ground_friction",
+        Positive(),
+        "friction coefficient of the tyre-floor contact (MuJoCo plant)",
+        flag="--ground-friction",
+        only=_MUJOCO,
+    )
+    timestep: float = setting(1e-3, "mujoco_timestep", Positive("s"), "MuJoCo's timestep", only=_MUJOCO)
+    integrator: MujocoIntegrator = setting(
+        MujocoIntegrator.IMPLICITFAST, "mujoco_integrator", Choice(MujocoIntegrator), "MuJoCo's integrator",
+        only=_MUJOCO,
+    )  # fmt: skip
+    tyre: TyreShape = setting(
+        TyreShape.SPHERE, "mujoco_tyre", Choice(TyreShape), "the tyres' contact geometry", only=_MUJOCO
+    )
+    cone: FrictionCone = setting(
+        FrictionCone.ELLIPTIC, "mujoco_cone", Choice(FrictionCone), "MuJoCo's friction cone", only=_MUJOCO
+    )
+    timeconst: float = setting(
+        CONTACT_TIMECONST, "mujoco_timeconst", Positive("s"), "time constant of the contacts", only=_MUJOCO
+    )

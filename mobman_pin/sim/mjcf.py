@@ -31,7 +31,6 @@ effector 0.6 mm off over the last 2 s (5 ms: 0.06 mm).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 from xml.sax.saxutils import quoteattr
 
@@ -41,13 +40,10 @@ import pinocchio as pin
 from ..errors import ModelError
 from ..model.ground import chassis_spheres
 from ..model.robot import MobileManipulator
-from ..validation import choice, parse_enum, positive
-from .configs import MujocoIntegrator
+from .configs import CONTACT_TIMECONST, PlantConfig
 
 __all__ = ["CONTACT_TIMECONST", "MjcfModel", "MjcfOptions", "mjcf_of"]
 
-#: Time constant of the contacts' soft constraint [s] (``solref[0]``).
-CONTACT_TIMECONST = 0.005
 #: Collision spheres on the chassis whose lowest point is below this height [m] become supports.
 _SUPPORT_HEIGHT = 0.02
 
@@ -96,35 +92,10 @@ def _axes(model: pin.Model) -> dict[int, np.ndarray]:
     return out
 
 
-@dataclass(frozen=True)
-class MjcfOptions:
-    """How the MuJoCo model is made (module docstring), validated once.
-
-    Attributes:
-        ground_friction: Sliding friction μ of the tyres on the floor.
-        timestep: MuJoCo's timestep [s].
-        integrator: MuJoCo's integrator name (``implicitfast``, ``implicit``, ``Euler``, ``RK4``).
-        timeconst: Time constant of the contacts [s] (:data:`CONTACT_TIMECONST`).
-        tyre: ``"sphere"`` (one contact point, the default) or ``"cylinder"`` (the wheel's own
-            shape, 25 mm wide: two rim contacts; for comparison).
-        cone: MuJoCo's friction cone, ``"elliptic"`` (the default) or ``"pyramidal"``.
-    """
-
-    ground_friction: float = 1.0
-    timestep: float = 1e-3
-    integrator: str = "implicitfast"
-    timeconst: float = CONTACT_TIMECONST
-    tyre: str = "sphere"
-    cone: str = "elliptic"
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "ground_friction", positive(self.ground_friction, "ground_friction"))
-        object.__setattr__(self, "timestep", positive(self.timestep, "mujoco_timestep", "s"))
-        object.__setattr__(self, "timeconst", positive(self.timeconst, "contact timeconst", "s"))
-        integrator = parse_enum(MujocoIntegrator, self.integrator, "mujoco_integrator")
-        object.__setattr__(self, "integrator", integrator.value)
-        choice(self.tyre, ("sphere", "cylinder"), "tyre")
-        choice(self.cone, ("elliptic", "pyramidal"), "cone")
+#: How the MuJoCo model is made: the MuJoCo settings of :class:`~mobman_pin.sim.configs.PlantConfig`
+#: (``ground_friction``, ``timestep``, ``integrator``, ``tyre``, ``cone``, ``timeconst``),
+#: declared once there.
+MjcfOptions = PlantConfig
 
 
 def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> MjcfModel:
@@ -139,7 +110,7 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
     """
     o = options or MjcfOptions()
     ground_friction, timestep, integrator, timeconst, tyre, cone = (
-        o.ground_friction, o.timestep, o.integrator, o.timeconst, o.tyre, o.cone
+        o.ground_friction, o.timestep, o.integrator.value, o.timeconst, o.tyre.value, o.cone.value
     )  # fmt: skip
     m = robot.model
     axes = _axes(m)
@@ -152,10 +123,6 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
     solref = f'solref="{timeconst:.17g} 1" solimp="0.9 0.95 0.001"'
     supports: list[str] = []
     geoms_of: dict[int, list[str]] = {}
-    if tyre not in ("sphere", "cylinder") or cone not in ("elliptic", "pyramidal"):
-        raise ModelError(
-            f"tyre must be 'sphere' or 'cylinder' and cone 'elliptic' or 'pyramidal', got {tyre!r}, {cone!r}"
-        )
     shape = (
         f'type="sphere" size="{r:.17g}"'
         if tyre == "sphere"

@@ -8,13 +8,17 @@ velocities, the supports' loads, the chassis tilt and wheel lift-off.
 
 MuJoCo recovers from a divergence by resetting its state silently (and clearing its warning);
 the plant checks the clock, the velocities and the tilt after every step and raises
-:class:`~mobman_pin.errors.SimulationError` with the time instead.
+:class:`~mobman_pin.errors.SimulationError` with the time instead, and MuJoCo's own warning in
+the message. MuJoCo's default warning handler prints and appends to ``MUJOCO_LOG.TXT`` in the
+working directory; the package installs its own (:data:`MUJOCO_WARNINGS`), so that no run leaves
+a file where it was started.
 
 Needs the ``mujoco`` extra (``pip install -e ".[mujoco]"``).
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 
@@ -24,7 +28,10 @@ from ..errors import ConfigError, SimulationError
 from ..model.robot import MobileManipulator
 from .mjcf import MjcfModel, MjcfOptions, mjcf_of
 
-__all__ = ["MujocoPlant"]
+__all__ = ["MUJOCO_WARNINGS", "MujocoPlant"]
+
+#: MuJoCo's latest warnings in this process (its user warning handler; newest last).
+MUJOCO_WARNINGS: collections.deque[str] = collections.deque(maxlen=20)
 
 #: Beyond these the run has diverged: |joint or chassis velocity| [rad/s or m/s], tilt [rad].
 MAX_SPEED = 1e3
@@ -38,7 +45,19 @@ def _mujoco():
         import mujoco
     except ImportError as exc:  # pragma: no cover - the extra is part of [test]
         raise ConfigError("plant='mujoco' needs MuJoCo: pip install -e '.[mujoco]'") from exc
+    if mujoco.get_mju_user_warning() is not _record_warning:
+        mujoco.set_mju_user_warning(_record_warning)  # instead of stderr and MUJOCO_LOG.TXT
     return mujoco
+
+
+def _record_warning(message: str) -> None:
+    MUJOCO_WARNINGS.append(str(message).strip())
+
+
+def _said(since: int) -> str:
+    """MuJoCo's warnings since the count ``since``, for an error message ('' if none)."""
+    new = list(MUJOCO_WARNINGS)[since:] if since < len(MUJOCO_WARNINGS) else []
+    return f" (MuJoCo: {new[-1]})" if new else ""
 
 
 class MujocoPlant:
@@ -145,13 +164,14 @@ class MujocoPlant:
         m, d = self.model, self.data
         n = round(dt / self.timestep)
         d.ctrl[self._act] = tau
+        said = len(MUJOCO_WARNINGS)
         for _ in range(n):
             before = d.time
             mujoco.mj_step(m, d)
             if not d.time > before:
                 raise SimulationError(
                     f"MuJoCo diverged at t = {self.time + dt:.4f} s (it reset its state; "
-                    "try a smaller mujoco_timestep or softer gains)"
+                    f"try a smaller mujoco_timestep or softer gains){_said(said)}"
                 )
         self.time += dt
         speed = float(np.abs(d.qvel).max())

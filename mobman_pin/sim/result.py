@@ -19,9 +19,15 @@ from ..files import atomic_write
 from ..model.ground import GroundModel
 from ..model.robot import MobileManipulator
 from ..model.source import RobotSource
+from ..version import __version__
 from .scenario import Scenario
 
-__all__ = ["SimulationResult"]
+__all__ = ["FORMAT_VERSION", "SimulationResult"]
+
+#: Version of the ``.npz`` result format :meth:`SimulationResult.save` writes (``format_version``
+#: in the file). 1: the files before the field existed; 2: ``format_version`` and
+#: ``package_version`` added. :meth:`SimulationResult.load` reads every version up to this one.
+FORMAT_VERSION = 2
 
 #: The recorded arrays, in the order of the .npz file.
 ARRAYS = (
@@ -164,6 +170,8 @@ class SimulationResult:
         arrays: dict[str, Any] = {k: getattr(self, k) for k in ARRAYS}
         arrays["scenario"] = np.array(self.scenario.to_json())
         arrays["wall_time"] = np.array(self.wall_time)
+        arrays["format_version"] = np.array(FORMAT_VERSION)
+        arrays["package_version"] = np.array(_package_version())
         if self.robot_source is not None:
             arrays["robot_source"] = np.array(self.robot_source.to_json())
         for k, v in self.diagnostics.items():
@@ -190,6 +198,13 @@ class SimulationResult:
             raise InputError(f"no result file at {where}")
         try:
             with np.load(path, allow_pickle=False) as z:
+                version = int(z["format_version"]) if "format_version" in z.files else 1
+                if version > FORMAT_VERSION:
+                    by = str(z["package_version"]) if "package_version" in z.files else "a newer version"
+                    raise InputError(
+                        f"{where} is a result of format {version}, written by mobman_pin {by}; this "
+                        f"mobman_pin ({_package_version()}) reads formats 1 to {FORMAT_VERSION}: upgrade it"
+                    )
                 missing = [k for k in (*ARRAYS, "scenario") if k not in z.files]
                 if missing:
                     raise InputError(f"{where} is not a mobman_pin result: missing {missing}")
@@ -300,6 +315,10 @@ class SimulationResult:
             "peak_friction_required": float(self.friction_required.max()),
             "wall_time": float(self.wall_time),
         }
+
+
+def _package_version() -> str:
+    return __version__
 
 
 def _check_arrays(a: dict[str, np.ndarray], scenario: Scenario, where: str) -> None:

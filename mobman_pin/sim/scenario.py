@@ -37,67 +37,22 @@ from ..control.backstepping import BacksteppingGains
 from ..control.redundancy import Weighting
 from ..control.trajectory import PaperTrajectory
 from ..errors import ConfigError
-from ..validation import positive
+from ..settings import Positive, Setting, Settings, default_text, setting, settings_of
 from .configs import ControlConfig, FuzzyConfig, LimitsConfig, PlantConfig, PlantKind, RobotConfig
 
 __all__ = [
     "FLAT_FIELDS",
     "MAX_STEPS",
+    "SETTINGS",
     "Scenario",
     "check_names",
     "field_names",
+    "settings_table",
 ]
 
 #: Most control steps one run may have (the recorded arrays grow with it: ~0.5 kB per step).
 MAX_STEPS = 5_000_000
 
-
-#: Flat parameter name → (config field of :class:`Scenario`, attribute of that config), in the
-#: order of the sweep tables' columns. ``None`` for a field of the scenario itself.
-FLAT_FIELDS: dict[str, tuple[str | None, str]] = {
-    "robot": ("robot", "name"),
-    "weighting": ("control", "weighting"),
-    "control_law": ("control", "law"),
-    "jbar_dot": ("control", "jbar_dot"),
-    "duration": (None, "duration"),
-    "dt": (None, "dt"),
-    "plant_substeps": ("plant", "substeps"),
-    "tau_limits": ("limits", "tau_limits"),
-    "limits": ("limits", "mechanism"),
-    "limits_fallback": ("limits", "fallback"),
-    "k1": ("platform", "k1"),
-    "k2": ("platform", "k2"),
-    "k3": ("platform", "k3"),
-    "K_pv": ("platform", "K_pv"),
-    "K_pw": ("platform", "K_pw"),
-    "fuzzy_e_max": ("fuzzy", "e_max"),
-    "fuzzy_de_max": ("fuzzy", "de_max"),
-    "fuzzy_u_max": ("fuzzy", "u_max"),
-    "fuzzy_resolution": ("fuzzy", "resolution"),
-    "arm_damping": ("control", "arm_damping"),
-    "damping_threshold": ("control", "damping_threshold"),
-    "ee_x0": ("trajectory", "ee_x0"),
-    "ee_speed": ("trajectory", "ee_speed"),
-    "ee_y0": ("trajectory", "ee_y0"),
-    "ee_amplitude": ("trajectory", "ee_amplitude"),
-    "ee_omega": ("trajectory", "ee_omega"),
-    "platform_speed": ("trajectory", "platform_speed"),
-    "platform_y": ("trajectory", "platform_y"),
-    "ee_z0": ("trajectory", "ee_z0"),
-    "ee_z_amplitude": ("trajectory", "ee_z_amplitude"),
-    "ee_z_omega": ("trajectory", "ee_z_omega"),
-    "ee_orientation": ("trajectory", "ee_orientation"),
-    "initial_pose": ("robot", "initial_pose"),
-    "initial_arm": ("robot", "initial_arm"),
-    "payload": ("robot", "payload"),
-    "qp_solver": ("limits", "qp_solver"),
-    "plant": ("plant", "kind"),
-    "ground_friction": ("plant", "ground_friction"),
-    "mujoco_timestep": ("plant", "timestep"),
-    "mujoco_integrator": ("plant", "integrator"),
-    "traction_limit": ("limits", "traction_limit"),
-    "traction_min_load": ("limits", "traction_min_load"),
-}
 
 #: The config type of each group field (a group can also be replaced whole).
 _GROUPS: dict[str, type] = {
@@ -117,7 +72,7 @@ def _plain(value: Any) -> Any:
 
 
 @dataclass(frozen=True)
-class Scenario:
+class Scenario(Settings):
     """All the parameters of one closed-loop simulation (module docstring).
 
     Attributes:
@@ -139,16 +94,18 @@ class Scenario:
     control: ControlConfig = field(default_factory=ControlConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
-    duration: float = 20.0
-    dt: float = 1e-3
+    duration: float = setting(20.0, "duration", Positive("s"), "simulated time", flag="--duration")
+    dt: float = setting(1e-3, "dt", Positive("s"), "control period (zero-order hold)", flag="--dt")
 
     def __post_init__(self) -> None:
         for name, kind in _GROUPS.items():
             value = getattr(self, name)
             if not isinstance(value, kind):
                 raise ConfigError(f"Scenario.{name} must be a {kind.__name__}, got {type(value).__name__}")
-        duration = positive(self.duration, "duration", "s")
-        dt = positive(self.dt, "dt", "s")
+        super().__post_init__()
+
+    def check(self) -> None:
+        duration, dt = self.duration, self.dt
         if dt > duration:
             raise ConfigError(f"dt ({dt} s) must not exceed duration ({duration} s)")
         ratio = duration / dt
@@ -163,8 +120,6 @@ class Scenario:
                 f"duration {duration} s with dt {dt} s needs {n:.3g} control steps, more than the "
                 f"{MAX_STEPS:.3g} a run may record (about {n * 512 / 2**30:.3g} GiB); use a larger dt"
             )
-        object.__setattr__(self, "duration", duration)
-        object.__setattr__(self, "dt", dt)
         if self.plant.kind is PlantKind.MUJOCO:
             k = dt / self.plant.timestep
             if round(k) < 1 or abs(k - round(k)) > 1e-9 * k:
@@ -222,9 +177,6 @@ class Scenario:
             raise ConfigError(f"scenario JSON cannot be parsed: {exc}") from None
         if not isinstance(d, dict):
             raise ConfigError(f"scenario JSON must be an object of parameters, got {type(d).__name__}")
-        for k in ("initial_pose", "initial_arm", "tau_limits", "ee_orientation"):
-            if isinstance(d.get(k), list):
-                d[k] = tuple(d[k])
         return cls().replace(**d)
 
     def replace(self, **overrides: Any) -> Scenario:
@@ -269,3 +221,38 @@ def check_names(overrides: dict) -> None:
     unknown = sorted(set(overrides) - set(FLAT_FIELDS) - set(_GROUPS))
     if unknown:
         raise ConfigError(f"unknown scenario option(s) {unknown}; valid names: {', '.join(FLAT_FIELDS)}")
+
+
+def _declared() -> tuple[dict[str, tuple[str | None, str]], dict[str, Setting]]:
+    """Every setting of :class:`Scenario`, from the declarations of its configs' fields."""
+    flat: dict[str, tuple[str | None, str]] = {}
+    decl: dict[str, Setting] = {}
+    order = ("robot", "control", "limits", "trajectory", "platform", "fuzzy", "plant")
+    groups: list[tuple[str | None, type]] = [(g, _GROUPS[g]) for g in order] + [(None, Scenario)]
+    for group, config in groups:
+        for attr, s in settings_of(config):
+            if s.name in flat:
+                raise AssertionError(f"flat name {s.name!r} is declared twice")  # a developer's slip
+            flat[s.name], decl[s.name] = (group, attr), s
+    return flat, decl
+
+
+#: Flat parameter name → (config field of :class:`Scenario`, attribute of that config), in the
+#: order of the sweep tables' columns; ``None`` for a field of the scenario itself. Derived from
+#: the configs' declarations (:mod:`mobman_pin.settings`).
+FLAT_FIELDS: dict[str, tuple[str | None, str]]
+#: Flat parameter name → its :class:`~mobman_pin.settings.Setting` (check, description, flag).
+SETTINGS: dict[str, Setting]
+FLAT_FIELDS, SETTINGS = _declared()
+
+
+def settings_table(defaults: Scenario | None = None) -> str:
+    """Every setting as a Markdown table: flat name, what it is, what it accepts, unit, default."""
+    defaults = defaults or Scenario()
+    rows = ["| name | what | accepts | unit | default |", "|---|---|---|---|---|"]
+    for name, s in SETTINGS.items():
+        flag = f" (`{s.flag}`)" if s.flag else ""
+        rows.append(
+            f"| `{name}`{flag} | {s.doc} | {s.check.what} | {s.unit} | {default_text(defaults.get(name))} |"
+        )
+    return "\n".join(rows)

@@ -40,10 +40,9 @@ def make_plant(scenario: Scenario, robot: MobileManipulator) -> Plant:
     pc = scenario.plant
     if pc.kind is PlantKind.IDEAL:
         return IdealPlant(robot, pc.substeps)
-    from .mjcf import MjcfOptions
     from .mujoco_plant import MujocoPlant
 
-    return MujocoPlant(robot, MjcfOptions(pc.ground_friction, pc.timestep, pc.integrator))
+    return MujocoPlant(robot, pc)
 
 
 def _check_plant(plant: object) -> Plant:
@@ -51,6 +50,27 @@ def _check_plant(plant: object) -> Plant:
         plant, _PLANT_METHODS, "plant", "the Plant protocol (reset(q, dz), step(tau, dt), state())"
     )
     return plant  # type: ignore[return-value]
+
+
+def _plant_state(plant: Plant, robot: MobileManipulator) -> tuple[np.ndarray, np.ndarray]:
+    """``plant.state()`` checked: ``(q, ż)`` of the robot's shapes (ConfigError naming the plant)."""
+    state = plant.state()
+    try:
+        q, dz = state
+        ok = np.shape(q) == (robot.nq,) and np.shape(dz) == (robot.h,)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        got = (
+            f"shapes {np.shape(state[0])} and {np.shape(state[1])}"
+            if isinstance(state, (tuple, list)) and len(state) == 2
+            else type(state).__name__
+        )
+        raise ConfigError(
+            f"plant {type(plant).__name__}.state() must return (q, dz) of shapes ({robot.nq},) and "
+            f"({robot.h},) for {robot.name!r}; it returned {got}"
+        )
+    return q, dz
 
 
 class _Recorder:
@@ -62,6 +82,8 @@ class _Recorder:
         self.ee, self.ee_error, self.u_T = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
         self.heading_error, self.damping, self.task_error = np.empty(n), np.empty(n), np.empty(n)
         self.limit_active = np.zeros(n, dtype=bool)
+        #: Rows filled so far.
+        self.n = 0
         self.diagnostics: dict[str, list] = {}
         #: The floor's wrench (n, 6) when the fast engine computes it with the step, else None.
         self.floor_wrench: np.ndarray | None = None
@@ -72,6 +94,16 @@ class _Recorder:
         self.ee[i], self.ee_error[i], self.u_T[i] = out.ee, out.ee_error, out.u_T
         self.heading_error[i], self.damping[i] = out.platform_e[2], out.damping
         self.limit_active[i], self.task_error[i] = out.limit_active, out.task_error
+        self.n = i + 1
+
+    def cut(self, k: int) -> _Recorder:
+        """The first ``k`` rows (a run that stopped early)."""
+        new = _Recorder.__new__(_Recorder)
+        for name, value in vars(self).items():
+            setattr(new, name, value[:k] if isinstance(value, np.ndarray) else value)
+        new.diagnostics = {name: v[:k] for name, v in self.diagnostics.items()}
+        new.n = k
+        return new
 
     def record_diagnostics(self, values: dict) -> None:
         for k, v in values.items():
@@ -156,6 +188,7 @@ def simulate(
             plant = FastPlant(robot, loaded, p)
     plant = _check_plant(make_plant(scenario, robot) if plant is None else plant)
     plant.reset(q, dz)
+    _plant_state(plant, robot)
     diagnose = getattr(plant, "diagnostics", None)
     diagnose = diagnose if callable(diagnose) else None
     predicted = getattr(plant, "step_predicted", None)  # optional: the plant reuses the prediction
@@ -195,7 +228,7 @@ def simulate(
                     predicted(tau, dt, out.ddz)
                 else:
                     plant.step(tau, dt)
-                q, dz = plant.state()
+                q, dz = _plant_state(plant, robot)
                 if diagnose is not None:
                     rec.record_diagnostics(diagnose())
                 if not math.isfinite(float(q.sum() + dz.sum())):
@@ -206,6 +239,9 @@ def simulate(
                 if i % 500 == 499:
                     bar.update(500)
             bar.update(n - bar.n)
+    except SimulationError as err:
+        _attach_partial(err, scenario, robot, controller.reference, rec, lim, start)
+        raise
     finally:
         bar.close()
     wall = time.perf_counter() - start
@@ -240,10 +276,26 @@ def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> Sim
     start = time.perf_counter()
     try:
         roll(loaded, np.concatenate([q, dz, [0.0], p]), n, scenario.dt, rec, bar.update)
+    except SimulationError as err:
+        _attach_partial(err, scenario, robot, controller.reference, rec, lim, start)
+        raise
     finally:
         bar.close()
     wall = time.perf_counter() - start
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
+
+
+def _attach_partial(err: SimulationError, scenario, robot, reference, rec, lim, start: float) -> None:
+    """Give a diverged run's error the result up to its last finite step (``err.result``), its
+    scenario's duration cut to that step; none if it stopped before its second step."""
+    if rec is None or rec.n < 2 or err.result is not None:
+        return
+    k = rec.n
+    cut = rec.cut(k)
+    cut.floor_wrench = None if rec.floor_wrench is None else rec.floor_wrench[:k]
+    short = scenario.replace(duration=(k - 1) * scenario.dt)
+    t = scenario.dt * np.arange(k)
+    err.result = _result(short, robot, reference, cut, t, lim, time.perf_counter() - start)
 
 
 def _result(scenario, robot, reference, rec, t_arr, lim, wall) -> SimulationResult:

@@ -20,7 +20,14 @@ from pathlib import Path
 from ..errors import ConfigError, MobmanError
 from ..validation import integer
 
-__all__ = ["check_main_guard", "check_scheduler_address", "cores", "dask_executor", "local_executor"]
+__all__ = [
+    "check_main_guard",
+    "check_scheduler_address",
+    "cores",
+    "dask_executor",
+    "local_executor",
+    "stop_workers",
+]
 
 _PREFERRED_START_METHODS = ("forkserver", "spawn")
 
@@ -82,6 +89,17 @@ def local_executor(workers: int | None = None) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(
         max_workers=workers, mp_context=ctx, initializer=_watch_parent, initargs=(os.getpid(),)
     )
+
+
+def stop_workers(executor: ProcessPoolExecutor, timeout: float = 5.0) -> None:
+    """Terminate the worker processes of a local pool and wait for them (an interrupted sweep),
+    so that the pool then shuts down at once and releases its semaphores."""
+    processes = list((getattr(executor, "_processes", None) or {}).values())
+    for p in processes:
+        if p.is_alive():
+            p.terminate()
+    for p in processes:
+        p.join(timeout)
 
 
 def _has_main_guard(tree: ast.Module) -> bool:

@@ -18,6 +18,7 @@ import csv
 import io
 import math
 import os
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,11 +28,13 @@ import numpy as np
 from ..control.redundancy import WEIGHTINGS
 from ..errors import InputError, SimulationError
 from ..files import atomic_write
-from ..sim.engine import Engine
+from ..sim.engine import Engine, default_engine
 from ..sim.presets import paper_scenario, tiago_scenario
 from ..sim.result import SimulationResult
 from ..sim.scenario import Scenario
 from ..sim.simulate import simulate
+from ..validation import parse_enum
+from ..version import __version__
 
 __all__ = ["Run", "claims_table", "default_runs", "reproduce", "run_folder", "run_metrics"]
 
@@ -148,9 +151,22 @@ def run_metrics(res: SimulationResult) -> dict[str, float]:
     return out
 
 
-def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
-    """Rows ``claim, paper, measured, verdict`` from the metrics of the runs (keyed by label)."""
+#: The paper's simulated time [s] (Sec. 4): claim (a) is about where the errors go over it.
+PAPER_DURATION = 20.0
+
+
+def claims_table(
+    metrics: dict[str, dict[str, float]], duration: float = PAPER_DURATION
+) -> list[dict[str, str]]:
+    """Rows ``claim, paper, measured, verdict`` from the metrics of the runs (keyed by label).
+
+    Args:
+        metrics: :func:`run_metrics` of each run, by label.
+        duration: The runs' simulated time [s]; shorter than the paper's 20 s, a claim (a) that
+            does not hold says that the run was cut short instead of judging it.
+    """
     rows = []
+    short = duration < PAPER_DURATION - 1e-9
     eq17 = {k: v for k, v in metrics.items() if k.endswith("/eq17")}
 
     def fmt(x, unit=""):
@@ -171,7 +187,13 @@ def claims_table(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
                     f"final ‖e_ee‖ = {fmt(m['ee_final_error'], ' m')}, final ‖e_P‖ = "
                     f"{fmt(m['platform_final_error'], ' m')}, settling (1 cm) {fmt(m['settling_time'], ' s')}"
                 ),
-                "verdict": "holds" if ok else "does not hold",
+                "verdict": "holds"
+                if ok
+                else (
+                    f"not judged: the run is {duration:g} s, the paper's {PAPER_DURATION:g} s"
+                    if short
+                    else "does not hold"
+                ),
             }
         )
     # (b)
@@ -424,14 +446,22 @@ def reproduce(
                 if k in results
             }
             plot_overview(results["inertia/eq17"], sel, out / "overview.png")
-    rows = claims_table({k: v for k, v in metrics.items() if "status" not in v})
+    duration = runs[0].scenario.duration if runs else PAPER_DURATION
+    rows = claims_table({k: v for k, v in metrics.items() if "status" not in v}, duration)
     rows += [
         {"claim": f"run {label}", "paper": "—", "measured": v["status"], "verdict": "run stopped"}
         for label, v in metrics.items()
         if "status" in v
     ]
     cols = ("claim", "paper", "measured", "verdict")
-    _write_atomic_text(out / "claims.md", _markdown(rows, cols))
+    used = default_engine() if engine is None else parse_enum(Engine, engine, "engine")
+    heading = (
+        "# The paper's claims against what mobman_pin measures\n\n"
+        f"Runs of {duration:g} s (the paper: {PAPER_DURATION:g} s) on the `{used.value}` engine, "
+        f"mobman_pin {__version__}, {time.strftime('%Y-%m-%d %H:%M')}. `docs/reproduction.md` "
+        "discusses each claim.\n\n"
+    )
+    _write_atomic_text(out / "claims.md", heading + _markdown(rows, cols))
     _write_atomic_text(out / "claims.csv", _csv(rows, cols))
     keys = sorted({k for m in metrics.values() for k in m})
     table = [{"run": label, **m} for label, m in metrics.items()]

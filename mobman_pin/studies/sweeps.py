@@ -52,7 +52,7 @@ from ..sim.result import SimulationResult
 from ..sim.scenario import FLAT_FIELDS, Scenario
 from ..sim.simulate import simulate
 from ..validation import integer, parse_enum
-from .executors import check_main_guard, cores, local_executor
+from .executors import check_main_guard, cores, local_executor, stop_workers
 from .metrics import METRIC_COLUMNS, result_metrics
 
 if TYPE_CHECKING:  # pandas is imported when a table is built, not with the package
@@ -300,6 +300,11 @@ def sweep(
             )
     if workers is not None:
         integer(workers, "workers", 1)
+    if executor is not None and not callable(getattr(executor, "submit", None)):
+        raise ConfigError(
+            "executor must be a concurrent.futures.Executor (with submit(fn, *args)), e.g. "
+            f"dask.distributed.Client(...).get_executor(); got {type(executor).__name__}"
+        )
     engine = default_engine() if engine is None else parse_enum(Engine, engine, "engine")
     ids = [run_id(s) for s in scenarios]
     unique: dict[str, Scenario] = dict(zip(ids, scenarios, strict=True))
@@ -352,11 +357,13 @@ def sweep(
         clean = True
     finally:
         bar.close()
-        if not clean:
+        if own:
+            if not clean:  # interrupted or failed: end the workers now, not when they finish a run
+                stop_workers(executor)  # (the pool then fails its pending runs itself: none is cancelled)
+            executor.shutdown(wait=True)
+        elif not clean:
             for fut in pending:
                 fut.cancel()
-        if own:
-            executor.shutdown(wait=clean, cancel_futures=not clean)
 
     # Metrics that SimulationResult.metrics() may gain later follow the known ones (in input order).
     seen = dict.fromkeys(k for rid in unique for k in outcomes[rid].metrics)

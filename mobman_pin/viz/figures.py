@@ -76,7 +76,7 @@ def _joint_labels(result, robot: MobileManipulator | None) -> list[str]:
     h = result.tau.shape[1]
     if robot is not None:
         return list(robot.coordinate_names[3:])
-    return list(_JOINT_LABELS) if h == 4 else [f"τ_{k}" for k in range(h)]
+    return list(_JOINT_LABELS) if h == 4 else [rf"$\tau_{{{k}}}$" for k in range(h)]
 
 
 def robot_outline(robot: MobileManipulator, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -100,7 +100,20 @@ def robot_outline(robot: MobileManipulator, q: np.ndarray) -> tuple[np.ndarray, 
     return rect, arm
 
 
-def _draw_paths(ax, result, robot: MobileManipulator | None, snapshots: int, legend_size: int = 8) -> None:
+def _limit_lines(ax, lim: float, label: bool = True) -> None:
+    """The dashed ±limit lines of a torque plot, in its legend as one entry."""
+    ax.axhline(lim, color="tab:red", ls="--", lw=0.9, label="±limit" if label else None)
+    ax.axhline(-lim, color="tab:red", ls="--", lw=0.9)
+
+
+def _draw_paths(
+    ax,
+    result,
+    robot: MobileManipulator | None,
+    snapshots: int,
+    legend_size: int = 8,
+    legend_below: bool = False,
+) -> None:
     """End-effector and platform paths (desired dashed, actual solid), the robot at a few instants."""
     pd = result.q[:, :2] + result.platform_error
     lines = (
@@ -125,7 +138,10 @@ def _draw_paths(ax, result, robot: MobileManipulator | None, snapshots: int, leg
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=legend_size, loc="lower right", ncol=1 if legend_size >= 8 else 2)
+    if legend_below:  # outside the axes: it never covers the robot's outlines
+        ax.legend(fontsize=legend_size, loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=4)
+    else:
+        ax.legend(fontsize=legend_size, loc="lower right", ncol=1 if legend_size >= 8 else 2)
 
 
 def _draw_torques(ax, results: Mapping[str, object], k: int, zoom: float) -> None:
@@ -134,10 +150,8 @@ def _draw_torques(ax, results: Mapping[str, object], k: int, zoom: float) -> Non
         sel = res.t <= zoom
         ls, lw = _STYLES[j % len(_STYLES)]
         ax.plot(res.t[sel], res.tau[sel, k], lw=lw, ls=ls, label=name, color=f"C{j}")
-    lim = next(iter(results.values())).tau_limits[k]
-    ax.axhline(lim, color="tab:red", ls="--", lw=0.9)
-    ax.axhline(-lim, color="tab:red", ls="--", lw=0.9)
-    ax.set_ylabel(f"τ_{k - 1} [N·m]")
+    _limit_lines(ax, next(iter(results.values())).tau_limits[k])
+    ax.set_ylabel(rf"$\tau_{{{k - 1}}}$ [N·m]")
     ax.grid(alpha=0.3)
 
 
@@ -177,7 +191,7 @@ def _plot_xy_errors(t, err, path, title, ylabel) -> Path:
     for k, (ax, lab) in enumerate(zip(axes, ("x", "y", "z", "rx", "ry", "rz")[:m], strict=True)):
         ax.plot(t, err[:, k], color="tab:purple")
         ax.axhline(0, color="0.5", lw=0.8)
-        ax.set_ylabel(f"{ylabel} {lab} [m]")
+        ax.set_ylabel(f"${ylabel % lab}$ [{'rad' if lab.startswith('r') else 'm'}]")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title(title)
@@ -187,14 +201,14 @@ def _plot_xy_errors(t, err, path, title, ylabel) -> Path:
 def plot_ee_errors(result, path, title: str = "") -> Path:
     """End-effector tracking errors x and y (like Fig. 8)."""
     return _plot_xy_errors(
-        result.t, result.ee_error, path, title or "End-effector tracking errors (cf. Fig. 8)", "e"
+        result.t, result.ee_error, path, title or "End-effector tracking errors (cf. Fig. 8)", "e_{%s}"
     )
 
 
 def plot_platform_errors(result, path, title: str = "") -> Path:
     """Platform tracking errors x and y (like Fig. 9)."""
     return _plot_xy_errors(
-        result.t, result.platform_error, path, title or "Platform tracking errors (cf. Fig. 9)", "e_P"
+        result.t, result.platform_error, path, title or "Platform tracking errors (cf. Fig. 9)", "e_{P,%s}"
     )
 
 
@@ -215,14 +229,13 @@ def plot_torques(
             ax = axes[k, c]
             sel = slice(None) if c == 0 else result.t <= zoom
             ax.plot(result.t[sel], result.tau[sel, k], color="tab:green", lw=1.2)
-            lim = result.tau_limits[k]
-            ax.axhline(lim, color="tab:red", ls="--", lw=0.9)
-            ax.axhline(-lim, color="tab:red", ls="--", lw=0.9)
+            _limit_lines(ax, result.tau_limits[k], label=k == 0 and c == 0)
             ax.grid(alpha=0.3)
             ax.set_ylabel(f"{labels[k]}\n[N·m]", fontsize=8)
     for c in range(cols):
         axes[-1, c].set_xlabel("t [s]")
     axes[0, 0].set_title(title or "Actuator torques with ±limits (cf. Figs. 10-11)")
+    axes[0, 0].legend(fontsize=7, loc="upper right")
     if zoom:
         axes[0, 1].set_title(f"first {zoom:g} s")
     return _save(fig, path)
@@ -254,7 +267,7 @@ def plot_overview(
     gs = fig.add_gridspec(2, 2, height_ratios=(1.1, 1.0))
     ax = fig.add_subplot(gs[0, :])
     r = paths_result
-    _draw_paths(ax, r, _robot(r, robot), 5, legend_size=7)
+    _draw_paths(ax, r, _robot(r, robot), 5, legend_size=7, legend_below=True)
     c = r.scenario.control
     ax.set_title(f"Paper scenario (eq. 23), weighting {c.weighting.value}, law {c.law.value}", fontsize=10)
     for a, k in enumerate((2, 3)):

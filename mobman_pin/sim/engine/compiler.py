@@ -88,10 +88,11 @@ def _compile(functions: list[ca.Function], compiler: list[str], target: Path) ->
         try:
             run = subprocess.run(cmd, capture_output=True, text=True, check=False)
             if run.returncode != 0:
-                first = "\n".join(run.stderr.strip().splitlines()[:5])
-                raise CompileError(
-                    f"the C compiler failed on the generated step ({' '.join(cmd[:1])}): {first}"
+                said = (run.stderr.strip() or run.stdout.strip()).splitlines()[:5]
+                first = (
+                    "; ".join(said) if said else f"it exited with status {run.returncode} and said nothing"
                 )
+                raise CompileError(f"the C compiler failed on the generated step ({cmd[0]}): {first}")
             os.replace(partial, target)
         finally:
             partial.unlink(missing_ok=True)

@@ -12,10 +12,10 @@ from typing import Any, NamedTuple
 import casadi as ca
 import numpy as np
 
-from ...control.controller import Command, Controller, ControlOutput
+from ...control.controller import Command, Controller, ControlOutput, apply_limiter
 from ...control.limits import LimiterInput
 from ...control.task_space import LawTerms
-from ...errors import ConfigError, SimulationError
+from ...errors import ConfigError, MobmanWarning, SimulationError
 from ...model.robot import MobileManipulator
 from ...model.symbolic import structure_key
 from ...validation import parse_enum
@@ -65,7 +65,7 @@ def default_engine() -> Engine:
     return Engine.FAST if not name else parse_enum(Engine, name, "MOBMAN_PIN_ENGINE")
 
 
-class EngineFallbackWarning(UserWarning):
+class EngineFallbackWarning(MobmanWarning):
     """``engine="fast"`` fell back: to the reference engine (a part it cannot trace), or to the VM
     (the C compiler failed)."""
 
@@ -168,10 +168,12 @@ def _first_bad(tau: np.ndarray, states: np.ndarray) -> tuple[int, str] | None:
 
 def roll(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: Any) -> None:
     """Run ``n`` control steps of ``loaded.step`` from ``x0 = [q, ż, 0, p]`` in calls of
-    :data:`CHUNK` steps, filling ``record`` (the simulator's recorder) and calling ``tick(steps)``.
+    :data:`CHUNK` steps, filling ``record`` (the simulator's recorder; ``record.n`` counts the rows
+    filled) and calling ``tick(steps)``.
 
     Raises:
-        SimulationError: If the torque or the state becomes non-finite (with its time).
+        SimulationError: If the torque or the state becomes non-finite (with its time); the rows
+            before it are recorded.
     """
     prog = loaded.program
     nq, h = prog.nq, prog.h
@@ -191,6 +193,20 @@ def roll(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: A
         tau = rows[lay["tau"][0] : lay["tau"][0] + h]
         after = X[: nq + h]
         bad = _first_bad(tau, after if i + c < n else after[:, : c - 1])
+        good = c if bad is None else bad[0] + (bad[1] == "state")  # rows whose state and torque are finite
+        record.q[i : i + good] = before[:nq, :good].T
+        record.dz[i : i + good] = before[nq:, :good].T
+        record.tau[i : i + good] = tau[:, :good].T
+        record.tau_unlimited[i : i + good] = tau[:, :good].T
+        for name in ("ee", "ee_error", "u_T"):
+            off, shape = lay[name]
+            getattr(record, name)[i : i + good] = rows[off : off + shape[0], :good].T
+        for name in ("heading_error", "damping", "task_error"):
+            getattr(record, name)[i : i + good] = rows[lay[name][0], :good]
+        if record.floor_wrench is not None:
+            off = lay["floor_wrench"][0]
+            record.floor_wrench[i : i + good] = rows[off : off + 6, :good].T
+        record.n = i + good
         if bad is not None:
             j, what = bad
             t = (i + j) * dt
@@ -200,18 +216,6 @@ def roll(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: A
                 f"the state became non-finite at t = {t + dt:.4f} s (step {i + j + 1} of {n - 1}); "
                 "try a smaller dt or lower gains"
             )
-        record.q[i : i + c] = before[:nq].T
-        record.dz[i : i + c] = before[nq:].T
-        record.tau[i : i + c] = tau.T
-        record.tau_unlimited[i : i + c] = tau.T
-        for name in ("ee", "ee_error", "u_T"):
-            off, shape = lay[name]
-            getattr(record, name)[i : i + c] = rows[off : off + shape[0]].T
-        for name in ("heading_error", "damping", "task_error"):
-            getattr(record, name)[i : i + c] = rows[lay[name][0]]
-        if record.floor_wrench is not None:
-            off = lay["floor_wrench"][0]
-            record.floor_wrench[i : i + c] = rows[off : off + 6].T
         x = X[:, c - 1].copy()
         i += c
         tick(c)
@@ -312,9 +316,7 @@ class FastController:
             (e[0], e[1], e[2]),
             self._out[self._damping],
         )
-        tau, active = li.tau, False
-        if self.limiter is not None:
-            tau, active = self.limiter.limit(li)
+        tau, active = apply_limiter(self.limiter, li)
         return self._controller.output(c, tau, active)
 
 
