@@ -16,6 +16,7 @@ holds, on one machine (:func:`test_a_run_is_bit_for_bit_repeatable`).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -39,6 +40,9 @@ def _check(duration: float) -> None:
     assert {r.label for r in runs} == set(expected)
     for run in runs:
         want = expected[run.label]
+        if run.scenario.limits.mechanism is not None:  # the record's qp holds the torque box alone
+            torque_box_only = run.scenario.replace(position_limits=False, velocity_limits=False)
+            run = dataclasses.replace(run, scenario=torque_box_only)
         if "error" in want:
             with pytest.raises(SimulationError) as err:
                 simulate(run.scenario, engine="reference")

@@ -135,16 +135,17 @@ def test_traction_limits_hold_on_the_ideal_plant(weighting, law):
 @pytest.mark.parametrize("weighting", ["identity", "inertia", "paper", "torque"])
 @pytest.mark.parametrize("law", ["eq17", "acceleration"])
 def test_traction_limits_hold_over_the_full_run(weighting, law):
-    """Where the QP is feasible the limits hold at every step; where it is not (the torque
-    weighting's null-space drift with the acceleration-resolved law, at 5.84 s) the run says so."""
+    """Where the rows are feasible the limits hold at every step; where they are not (the torque
+    weighting's null-space drift with the acceleration-resolved law, from 5.84 s) they give way by
+    priority and the run goes on: the torque box always holds, the friction bound on every step
+    that was not relaxed."""
     sc = mp.paper_scenario(weighting, control_law=law, limits="qp", traction_limit=0.8)
-    try:
-        r = mp.simulate(sc)
-    except InfeasibleError as exc:
-        assert (weighting, law) == ("torque", "acceleration"), exc
-        assert "traction limit μ = 0.8 cannot be met at t = " in str(exc)
-        return
-    assert r.friction_required.max() <= 0.8 * (1 + 1e-6) and r.torque_ratio.max() <= 1 + 1e-6
+    r = mp.simulate(sc)
+    relaxed = r.diagnostics["limit_relaxed"] > 0
+    assert r.torque_ratio.max() <= 1 + 1e-6
+    assert np.all(r.friction_required[~relaxed] <= 0.8 * (1 + 1e-6))
+    if (weighting, law) != ("torque", "acceleration"):
+        assert not relaxed.any()
 
 
 def test_traction_limits_need_the_qp_mechanism():
@@ -157,10 +158,14 @@ def test_traction_limits_need_the_qp_mechanism():
 
 
 def test_infeasible_traction_is_explicit():
-    """A lift-off margin above the right wheel's static load (52 N; the margin asks 0.9 × 208/3 N)."""
+    """A lift-off margin above the right wheel's static load (52 N; the margin asks 0.9 × 208/3 N):
+    ``raise`` says so; ``relax`` (the default) lets the traction rows give way and goes on, with
+    the torque box held; ``clip`` drops them."""
     sc = mp.paper_scenario("inertia", limits="qp", traction_limit=0.8, traction_min_load=0.9, duration=0.2)
-    with pytest.raises(InfeasibleError, match=r"traction limit μ = 0\.8 cannot be met at t = "):
-        mp.simulate(sc)
+    with pytest.raises(InfeasibleError, match=r"limits \(joint velocities, traction\) cannot all be met"):
+        mp.simulate(sc.replace(limits_fallback="raise"))
+    r = mp.simulate(sc)
+    assert r.metrics()["relaxed_steps"] > 0 and r.torque_ratio.max() <= 1 + 1e-9
     c = mp.build_controller(sc.replace(limits_fallback="clip"))
     r = mp.simulate(sc.replace(limits_fallback="clip"), controller=c)
     assert c.limiter.traction_fallbacks > 0 and r.torque_ratio.max() <= 1 + 1e-9

@@ -170,3 +170,48 @@ def test_mujoco_warnings_leave_no_log_file(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "unstable" in proc.stdout
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+@pytest.mark.slow
+def test_cylinder_tyres_with_traction_limits_never_stop_the_run():
+    """Finite-width tyres scrub where a point contact would not, and a wheel lifts: the traction
+    limits cannot always hold, give way (relaxed, by priority) and the run goes on: 20 s, the
+    hand within 1 cm over the last 2 s, nothing raised."""
+    sc = mp.paper_scenario(
+        "inertia",
+        limits="qp",
+        traction_limit=0.8,
+        plant="mujoco",
+        mujoco_tyre="cylinder",
+        ground_friction=1.0,
+    )
+    r = mp.simulate(sc)
+    ee = np.linalg.norm(r.ee_error, axis=1)
+    assert r.t[-1] == pytest.approx(20.0)
+    assert ee[r.t >= 18.0].max() < 1e-2
+    assert r.metrics()["relaxed_steps"] > 0  # the traction rows did give way at times
+
+
+def test_the_mjcf_holds_the_urdf_ranges_and_the_self_collision_pairs(tiago):
+    plant = MujocoPlant(tiago)
+    m = plant.model
+    lower, upper = tiago.position_limits
+    for name, lo, hi in zip(tiago.coordinate_names[3:], lower, upper, strict=True):
+        j = m.joint(name).id
+        if np.isfinite(lo):
+            assert m.jnt_limited[j] and np.allclose(m.jnt_range[j], (lo, hi))
+        else:
+            assert not m.jnt_limited[j]
+    assert len(plant.spec.self_pairs) > 20
+    # the arm folded into the torso: MuJoCo reports the contact where the hulls overlap
+    q, dz = mp.initial_state(mp.tiago_scenario(), tiago)
+    plant.reset(q, dz)
+    assert plant.self_contacts() == 0
+    from mobman_pin.control.self_collision import self_collision_limit
+
+    q_in = q.copy()
+    q_in[5:] = (1.407, 0.959, -2.798, 2.215, -0.788, -0.217, 1.373)
+    assert self_collision_limit(tiago, 0.0, 1e-3).distances(q_in).min() < -0.05
+    plant.place(q_in)
+    mujoco.mj_forward(plant.model, plant.data)
+    assert plant.self_contacts() > 0

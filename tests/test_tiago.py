@@ -195,19 +195,12 @@ def test_both_limit_mechanisms_hold_for_a_3d_and_a_6d_task(tiago, m):
         )
 
 
-def test_the_tiago_page_quotes_the_paper_weighting_runs_as_they_end():
-    """docs/tiago.md states when the paper's weighting stops on TIAGo, without and with the QP:
-    the times (2 decimals) and the joint it names are what the runs give now."""
+def test_the_tiago_page_quotes_the_paper_weighting_run_as_it_ends():
+    """docs/tiago.md states when the paper's weighting diverges on TIAGo without limits: the time
+    (2 decimals) is what the run gives now, and the run up to there comes with the error."""
     page = (Path(__file__).parents[1] / "docs" / "tiago.md").read_text(encoding="utf-8")
-    ends = {}
-    for limits in (None, "qp"):
-        with pytest.raises(mp.SimulationError) as err:
-            mp.simulate(mp.tiago_scenario("paper", limits=limits), engine="reference")
-        ends[limits] = err.value
-        assert err.value.result is not None and err.value.result.t[-1] > 4.0  # the run up to there
-    t_none = float(re.search(r"t = ([0-9.]+) s", str(ends[None])).group(1))
-    t_qp = float(re.search(r"t = ([0-9.]+) s", str(ends["qp"])).group(1))
-    assert f"diverged at {t_none:.2f} s" in page
-    assert f"stopped at {t_qp:.2f} s" in page
-    joint = re.search(r"on (\w+_joint) exceeds", str(ends["qp"])).group(1)
-    assert f"`{joint}`" in page
+    with pytest.raises(mp.SimulationError) as err:
+        mp.simulate(mp.tiago_scenario("paper"), engine="reference")
+    assert err.value.result is not None and err.value.result.t[-1] > 4.0
+    t_end = float(re.search(r"t = ([0-9.]+) s", str(err.value)).group(1))
+    assert f"diverged at {t_end:.2f} s" in page

@@ -58,6 +58,7 @@ import numpy as np
 from ..errors import ConfigError, InfeasibleError
 from ..model.ground import GroundModel
 from ..validation import parse_enum
+from .constraint_stack import Priority, Stacked, relax, stack
 from .redundancy import Weighting, as_weighting, weight_matrix
 from .task_space import LawTerms
 
@@ -71,6 +72,7 @@ __all__ = [
     "QPSolver",
     "ScaleLimiter",
     "TractionConstraint",
+    "default_fallback",
     "largest_admissible_scale",
     "make_limiter",
     "require_qp_for_traction",
@@ -85,10 +87,11 @@ class LimitMechanism(str, Enum):
 
 
 class Fallback(str, Enum):
-    """What ``scale`` does when the bias forces alone exceed a limit."""
+    """What a limiter does when no torque meets every limit."""
 
-    RAISE = "raise"  #: stop with InfeasibleError
-    CLIP = "clip"  #: saturate each torque at its bound
+    RELAX = "relax"  #: (qp) relax the lowest priorities first, never stop (the default under qp)
+    RAISE = "raise"  #: stop with InfeasibleError (the default under scale)
+    CLIP = "clip"  #: saturate each torque at its bound (qp: drop the limits beyond the torque box)
 
 
 class QPSolver(str, Enum):
@@ -175,6 +178,15 @@ def _new_qp(proxsuite, n: int, n_eq: int, n_in: int):
     return qp
 
 
+def _positive_definite(P: np.ndarray) -> np.ndarray:
+    """``P`` itself if it is positive definite (the symmetric weightings: bit for bit), else ``P``
+    shifted to be: ``Q = M L⁻²`` of eq. 13 is not symmetric, and its symmetric part can be
+    indefinite with unequal limits (TIAGo's), where the QP would have no minimum."""
+    lam = float(np.linalg.eigvalsh(P)[0])
+    floor = 1e-9 * float(np.trace(P)) / P.shape[0]
+    return P if lam > floor else P + (floor - lam) * np.eye(P.shape[0])
+
+
 def _admissible(tau: np.ndarray, lim: np.ndarray) -> bool:
     return bool((np.abs(tau) <= lim).all())
 
@@ -203,6 +215,9 @@ class TractionConstraint:
         mu: The friction coefficient the controller may use (``traction_limit``).
         min_load: ``N_min`` [N]: one number for every support, or one per support (2 + k).
     """
+
+    name = "traction"
+    priority = Priority.TRACTION
 
     def __init__(self, ground: GroundModel, mu: float, min_load: float | np.ndarray) -> None:
         self.ground = ground
@@ -244,6 +259,8 @@ class ScaleLimiter:
         self.lim = np.asarray(tau_limits, dtype=float)
         self._nlim = -self.lim
         self.fallback = parse_enum(Fallback, fallback, "limits_fallback")
+        if self.fallback is Fallback.RELAX:
+            raise ConfigError("limits_fallback='relax' needs the qp mechanism (scale has no limits to relax)")
         self.joint_names = joint_names or tuple(f"joint {k}" for k in range(self.lim.size))
         #: What the infeasibility error advises.
         self.advice = "use limits='qp', larger tau_limits, or limits_fallback='clip'"
@@ -281,18 +298,22 @@ class ScaleLimiter:
 
 
 class QPLimiter:
-    """The two strict-priority QPs of the mechanism ``qp`` (module docstring).
+    """The two strict-priority QPs of the mechanism ``qp`` (module docstring), under the torque
+    box and a constraint stack (:mod:`mobman_pin.control.constraint_stack`).
 
     Args:
         tau_limits: ``τ^lim`` (h,) [N·m].
         weighting: The weighting whose metric ``Q`` the secondary objective uses.
         solver: :class:`QPSolver` (or its name).
-        fallback: As :class:`ScaleLimiter` (its closed form serves a step whose QP fails). With
-            traction limits, also what a step whose traction limits cannot be met does:
-            ``raise`` (:class:`~mobman_pin.errors.InfeasibleError`) or ``clip`` (that step keeps
-            the torque limits only; :attr:`traction_fallbacks` counts them).
+        fallback: When the stack's rows cannot all hold in the torque box: ``relax`` (the
+            default; the lowest priorities give way first, :func:`~mobman_pin.control.
+            constraint_stack.relax`), ``raise`` (:class:`~mobman_pin.errors.InfeasibleError`) or
+            ``clip`` (that step keeps the torque box only; :attr:`traction_fallbacks` counts
+            them). A step whose QP fails numerically falls back to the closed form of
+            :class:`ScaleLimiter` (``raise`` there unless ``clip``).
         joint_names: Names of the joints, for error messages.
         traction: The floor's limits (:class:`TractionConstraint`), or ``None``.
+        limits: The other limits of the stack (joint ranges, velocities, self-collision).
     """
 
     def __init__(
@@ -300,31 +321,50 @@ class QPLimiter:
         tau_limits: np.ndarray,
         weighting: Weighting | str = Weighting.INERTIA,
         solver: QPSolver | str = QPSolver.QUADPROG,
-        fallback: Fallback | str = Fallback.RAISE,
+        fallback: Fallback | str = Fallback.RELAX,
         joint_names: tuple[str, ...] | None = None,
         traction: TractionConstraint | None = None,
+        limits: tuple = (),
     ) -> None:
         self.lim = np.asarray(tau_limits, dtype=float)
         self._nlim = -self.lim
         self.weighting = as_weighting(weighting)
         self.solver = parse_enum(QPSolver, solver, "qp_solver")
-        self._scale = ScaleLimiter(self.lim, fallback, joint_names)
+        self.fallback = parse_enum(Fallback, fallback, "limits_fallback")
+        closed_form = Fallback.RAISE if self.fallback is Fallback.RAISE else Fallback.CLIP
+        self._scale = ScaleLimiter(self.lim, closed_form, joint_names)
         self._scale.advice = "larger tau_limits, or limits_fallback='clip'"
         self._qps: dict = {}
         self._eye = np.eye(self.lim.size)
         #: Steps at which a QP did not converge and the closed form (or level 1) was used.
         self.fallbacks = 0
         self.traction = traction
-        self.fallback = parse_enum(Fallback, fallback, "limits_fallback")
-        #: Steps at which the traction limits could not be met and were dropped (fallback ``clip``).
+        #: The constraint stack: every limit beyond the torque box, in order.
+        self.limits: tuple = (*limits, *((traction,) if traction is not None else ()))
+        #: Steps at which the stack's limits could not be met and were dropped (fallback ``clip``).
         self.traction_fallbacks = 0
+        self._last = (0, np.zeros(len(self.limits), dtype=bool))
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """The last step's ``limit_relaxed`` (the highest :class:`~mobman_pin.control.
+        constraint_stack.Priority` that gave way, 0: none), ``limit_rows_active`` (whether
+        each limit of :attr:`limits` had a row at its bound) and the limits' own diagnostics
+        (``min_self_distance``)."""
+        relaxed, active = self._last
+        out = {"limit_relaxed": np.array(float(relaxed)), "limit_rows_active": active.astype(float)}
+        for limit in self.limits:
+            own = getattr(limit, "diagnostics", None)
+            if callable(own):
+                out.update(own())
+        return out
 
     def limit(self, step: LimiterInput) -> LimitResult:
         """An admissible torque; the law's own torque when it already is admissible."""
         tau_law = step.tau
         lim = self.lim
-        rows = None if self.traction is None else self.traction.rows(step)
-        if _admissible(tau_law, lim) and (rows is None or bool((rows[0] @ tau_law <= rows[1]).all())):
+        rows = stack(self.limits, step) if self.limits else None
+        if _admissible(tau_law, lim) and (rows is None or bool((rows.G @ tau_law <= rows.h).all())):
+            self._record(rows, rows.h if rows is not None else None, tau_law, 0)
             return LimitResult(tau_law, False)
         M, Minv, J = step.M, step.Minv, step.J
         Q = weight_matrix(self.weighting, M, lim)
@@ -334,36 +374,91 @@ class QPLimiter:
         JMi = J @ Minv
         b = u_T - step.Jdot_dz + JMi @ step.CG  # J z̈ + J̇ż = u_T  ⇔  J M⁻¹ τ = b
         P = Minv.T @ (0.5 * (Q + Q.T)) @ Minv  # ‖z̈ − z̈*‖²_Q = ‖τ − τ_law‖²_P
-        P = P * (h / np.trace(P))
+        P = _positive_definite(P * (h / np.trace(P)))
         H1 = JMi.T @ JMi
         eps = 1e-9 * np.trace(H1) / h
         H1, f1 = H1 + eps * P, JMi.T @ b + eps * (P @ tau_law)
-        tau1 = self._solve(1, H1, f1, None, None, rows)
+        bounds = None if rows is None else rows.h
+        tau1 = self._solve(1, H1, f1, None, None, self._rows(rows, bounds))
+        relaxed = 0
         if tau1 is None and rows is not None:
             if self.fallback is Fallback.RAISE:
+                names = ", ".join(sorted({self.limits[i].name for i in set(rows.owner.tolist())}))
+                detail = f"the limits ({names}) cannot all be met"
+                if self.traction is not None:
+                    detail += f" (traction limit μ = {self.traction.mu:g})"
                 raise InfeasibleError(
-                    f"the traction limit μ = {self.traction.mu:g} cannot be met at t = {step.t:.4f} s: "
-                    "no admissible torque keeps the wheels' friction and loads within it "
-                    "(raise traction_limit, lower the gains, or limits_fallback='clip')"
+                    f"{detail} at t = {step.t:.4f} s: no admissible torque keeps them "
+                    "(limits_fallback='relax' lets the lowest priorities give way; or raise the limits)"
                 )
-            self.traction_fallbacks += 1
-            rows = None
-            tau1 = self._solve(1, H1, f1, None, None, rows)
+            if self.fallback is Fallback.RELAX:
+                bounds, relaxed = relax(rows, self._slack)
+            else:
+                self.traction_fallbacks += 1
+                rows = bounds = None
+            tau1 = self._solve(1, H1, f1, None, None, self._rows(rows, bounds))
         if tau1 is None:
             self.fallbacks += 1
             try:
-                return self._scale.scaled(step)
+                out = self._scale.scaled(step)
             except InfeasibleError as exc:
                 raise InfeasibleError(
                     f"the QP failed at t = {step.t:.4f} s (the state is ill-conditioned) and its closed-form "
                     f"fallback cannot help: {exc}"
                 ) from None
+            self._record(rows, bounds, out.tau, relaxed)
+            return out
         tau1 = _clip(tau1, lim, self._nlim)  # the solver's tolerance, so that level 2 is exactly feasible
-        tau2 = self._solve(2, P, P @ tau_law, JMi, JMi @ tau1, rows)
+        # level 2 keeps level 1's task acceleration; the rows get the solver's tolerance, which
+        # level 1's solution may use (else the two together are inconsistent at a vertex)
+        loose = None if bounds is None else bounds + 1e-7 * (1.0 + np.abs(bounds))
+        tau2 = self._solve(2, P, P @ tau_law, JMi, JMi @ tau1, self._rows(rows, loose))
         if tau2 is None:
             self.fallbacks += 1
             tau2 = tau1
-        return LimitResult(_clip(tau2, lim, self._nlim), True)
+        tau = _clip(tau2, lim, self._nlim)
+        self._record(rows, bounds, tau, relaxed)
+        return LimitResult(tau, True)
+
+    @staticmethod
+    def _rows(rows: Stacked | None, bounds: np.ndarray | None):
+        """``(G, h)`` of the rows with a finite bound, or ``None``."""
+        if rows is None or not len(bounds):
+            return None
+        keep = np.isfinite(bounds)
+        return rows.G[keep], bounds[keep]
+
+    def _record(self, rows: Stacked | None, bounds, tau: np.ndarray, relaxed: int) -> None:
+        active = np.zeros(len(self.limits), dtype=bool)
+        if rows is not None and len(bounds):
+            at = rows.G @ tau >= bounds - 1e-9 * (1.0 + np.abs(bounds))
+            active[np.unique(rows.owner[at])] = True
+        self._last = (relaxed, active)
+
+    def _slack(self, G_hard, h_hard, G_soft, h_soft) -> np.ndarray | None:
+        """The least squared slack ``s`` with ``G_soft τ ≤ h_soft + s``, ``G_hard τ ≤ h_hard`` and
+        ``|τ| ≤ τ^lim`` (quadprog on ``[τ, s]``; ``None`` if it fails)."""
+        import quadprog
+
+        n, k = self.lim.size, len(h_soft)
+        keep = np.isfinite(h_hard)
+        G_hard, h_hard = G_hard[keep], h_hard[keep]
+        H = np.diag(np.concatenate([np.full(n, 1e-9), np.ones(k)]))
+        zk = np.zeros((k, n))
+        C = np.hstack(
+            [
+                np.vstack([self._eye, zk]),
+                np.vstack([-self._eye, zk]),
+                np.vstack([-G_hard.T, np.zeros((k, len(h_hard)))]),
+                np.vstack([-G_soft.T, np.eye(k)]),
+            ]
+        )
+        bb = np.concatenate([-self.lim, -self.lim, -h_hard, -h_soft])
+        try:
+            x = quadprog.solve_qp(H, np.zeros(n + k), C, bb, 0)[0]
+        except ValueError:
+            return None
+        return x[n:] if np.all(np.isfinite(x)) else None
 
     def _solve(self, level, H, f, A, a, rows=None):
         """argmin ½ τᵀHτ − fᵀτ s.t. A τ = a (if given), |τ| ≤ τ^lim, C τ ≤ d (``rows``, if given);
@@ -420,21 +515,36 @@ def make_limiter(
     tau_limits: np.ndarray,
     *,
     weighting: Weighting | str = Weighting.INERTIA,
-    fallback: Fallback | str = Fallback.RAISE,
+    fallback: Fallback | str | None = None,
     qp_solver: QPSolver | str = QPSolver.QUADPROG,
     joint_names: tuple[str, ...] | None = None,
     traction: TractionConstraint | None = None,
+    limits: tuple = (),
 ) -> ScaleLimiter | QPLimiter | None:
     """The limiter of a mechanism (``None`` for none: the paper's unbounded torques).
 
+    Args:
+        fallback: ``None``: the mechanism's default (:func:`default_fallback`).
+        limits: The constraint stack beyond the torque box and traction (``qp`` only).
+
     Raises:
-        ConfigError: For traction limits with another mechanism than ``qp``.
+        ConfigError: For traction limits or a constraint stack with another mechanism than ``qp``.
     """
     mech = None if mechanism is None else parse_enum(LimitMechanism, mechanism, "limits")
     if traction is not None:
         require_qp_for_traction(mech)
+    if limits and mech is not LimitMechanism.QP:
+        raise ConfigError(
+            f"joint, velocity and collision limits need limits='qp', got limits={mech and mech.value!r}"
+        )
     if mech is None:
         return None
+    fallback = default_fallback(mech) if fallback is None else fallback
     if mech is LimitMechanism.SCALE:
         return ScaleLimiter(tau_limits, fallback, joint_names)
-    return QPLimiter(tau_limits, weighting, qp_solver, fallback, joint_names, traction)
+    return QPLimiter(tau_limits, weighting, qp_solver, fallback, joint_names, traction, tuple(limits))
+
+
+def default_fallback(mechanism: LimitMechanism) -> Fallback:
+    """``relax`` under ``qp`` (a run never stops for want of a torque), ``raise`` under ``scale``."""
+    return Fallback.RELAX if mechanism is LimitMechanism.QP else Fallback.RAISE

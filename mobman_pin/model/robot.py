@@ -161,6 +161,7 @@ class MobileManipulator:
 
         # Index maps between the paper's coordinates and Pinocchio's, by joint name.
         z_ids = [rid, lid, *arm_ids]
+        self._z_ids = tuple(z_ids)
         self._pq = m.joints[self._planar_id].idx_q
         self._pv = m.joints[self._planar_id].idx_v
         self._iv = np.array([m.joints[j].idx_v for j in z_ids])
@@ -332,6 +333,28 @@ class MobileManipulator:
     def tau_limits(self) -> np.ndarray:
         """Effort limits of the wheel and arm joints from the URDF, (h,) [N·m]."""
         return self.model.effortLimit[self._iv].copy()
+
+    @property
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The URDF's joint ranges of the wheel and arm joints, ``(lower, upper)``, each (h,)
+        [rad or m]; ``∓inf`` for continuous joints (Pinocchio's cos/sin joints) and for joints
+        whose range is unbounded."""
+        m = self.model
+        lo, hi = np.full(self.h, -np.inf), np.full(self.h, np.inf)
+        for k, j in enumerate(self._z_ids):
+            joint = m.joints[j]
+            if joint.nq == 1:
+                a, b = float(m.lowerPositionLimit[joint.idx_q]), float(m.upperPositionLimit[joint.idx_q])
+                lo[k] = a if a > -1e300 else -np.inf
+                hi[k] = b if b < 1e300 else np.inf
+        return lo, hi
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """The URDF's velocity limits of the wheel and arm joints, (h,) [rad/s or m/s]; ``inf``
+        where the URDF gives none (or 0)."""
+        v = self.model.velocityLimit[self._iv].astype(float)
+        return np.where((v > 0) & (v < 1e300), v, np.inf)
 
     @property
     def S_pin(self) -> np.ndarray:

@@ -12,9 +12,11 @@ from typing import Any
 import numpy as np
 
 from ..control.backstepping import BacksteppingController
+from ..control.constraint_stack import JointPositionLimit, JointVelocityLimit
 from ..control.controller import Controller
 from ..control.fuzzy import FuzzyTaskController
-from ..control.limits import TractionConstraint, make_limiter
+from ..control.limits import LimitMechanism, TractionConstraint, make_limiter
+from ..control.self_collision import self_collision_limit
 from ..control.task_space import PrioritizedLaw
 from ..errors import ConfigError
 from ..model.ground import GroundModel
@@ -27,6 +29,7 @@ from .scenario import Scenario
 __all__ = [
     "PARTS",
     "build_controller",
+    "constraint_stack",
     "initial_state",
     "scenario_robot",
     "torque_limits",
@@ -135,6 +138,38 @@ def traction_constraint(
     )
 
 
+def constraint_stack(scenario: Scenario, robot: MobileManipulator | None = None) -> tuple:
+    """The limits of the ``qp`` mechanism beyond the torque box and traction, as the scenario
+    asks for them: the URDF's joint ranges (``position_limits``), its velocity limits
+    (``velocity_limits``) and self-collision (``self_collision``, ``collision_margin``); ``()``
+    under another mechanism."""
+    lc = scenario.limits
+    if lc.mechanism is not LimitMechanism.QP:
+        return ()
+    robot = scenario_robot(scenario, robot)
+    out: list = []
+    if lc.position_limits:
+        lower, upper = robot.position_limits
+        if np.isfinite(lower).any() or np.isfinite(upper).any():
+            out.append(
+                JointPositionLimit(
+                    lower, upper, torque_limits(scenario, robot), scenario.dt, robot.coordinate_names[3:]
+                )
+            )
+    if lc.velocity_limits and np.isfinite(robot.velocity_limits).any():
+        out.append(JointVelocityLimit(robot.velocity_limits, scenario.dt))
+    if lc.self_collision is not False:
+        limit = self_collision_limit(robot, lc.collision_margin, scenario.dt)
+        if limit is None and lc.self_collision:
+            raise ConfigError(
+                f"self_collision=True needs collision geometry and pairs for {robot.name!r} "
+                "(known for TIAGo: PAL's pairs and padding); set self_collision=False"
+            )
+        if limit is not None:
+            out.append(limit)
+    return tuple(out)
+
+
 def _check_task(scenario: Scenario, robot: MobileManipulator) -> None:
     """ConfigError unless the robot's end effector can move in every task direction at the start."""
     m = scenario.trajectory.task_dim
@@ -191,6 +226,7 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
             qp_solver=lc.qp_solver,
             joint_names=robot.coordinate_names[3:],
             traction=traction_constraint(scenario, robot),
+            limits=constraint_stack(scenario, robot),
         ),
     }
     built = {name: parts[name] if name in parts else make() for name, make in defaults.items()}

@@ -9,9 +9,10 @@ from dataclasses import dataclass
 from enum import Enum
 
 from ..control.fuzzy import DEFAULT_RESOLUTION, FuzzyScaling
-from ..control.limits import Fallback, LimitMechanism, QPSolver, require_qp_for_traction
+from ..control.limits import Fallback, LimitMechanism, QPSolver, default_fallback, require_qp_for_traction
 from ..control.redundancy import DEFAULT_DAMPING_THRESHOLD, Weighting
 from ..control.task_space import ControlLaw
+from ..errors import ConfigError
 from ..model.registry import robot_entry, robot_names
 from ..settings import (
     Angles,
@@ -188,7 +189,14 @@ class LimitsConfig(Settings):
             (:class:`~mobman_pin.control.limits.LimitMechanism`; ``"none"`` is read as ``None``).
         tau_limits: ``None`` (the URDF's), one number for every joint, or one per joint [N·m].
             They are also ``L`` of eq. 10.
-        fallback: What ``scale`` does when the bias forces alone exceed a limit: ``raise`` or ``clip``.
+        fallback: When no torque meets every limit (:class:`~mobman_pin.control.limits.Fallback`):
+            ``relax``, ``raise`` or ``clip``; ``None``: ``relax`` under ``qp``, ``raise`` under
+            ``scale``.
+        position_limits: Hold the URDF's joint ranges (``qp``; viability bounds).
+        velocity_limits: Hold the URDF's joint velocity limits (``qp``).
+        self_collision: Keep the arm off base, torso and head (``qp``; ``None``: where the robot
+            has the collision geometry and pairs for it).
+        collision_margin: Distance the arm keeps from base, torso and head beyond PAL's padding [m].
         qp_solver: Solver of the ``qp`` mechanism: ``quadprog`` or ``proxsuite``.
         traction_limit: The friction coefficient the controller may ask of the floor (``None``:
             unlimited, the paper). Enforced by the ``qp`` mechanism on the ideal model's ground
@@ -211,11 +219,12 @@ class LimitsConfig(Settings):
         "torque limits: one for every joint, or one per joint (none: the URDF's)",
         flag="--tau-limit",
     )
-    fallback: Fallback = setting(
-        Fallback.RAISE,
+    fallback: Fallback | None = setting(
+        None,
         "limits_fallback",
-        Choice(Fallback),
-        "what a limiter does when no torque is admissible",
+        Optional(Choice(Fallback)),
+        "when no torque meets every limit: relax (qp: the lowest priorities give way), raise or clip "
+        "(none: relax under qp, raise under scale)",
     )
     qp_solver: QPSolver = setting(QPSolver.QUADPROG, "qp_solver", Choice(QPSolver), "solver of limits='qp'")
     traction_limit: float | None = setting(
@@ -232,9 +241,35 @@ class LimitsConfig(Settings):
         "lift-off margin: each support keeps this fraction of its share of the weight",
     )
 
+    position_limits: bool = setting(True, "position_limits", Boolean(), "hold the URDF's joint ranges (qp)")
+    velocity_limits: bool = setting(
+        True, "velocity_limits", Boolean(), "hold the URDF's velocity limits (qp)"
+    )
+    self_collision: bool | None = setting(
+        None,
+        "self_collision",
+        Optional(Boolean()),
+        "keep the arm off base, torso and head (qp; none: where the robot has the geometry for it)",
+    )
+    collision_margin: float = setting(
+        0.01, "collision_margin", NonNegative("m"), "distance kept beyond the links' padding (self_collision)"
+    )
+
     def check(self) -> None:
         if self.traction_limit is not None:
             require_qp_for_traction(self.mechanism)
+        if self.fallback is Fallback.RELAX and self.mechanism is not LimitMechanism.QP:
+            raise ConfigError(
+                "limits_fallback='relax' needs limits='qp' (scale has no limits to relax), "
+                f"got limits={self.mechanism and self.mechanism.value!r}"
+            )
+
+    @property
+    def effective_fallback(self) -> Fallback | None:
+        """The fallback in force: the given one, or the mechanism's default (``None`` without one)."""
+        if self.mechanism is None:
+            return None
+        return default_fallback(self.mechanism) if self.fallback is None else self.fallback
 
 
 _MUJOCO = ("plant", PlantKind.MUJOCO)

@@ -20,7 +20,11 @@ Contact geometry (the known remedies for wheels that bounce and chatter on hard 
   ``solimp = (0.9, 0.95, 0.001)``: critically damped, time constant :data:`CONTACT_TIMECONST`
   (5 ms, against MuJoCo's default 20 ms), so nothing is mixed between the two;
 - elliptic friction cones (MuJoCo's pyramidal cones tip the robot over within 1 ms at μ = 100);
-- robot geoms never collide with each other (only with the floor).
+- robot geoms collide with the floor, and with each other only as the robot's self-collision
+  limit pairs them (:mod:`mobman_pin.control.self_collision`: TIAGo's arm against its base,
+  torso and head, the same convex hulls, as explicit contact pairs), so that an arm driven into
+  the torso meets it;
+- every joint with a URDF range is a limited hinge (a hard stop at the range, as on the robot).
 
 Measured on the paper scenario (inertia weighting, eq. 17, 20 s; docs/reproduction.md): with
 sphere tyres, elliptic cones and 5 ms contacts, μ = 100 reproduces the ideal run's end-effector
@@ -57,6 +61,7 @@ class MjcfModel(NamedTuple):
         joints: Hinge names in the order of ``ż`` (wheels, then arm joints).
         tyres: Geom names of the right and left tyres.
         supports: Geom names of the passive supports (casters, tip-stops).
+        self_pairs: The arm–body geom pairs that collide (the self-collision limit's pairs).
     """
 
     xml: str
@@ -64,6 +69,7 @@ class MjcfModel(NamedTuple):
     joints: tuple[str, ...]
     tyres: tuple[str, str]
     supports: tuple[str, ...]
+    self_pairs: tuple[tuple[str, str], ...] = ()
 
 
 def _v(a) -> str:
@@ -144,6 +150,30 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
                 'conaffinity="1" rgba="0.3 0.3 0.3 1"/>'
             )
 
+    # The arm against base, torso and head: the self-collision limit's hulls, as MuJoCo meshes
+    # (it takes their convex hull), colliding in exactly the limit's pairs.
+    assets: list[str] = []
+    self_pairs: list[tuple[str, str]] = []
+    from ..control.self_collision import self_collision_limit
+
+    limit = self_collision_limit(robot, 0.0, timestep)
+    if limit is not None:
+        for k, b in enumerate(limit.bodies):
+            mesh = f"hull_{k}_{b.name}"
+            assets.append(f"<mesh name={quoteattr(mesh)} vertex={quoteattr(_v(b.points))}/>")
+            geoms_of.setdefault(b.joint, []).append(
+                f'<geom name={quoteattr(mesh)} type="mesh" mesh={quoteattr(mesh)} contype="0" '
+                f'conaffinity="0" group="3" {solref} rgba="0.8 0.4 0.1 0.3"/>'
+            )
+        names = [f"hull_{k}_{b.name}" for k, b in enumerate(limit.bodies)]
+        self_pairs = [(names[p.arm], names[p.body]) for p in limit.pairs]
+    lower, upper = robot.position_limits
+    ranges = {
+        m.getJointId(n): (lo, hi)
+        for n, lo, hi in zip(robot.coordinate_names[3:], lower, upper, strict=True)
+        if np.isfinite(lo) and np.isfinite(hi)
+    }
+
     joints: list[str] = []
     lines: list[str] = []
 
@@ -156,8 +186,12 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
         else:
             M = m.jointPlacements[j]
             lines.append(f'{pad}<body name="{name}" pos="{_v(M.translation)}" quat="{_quat(M.rotation)}">')
+            limited = (
+                f' limited="true" range="{ranges[j][0]:.17g} {ranges[j][1]:.17g}"' if j in ranges else ""
+            )  # the URDF's range: a hard stop, as on the robot
             lines.append(
-                f'{pad}  <joint name="{name}" type="hinge" axis="{_v(axes[j])}" damping="0" armature="0"/>'
+                f'{pad}  <joint name="{name}" type="hinge" axis="{_v(axes[j])}" damping="0" armature="0"'
+                f"{limited}/>"
             )
         inertia = m.inertias[j]
         mass = max(float(inertia.mass), 1e-9)
@@ -175,19 +209,26 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
     order = [robot.right_wheel, robot.left_wheel, *robot.arm_joints]
     joints = tuple(order)
     motors = "\n".join(f'    <motor name="{n}" joint="{n}" gear="1"/>' for n in joints)
+    pairs = "\n".join(
+        f'    <pair geom1={quoteattr(a)} geom2={quoteattr(b)} condim="1" {solref}/>' for a, b in self_pairs
+    )
+    asset = ("  <asset>\n" + "\n".join(f"    {a}" for a in assets) + "\n  </asset>\n") if assets else ""
+    contact = f"  <contact>\n{pairs}\n  </contact>\n" if self_pairs else ""
     xml = f"""<mujoco model={quoteattr(robot.name)}>
   <compiler angle="radian" inertiafromgeom="false" boundmass="0" boundinertia="0"/>
   <option timestep="{timestep:.17g}" integrator="{integrator}" gravity="0 0 -9.81" cone="{cone}">
     <flag energy="enable"/>
   </option>
-  <worldbody>
+{asset}  <worldbody>
     <geom name="floor" type="plane" size="0 0 1" condim="1" friction="0 0 0" {solref}
           contype="1" conaffinity="1"/>
 {chr(10).join(lines)}
   </worldbody>
-  <actuator>
+{contact}  <actuator>
 {motors}
   </actuator>
 </mujoco>
 """
-    return MjcfModel(xml, m.names[planar], joints, ("tyre_right", "tyre_left"), tuple(supports))
+    return MjcfModel(
+        xml, m.names[planar], joints, ("tyre_right", "tyre_left"), tuple(supports), tuple(self_pairs)
+    )

@@ -91,6 +91,7 @@ class MujocoPlant:
         self._tyres = [m.geom(n).id for n in self.spec.tyres]
         self._supports = [m.geom(n).id for n in self.spec.supports]
         self._floor = m.geom("floor").id
+        self._self_geoms = {frozenset((m.geom(a).id, m.geom(b).id)) for a, b in self.spec.self_pairs}
         self._yaw = 0.0
         self._q = np.zeros(robot.nq)
         self._dz = np.zeros(robot.h)
@@ -225,7 +226,8 @@ class MujocoPlant:
         lateral, normal]`` [N] in the platform frame; ``support_loads`` (k,) [N];
         ``slip`` (3,) — ``[lateral slip of the axle, longitudinal slip right, left]`` [m/s],
         the residual of the rolling constraints ``A_pin v``; ``tilt`` [rad]; ``lift_off`` (2,) —
-        1.0 for a wheel without contact.
+        1.0 for a wheel without contact; ``self_contacts`` — the arm's contacts with base,
+        torso and head.
         """
         tyres, supports = self._contact_forces()
         c, s = math.cos(self._yaw), math.sin(self._yaw)
@@ -252,7 +254,13 @@ class MujocoPlant:
             "slip": slip,
             "tilt": self.tilt(),
             "lift_off": (wheels[:, 2] <= 0.0).astype(float),
+            "self_contacts": float(self.self_contacts()),
         }
+
+    def self_contacts(self) -> int:
+        """How many of MuJoCo's contacts are the arm touching base, torso or head."""
+        d = self.data
+        return sum(frozenset((int(c.geom1), int(c.geom2))) in self._self_geoms for c in d.contact[: d.ncon])
 
 
 def _yaw(quat: np.ndarray) -> float:

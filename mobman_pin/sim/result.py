@@ -22,7 +22,10 @@ from ..model.source import RobotSource
 from ..version import __version__
 from .scenario import Scenario
 
-__all__ = ["FORMAT_VERSION", "SimulationResult"]
+__all__ = ["FORMAT_VERSION", "SELF_DISTANCE_STRIDE", "SimulationResult"]
+
+#: For a run without the self-collision limit, its distances are computed at every k-th step.
+SELF_DISTANCE_STRIDE = 20
 
 #: Version of the ``.npz`` result format :meth:`SimulationResult.save` writes (``format_version``
 #: in the file). 1: the files before the field existed; 2: ``format_version`` and
@@ -133,6 +136,38 @@ class SimulationResult:
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(n > 0.0, t / np.where(n > 0.0, n, 1.0), np.inf)
         return ratio.max(axis=1)
+
+    @property
+    def position_violation(self) -> np.ndarray:
+        """How far each joint is outside its URDF range (N, h) [rad or m]; 0 inside it and for
+        joints without one."""
+        lower, upper = self.resolve_robot().position_limits
+        z = self.q[:, 3:]
+        with np.errstate(invalid="ignore"):
+            out = np.maximum(np.maximum(z - upper, lower - z), 0.0)
+        return np.nan_to_num(out, nan=0.0, posinf=0.0)
+
+    @property
+    def velocity_ratio(self) -> np.ndarray:
+        """``|ż_k| / v^lim_k`` (N, h) of the URDF's velocity limits (0 for joints without one)."""
+        return np.abs(self.dz) / self.resolve_robot().velocity_limits
+
+    @functools.cached_property
+    def self_distance(self) -> np.ndarray:
+        """The arm's smallest distance to base, torso and head at each step (N,) [m]: what the
+        self-collision limit measured, or, for a run without it, the same hulls' distances at
+        every :data:`SELF_DISTANCE_STRIDE`-th step (the others NaN); ``inf`` for a robot whose
+        collision pairs are not known."""
+        if "min_self_distance" in self.diagnostics:
+            return self.diagnostics["min_self_distance"]
+        from ..control.self_collision import self_collision_limit
+
+        limit = self_collision_limit(self.resolve_robot(), 0.0, self.scenario.dt)
+        out = np.full(self.t.size, np.inf if limit is None else np.nan)
+        if limit is not None:
+            for i in range(0, self.t.size, SELF_DISTANCE_STRIDE):
+                out[i] = limit.distances(self.q[i]).min()
+        return out
 
     @property
     def torque_ratio(self) -> np.ndarray:
@@ -313,7 +348,24 @@ class SimulationResult:
             "settling_time": settle,
             "limit_active_fraction": float(np.mean(self.limit_active)),
             "peak_friction_required": float(self.friction_required.max()),
+            **self._limit_metrics(),
             "wall_time": float(self.wall_time),
+        }
+
+    def _limit_metrics(self) -> dict[str, float]:
+        """The limits beyond torque: joint ranges, velocities, self-distance, relaxed steps."""
+        try:
+            violation = float(self.position_violation.max())
+            velocity = float(np.nanmax(self.velocity_ratio))
+            distance = float(np.nanmin(self.self_distance))
+        except ConfigError:  # a robot built in code and no longer in memory
+            violation = velocity = distance = math.nan
+        relaxed = self.diagnostics.get("limit_relaxed")
+        return {
+            "max_position_violation": violation,
+            "peak_velocity_ratio": velocity,
+            "min_self_distance": distance,
+            "relaxed_steps": float(np.count_nonzero(relaxed > 0)) if relaxed is not None else 0.0,
         }
 
 

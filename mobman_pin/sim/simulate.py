@@ -193,6 +193,8 @@ def simulate(
     diagnose = diagnose if callable(diagnose) else None
     predicted = getattr(plant, "step_predicted", None)  # optional: the plant reuses the prediction
     predicted = predicted if callable(predicted) else None
+    limits_said = getattr(controller.limiter, "diagnostics", None)  # optional: what the limiter did
+    limits_said = limits_said if callable(limits_said) else None
 
     n = scenario.n_steps + 1
     dt = scenario.dt
@@ -222,6 +224,8 @@ def simulate(
                     if diagnose is not None:
                         rec.record_diagnostics(first_diag)
                 rec.record(i, q, dz, out)
+                if limits_said is not None:
+                    rec.record_diagnostics(limits_said())
                 if i == n - 1:
                     break
                 if predicted is not None:

@@ -27,6 +27,10 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "heading_drift",
     "tau_limit_min",
     "tau_limit_max",
+    "max_position_violation",
+    "peak_velocity_ratio",
+    "min_self_distance",
+    "relaxed_steps",
     "wall_time",
 )
 

@@ -36,7 +36,16 @@ from ..sim.simulate import simulate
 from ..validation import parse_enum
 from ..version import __version__
 
-__all__ = ["Run", "claims_table", "default_runs", "reproduce", "run_folder", "run_metrics"]
+__all__ = [
+    "GROUND_RUNS",
+    "TIAGO_TARGETS",
+    "Run",
+    "claims_table",
+    "default_runs",
+    "reproduce",
+    "run_folder",
+    "run_metrics",
+]
 
 #: Claim (b) of the paper: initial torques of joints 1 and 2 with the inertia weighting [N·m].
 PAPER_INITIAL_TORQUES = (32.0, 15.0)
@@ -50,6 +59,13 @@ class Run:
     scenario: Scenario
 
 
+#: TIAGo's hand targets that the joint ranges and self-collision limits must hold against:
+#: label → overrides of tiago_scenario (section "Every limit" of docs/reproduction.md).
+TIAGO_TARGETS: dict[str, dict] = {
+    "out_of_reach": {"ee_amplitude": 2.0},  # ±2 m sideways: the arm cannot follow
+    "inside_torso": {"ee_x0": 0.05, "ee_y0": 0.0},  # the hand asked into the torso
+}
+
 #: The runs of the section "On real ground": label → overrides of the inertia/eq17 scenario.
 GROUND_RUNS: dict[str, dict] = {
     "ground/ideal-qp-traction0.8": {"limits": "qp", "traction_limit": 0.8},
@@ -61,6 +77,14 @@ GROUND_RUNS: dict[str, dict] = {
         "ground_friction": 1.0,
         "limits": "qp",
         "traction_limit": 0.8,
+    },
+    # finite-width tyres that scrub: the traction limit relaxes where it cannot hold
+    "ground/mujoco-mu1-qp-traction0.8-cylinder": {
+        "plant": "mujoco",
+        "ground_friction": 1.0,
+        "limits": "qp",
+        "traction_limit": 0.8,
+        "mujoco_tyre": "cylinder",
     },
 }
 
@@ -100,6 +124,10 @@ def default_runs(
         for w in WEIGHTINGS:
             runs.append(Run(f"tiago/{w}", tiago_scenario(w, **over)))
             runs.append(Run(f"tiago/{w}/qp", tiago_scenario(w, limits="qp", **over)))
+        for label, kw in TIAGO_TARGETS.items():
+            runs.append(
+                Run(f"tiago/inertia/qp/{label}", tiago_scenario("inertia", limits="qp", **kw, **over))
+            )
     if ground:
         has_mujoco = mujoco_available()
         for label, kw in GROUND_RUNS.items():
@@ -264,7 +292,25 @@ def _tiago_rows(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
     for label, m in metrics.items():
         if not label.startswith("tiago/"):
             continue
+        target = label.rsplit("/", 1)[-1] in TIAGO_TARGETS
         ok = m["ee_max_error_last_2s"] < 5e-3
+        held = (
+            m["max_position_violation"] <= 1e-3
+            and m["peak_velocity_ratio"] <= 1.0
+            and m["max_torque_ratio"] <= 1.0 + 1e-9
+            and m["min_self_distance"] > 0.0
+        )
+        limits = (
+            f"; joint-range excess {m['max_position_violation']:.3g} rad, peak velocity "
+            f"{m['peak_velocity_ratio']:.3g}× its limit, closest arm–body distance "
+            f"{m['min_self_distance'] * 1e3:.3g} mm, {m['relaxed_steps']:.0f} steps relaxed"
+        )
+        if target:
+            verdict = "every limit holds" if held else "a limit is broken"
+        else:
+            verdict = ("tracks (< 5 mm)" if ok else "does not track") + (
+                "; every limit holds" if held else "; a limit is broken"
+            )
         rows.append(
             {
                 "claim": f"TIAGo in 3D — {label.removeprefix('tiago/')} (this package)",
@@ -272,9 +318,9 @@ def _tiago_rows(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
                 "measured": (
                     f"ee RMS {m['ee_rms_error'] * 1e3:.3g} mm, max ‖e_ee‖ over the last 2 s "
                     f"{m['ee_max_error_last_2s'] * 1e3:.2g} mm, max |τ|/τ_lim {m['max_torque_ratio']:.3g}, "
-                    f"limit active {100 * m['limit_active_fraction']:.3g}% of steps"
+                    f"limit active {100 * m['limit_active_fraction']:.3g}% of steps{limits}"
                 ),
-                "verdict": "tracks (< 5 mm)" if ok else "does not track",
+                "verdict": verdict,
             }
         )
     return rows

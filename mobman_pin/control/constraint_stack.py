@@ -1,0 +1,267 @@
+"""The constraint stack of the ``qp`` mechanism: each limit a small object that gives affine rows
+in the torques for the current state, ``G τ ≤ h``, and a priority.
+
+With the reduced model's ``z̈ = M⁻¹ (τ − C − G)`` every limit on the accelerations of the next
+control period is a row in ``τ``, as mink's ``Limit.compute_qp_inequalities`` gives rows in the
+velocity. The torque box ``|τ| ≤ τ^lim`` is physical: it is the QP's bounds and always holds.
+Every other limit has a :class:`Priority`; when the rows cannot all hold with the torques there
+are, the :class:`~mobman_pin.control.limits.QPLimiter` relaxes the lowest priorities first
+(:func:`relax`), so that a run never stops for want of an admissible torque.
+
+The limits here:
+
+- :class:`JointPositionLimit` — the URDF's joint ranges as *discrete-time viability* bounds on the
+  acceleration (Del Prete, "Joint position and velocity bounds in discrete-time
+  acceleration/torque control of robot manipulators", RA-L 2018): the next state is within the
+  range, and from it the joint can still stop inside the range with the deceleration
+  ``a_stop`` it can count on. ``a_stop`` is the joint's own: a share (:data:`STOP_SHARE`) of
+  the torque its limit leaves beyond the bias forces, over its inertia,
+  ``(τ^lim − |C + G|) / (10 M_kk)`` (at least :data:`MIN_STOP_ACCELERATION`), at each step.
+- :class:`JointVelocityLimit` — ``|ż_k + dt z̈_k| ≤ v^lim_k`` (a :data:`VELOCITY_MARGIN` below
+  the URDF's limit, for the RK4 step's own curvature).
+- traction (:class:`~mobman_pin.control.limits.TractionConstraint`) and self-collision
+  (:class:`~mobman_pin.control.self_collision.SelfCollisionLimit`) keep the same protocol.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from ..errors import ConfigError
+
+__all__ = [
+    "MIN_STOP_ACCELERATION",
+    "STOP_SHARE",
+    "VELOCITY_MARGIN",
+    "JointPositionLimit",
+    "JointVelocityLimit",
+    "Limit",
+    "Priority",
+    "Rows",
+    "relax",
+    "stack",
+    "viable_acceleration_bounds",
+]
+
+#: The share of a joint's spare torque (its limit less the bias forces) it counts on to stop at
+#: its range: the others may need the rest (a joint's coupling with them is not in ``M_kk``).
+STOP_SHARE = 0.1
+#: The least deceleration a joint is assumed to have for its position limit [rad/s²].
+MIN_STOP_ACCELERATION = 0.5
+#: Velocity limits are held at this fraction of the URDF's (the RK4 step curves within a period).
+VELOCITY_MARGIN = 0.98
+
+
+class Priority(IntEnum):
+    """The order in which limits give way when they cannot all hold (lowest value: last to go).
+
+    The torque box is not in it: it is physical and always holds (the QP's bounds).
+    """
+
+    SAFETY = 1  #: joint ranges and self-collision
+    VELOCITY = 2  #: joint velocities
+    TRACTION = 3  #: the floor's friction and loads
+
+
+class Rows(NamedTuple):
+    """Affine rows ``G τ ≤ h`` of one limit at one step.
+
+    Attributes:
+        G: (k, h) [1/(N·m) times the row's unit].
+        h: (k,) in the row's unit.
+    """
+
+    G: np.ndarray
+    h: np.ndarray
+
+
+class Limit(Protocol):
+    """The limit protocol: a name, a priority and the rows at a step (a
+    :class:`~mobman_pin.control.limits.LimiterInput`)."""
+
+    name: str
+    priority: Priority
+
+    def rows(self, step) -> Rows:
+        """``(G, h)`` with ``G τ ≤ h`` at the step's state."""
+        ...
+
+
+def viable_acceleration_bounds(
+    q: np.ndarray,
+    v: np.ndarray,
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+    a_stop: np.ndarray,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The accelerations ``(lo, hi)`` over the next period ``dt`` that keep each joint viable.
+
+    Upper side (the lower is its mirror): the next position ``q + dt v + ½ dt² a`` is at most
+    ``q_max``, and the next velocity ``v' = v + dt a`` can still be stopped before ``q_max`` with
+    the deceleration ``a_stop``: ``v'² ≤ 2 a_stop (q_max − q')`` — a quadratic in ``a`` whose
+    larger root is the bound (Del Prete 2018). Where no acceleration is viable (the joint is
+    already past the point of no return), the bound is the full stop ``−a_stop``.
+
+    Args:
+        q, v: Positions and velocities (k,).
+        q_min, q_max: The range (k,) (finite).
+        a_stop: The deceleration each joint can count on (k,), > 0.
+        dt: The control period [s].
+    """
+    hi = _upper_bound(q, v, q_max, a_stop, dt)
+    lo = -_upper_bound(-q, -v, -q_min, a_stop, dt)
+    return lo, hi
+
+
+def _upper_bound(q, v, q_max, a_stop, dt):
+    a_pos = 2.0 * (q_max - q - dt * v) / dt**2
+    qa = dt * dt
+    qb = dt * (2.0 * v + a_stop * dt)
+    qc = v * v - 2.0 * a_stop * (q_max - q - dt * v)
+    disc = qb * qb - 4.0 * qa * qc
+    root = (-qb + np.sqrt(np.maximum(disc, 0.0))) / (2.0 * qa)
+    a_viab = np.where(disc >= 0.0, root, -a_stop)
+    return np.minimum(a_pos, a_viab)
+
+
+def _joint_rows(step, idx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Rows:
+    """Rows for ``lo ≤ z̈_idx ≤ hi`` with ``z̈ = M⁻¹ (τ − C − G)``."""
+    Mi = step.Minv[idx]
+    bias = Mi @ step.CG
+    return Rows(np.vstack([Mi, -Mi]), np.concatenate([hi + bias, -(lo + bias)]))
+
+
+class JointPositionLimit:
+    """The URDF's joint ranges as discrete-time viability bounds (module docstring).
+
+    Args:
+        lower, upper: The ranges of the feasible coordinates (h,) [rad or m]; joints with an
+            infinite bound (continuous joints) are left out.
+        tau_limits: ``τ^lim`` (h,) [N·m], for each joint's stopping deceleration.
+        dt: The control period [s].
+        names: Names of the h joints (for reports).
+    """
+
+    name = "joint ranges"
+    priority = Priority.SAFETY
+
+    def __init__(self, lower, upper, tau_limits, dt: float, names: tuple[str, ...] = ()) -> None:
+        lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        self.idx = np.flatnonzero(np.isfinite(lower) & np.isfinite(upper))
+        if np.any(lower[self.idx] >= upper[self.idx]):
+            raise ConfigError("joint ranges must have lower < upper")
+        self.lower, self.upper = lower[self.idx], upper[self.idx]
+        self.tau_limits = np.asarray(tau_limits, dtype=float)[self.idx]
+        self.dt = float(dt)
+        self.names = tuple(names[k] for k in self.idx) if names else ()
+        self._qi = 3 + self.idx  # positions of these joints in q = [x, y, φ, …]
+
+    def stopping_accelerations(self, step) -> np.ndarray:
+        """``STOP_SHARE · (τ^lim − |C + G|) / M_kk`` per joint, at least :data:`MIN_STOP_ACCELERATION`."""
+        k = self.idx
+        spare = np.maximum(self.tau_limits - np.abs(step.CG[k]), 0.0)
+        return np.maximum(STOP_SHARE * spare / np.diag(step.M)[k], MIN_STOP_ACCELERATION)
+
+    def rows(self, step) -> Rows:
+        if self.idx.size == 0:
+            return Rows(np.zeros((0, step.tau.size)), np.zeros(0))
+        lo, hi = viable_acceleration_bounds(
+            step.q[self._qi],
+            step.dz[self.idx],
+            self.lower,
+            self.upper,
+            self.stopping_accelerations(step),
+            self.dt,
+        )
+        return _joint_rows(step, self.idx, lo, hi)
+
+
+class JointVelocityLimit:
+    """``|ż_k + dt z̈_k| ≤ VELOCITY_MARGIN · v^lim_k`` for the joints with a finite limit.
+
+    Args:
+        limits: The URDF's velocity limits (h,) [rad/s] (``inf``: none).
+        dt: The control period [s].
+    """
+
+    name = "joint velocities"
+    priority = Priority.VELOCITY
+
+    def __init__(self, limits, dt: float) -> None:
+        limits = np.asarray(limits, dtype=float)
+        self.idx = np.flatnonzero(np.isfinite(limits))
+        self.vmax = VELOCITY_MARGIN * limits[self.idx]
+        self.dt = float(dt)
+
+    def rows(self, step) -> Rows:
+        if self.idx.size == 0:
+            return Rows(np.zeros((0, step.tau.size)), np.zeros(0))
+        v = step.dz[self.idx]
+        return _joint_rows(step, self.idx, (-self.vmax - v) / self.dt, (self.vmax - v) / self.dt)
+
+
+class Stacked(NamedTuple):
+    """The rows of every limit at one step, stacked.
+
+    Attributes:
+        G: (k, h).
+        h: (k,).
+        priority: The priority of each row (k,).
+        owner: The index of each row's limit in the stack (k,).
+    """
+
+    G: np.ndarray
+    h: np.ndarray
+    priority: np.ndarray
+    owner: np.ndarray
+
+
+def stack(limits, step) -> Stacked:
+    """The rows of ``limits`` at ``step``, each row normalized (``‖G_i‖ = 1``, so that one slack
+    unit means the same torque for every row)."""
+    Gs, hs, ps, os_ = [], [], [], []
+    for i, limit in enumerate(limits):
+        G, h = limit.rows(step)
+        if len(h) == 0:
+            continue
+        norm = np.linalg.norm(G, axis=1)
+        norm = np.where(norm > 0.0, norm, 1.0)
+        Gs.append(G / norm[:, None])
+        hs.append(h / norm)
+        ps.append(np.full(len(h), int(limit.priority)))
+        os_.append(np.full(len(h), i))
+    if not Gs:
+        n = step.tau.size
+        return Stacked(np.zeros((0, n)), np.zeros(0), np.zeros(0, dtype=int), np.zeros(0, dtype=int))
+    return Stacked(np.vstack(Gs), np.concatenate(hs), np.concatenate(ps), np.concatenate(os_))
+
+
+def relax(rows: Stacked, solve_slack) -> tuple[np.ndarray, int]:
+    """Bounds ``h'`` ≥ ``h`` that the torques can meet, relaxing the lowest priorities first.
+
+    Priority by priority, from the highest: the rows of the higher priorities keep their
+    (already relaxed) bounds; the rows of this priority get the least squared slack ``s`` with
+    which ``G τ ≤ h + s`` has a solution in the torque box (``solve_slack(G_hard, h_hard, G_soft,
+    h_soft)`` returns that ``s``, or ``None`` if it cannot be computed); the lower priorities are
+    ignored until their turn.
+
+    Returns:
+        The relaxed bounds, and the highest priority that needed a slack (0: none did).
+    """
+    h = rows.h.copy()
+    relaxed = 0
+    for p in sorted(set(rows.priority.tolist())):
+        hard, soft = rows.priority < p, rows.priority == p
+        s = solve_slack(rows.G[hard], h[hard], rows.G[soft], h[soft])
+        if s is None:  # cannot tell: give this priority up for the step
+            s = np.full(int(soft.sum()), math.inf)
+        s = np.maximum(s, 0.0)
+        if np.any(s > 1e-9):
+            relaxed = relaxed or p
+        h[soft] = h[soft] + np.where(s > 1e-9, s + 1e-9 * (1.0 + np.abs(h[soft])), 0.0)
+    return h, relaxed

@@ -1,0 +1,306 @@
+"""Self-collision as a limit of the constraint stack: the arm keeps off base, torso and head.
+
+**Geometry.** The robot's own URDF collision geometry (Pinocchio's collision model) as convex
+hulls: one per arm link (the wrist and hand, which all move with the last joint, one), one per
+geometry of base, torso and head. coal's GJK between hulls costs about 10 µs a pair; between the
+meshes themselves 100 µs and more. A hull contains its meshes, so a distance between hulls is
+never larger than between the meshes: the limit is conservative.
+
+**Pairs and padding** as PAL ships them for TIAGo
+(``tiago_description/config/collision/collision_parameters.yaml``): every geometry of an arm
+link (the links moved by the arm joints, hand included) against every geometry of the base,
+torso and head, less PAL's blacklisted link pairs (``arm_2_link`` with ``torso_lift_link``) and
+``arm_1_link`` against the torso it is mounted on; the padding (0.025 m)
+on PAL's ``links_with_padding``. The distance kept is ``padding + collision_margin``.
+
+**The rows.** For a pair at distance ``d`` with witness points ``p_a`` (arm) and ``p_b`` (body) and
+normal ``n`` (from a to b), ``ḋ = nᵀ (J_b − J_a) ż`` and, with ``n`` held over the period,
+``d̈ = nᵀ (J_b − J_a) z̈ + nᵀ (a_b − a_a)`` (``a``: the points' accelerations at ``z̈ = 0``;
+Pinocchio's planar velocity is ``S_pin ż`` with a constant ``S_pin``, so no other drift). The
+second-order barrier ``d̈ + 2α ḋ + α² (d − d_min) ≥ 0`` (critically damped, time constant
+``1/α`` = :data:`BARRIER_TIME`) is one row in ``τ`` through ``z̈ = M⁻¹ (τ − C − G)``: the
+distance may fall towards ``d_min`` no faster than that. Only pairs whose bounding spheres are
+within :data:`ACTIVATION_DISTANCE` of each other are computed (a broad phase).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from ..model.robot import MobileManipulator
+from .constraint_stack import Priority, Rows
+
+__all__ = [
+    "ACTIVATION_DISTANCE",
+    "BARRIER_TIME",
+    "Body",
+    "CollisionPair",
+    "SelfCollisionLimit",
+    "pal_collision_parameters",
+    "self_collision_limit",
+]
+
+#: Time constant of the distance barrier [s].
+BARRIER_TIME = 0.05
+#: Pairs farther apart than this (bounding spheres, beyond ``d_min``) give no row [m].
+ACTIVATION_DISTANCE = 0.08
+_BODY_PREFIXES = ("base_link", "torso", "head")
+
+
+class CollisionPair(NamedTuple):
+    """Two geometries of the collision model and the distance kept between them.
+
+    Attributes:
+        arm: Index of the arm's geometry.
+        body: Index of the base's, torso's or head's geometry.
+        d_min: The distance kept [m] (padding + margin).
+    """
+
+    arm: int
+    body: int
+    d_min: float
+
+
+def pal_collision_parameters(path: str | Path) -> tuple[float, set[str], set[frozenset[str]]]:
+    """``(padding, links_with_padding, blacklisted link pairs)`` of PAL's collision_parameters.yaml
+    (its ``default`` blacklist), read without a YAML library (the file's plain layout)."""
+    text = Path(path).read_text(encoding="utf-8")
+    padding = float(re.search(r"^\s*padding:\s*([0-9.eE+-]+)", text, re.M).group(1))
+    padded = set(
+        re.findall(r"[A-Za-z0-9_]+", re.search(r"links_with_padding:\s*\[([^\]]*)\]", text).group(1))
+    )
+    pairs = re.findall(r"-\s*first:\s*([A-Za-z0-9_]+)[^\n]*\n\s*second:\s*([A-Za-z0-9_]+)", text)
+    return padding, padded, {frozenset(p) for p in pairs}
+
+
+def _link_of(geometry_name: str) -> str:
+    """The URDF link of a collision geometry (Pinocchio names them ``<link>_<k>``)."""
+    return geometry_name.rsplit("_", 1)[0]
+
+
+def _world_points(go: pin.GeometryObject) -> np.ndarray:
+    """A geometry's vertices (its hull's, for a mesh) in its joint's frame, (k, 3)."""
+    g = go.geometry
+    if hasattr(g, "buildConvexRepresentation"):
+        g.buildConvexRepresentation(False)
+        g = g.convex
+    pts = _points(g)
+    R, t = go.placement.rotation, go.placement.translation
+    return pts @ R.T + t
+
+
+def _hull(points: np.ndarray):
+    import coal
+
+    v = coal.StdVec_Vec3s()
+    for p in points:
+        v.append(np.asarray(p, dtype=float))
+    return coal.Convex.convexHull(v, False, "")
+
+
+class Body(NamedTuple):
+    """One convex object of the limit: the hull of some of the URDF's collision geometries that
+    move with one joint.
+
+    Attributes:
+        name: A name for reports (the link, or the joint's link for a merged group).
+        joint: The Pinocchio joint it moves with.
+        links: The URDF links it covers.
+        points: Its vertices in the joint's frame (k, 3).
+    """
+
+    name: str
+    joint: int
+    links: frozenset[str]
+    points: np.ndarray
+
+
+class SelfCollisionLimit:
+    """The arm kept off base, torso and head (module docstring).
+
+    Args:
+        robot: The robot (its kinematics).
+        bodies: The convex objects.
+        pairs: ``CollisionPair(arm, body, d_min)`` by index into ``bodies``.
+    """
+
+    name = "self-collision"
+    priority = Priority.SAFETY
+
+    def __init__(self, robot: MobileManipulator, bodies: list[Body], pairs: list[CollisionPair]) -> None:
+        self.robot = robot
+        self.bodies = list(bodies)
+        self.pairs = list(pairs)
+        gm = pin.GeometryModel()
+        for b in self.bodies:
+            gm.addGeometryObject(pin.GeometryObject(b.name, b.joint, pin.SE3.Identity(), _hull(b.points)))
+        for a, b, _ in self.pairs:
+            gm.addCollisionPair(pin.CollisionPair(a, b))
+        self.geometry = gm
+        self._gdata = pin.GeometryData(gm)
+        self._model = robot.model
+        self._data = robot.model.createData()
+        self._S = robot.S_pin
+        self._joint = np.array([b.joint for b in self.bodies])
+        centre = [b.points.mean(axis=0) for b in self.bodies]
+        self._centre = np.array(centre)
+        self._radius = np.array(
+            [np.linalg.norm(b.points - c, axis=1).max() for b, c in zip(self.bodies, centre, strict=True)]
+        )
+        self._pa = np.array([p.arm for p in self.pairs])
+        self._pb = np.array([p.body for p in self.pairs])
+        self._dmin = np.array([p.d_min for p in self.pairs])
+        #: The smallest distance over the pairs at the last :meth:`rows` [m] (exact for the pairs
+        #: in the broad phase's reach, a lower bound from the bounding spheres beyond it).
+        self.last_min_distance = np.inf
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """The distance of every pair at ``q`` (no broad phase) [m]."""
+        m, d = self._model, self._data
+        pin.forwardKinematics(m, d, self.robot.to_pinocchio(q))
+        pin.updateGeometryPlacements(m, d, self.geometry, self._gdata)
+        return np.array(
+            [pin.computeDistance(self.geometry, self._gdata, k).min_distance for k in range(len(self.pairs))]
+        )
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """``min_self_distance`` [m] at the last :meth:`rows`."""
+        return {"min_self_distance": np.array(self.last_min_distance)}
+
+    def _gaps(self) -> np.ndarray:
+        """Bounding-sphere gaps of every pair at the current kinematics (a lower bound) [m]."""
+        d = self._data
+        joints = np.unique(self._joint)
+        R = {j: d.oMi[int(j)].rotation for j in joints}
+        t = {j: d.oMi[int(j)].translation for j in joints}
+        world = np.array([R[j] @ c + t[j] for j, c in zip(self._joint, self._centre, strict=True)])
+        sep = np.linalg.norm(world[self._pa] - world[self._pb], axis=1)
+        return sep - self._radius[self._pa] - self._radius[self._pb]
+
+    def rows(self, step) -> Rows:
+        m, d, robot = self._model, self._data, self.robot
+        h = step.tau.size
+        qp = robot.to_pinocchio(step.q)
+        pin.forwardKinematics(m, d, qp, self._S @ step.dz, np.zeros(m.nv))
+        gaps = self._gaps()
+        near = np.flatnonzero(gaps < self._dmin + ACTIVATION_DISTANCE)
+        lower = float(gaps.min()) if gaps.size else np.inf
+        if near.size == 0:
+            self.last_min_distance = lower
+            return Rows(np.zeros((0, h)), np.zeros(0))
+        pin.computeJointJacobians(m, d, qp)
+        pin.updateGeometryPlacements(m, d, self.geometry, self._gdata)
+        k = near.size
+        pa, pb, n, dist = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)), np.empty(k)
+        for i, pair in enumerate(near):
+            res = pin.computeDistance(self.geometry, self._gdata, int(pair))
+            pa[i], pb[i] = res.getNearestPoint1(), res.getNearestPoint2()  # first: the arm
+            n[i], dist[i] = res.normal, res.min_distance  # the normal points from the arm to the body
+        Ja, aa = self._points_motion(self._joint[self._pa[near]], pa, n)
+        Jb, ab = self._points_motion(self._joint[self._pb[near]], pb, n)
+        Jd = (Jb - Ja) @ self._S  # (k, h): ḋ = Jd ż
+        rate, drift = Jd @ step.dz, ab - aa
+        # d̈ + 2α ḋ + α² (d − d_min) ≥ 0 with d̈ = Jd M⁻¹ (τ − C − G) + drift
+        alpha = 1.0 / BARRIER_TIME
+        rows = Jd @ step.Minv
+        hh = drift - rows @ step.CG + 2 * alpha * rate + alpha**2 * (dist - self._dmin[near])
+        far = np.delete(gaps, near)
+        self.last_min_distance = float(min(dist.min(), far.min() if far.size else np.inf))
+        return Rows(-rows, hh)
+
+    def _points_motion(
+        self, joints: np.ndarray, p: np.ndarray, n: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """For points ``p`` (k, 3) [m, world] moving with ``joints`` (k,): ``nᵀ J_p`` (k, nv), the
+        rows of their velocity along ``n`` (k, 3), and ``nᵀ a_p`` (k,), their acceleration along
+        it at zero joint acceleration."""
+        m, d = self._model, self._data
+        k = len(joints)
+        J = np.empty((k, 6, m.nv))
+        o, w, v, al, a = (np.empty((k, 3)) for _ in range(5))
+        for j in np.unique(joints):
+            sel = joints == j
+            oMi = d.oMi[int(j)]
+            R = oMi.rotation
+            J[sel] = pin.getJointJacobian(m, d, int(j), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            o[sel] = oMi.translation
+            vj, aj = d.v[int(j)], d.a[int(j)]  # local: rotate to world axes
+            w[sel], v[sel] = R @ vj.angular, R @ vj.linear
+            al[sel], a[sel] = R @ aj.angular, R @ aj.linear
+        r = p - o
+        # v_p = v_lin + ω × r:  nᵀ J_p = nᵀ J_lin − (n × r)ᵀ J_ang
+        nJ = np.einsum("ki,kij->kj", n, J[:, :3]) - np.einsum("ki,kij->kj", np.cross(n, r), J[:, 3:])
+        acc = a + np.cross(al, r) + np.cross(w, v + np.cross(w, r))
+        return nJ, np.einsum("ki,ki->k", n, acc)
+
+
+def _points(geometry) -> np.ndarray:
+    """Vertices of a convex geometry, or the corners of a primitive's bounding box."""
+    pts = getattr(geometry, "points", None)
+    if callable(pts):
+        return np.asarray(pts(), dtype=float)
+    name = type(geometry).__name__
+    if name in ("Cylinder", "Capsule"):
+        r, hl = float(geometry.radius), float(geometry.halfLength)
+        hl += r if name == "Capsule" else 0.0
+        return np.array([[x, y, z] for x in (-r, r) for y in (-r, r) for z in (-hl, hl)])
+    if name == "Sphere":
+        r = float(geometry.radius)
+        return np.array([[x, y, z] for x in (-r, r) for y in (-r, r) for z in (-r, r)])
+    if name == "Box":
+        s = np.asarray(geometry.halfSide, dtype=float)
+        return np.array([[x, y, z] for x in (-s[0], s[0]) for y in (-s[1], s[1]) for z in (-s[2], s[2])])
+    raise TypeError(f"no vertices for a collision geometry of type {name}")
+
+
+def self_collision_limit(robot: MobileManipulator, margin: float, dt: float) -> SelfCollisionLimit | None:
+    """The self-collision limit of a robot whose pairs are known (TIAGo: PAL's file next to its
+    URDF), or ``None``. The arm's geometries are merged per joint (one hull per arm link; the
+    wrist and the hand, which all move with ``arm_7_joint``, one hull); the base's, torso's and
+    head's are kept one by one."""
+    cm = robot.collision_model
+    src = getattr(robot, "source", None)
+    if cm is None or getattr(src, "name", None) != "tiago":
+        return None
+    from ..model.robots import example_robot_data_share
+
+    yaml = (
+        example_robot_data_share()
+        / "example-robot-data/robots/tiago_description/config/collision/collision_parameters.yaml"
+    )
+    if not yaml.is_file():
+        return None
+    padding, padded, blacklist = pal_collision_parameters(yaml)
+    m = robot.model
+    bodies: list[Body] = []
+    arm = []
+    for joint_name in robot.arm_joints:
+        j = m.getJointId(joint_name)
+        members = [go for go in cm.geometryObjects if go.parentJoint == j]
+        if members:
+            link = joint_name.replace("_joint", "_link")
+            links = frozenset({link, *(_link_of(go.name) for go in members)})
+            arm.append(len(bodies))
+            bodies.append(Body(link, j, links, np.vstack([_world_points(go) for go in members])))
+    arm_joints = {m.getJointId(n) for n in robot.arm_joints}
+    body = []
+    for go in cm.geometryObjects:
+        link = _link_of(go.name)
+        if go.parentJoint not in arm_joints and link.startswith(_BODY_PREFIXES):
+            body.append(len(bodies))
+            bodies.append(Body(go.name, go.parentJoint, frozenset({link}), _world_points(go)))
+    pairs = []
+    for ia in arm:
+        for ib in body:
+            la, lb = bodies[ia].links, next(iter(bodies[ib].links))
+            mounted = bodies[ia].name == "arm_1_link" and lb.startswith("torso")
+            if mounted or any(frozenset({x, lb}) in blacklist for x in la):
+                continue
+            pad = padding if (la & padded or lb in padded) else 0.0
+            pairs.append(CollisionPair(ia, ib, pad + float(margin)))
+    return SelfCollisionLimit(robot, bodies, pairs) if pairs else None
