@@ -64,6 +64,8 @@ nav:
       - mobman_pin.control.fuzzy: api/control_fuzzy.md
       - mobman_pin.control.backstepping: api/control_backstepping.md
       - mobman_pin.control.limits: api/control_limits.md
+      - mobman_pin.control.constraint_stack: api/control_constraint_stack.md
+      - mobman_pin.control.self_collision: api/control_self_collision.md
       - mobman_pin.control.trajectory: api/control_trajectory.md
       - mobman_pin.control.parts: api/control_parts.md
       - mobman_pin.control.controller: api/control_controller.md
@@ -88,6 +90,7 @@ nav:
       - mobman_pin.viz.html: api/viz_html.md
       - mobman_pin.viz.scene: api/viz_scene.md
       - mobman_pin.viz.page: api/viz_page.md
+      - mobman_pin.viz.limit_figures: api/viz_limit_figures.md
       - mobman_pin.settings: api/settings.md
       - mobman_pin.version: api/version.md
       - mobman_pin.validation: api/validation.md

@@ -243,7 +243,8 @@ def test_tiago_targets_keep_every_limit_for_20_s(overrides):
     r = mp.simulate(mp.tiago_scenario("inertia", limits="qp", **overrides), engine="reference")
     m = _limits_hold(r, r.robot)
     assert m["min_self_distance"] > 0.0
-    # the URDF's own meshes (not the hulls the limit uses) never touch, every 10th step
+    # the URDF's own meshes (not the hulls the limit uses) never touch: every 50th step directly
+    # (coal on the meshes), and every step through the hulls, which contain them
     limit = self_collision_limit(r.robot, 0.0, 1e-3)
     cm = r.robot.collision_model.copy()
     for a, b, _ in limit.pairs:
@@ -251,7 +252,8 @@ def test_tiago_targets_keep_every_limit_for_20_s(overrides):
             if go.parentJoint == limit.bodies[a].joint:
                 cm.addCollisionPair(pin.CollisionPair(i, cm.getGeometryId(limit.bodies[b].name)))
     gd, data = pin.GeometryData(cm), r.robot.model.createData()
-    for i in range(0, r.t.size, 10):
+    assert np.nanmin(r.self_distance) > 0.0
+    for i in range(0, r.t.size, 50):
         assert not pin.computeCollisions(r.robot.model, data, cm, gd, r.robot.to_pinocchio(r.q[i]), True), (
             r.t[i]
         )

@@ -83,3 +83,11 @@ def test_a_limiter_that_returns_the_wrong_thing_is_named():
         mp.ConfigError, match=r"limiter _ArrayLimiter\.limit\(step\) must return \(tau, active\)"
     ):
         mp.simulate(scenario, controller=controller)
+
+
+def test_a_result_records_the_engine_that_ran_it(tmp_path):
+    sc = mp.paper_scenario(duration=0.05)
+    fast = mp.simulate(sc)
+    assert fast.engine in ("compiled", "vm")
+    assert mp.simulate(sc, engine="reference").engine == "reference"
+    assert mp.SimulationResult.load(fast.save(tmp_path / "r.npz")).engine == fast.engine

@@ -418,3 +418,43 @@ def test_cli_engine_option(tmp_path):
     assert (out / "result.npz").is_file()
     with pytest.raises(SystemExit):
         main(["simulate", "--out", str(tmp_path / "x"), "--engine", "warp", "--quiet"])
+
+
+# ----------------------------------------------------------------------------- a cache that trusts nothing
+def _small_function(scale: float):
+    x = ca.SX.sym("x", 3)
+    return ca.Function("trust_fn", [x], [ca.sin(x) * scale])
+
+
+@pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
+def test_a_tampered_library_is_compiled_again(tmp_path, monkeypatch):
+    from mobman_pin.sim.engine.compiler import compiled_functions, find_compiler
+
+    monkeypatch.setenv("MOBMAN_PIN_CACHE", str(tmp_path / "cache"))
+    f = _small_function(2.0)
+    _, lib, built = compiled_functions([f], find_compiler())
+    assert built and (lib.stat().st_mode & 0o777) == 0o700
+    assert (lib.parent.stat().st_mode & 0o777) == 0o700  # the folder is created private
+    (_, _, again) = compiled_functions([f], find_compiler())
+    assert not again  # found and checked
+    data = bytearray(lib.read_bytes())
+    data[1000:1064] = bytes(64)  # 64 bytes overwritten
+    lib.write_bytes(bytes(data))
+    (g2,), _, rebuilt = compiled_functions([f], find_compiler())
+    assert rebuilt and float(g2([1, 2, 3])[0]) == pytest.approx(2 * np.sin(1.0))
+
+
+@pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
+def test_a_cache_others_can_write_is_refused(tmp_path, monkeypatch):
+    from mobman_pin.sim.engine.compiler import UntrustedCacheError
+
+    folder = tmp_path / "cache" / "engine"
+    folder.mkdir(parents=True)
+    folder.chmod(0o777)
+    monkeypatch.setenv("MOBMAN_PIN_CACHE", str(tmp_path / "cache"))
+    sc = mp.paper_scenario(duration=0.2)
+    with pytest.raises(UntrustedCacheError, match=r"is writable by others \(mode 777\)"):
+        load_program(mp.build_controller(sc), 1, Engine.COMPILED, None, False)
+    with pytest.warns(EngineFallbackWarning, match="writable by others.*VM"):
+        assert load_program(mp.build_controller(sc), 1, Engine.FAST, None, False).backend is Engine.VM
+    assert not list(folder.glob("*.so"))

@@ -183,13 +183,17 @@ def test_whole_paper_scenario_never_exceeds_the_limits(mechanism, weighting):
 
 @pytest.mark.parametrize("mechanism", [pytest.param("scale", marks=pytest.mark.slow), "qp"])
 def test_task_exact_while_the_command_is_feasible(unlimited, mechanism):
-    # limits that never bind: the run is the unlimited run, bit for bit
-    loose = simulate(paper_scenario("inertia", control_law="acceleration", limits=mechanism, tau_limits=1e3))
+    # torque limits that never bind: the run is the unlimited run, bit for bit (the torque box
+    # alone: the stack's velocity rows are tests/test_constraint_stack.py's)
+    box = {"velocity_limits": False} if mechanism == "qp" else {}
+    loose = simulate(
+        paper_scenario("inertia", control_law="acceleration", limits=mechanism, tau_limits=1e3, **box)
+    )
     assert not loose.limit_active.any()
     np.testing.assert_array_equal(loose.tau, unlimited.tau)
     np.testing.assert_array_equal(loose.q, unlimited.q)
     # binding limits: the task is exact at every step where the command was admissible
-    r = simulate(paper_scenario("inertia", control_law="acceleration", limits=mechanism))
+    r = simulate(paper_scenario("inertia", control_law="acceleration", limits=mechanism, **box))
     assert r.limit_active.any() and not r.limit_active.all()
     assert r.task_error[~r.limit_active].max() < 1e-8
     assert r.task_error[r.limit_active].max() > 1e-3  # the price is recorded

@@ -131,7 +131,7 @@ def test_the_scenario_starts_at_the_hand():
     assert np.ptp(ref[:, 2]) >= 0.2 - 1e-9 and np.ptp(ref[:, 1]) >= 0.2 - 1e-9  # ±10 cm in z and y
 
 
-@pytest.mark.parametrize("limits", [pytest.param(None, marks=pytest.mark.slow), "qp"])
+@pytest.mark.parametrize("limits", [None, pytest.param("qp", marks=pytest.mark.slow)])
 def test_tiago_follows_the_3d_path(limits):
     r = mp.simulate(tiago_scenario(duration=10.0, limits=limits))
     assert r.ee.shape[1] == 3 and r.ee_desired.shape[1] == 3
@@ -204,3 +204,38 @@ def test_the_tiago_page_quotes_the_paper_weighting_run_as_it_ends():
     assert err.value.result is not None and err.value.result.t[-1] > 4.0
     t_end = float(re.search(r"t = ([0-9.]+) s", str(err.value)).group(1))
     assert f"diverged at {t_end:.2f} s" in page
+
+
+def _null_space_measures(result, weighting, times):
+    """At ``times``: the task leak ‖J − W⁻¹ J̄ᵀ M‖ of eq. 17 (0 when eq. 18 holds) and the smallest
+    eigenvalue of the symmetric part of the arm's block of N̄ᵀ M (≥ 0 when the null-space damping
+    is dissipative), from the dynamics and the pseudo-inverse of eq. 13 written out here."""
+    robot, out = result.robot, []
+    L2 = result.tau_limits**2
+    for t in times:
+        i = round(t / result.scenario.dt)
+        d = robot.dynamics(result.q[i], result.dz[i], 3)
+        Minv = np.linalg.inv(d.M)
+        Qinv = {"inertia": Minv, "paper": L2[:, None] * Minv}[weighting]  # (M L⁻²)⁻¹ = L² M⁻¹
+        Jbar = Qinv @ d.J.T @ np.linalg.inv(d.J @ Qinv @ d.J.T)
+        Nbar = np.eye(robot.h) - Jbar @ d.J
+        W = np.linalg.inv(d.J @ Minv @ d.J.T)
+        leak = np.linalg.norm(d.J - np.linalg.inv(W) @ Jbar.T @ d.M, 2)
+        A = (Nbar.T @ d.M)[2:, 2:]
+        out.append((leak, np.linalg.eigvalsh(0.5 * (A + A.T))[0]))
+    return np.array(out)
+
+
+def test_why_eq_13_diverges_on_tiago():
+    """docs/tiago.md: with TIAGo's unequal limits eq. 13's Q = M L⁻² is not symmetric; the null
+    space leaks into the task (growing) and the null-space damping is not dissipative, where the
+    inertia weighting has neither."""
+    page = (Path(__file__).parents[1] / "docs" / "tiago.md").read_text(encoding="utf-8")
+    times = (1.0, 3.0, 4.0)
+    paper = mp.simulate(mp.tiago_scenario("paper", duration=4.0), engine="reference")
+    inertia = mp.simulate(mp.tiago_scenario("inertia", duration=4.0), engine="reference")
+    p, m = _null_space_measures(paper, "paper", times), _null_space_measures(inertia, "inertia", times)
+    assert np.all(m[:, 0] < 1e-9) and np.all(m[:, 1] > -1e-9)
+    assert np.all(p[:, 1] < -0.05) and p[2, 0] > 1.5 * p[0, 0]
+    for (leak, _), t in zip(p, times, strict=True):
+        assert f"{leak:.2f} at {t:g} s" in page

@@ -108,8 +108,10 @@ def viable_acceleration_bounds(
     already past the point of no return), the bound is the full stop ``−a_stop``.
 
     Args:
-        q, v: Positions and velocities (k,).
-        q_min, q_max: The range (k,) (finite).
+        q: Positions (k,).
+        v: Velocities (k,).
+        q_min: Lower bounds of the range (k,) (finite).
+        q_max: Upper bounds of the range (k,) (finite).
         a_stop: The deceleration each joint can count on (k,), > 0.
         dt: The control period [s].
     """
@@ -140,8 +142,9 @@ class JointPositionLimit:
     """The URDF's joint ranges as discrete-time viability bounds (module docstring).
 
     Args:
-        lower, upper: The ranges of the feasible coordinates (h,) [rad or m]; joints with an
-            infinite bound (continuous joints) are left out.
+        lower: Lower bounds of the feasible coordinates (h,) [rad or m]; joints with an infinite
+            bound (continuous joints) are left out.
+        upper: Upper bounds (h,) [rad or m].
         tau_limits: ``τ^lim`` (h,) [N·m], for each joint's stopping deceleration.
         dt: The control period [s].
         names: Names of the h joints (for reports).
@@ -150,7 +153,14 @@ class JointPositionLimit:
     name = "joint ranges"
     priority = Priority.SAFETY
 
-    def __init__(self, lower, upper, tau_limits, dt: float, names: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        tau_limits: np.ndarray,
+        dt: float,
+        names: tuple[str, ...] = (),
+    ) -> None:
         lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
         self.idx = np.flatnonzero(np.isfinite(lower) & np.isfinite(upper))
         if np.any(lower[self.idx] >= upper[self.idx]):
@@ -192,7 +202,7 @@ class JointVelocityLimit:
     name = "joint velocities"
     priority = Priority.VELOCITY
 
-    def __init__(self, limits, dt: float) -> None:
+    def __init__(self, limits: np.ndarray, dt: float) -> None:
         limits = np.asarray(limits, dtype=float)
         self.idx = np.flatnonzero(np.isfinite(limits))
         self.vmax = VELOCITY_MARGIN * limits[self.idx]

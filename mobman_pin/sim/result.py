@@ -28,8 +28,8 @@ __all__ = ["FORMAT_VERSION", "SELF_DISTANCE_STRIDE", "SimulationResult"]
 SELF_DISTANCE_STRIDE = 20
 
 #: Version of the ``.npz`` result format :meth:`SimulationResult.save` writes (``format_version``
-#: in the file). 1: the files before the field existed; 2: ``format_version`` and
-#: ``package_version`` added. :meth:`SimulationResult.load` reads every version up to this one.
+#: in the file). 1: the files before the field existed; 2: ``format_version``,
+#: ``package_version`` and ``engine`` added. :meth:`SimulationResult.load` reads every version up to this one.
 FORMAT_VERSION = 2
 
 #: The recorded arrays, in the order of the .npz file.
@@ -79,6 +79,8 @@ class SimulationResult:
             for a robot built in code.
         diagnostics: What the plant reported at every step (``Plant.diagnostics``), name → (N, …).
         robot: The robot the run used (in memory only: not saved; see :meth:`resolve_robot`).
+        engine: The engine that ran the step: ``"reference"``, ``"vm"`` or ``"compiled"`` (``""``:
+            not recorded, a file of format 1).
         floor_wrench: The floor's wrench on the robot (N, 6) ``[Σ F, Σ (p − o) × F]`` [N, N·m]
             in the platform frame, as the fast engine computed it with the run (the ideal model's,
             under each step's torque); in memory only, ``None`` otherwise.
@@ -105,6 +107,7 @@ class SimulationResult:
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
     robot: MobileManipulator | None = field(default=None, repr=False)
     floor_wrench: np.ndarray | None = field(default=None, repr=False)
+    engine: str = ""
 
     @functools.cached_property
     def ground_forces(self) -> np.ndarray:
@@ -207,6 +210,7 @@ class SimulationResult:
         arrays["wall_time"] = np.array(self.wall_time)
         arrays["format_version"] = np.array(FORMAT_VERSION)
         arrays["package_version"] = np.array(_package_version())
+        arrays["engine"] = np.array(self.engine)
         if self.robot_source is not None:
             arrays["robot_source"] = np.array(self.robot_source.to_json())
         for k, v in self.diagnostics.items():
@@ -247,6 +251,7 @@ class SimulationResult:
                 scenario_text = str(z["scenario"])
                 wall = float(z["wall_time"]) if "wall_time" in z.files else 0.0
                 source_text = str(z["robot_source"]) if "robot_source" in z.files else None
+                engine = str(z["engine"]) if "engine" in z.files else ""
                 diag = {k[len(_DIAG) :]: z[k] for k in z.files if k.startswith(_DIAG)}
         except InputError:
             raise
@@ -268,6 +273,7 @@ class SimulationResult:
             wall_time=wall if math.isfinite(wall) else 0.0,
             robot_source=source,
             diagnostics=diag,
+            engine=engine,
         )
 
     def to_csv(self, path: str | os.PathLike, coordinate_names: tuple[str, ...] | None = None) -> Path:

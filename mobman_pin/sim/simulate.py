@@ -84,6 +84,8 @@ class _Recorder:
         self.limit_active = np.zeros(n, dtype=bool)
         #: Rows filled so far.
         self.n = 0
+        #: The engine that ran the step: ``"reference"``, ``"vm"`` or ``"compiled"``.
+        self.engine = Engine.REFERENCE.value
         self.diagnostics: dict[str, list] = {}
         #: The floor's wrench (n, 6) when the fast engine computes it with the step, else None.
         self.floor_wrench: np.ndarray | None = None
@@ -221,6 +223,7 @@ def simulate(
                     raise SimulationError(f"the controller's torque became non-finite at t = {t:.4f} s")
                 if rec is None:
                     rec = _Recorder(n, robot.nq, robot.h, len(out.ee))
+                    rec.engine = Engine.REFERENCE.value if loaded is None else loaded.backend.value
                     if diagnose is not None:
                         rec.record_diagnostics(first_diag)
                 rec.record(i, q, dz, out)
@@ -274,6 +277,7 @@ def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> Sim
     n = scenario.n_steps + 1
     t_arr = scenario.dt * np.arange(n)
     rec = _Recorder(n, robot.nq, robot.h, loaded.program.row.slots["ee"][1][0])
+    rec.engine = loaded.backend.value
     if "floor_wrench" in loaded.program.row.slots:
         rec.floor_wrench = np.empty((n, 6))
     bar = Progress(n, scenario.label, "step", enabled=progress)
@@ -325,4 +329,5 @@ def _result(scenario, robot, reference, rec, t_arr, lim, wall) -> SimulationResu
         diagnostics={k: np.stack(v) for k, v in rec.diagnostics.items()},
         floor_wrench=rec.floor_wrench,
         robot=robot,
+        engine=rec.engine,
     )

@@ -38,6 +38,7 @@ __all__ = [
     "plot_study",
     "plot_torque_comparison",
     "plot_torques",
+    "save_figure",
 ]
 
 #: The files :func:`plot_result` writes into a run's folder, by kind (the CLI and the
@@ -55,7 +56,8 @@ _STYLES = (("-", 3.2), ("--", 2.2), ("-.", 1.6), (":", 1.6), ((0, (5, 1, 1, 1)),
 _JOINT_LABELS = ("right wheel", "left wheel", "joint 1", "joint 2")
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """Write ``fig`` as a PNG (atomically) and close it."""
     try:
         return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png"))
     finally:
@@ -181,7 +183,7 @@ def plot_paths(
         side.grid(alpha=0.3)
         side.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
         side.set_title("side view of the hand", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _plot_xy_errors(t, err, path, title, ylabel) -> Path:
@@ -195,7 +197,7 @@ def _plot_xy_errors(t, err, path, title, ylabel) -> Path:
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_ee_errors(result, path, title: str = "") -> Path:
@@ -238,7 +240,7 @@ def plot_torques(
     axes[0, 0].legend(fontsize=7, loc="upper right")
     if zoom:
         axes[0, 1].set_title(f"first {zoom:g} s")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_torque_comparison(
@@ -252,7 +254,7 @@ def plot_torque_comparison(
     axes[0, 0].legend(fontsize=8)
     axes[-1, 0].set_xlabel("t [s]")
     axes[0, 0].set_title(title or f"Arm torques, first {zoom:g} s, by weighting")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_overview(
@@ -278,7 +280,7 @@ def plot_overview(
         if a == 1:
             axk.legend(fontsize=7)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_result(
@@ -287,7 +289,9 @@ def plot_result(
     robot: MobileManipulator | None = None,
     title: str = "",
 ) -> dict[str, Path]:
-    """Write the four figures of one run into ``out_dir`` (:data:`FIGURE_FILES`); their paths by kind.
+    """Write the four figures of one run into ``out_dir`` (:data:`FIGURE_FILES`), and for a robot
+    with joint ranges the limits figure (:func:`~mobman_pin.viz.limit_figures.plot_limits`,
+    ``limits.png``); their paths by kind.
 
     Args:
         result: The run.
@@ -299,7 +303,13 @@ def plot_result(
     robot = _robot(result, robot)
     tag = f" — {title}" if title else ""
     f = {k: out / v for k, v in FIGURE_FILES.items()}
-    return {
+    extra = {}
+    if robot is not None and (result.robot is not None or result.robot_source is not None):
+        from .limit_figures import LIMITS_FILE, has_limits_to_draw, plot_limits
+
+        if has_limits_to_draw(result):  # a robot with joint ranges: the limits figure too
+            extra["limits"] = plot_limits(result, out / LIMITS_FILE, title=f"Every limit{tag}")
+    return extra | {
         "paths": plot_paths(result, f["paths"], robot, title=f"Paths in the plane (cf. Fig. 7){tag}"),
         "ee_errors": plot_ee_errors(result, f["ee_errors"], title=f"End-effector errors (cf. Fig. 8){tag}"),
         "platform_errors": plot_platform_errors(
@@ -410,4 +420,4 @@ def plot_study(
     curves.legend(fontsize=8, title="weighting / limits", title_fontsize=8)
     dur = ", ".join(f"{d:g}" for d in sorted(t["duration"].unique()))
     fig.suptitle(f"{title}: {len(t)} runs of {dur} s" + (f", {n_bad} failed (×)" if n_bad else ""))
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -9,6 +9,15 @@ once (sweep workers) take a file lock: one compiles, the others wait and load it
 library is written under a temporary name and renamed into place, so a crash never leaves a
 half-written one.
 
+**A cache that trusts nothing it did not write.** A library in the cache is code that every
+later run loads. The folder is created private (0700); a folder or library that is not the
+user's own (or root's) or that others may write to is refused (:class:`UntrustedCacheError`:
+``engine="fast"`` then runs on CasADi's VM with a warning). Each library's SHA-256 is recorded
+beside it when it is compiled (``step-<key>.sha256``) and checked before it is loaded; a library
+whose content does not match is compiled again. To share a prebuilt cache (a cluster's workers),
+let one account build it, then make it read-only for everyone else (``chmod -R go-w``) and owned
+by that account or root; every user points ``MOBMAN_PIN_CACHE`` at it.
+
 Environment: ``MOBMAN_PIN_CACHE`` (the cache folder; default ``$XDG_CACHE_HOME/mobman_pin`` or
 ``~/.cache/mobman_pin``), ``CC`` (the compiler; default ``gcc``, then ``cc``).
 """
@@ -28,7 +37,15 @@ import casadi as ca
 
 from ...errors import MobmanError
 
-__all__ = ["CFLAGS", "CompileError", "cache_dir", "compiled_functions", "find_compiler", "library_key"]
+__all__ = [
+    "CFLAGS",
+    "CompileError",
+    "UntrustedCacheError",
+    "cache_dir",
+    "compiled_functions",
+    "find_compiler",
+    "library_key",
+]
 
 #: Flags of the compilation (``-O1``: on these straight-line graphs ``-O2``/``-O3`` take several
 #: times longer to compile for a few per cent of speed; docs/performance.md).
@@ -39,8 +56,32 @@ class CompileError(MobmanError):
     """The C compiler failed on the generated step (the message holds its first error lines)."""
 
 
+class UntrustedCacheError(CompileError):
+    """The library cache (or a library in it) is not the user's own, or others may write to it."""
+
+
+def _check_private(path: Path, what: str) -> None:
+    """UntrustedCacheError unless ``path`` belongs to this user (or root) and no one else may write it."""
+    st = path.stat()
+    owners = {os.getuid(), 0}
+    if st.st_uid not in owners:
+        raise UntrustedCacheError(
+            f"{what} {str(path)!r} belongs to another user (uid {st.st_uid}): its code would run in this "
+            "process; use a cache of your own (MOBMAN_PIN_CACHE) or one owned by root"
+        )
+    if st.st_mode & 0o022:
+        raise UntrustedCacheError(
+            f"{what} {str(path)!r} is writable by others (mode {st.st_mode & 0o777:o}): anyone could put "
+            "code there; chmod go-w it, or use a cache of your own (MOBMAN_PIN_CACHE)"
+        )
+
+
 def cache_dir() -> Path:
-    """The folder of the compiled steps (created on first use)."""
+    """The folder of the compiled steps (created private on first use, checked at every use).
+
+    Raises:
+        UntrustedCacheError: If it is not the user's (or root's), or others may write to it.
+    """
     root = os.environ.get("MOBMAN_PIN_CACHE")
     if root:
         base = Path(root)
@@ -48,8 +89,26 @@ def cache_dir() -> Path:
         xdg = os.environ.get("XDG_CACHE_HOME")
         base = (Path(xdg) if xdg else Path.home() / ".cache") / "mobman_pin"
     path = base / "engine"
-    path.mkdir(parents=True, exist_ok=True)
+    if not path.is_dir():
+        base.mkdir(parents=True, exist_ok=True, mode=0o700)
+        path.mkdir(exist_ok=True, mode=0o700)
+    _check_private(path, "the engine cache folder")
     return path
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _trusted(lib: Path) -> bool:
+    """Whether ``lib`` is the library this cache compiled: private, and its content's hash is the
+    one recorded when it was compiled."""
+    record = lib.with_suffix(".sha256")
+    if not (lib.is_file() and record.is_file()):
+        return False
+    _check_private(lib, "the compiled library")
+    _check_private(record, "the library's hash record")
+    return record.read_text(encoding="ascii").strip() == _sha256(lib)
 
 
 def find_compiler() -> list[str] | None:
@@ -93,9 +152,16 @@ def _compile(functions: list[ca.Function], compiler: list[str], target: Path) ->
                     "; ".join(said) if said else f"it exited with status {run.returncode} and said nothing"
                 )
                 raise CompileError(f"the C compiler failed on the generated step ({cmd[0]}): {first}")
+            os.chmod(partial, 0o700)
+            record = target.with_suffix(".sha256")
+            partial_record = record.with_name(f".{record.name}.{os.getpid()}.tmp")
+            partial_record.write_text(_sha256(partial), encoding="ascii")
+            os.chmod(partial_record, 0o600)
             os.replace(partial, target)
+            os.replace(partial_record, record)
         finally:
             partial.unlink(missing_ok=True)
+            target.with_name(f".{target.stem}.sha256.{os.getpid()}.tmp").unlink(missing_ok=True)
 
 
 def compiled_functions(
@@ -105,17 +171,21 @@ def compiled_functions(
 
     Returns:
         The loaded functions (same names and signatures), the library's path, and whether it was
-        compiled by this call (``False``: found in the cache).
+        compiled by this call (``False``: found in the cache, checked).
+
+    Raises:
+        UntrustedCacheError: If the cache or the library is not private (module docstring).
+        CompileError: If the compiler fails.
     """
     folder = cache_dir()
     key = library_key(functions, compiler)
     lib = folder / f"step-{key}.so"
     built = False
-    if not lib.exists():
+    if not _trusted(lib):
         with open(folder / f"step-{key}.lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # one process compiles; the others wait for it
             try:
-                if not lib.exists():
+                if not _trusted(lib):  # missing, or not what was compiled: compile it (again)
                     _compile(functions, compiler, lib)
                     built = True
             finally:

@@ -1,0 +1,75 @@
+"""The limits beyond torque, drawn: each joint against its URDF range and velocity limit, and the
+arm's closest distance to its base, torso and head (``limits.png`` of a run)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..sim.result import SimulationResult
+
+__all__ = ["LIMITS_FILE", "has_limits_to_draw", "plot_limits"]
+
+#: The file :func:`plot_limits` writes into a run's folder.
+LIMITS_FILE = "limits.png"
+
+
+def has_limits_to_draw(result: SimulationResult) -> bool:
+    """Whether the run's robot has joint ranges (a figure would show something)."""
+    lower, upper = result.resolve_robot().position_limits
+    return bool(np.isfinite(lower).any() and np.isfinite(upper).any())
+
+
+def plot_limits(result: SimulationResult, path: str | os.PathLike, title: str = "") -> Path:
+    """Each ranged joint's position as a fraction of its range (0 and 1: the URDF's bounds), each
+    joint's speed as a fraction of its URDF limit, and the closest arm–body distance [mm]."""
+    import matplotlib.pyplot as plt
+
+    from .figures import save_figure
+
+    robot = result.resolve_robot()
+    lower, upper = robot.position_limits
+    ranged = np.flatnonzero(np.isfinite(lower) & np.isfinite(upper))
+    names = robot.coordinate_names[3:]
+    t = result.t
+    distance = result.self_distance
+    has_distance = bool(np.isfinite(distance).any())
+    rows = 3 if has_distance else 2
+    fig, axes = plt.subplots(rows, 1, figsize=(8.5, 2.4 * rows + 0.8), sharex=True)
+    ax = axes[0]
+    z = result.q[:, 3:]
+    for j, k in enumerate(ranged):
+        ax.plot(t, (z[:, k] - lower[k]) / (upper[k] - lower[k]), lw=1.2, color=f"C{j}", label=names[k])
+    ax.axhspan(-0.5, 0.0, color="tab:red", alpha=0.12)
+    ax.axhspan(1.0, 1.5, color="tab:red", alpha=0.12, label="outside the range")
+    ax.set_ylim(-0.1, 1.1)
+    ax.set_ylabel("position in range\n(0 = lower, 1 = upper)")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_title(title or "Every limit: joint ranges, velocities, self-distance")
+    ax = axes[1]
+    ratio = result.velocity_ratio
+    for k in range(ratio.shape[1]):
+        if np.isfinite(robot.velocity_limits[k]):
+            ax.plot(t, ratio[:, k], lw=1.0, label=names[k])
+    ax.axhline(1.0, color="tab:red", ls="--", lw=0.9, label="URDF limit")
+    ax.set_ylabel(r"$|\dot z_k| / v_k^{\lim}$")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    if has_distance:
+        ax = axes[2]
+        ok = np.isfinite(distance)
+        ax.plot(
+            t[ok],
+            1e3 * distance[ok],
+            color="tab:purple",
+            lw=1.2,
+            label="closest arm–body distance\n(beyond ~9 cm: a lower bound)",
+        )
+        ax.axhline(0.0, color="tab:red", ls="--", lw=0.9, label="contact")
+        ax.set_ylabel("distance [mm]")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    for a in axes:
+        a.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    return save_figure(fig, Path(path))
