@@ -458,3 +458,32 @@ def test_a_cache_others_can_write_is_refused(tmp_path, monkeypatch):
     with pytest.warns(EngineFallbackWarning, match="writable by others.*VM"):
         assert load_program(mp.build_controller(sc), 1, Engine.FAST, None, False).backend is Engine.VM
     assert not list(folder.glob("*.so"))
+
+
+class _PI:
+    """A task controller with its integral in self: state the compiled step cannot carry."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = np.zeros(2)
+
+    def feedback(self, e, de):
+        self.integral = self.integral + 1e-3 * e
+        return 272.0 * e + 50.0 * self.integral + 109.0 * de
+
+
+def test_a_part_with_state_is_refused_and_never_run_wrong():
+    """The tracer refuses a part whose attributes took a traced value; fast runs the reference
+    (|Δq| = 0 against it) and the part keeps its numbers; vm raises, naming part and attribute."""
+    sc = mp.paper_scenario("inertia", duration=0.5)
+    part = _PI()
+    said = r"task_controller \(_PI\): it keeps state in self\.integral"
+    with pytest.warns(EngineFallbackWarning, match=said):
+        fast = mp.simulate(sc, controller=mp.build_controller(sc, task_controller=part), engine="fast")
+    assert fast.engine == "reference" and isinstance(part.integral, np.ndarray)
+    ref = mp.simulate(sc, controller=mp.build_controller(sc, task_controller=_PI()), engine="reference")
+    np.testing.assert_array_equal(fast.q, ref.q)
+    with pytest.raises(UntraceableError, match=r"self\.integral"):
+        mp.simulate(sc, controller=mp.build_controller(sc, task_controller=_PI()), engine="vm")

@@ -139,6 +139,11 @@ class _Guard:
     def __init__(self, name: str, part: Any) -> None:
         self._name, self._part = name, part
 
+    @property
+    def traced_object(self) -> Any:
+        """The part the trace runs (the given one, or its copy with symbolic parameters)."""
+        return self._part
+
     def __getattr__(self, attr: str) -> Any:
         value = getattr(self._part, attr)
         if not callable(value):
@@ -158,6 +163,49 @@ class _Guard:
                 ) from exc
 
         return traced
+
+
+def _symbolic(value: Any) -> bool:
+    """Whether ``value`` holds a CasADi expression (itself, in an object array, or in a container)."""
+    if isinstance(value, (ca.SX, ca.MX)):
+        return True
+    if isinstance(value, np.ndarray):
+        return value.dtype == object and any(_symbolic(v) for v in value.flat)
+    if isinstance(value, (list, tuple, set)):
+        return any(_symbolic(v) for v in value)
+    if isinstance(value, dict):
+        return any(_symbolic(v) for v in value.values())
+    return False
+
+
+def _state_of(part: Any) -> dict[str, Any]:
+    """A part's attributes (a shallow copy of its ``__dict__``; containers copied one level)."""
+    own = getattr(part, "__dict__", None)
+    if own is None:
+        return {}
+    return {k: (type(v)(v) if isinstance(v, (list, dict, set)) else v) for k, v in own.items()}
+
+
+def _refuse_state(name: str, part: Any, before: dict[str, Any]) -> None:
+    """UntraceableError if tracing left a CasADi expression in an attribute of ``part`` (a part
+    that keeps state in ``self``: the compiled step would run it once, not at every step). The
+    part's attributes are put back as they were first."""
+    own = getattr(part, "__dict__", None)
+    if own is None:
+        return
+    kept = sorted(k for k, v in own.items() if _symbolic(v) and (k not in before or before[k] is not v))
+    kept += sorted(k for k, v in own.items() if isinstance(v, (list, dict, set)) and _symbolic(v))
+    if not kept:
+        return
+    for k in list(own):
+        if k not in before:
+            del own[k]
+    own.update(before)
+    raise UntraceableError(
+        f"the fast engine cannot compile the {name} ({type(part).__name__}): it keeps state in "
+        f"self.{kept[0]} (it changed while the step was traced), which the compiled step would not "
+        "carry from one step to the next; such a part runs on engine='reference' (docs/extending.md)"
+    )
 
 
 def _lift(name: str, part: Any, layout: Layout) -> Any:
@@ -183,6 +231,8 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
     dt = params.add("dt", ())
     inertia = params.add("robot.inertia", dynamic_parameters(robot).shape)
     lifted = {name: _lift(name, getattr(controller, name), params) for name in TRACED_PARTS}
+    traced = {name: g.traced_object for name, g in lifted.items()}
+    before = {name: _state_of(part) for name, part in traced.items()}
     sym_robot = SymbolicRobot(robot, inertia, outline=outline)
     sym = Controller(
         sym_robot,  # type: ignore[arg-type]
@@ -197,6 +247,8 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
     c = sym.command(k * dt, q, dz)
     li = c.limiter_input
     out = sym.output(c, li.tau, False)
+    for name, part in traced.items():
+        _refuse_state(name, part, before[name])
 
     def advance(tau, ddz0) -> tuple[Any, Any]:
         qn, dzn = q, dz
