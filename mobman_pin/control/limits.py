@@ -31,9 +31,15 @@ are a box and every admissible torque is reachable (the QPs are always feasible)
     level 2:  τ  = argmin ‖τ − τ_law‖²_P                               s.t. |τ| ≤ τ^lim, J z̈(τ) = J z̈(τ₁)
 
 ``‖τ − τ_law‖²_P = ‖z̈ − z̈*‖²_Q`` is the distance to the law's own acceleration in the
-weighting's metric ``Q`` (symmetric part, scaled); ``ε = 1e-9`` (relative) only makes level 1
-strictly convex. Level 2 keeps the best achievable task acceleration and, among the torques
-that achieve it, takes the one closest to the law's null-space behaviour.
+weighting's metric ``Q`` (symmetric part, scaled, made positive definite for eq. 13's
+non-symmetric ``Q``); ``ε = 1e-9`` (relative) only makes level 1 strictly convex. Level 2 keeps
+the best achievable task acceleration and, among the torques that achieve it, takes the one
+closest to the law's null-space behaviour.
+
+Both levels also hold the constraint stack (:mod:`mobman_pin.control.constraint_stack`): the
+URDF's joint ranges and velocities, self-collision and traction, as rows ``G τ ≤ h``. The torque
+box alone is always feasible; with the stack the rows may not all hold, and the fallback
+``relax`` (the default) relaxes them by priority (:func:`~mobman_pin.control.constraint_stack.relax`).
 
 Solver (``qp_solver``): ``quadprog`` (Goldfarb-Idnani dual active set, exact, the default) or
 ``proxsuite`` (ProxQP dense, warm-started from the previous step, at most 2000 iterations).
