@@ -9,7 +9,8 @@ The 2 s runs are in the default suite, the 20 s runs in the ``slow`` group.
 The record holds across machines to physical tolerances, not bit for bit: OpenBLAS picks its
 kernels per CPU, and the same code differs by ~1e-14 between an Intel and an AMD core (a 2 s
 ``identity/acceleration`` torque by 1.03e-14 N·m). The tolerances are :data:`ATOL` in each
-quantity's unit, and a relative :data:`RTOL` for the metrics; a peak's time is any step whose
+quantity's unit (and :data:`RTOL` of the value, for the diverging runs' kN·m), and a relative
+:data:`RTOL` for the metrics; a peak's time is any step whose
 torque reaches the recorded peak (a saturated torque has many); bit-identity is checked where it
 holds, on one machine (:func:`test_a_run_is_bit_for_bit_repeatable`).
 """
@@ -62,9 +63,12 @@ def _check(duration: float) -> None:
             elif key.startswith("peak_time_"):  # where the peak is: any step that reaches it
                 k = int(key.rsplit("_", 1)[1])
                 at = round(value / run.scenario.dt)
-                assert abs(abs(res.tau[at, k]) - want[f"peak_{k}"]) <= ATOL["tau_final"], (run.label, key)
+                peak = want[f"peak_{k}"]
+                assert abs(abs(res.tau[at, k]) - peak) <= ATOL["tau_final"] + RTOL * peak, (run.label, key)
             else:
-                rtol, atol = (0.0, ATOL[key]) if key in ATOL else (RTOL, 1e-12)
+                # states and torques: absolute in their units, and relative for the large torques of
+                # the diverging runs (1877 N·m: 1.2e-9 N·m apart between an Intel and an AMD core)
+                rtol, atol = (RTOL, ATOL[key]) if key in ATOL else (RTOL, 1e-12)
                 np.testing.assert_allclose(g, value, rtol=rtol, atol=atol, err_msg=f"{run.label}: {key}")
 
 
