@@ -152,9 +152,9 @@ def unlimited():
     return simulate(paper_scenario("inertia", control_law="acceleration"))
 
 
-#: The default suite runs two of the eight (the slow group all): the qp mechanism where eq. 17's
-#: weighting is exact, the scale mechanism where it is not.
-_WHOLE = [("qp", "inertia"), ("scale", "torque")]
+#: The default suite runs one of the eight (the slow group all): the scale mechanism where eq. 17's
+#: weighting is not exact (qp's whole runs: tests/test_default_engine.py, test_constraint_stack.py).
+_WHOLE = [("scale", "torque")]
 
 
 @pytest.mark.parametrize(
@@ -181,7 +181,8 @@ def test_whole_paper_scenario_never_exceeds_the_limits(mechanism, weighting):
     np.testing.assert_array_equal(r.tau[free], r.tau_unlimited[free])
 
 
-@pytest.mark.parametrize("mechanism", [pytest.param("scale", marks=pytest.mark.slow), "qp"])
+@pytest.mark.slow  # two 20 s runs per mechanism (~15 s each)
+@pytest.mark.parametrize("mechanism", ["scale", "qp"])
 def test_task_exact_while_the_command_is_feasible(unlimited, mechanism):
     # torque limits that never bind: the run is the unlimited run, bit for bit (the torque box
     # alone: the stack's velocity rows are tests/test_constraint_stack.py's)

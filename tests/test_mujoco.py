@@ -87,6 +87,7 @@ def test_at_rest_mujoco_measures_the_models_static_loads():
     assert diag["tilt"] < 2e-3 and not diag["lift_off"].any()
 
 
+@pytest.mark.slow  # two 3 s runs on MuJoCo and the ideal plant (~7 s)
 def test_a_grippy_floor_reproduces_the_ideal_run():
     sc = mp.paper_scenario("inertia", duration=5.0)
     ideal = mp.simulate(sc)
