@@ -33,9 +33,13 @@ GOLDEN = json.loads((Path(__file__).parent / "data" / "golden_reproduction.json"
 ATOL = {"q_final": 1e-10, "tau_final": 1e-9}
 #: Relative tolerance of the metrics (errors [m], torque ratios, settling times [s], …).
 RTOL = 1e-9
+#: Over 20 s the null-space drift of the torque weighting amplifies the ~1e-14 between CPUs about
+#: 1e5 times (its qp run's platform RMS error differs by 2.3e-9 relative between Intel and AMD):
+#: the 20 s record is held to a relative 1e-6.
+RTOL_20S = 1e-6
 
 
-def _check(duration: float) -> None:
+def _check(duration: float, rtol_metrics: float = RTOL) -> None:
     expected = GOLDEN[f"{duration:g}"]
     runs = default_runs(duration, ground=False, tiago=False)
     assert {r.label for r in runs} == set(expected)
@@ -64,11 +68,14 @@ def _check(duration: float) -> None:
                 k = int(key.rsplit("_", 1)[1])
                 at = round(value / run.scenario.dt)
                 peak = want[f"peak_{k}"]
-                assert abs(abs(res.tau[at, k]) - peak) <= ATOL["tau_final"] + RTOL * peak, (run.label, key)
+                assert abs(abs(res.tau[at, k]) - peak) <= ATOL["tau_final"] + rtol_metrics * peak, (
+                    run.label,
+                    key,
+                )
             else:
                 # states and torques: absolute in their units, and relative for the large torques of
                 # the diverging runs (1877 N·m: 1.2e-9 N·m apart between an Intel and an AMD core)
-                rtol, atol = (RTOL, ATOL[key]) if key in ATOL else (RTOL, 1e-12)
+                rtol, atol = (rtol_metrics, ATOL[key]) if key in ATOL else (rtol_metrics, 1e-12)
                 np.testing.assert_allclose(g, value, rtol=rtol, atol=atol, err_msg=f"{run.label}: {key}")
 
 
@@ -78,7 +85,7 @@ def test_two_second_runs_are_unchanged():
 
 @pytest.mark.slow
 def test_twenty_second_runs_are_unchanged():
-    _check(20.0)
+    _check(20.0, RTOL_20S)
 
 
 @pytest.mark.quick
