@@ -285,14 +285,11 @@ def _check_effective(scenario, over: dict) -> None:
         if only is not None and scenario.get(only[0]) != only[1]:
             flag = _OWN_OPTIONS.get(name, f"--set {name}")
             value = only[1].value if hasattr(only[1], "value") else only[1]
+            has = scenario.to_dict()[only[0]]  # the plain (JSON) form of the setting's value
             raise ConfigError(
                 f"{flag} applies only with {only[0]}={value!r} (add {_OWN_OPTIONS.get(only[0], only[0])} "
-                f"{value}); this scenario has {only[0]}={_plain(scenario.get(only[0]))!r}"
+                f"{value}); this scenario has {only[0]}={has!r}"
             )
-
-
-def _plain(value):
-    return value.value if hasattr(value, "value") else value
 
 
 def _simulate(args) -> int:

@@ -81,7 +81,7 @@ __all__ = [
     "default_fallback",
     "largest_admissible_scale",
     "make_limiter",
-    "require_qp_for_traction",
+    "require_qp",
 ]
 
 
@@ -265,8 +265,8 @@ class ScaleLimiter:
         self.lim = np.asarray(tau_limits, dtype=float)
         self._nlim = -self.lim
         self.fallback = parse_enum(Fallback, fallback, "limits_fallback")
-        if self.fallback is Fallback.RELAX:
-            raise ConfigError("limits_fallback='relax' needs the qp mechanism (scale has no limits to relax)")
+        if self.fallback is Fallback.RELAX:  # scale has no limits to relax
+            require_qp("limits_fallback='relax'", LimitMechanism.SCALE)
         self.joint_names = joint_names or tuple(f"joint {k}" for k in range(self.lim.size))
         #: What the infeasibility error advises.
         self.advice = "use limits='qp', larger tau_limits, or limits_fallback='clip'"
@@ -507,11 +507,12 @@ class QPLimiter:
         return x if np.all(np.isfinite(x)) else None
 
 
-def require_qp_for_traction(mechanism: LimitMechanism | None) -> None:
-    """ConfigError unless ``mechanism`` is ``qp``: the one mechanism that enforces traction limits."""
+def require_qp(what: str, mechanism: LimitMechanism | None) -> None:
+    """ConfigError unless ``mechanism`` is ``qp``, the one mechanism with a constraint stack:
+    ``what`` (traction limits, the stack's other limits, ``relax``) needs it."""
     if mechanism is not LimitMechanism.QP:
         raise ConfigError(
-            "traction_limit needs the qp mechanism (limits='qp'; on the command line --limits qp), "
+            f"{what} needs the qp mechanism (limits='qp'; on the command line --limits qp), "
             f"got limits={mechanism and mechanism.value!r}"
         )
 
@@ -538,11 +539,9 @@ def make_limiter(
     """
     mech = None if mechanism is None else parse_enum(LimitMechanism, mechanism, "limits")
     if traction is not None:
-        require_qp_for_traction(mech)
-    if limits and mech is not LimitMechanism.QP:
-        raise ConfigError(
-            f"joint, velocity and collision limits need limits='qp', got limits={mech and mech.value!r}"
-        )
+        require_qp("traction_limit", mech)
+    if limits:
+        require_qp("joint, velocity and collision limits", mech)
     if mech is None:
         return None
     fallback = default_fallback(mech) if fallback is None else fallback

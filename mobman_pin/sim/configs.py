@@ -9,10 +9,9 @@ from dataclasses import dataclass
 from enum import Enum
 
 from ..control.fuzzy import DEFAULT_RESOLUTION, FuzzyScaling
-from ..control.limits import Fallback, LimitMechanism, QPSolver, default_fallback, require_qp_for_traction
+from ..control.limits import Fallback, LimitMechanism, QPSolver, default_fallback, require_qp
 from ..control.redundancy import DEFAULT_DAMPING_THRESHOLD, Weighting
 from ..control.task_space import ControlLaw
-from ..errors import ConfigError
 from ..model.registry import robot_entry, robot_names
 from ..settings import (
     Angles,
@@ -257,12 +256,9 @@ class LimitsConfig(Settings):
 
     def check(self) -> None:
         if self.traction_limit is not None:
-            require_qp_for_traction(self.mechanism)
-        if self.fallback is Fallback.RELAX and self.mechanism is not LimitMechanism.QP:
-            raise ConfigError(
-                "limits_fallback='relax' needs limits='qp' (scale has no limits to relax), "
-                f"got limits={self.mechanism and self.mechanism.value!r}"
-            )
+            require_qp("traction_limit", self.mechanism)
+        if self.fallback is Fallback.RELAX:
+            require_qp("limits_fallback='relax'", self.mechanism)
 
     @property
     def effective_fallback(self) -> Fallback | None:
