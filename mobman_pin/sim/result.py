@@ -140,11 +140,18 @@ class SimulationResult:
             ratio = np.where(n > 0.0, t / np.where(n > 0.0, n, 1.0), np.inf)
         return ratio.max(axis=1)
 
+    @functools.cached_property
+    def _joint_limits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The robot's URDF ranges and velocity limits, resolved once (a loaded result builds its
+        robot again for them)."""
+        robot = self.resolve_robot()
+        return (*robot.position_limits, robot.velocity_limits)
+
     @property
     def position_violation(self) -> np.ndarray:
         """How far each joint is outside its URDF range (N, h) [rad or m]; 0 inside it and for
         joints without one."""
-        lower, upper = self.resolve_robot().position_limits
+        lower, upper, _ = self._joint_limits
         z = self.q[:, 3:]
         with np.errstate(invalid="ignore"):
             out = np.maximum(np.maximum(z - upper, lower - z), 0.0)
@@ -153,7 +160,7 @@ class SimulationResult:
     @property
     def velocity_ratio(self) -> np.ndarray:
         """``|ż_k| / v^lim_k`` (N, h) of the URDF's velocity limits (0 for joints without one)."""
-        return np.abs(self.dz) / self.resolve_robot().velocity_limits
+        return np.abs(self.dz) / self._joint_limits[2]
 
     @functools.cached_property
     def self_distance(self) -> np.ndarray:
