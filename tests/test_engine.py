@@ -107,19 +107,23 @@ def test_ddz_is_pinocchio_kkt_forward_dynamics(paper_robot):
         assert _rel(f(q, dz, tau)[2], a[iv]) < 1e-12
 
 
-@pytest.mark.parametrize("payload", [0.5, 3.0])
-def test_inertias_are_parameters(paper_robot, payload):
-    """One graph serves every payload: the base robot's graph with the payload's inertias equals
-    Pinocchio on the robot with the payload."""
+@pytest.mark.parametrize(
+    "change",
+    [lambda r: r.with_payload(0.5), lambda r: r.with_payload(3.0), lambda r: r.with_wheel_armature(0.01)],
+    ids=["payload-0.5", "payload-3", "wheel-armature"],
+)
+def test_inertias_are_parameters(paper_robot, change):
+    """One graph serves every payload and drive inertia: the base robot's graph with the changed
+    robot's parameters equals Pinocchio (CRBA and RNEA with ``model.armature``) on it."""
     pi = ca.SX.sym("pi", dynamic_parameters(paper_robot).size)
     f = _model_function(paper_robot, pi)
-    heavy = paper_robot.with_payload(payload)
+    heavy = change(paper_robot)
     rng = np.random.default_rng(1)
     q, dz, tau = rng.normal(size=heavy.nq), rng.normal(size=heavy.h), rng.normal(size=heavy.h)
     got = f(q, dz, tau, dynamic_parameters(heavy))
     for name, g, want in zip(NAMES, got, _reference_model(heavy, q, dz, tau), strict=True):
         assert _rel(g, want) < 1e-12, name
-    assert _rel(got[0], paper_robot.mass_and_bias(q, dz)[0]) > 1e-6  # the payload does matter
+    assert _rel(got[0], paper_robot.mass_and_bias(q, dz)[0]) > 1e-6  # the change does matter
 
 
 def test_floor_wrench_matches_the_centroidal_ground_model(any_robot):

@@ -37,10 +37,11 @@ def _velocity_map(plant: MujocoPlant, robot, q, dz):
     return T, Td
 
 
-@pytest.mark.parametrize("name", ["paper", "tiago"])
-def test_mujocos_reduced_dynamics_equal_the_models(name):
-    """``Tᵀ M_mj T`` and ``Tᵀ (M_mj Ṫ ż + bias_mj)`` against ``robot.dynamics`` (contacts off)."""
-    robot = mp.load_robot(name)
+@pytest.mark.parametrize("name, armature", [("paper", 0.0), ("paper", 0.01), ("tiago", 0.0)])
+def test_mujocos_reduced_dynamics_equal_the_models(name, armature):
+    """``Tᵀ M_mj T`` and ``Tᵀ (M_mj Ṫ ż + bias_mj)`` against ``robot.dynamics`` (contacts off);
+    with a wheel armature, MuJoCo's own (the hinge's ``armature``) against Pinocchio's."""
+    robot = mp.load_robot(name, wheel_armature=armature)
     plant = MujocoPlant(robot)
     m, d = plant.model, plant.data
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
@@ -198,6 +199,45 @@ def test_cylinder_tyres_with_traction_limits_never_stop_the_run():
     assert r.t[-1] == pytest.approx(20.0)
     assert r.torque_ratio.max() <= 1 + 1e-9
     assert r.metrics()["relaxed_steps"] > 0  # the traction rows did give way
+
+
+@pytest.mark.slow
+def test_cylinder_tyres_on_wheels_with_their_drives_inertia_track():
+    """Issue 19's criterion, with the wheels' drive inertia in both models (``wheel_armature``,
+    0.01 kg·m², about a 26:1 gearbox on a 1.34e-5 kg·m² rotor): 20 s, nothing raised, the hand
+    within 1 cm over the last 2 s, the torque box held."""
+    sc = mp.paper_scenario(
+        "inertia",
+        limits="qp",
+        traction_limit=0.8,
+        plant="mujoco",
+        mujoco_tyre="cylinder",
+        ground_friction=1.0,
+        wheel_armature=0.01,
+    )
+    r = mp.simulate(sc)
+    assert r.t[-1] == pytest.approx(20.0)
+    assert r.torque_ratio.max() <= 1 + 1e-9
+    e = np.linalg.norm(r.ee_error, axis=1)[r.t >= 18.0]
+    assert e.max() < 0.01
+    assert r.robot.wheel_armature == 0.01
+
+
+@pytest.mark.parametrize("name", ["paper", "tiago"])
+def test_cylinder_tyres_turn_about_each_wheels_own_axle(name):
+    """A cylinder tyre's axis is its wheel's spin axis, in the world, whatever the URDF's joint
+    frames (the paper's wheels spin about their frame's y, TIAGo's about z)."""
+    robot = mp.load_robot(name)
+    plant = MujocoPlant(robot, tyre="cylinder")
+    m, d = plant.model, plant.data
+    q, _ = mp.initial_state(mp.paper_scenario() if name == "paper" else mp.tiago_scenario(), robot)
+    plant.place(q)
+    mujoco.mj_forward(m, d)
+    for side, joint in (("right", robot.right_wheel), ("left", robot.left_wheel)):
+        geom_axis = d.geom_xmat[m.geom(f"tyre_{side}").id].reshape(3, 3)[:, 2]
+        joint_axis = d.xaxis[m.joint(joint).id]
+        assert abs(abs(geom_axis @ joint_axis) - 1.0) < 1e-12
+        assert abs(joint_axis[2]) < 1e-9  # a wheel's axle is horizontal
 
 
 def test_the_mjcf_holds_the_urdf_ranges_and_the_self_collision_pairs(tiago):

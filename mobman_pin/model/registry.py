@@ -94,27 +94,37 @@ def robot_entry(name: str) -> RobotEntry:
         ) from None
 
 
-def _load(name: str, payload: float, load_geometry: bool, options: dict[str, Any]) -> MobileManipulator:
-    """The robot of a registry entry, recording its registry name, options and payload."""
+def _load(
+    name: str, payload: float, armature: float, load_geometry: bool, options: dict[str, Any]
+) -> MobileManipulator:
+    """The robot of a registry entry, recording its registry name, options, payload and wheel
+    armature."""
     robot = robot_entry(name).loader(load_geometry=load_geometry, **options)
     if not isinstance(robot, MobileManipulator):
         raise ConfigError(
             f"the loader of robot {name!r} returned {type(robot).__name__}, not a MobileManipulator"
         )
     robot = robot.with_payload(payload) if payload else robot
-    robot.source = RobotSource.registry(name, options, payload)
+    robot = robot.with_wheel_armature(armature) if armature else robot
+    robot.source = RobotSource.registry(name, options, payload).with_wheel_armature(armature)
     return robot
 
 
 @functools.lru_cache(maxsize=16)
-def _cached(name: str, payload: float, options: str) -> MobileManipulator:
-    return _load(name, payload, False, json.loads(options))
+def _cached(name: str, payload: float, armature: float, options: str) -> MobileManipulator:
+    return _load(name, payload, armature, False, json.loads(options))
 
 
 def load_robot(
-    name: str, *, payload: float = 0.0, load_geometry: bool = False, **options: Any
+    name: str,
+    *,
+    payload: float = 0.0,
+    wheel_armature: float = 0.0,
+    load_geometry: bool = False,
+    **options: Any,
 ) -> MobileManipulator:
-    """The registered robot ``name`` with ``payload`` [kg] at its end effector.
+    """The registered robot ``name`` with ``payload`` [kg] at its end effector and
+    ``wheel_armature`` [kg·m²] on its wheels (:meth:`MobileManipulator.with_wheel_armature`).
 
     Without geometry the robot is loaded once per process and shared (it is never modified by
     the package; treat it as read-only). With ``load_geometry`` (for animations) it is loaded anew.
@@ -124,9 +134,10 @@ def load_robot(
     """
     robot_entry(name)
     payload = non_negative(payload, "payload", "kg")
+    wheel_armature = non_negative(wheel_armature, "wheel_armature", "kg·m²")
     if load_geometry:
-        return _load(name, payload, True, options)
-    return _cached(name, payload, json.dumps(options, sort_keys=True))
+        return _load(name, payload, wheel_armature, True, options)
+    return _cached(name, payload, wheel_armature, json.dumps(options, sort_keys=True))
 
 
 def default_arm(name: str, robot: MobileManipulator | None = None) -> tuple[float, ...]:

@@ -28,6 +28,7 @@ import math
 import numbers
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -48,6 +49,13 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 def _symmetrize_upper(H: np.ndarray) -> np.ndarray:
     """CRBA may fill only the upper triangle: mirror it."""
     return np.triu(H) + np.triu(H, 1).T
+
+
+def _non_negative(value: Any, what: str, unit: str) -> float:
+    real = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if not (real and math.isfinite(value) and value >= 0):
+        raise ModelError(f"{what} must be a finite number ≥ 0 [{unit}], got {value!r}")
+    return float(value)
 
 
 class MobileManipulator:
@@ -295,19 +303,38 @@ class MobileManipulator:
 
         The mass is added to the inertia of the body that carries the end-effector frame.
         """
-        if (
-            isinstance(mass, bool)
-            or not isinstance(mass, numbers.Real)
-            or not (math.isfinite(mass) and mass >= 0)
-        ):
-            raise ModelError(f"payload mass must be a finite number ≥ 0 [kg], got {mass!r}")
-        mass = float(mass)
+        mass = _non_negative(mass, "payload mass", "kg")
         model = pin.Model(self.model)
         frame = model.frames[self._ee_id]
         jid = frame.parentJoint
         model.inertias[jid] = model.inertias[jid] + pin.Inertia(
             float(mass), frame.placement.translation, np.zeros((3, 3))
         )
+        source = None if self.source is None else self.source.with_payload(self.source.payload + mass)
+        return self._copy(model, f"{self.name} + {mass:g} kg payload" if mass else self.name, source)
+
+    def with_wheel_armature(self, armature: float) -> MobileManipulator:
+        """A copy of the robot with ``armature`` [kg·m²] on each driven wheel's joint (replacing
+        what was there): the reflected inertia of the wheel's motor and gearbox, ``J_rotor N²``.
+
+        It spins with the wheel and pushes on nothing else: Pinocchio adds it to the diagonal of
+        CRBA and RNEA (``model.armature``), the fast engine's RNEA adds ``armature · z̈`` to the
+        wheel's torque, and the MuJoCo plant gives each wheel hinge the same ``armature``.
+        """
+        armature = _non_negative(armature, "wheel armature", "kg·m²")
+        model = pin.Model(self.model)
+        model.armature[self._iv[:2]] = armature
+        source = None if self.source is None else self.source.with_wheel_armature(armature)
+        name = self.name.split(" + wheel armature")[0]
+        return self._copy(model, f"{name} + wheel armature {armature:g} kg·m²" if armature else name, source)
+
+    @property
+    def wheel_armature(self) -> float:
+        """The armature of the driven wheels [kg·m²] (:meth:`with_wheel_armature`)."""
+        return float(self.model.armature[self._iv[0]])
+
+    def _copy(self, model: pin.Model, name: str, source: RobotSource | None) -> MobileManipulator:
+        """The robot on another (modified) copy of its Pinocchio model."""
         g = self.geometry
         return MobileManipulator(
             model,
@@ -319,8 +346,8 @@ class MobileManipulator:
             half_track=g.half_track,
             visual_model=self.visual_model,
             collision_model=self.collision_model,
-            name=f"{self.name} + {mass:g} kg payload" if mass else self.name,
-            source=None if self.source is None else self.source.with_payload(self.source.payload + mass),
+            name=name,
+            source=source,
         )
 
     # ------------------------------------------------------------------ coordinates

@@ -39,12 +39,14 @@ class RobotSource:
         name: The registry name, or the URDF's path.
         options: The loader's keyword arguments, as JSON text (``"{}"`` for none).
         payload: Point mass added at the end effector [kg].
+        wheel_armature: Reflected inertia of each wheel's drive [kg·m²].
     """
 
     kind: SourceKind
     name: str
     options: str = "{}"
     payload: float = 0.0
+    wheel_armature: float = 0.0
 
     @classmethod
     def registry(cls, name: str, options: dict[str, Any] | None = None, payload: float = 0.0) -> RobotSource:
@@ -60,6 +62,10 @@ class RobotSource:
         """The same robot with another payload [kg]."""
         return replace(self, payload=float(payload))
 
+    def with_wheel_armature(self, armature: float) -> RobotSource:
+        """The same robot with another wheel armature [kg·m²]."""
+        return replace(self, wheel_armature=float(armature))
+
     @property
     def kwargs(self) -> dict[str, Any]:
         """The loader's keyword arguments."""
@@ -68,7 +74,8 @@ class RobotSource:
     def describe(self) -> str:
         """One line for reports: ``paper``, ``urdf:/path/robot.urdf``, with the payload if any."""
         what = self.name if self.kind is SourceKind.REGISTRY else f"urdf:{self.name}"
-        return what + (f" + {self.payload:g} kg" if self.payload else "")
+        what += f" + {self.payload:g} kg" if self.payload else ""
+        return what + (f" + wheel armature {self.wheel_armature:g} kg·m²" if self.wheel_armature else "")
 
     def load(self, *, load_geometry: bool = False) -> MobileManipulator:
         """Build the robot (with its visuals when ``load_geometry``).
@@ -79,19 +86,33 @@ class RobotSource:
         if self.kind is SourceKind.REGISTRY:
             from .registry import load_robot
 
-            robot = load_robot(self.name, payload=self.payload, load_geometry=load_geometry, **self.kwargs)
+            robot = load_robot(
+                self.name,
+                payload=self.payload,
+                wheel_armature=self.wheel_armature,
+                load_geometry=load_geometry,
+                **self.kwargs,
+            )
         else:
             from .robot import MobileManipulator
 
             robot = MobileManipulator.from_urdf(self.name, load_geometry=load_geometry, **self.kwargs)
             if self.payload:
                 robot = robot.with_payload(self.payload)
+            if self.wheel_armature:
+                robot = robot.with_wheel_armature(self.wheel_armature)
         return robot
 
     def to_json(self) -> str:
         """JSON text (the inverse of :meth:`from_json`)."""
         return json.dumps(
-            {"kind": self.kind.value, "name": self.name, "options": self.kwargs, "payload": self.payload},
+            {
+                "kind": self.kind.value,
+                "name": self.name,
+                "options": self.kwargs,
+                "payload": self.payload,
+                "wheel_armature": self.wheel_armature,
+            },
             sort_keys=True,
         )
 
@@ -106,8 +127,10 @@ class RobotSource:
             d = json.loads(text)
             kind = SourceKind(d["kind"])
             name, options, payload = d["name"], d["options"], float(d["payload"])
-            if not isinstance(name, str) or not isinstance(options, dict) or not math.isfinite(payload):
+            armature = float(d.get("wheel_armature", 0.0))  # results written before it existed
+            finite = math.isfinite(payload) and math.isfinite(armature)
+            if not isinstance(name, str) or not isinstance(options, dict) or not finite:
                 raise TypeError("wrong field types")
         except (ValueError, KeyError, TypeError) as exc:
             raise InputError(f"not a robot source record: {exc}") from exc
-        return cls(kind, name, json.dumps(options, sort_keys=True), payload)
+        return cls(kind, name, json.dumps(options, sort_keys=True), payload, armature)

@@ -19,7 +19,8 @@ from ``robot.model``; nothing is typed in by hand. From them, in the paper's coo
   ``computeCoriolisMatrix`` at random states, to 1e-12 relative).
 
 The body inertias enter as *parameters* (Pinocchio's ten dynamic parameters per body,
-``Inertia.toDynamicParameters``), so one compiled step serves a robot and every payload on it.
+``Inertia.toDynamicParameters``, and the joints' armature), so one compiled step serves a robot
+and every payload and drive inertia on it.
 """
 
 from __future__ import annotations
@@ -40,10 +41,13 @@ _GRAVITY = 9.81
 
 
 def dynamic_parameters(robot: MobileManipulator) -> np.ndarray:
-    """The body inertias of ``robot.model`` as one vector (10·(njoints − 1),): per body Pinocchio's
-    ``[m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` about the joint frame."""
+    """The body inertias of ``robot.model`` as one vector (10·(njoints − 1) + h,): per body
+    Pinocchio's ``[m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` about the joint
+    frame, then the armature of each of the h joints of ``ż`` (``model.armature``)."""
     m = robot.model
-    return np.concatenate([m.inertias[j].toDynamicParameters() for j in range(1, m.njoints)])
+    names = (robot.right_wheel, robot.left_wheel, *robot.arm_joints)
+    armature = [m.armature[m.joints[m.getJointId(n)].idx_v] for n in names]
+    return np.concatenate([*(m.inertias[j].toDynamicParameters() for j in range(1, m.njoints)), armature])
 
 
 class _Joint(NamedTuple):
@@ -263,7 +267,10 @@ class SymbolicRobot:
                 frc[j.parent][1] = frc[j.parent][1] + np_
         wheels = self._B.T @ planar
         tau[0], tau[1] = tau[0] + wheels[0], tau[1] + wheels[1]
-        return ca.vertcat(*tau)
+        armature = pi[10 * (n - 1) :]  # the rotors' inertia: on their own joint only (Pinocchio's)
+        if isinstance(armature, np.ndarray):
+            armature = ca.DM(armature)
+        return ca.vertcat(*tau) + armature * ddz
 
     def _ee_pose(self, q):
         joints = self._joints

@@ -61,13 +61,14 @@ def _check_scenario(scenario: Any, who: str) -> Scenario:
 
 def scenario_robot(scenario: Scenario, robot: MobileManipulator | None = None) -> MobileManipulator:
     """The robot of a run: ``robot`` if given (used as it is), else the registry's robot the
-    scenario names, with the scenario's payload (loaded once per process)."""
+    scenario names, with the scenario's payload and wheel armature (loaded once per process)."""
     _check_scenario(scenario, "scenario_robot")
     if robot is not None:
         if not isinstance(robot, MobileManipulator):
             raise ConfigError(f"robot must be a MobileManipulator, got {type(robot).__name__}")
         return robot
-    return load_robot(scenario.robot.name, payload=scenario.robot.payload)
+    rc = scenario.robot
+    return load_robot(rc.name, payload=rc.payload, wheel_armature=rc.wheel_armature)
 
 
 def torque_limits(scenario: Scenario, robot: MobileManipulator | None = None) -> np.ndarray:

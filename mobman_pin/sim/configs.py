@@ -89,6 +89,8 @@ class RobotConfig(Settings):
     Attributes:
         name: A name of the robot registry (:func:`mobman_pin.model.registry.robot_names`).
         payload: Mass added at the end effector [kg] (a point mass on the last link).
+        wheel_armature: Reflected inertia of each wheel's drive (motor and gearbox, ``J_rotor N²``)
+            [kg·m²], in the controller's model and the plant's; 0: the URDF's bare wheels.
         initial_pose: Platform ``(x, y, φ)`` at t = 0 [m, m, rad] (paper: (0, 0, π/2)).
         initial_arm: Arm angles at t = 0 [rad]; ``None``: the robot's default from the registry
             (the paper's (π/4, −π/2) for ``"paper"``).
@@ -102,6 +104,9 @@ class RobotConfig(Settings):
         flag="--robot",
     )
     payload: float = setting(0.0, "payload", NonNegative("kg"), "mass added at the end effector")
+    wheel_armature: float = setting(
+        0.0, "wheel_armature", NonNegative("kg·m²"), "reflected inertia of each wheel's drive"
+    )
     initial_pose: tuple[float, float, float] = setting(
         (0.0, 0.0, math.pi / 2),
         "initial_pose",

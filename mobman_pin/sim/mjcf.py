@@ -10,8 +10,12 @@ frame (on the ground); every revolute joint a hinge about the same axis, with a 
 Contact geometry (the known remedies for wheels that bounce and chatter on hard contacts):
 
 - **tyres**: a sphere of the wheel radius at each driven wheel's centre — a primitive with one
-  contact point below the axle (a cylinder touches with two rim points, which resist turning);
-  sliding friction ``ground_friction``, no torsional or rolling friction (``condim=3``);
+  contact point below the axle — or (``tyre="cylinder"``) the wheel's own cylinder,
+  :data:`TYRE_WIDTH` wide, about the wheel's spin axis, which touches with two rim points that
+  scrub when the base turns; sliding friction ``ground_friction``, no torsional or rolling
+  friction (``condim=3``);
+- every hinge gets the Pinocchio model's ``armature`` (a wheel's drive inertia,
+  :meth:`~mobman_pin.model.robot.MobileManipulator.with_wheel_armature`);
 - **supports**: every collision sphere on the chassis near the ground (casters, tip-stops),
   frictionless (``condim=1``);
 - the floor is a plane with friction 0 (MuJoCo combines friction as the maximum of the two
@@ -28,13 +32,14 @@ Contact geometry (the known remedies for wheels that bounce and chatter on hard 
 
 Measured on the paper scenario (inertia weighting, eq. 17, 20 s; docs/reproduction.md): with
 sphere tyres, elliptic cones and 5 ms contacts, μ = 100 reproduces the ideal run's end-effector
-RMS error to 0.1 %; cylinder tyres diverge at μ = 1 within 35 ms; 20 ms contacts leave the end
-effector 0.6 mm off over the last 2 s (5 ms: 0.06 mm).
+RMS error to 0.1 %; without limits, cylinder tyres diverge at μ = 1 within 35 ms; 20 ms contacts
+leave the end effector 0.6 mm off over the last 2 s (5 ms: 0.06 mm). Cylinder tyres hop when
+their rims scrub; on the paper's bare wheels (0.0002 kg·m²) that is chaotic, with a drive's
+inertia (``wheel_armature`` ≥ 0.001 kg·m²) it is not (docs/reproduction.md, "Every limit").
 """
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 from xml.sax.saxutils import quoteattr
 
@@ -48,6 +53,8 @@ from .configs import CONTACT_TIMECONST, PlantConfig
 
 __all__ = ["CONTACT_TIMECONST", "MjcfModel", "MjcfOptions", "mjcf_of"]
 
+#: Width of a cylinder tyre (``mujoco_tyre="cylinder"``) [m].
+TYRE_WIDTH = 0.025
 #: Collision spheres on the chassis whose lowest point is below this height [m] become supports.
 _SUPPORT_HEIGHT = 0.02
 
@@ -79,6 +86,11 @@ def _v(a) -> str:
 def _quat(R: np.ndarray) -> str:
     q = pin.Quaternion(R)  # x, y, z, w
     return _v([q.w, q.x, q.y, q.z])
+
+
+def _z_onto(axis: np.ndarray) -> np.ndarray:
+    """A rotation that takes the z axis (a MuJoCo cylinder's) onto the unit vector ``axis``."""
+    return pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), np.asarray(axis, float)).matrix()
 
 
 def _axes(model: pin.Model) -> dict[int, np.ndarray]:
@@ -129,12 +141,12 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
     solref = f'solref="{timeconst:.17g} 1" solimp="0.9 0.95 0.001"'
     supports: list[str] = []
     geoms_of: dict[int, list[str]] = {}
-    shape = (
-        f'type="sphere" size="{r:.17g}"'
-        if tyre == "sphere"
-        else f'type="cylinder" size="{r:.17g} 0.0125" quat="{_quat(pin.utils.rotate("x", math.pi / 2))}"'
-    )
     for j, side in wheels.items():
+        shape = (
+            f'type="sphere" size="{r:.17g}"'
+            if tyre == "sphere"
+            else f'type="cylinder" size="{r:.17g} {TYRE_WIDTH / 2:.17g}" quat="{_quat(_z_onto(axes[j]))}"'
+        )
         geoms_of.setdefault(j, []).append(
             f'<geom name="tyre_{side}" {shape} condim="3" '
             f'friction="{ground_friction:.17g} 0 0" {solref} contype="2" conaffinity="1" '
@@ -190,7 +202,8 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
                 f' limited="true" range="{ranges[j][0]:.17g} {ranges[j][1]:.17g}"' if j in ranges else ""
             )  # the URDF's range: a hard stop, as on the robot
             lines.append(
-                f'{pad}  <joint name="{name}" type="hinge" axis="{_v(axes[j])}" damping="0" armature="0"'
+                f'{pad}  <joint name="{name}" type="hinge" axis="{_v(axes[j])}" damping="0" '
+                f'armature="{m.armature[m.joints[j].idx_v]:.17g}"'
                 f"{limited}/>"
             )
         inertia = m.inertias[j]

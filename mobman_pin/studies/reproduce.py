@@ -78,13 +78,24 @@ GROUND_RUNS: dict[str, dict] = {
         "limits": "qp",
         "traction_limit": 0.8,
     },
-    # finite-width tyres that scrub: the traction limit relaxes where it cannot hold
+    # finite-width tyres that scrub, on the paper's bare wheels (0.0002 kg·m²): a wheel that
+    # leaves the ground for a millisecond spins up, and the traction limit relaxes
     "ground/mujoco-mu1-qp-traction0.8-cylinder": {
         "plant": "mujoco",
         "ground_friction": 1.0,
         "limits": "qp",
         "traction_limit": 0.8,
         "mujoco_tyre": "cylinder",
+    },
+    # the same wheels with their drive's inertia in both models (about a 26:1 gearbox on a
+    # 1.34e-5 kg·m² rotor: 1.34e-5 × 26² ≈ 0.009): docs/reproduction.md, "Every limit"
+    "ground/mujoco-mu1-qp-traction0.8-cylinder-drive": {
+        "plant": "mujoco",
+        "ground_friction": 1.0,
+        "limits": "qp",
+        "traction_limit": 0.8,
+        "mujoco_tyre": "cylinder",
+        "wheel_armature": 0.01,
     },
 }
 
