@@ -133,6 +133,14 @@ def test_results_record_their_robot(tmp_path):
     heavy = mp.simulate(mp.paper_scenario(duration=0.05, payload=2.0))
     assert heavy.robot_source.payload == 2.0
     assert SimulationResult.load(heavy.save(tmp_path / "h.npz")).resolve_robot().source.payload == 2.0
+    driven = mp.simulate(mp.paper_scenario(duration=0.05, wheel_armature=0.01))
+    back = SimulationResult.load(driven.save(tmp_path / "d.npz")).resolve_robot()
+    assert back.wheel_armature == 0.01 and back.source.describe() == "paper + wheel armature 0.01 kg·m²"
+    M0 = mp.load_robot("paper").mass_and_bias(driven.q[-1], driven.dz[-1])[0]
+    np.testing.assert_allclose(
+        back.mass_and_bias(driven.q[-1], driven.dz[-1])[0] - M0, np.diag([0.01, 0.01, 0, 0]), atol=1e-15
+    )
+    assert not np.array_equal(driven.q[-1], mp.simulate(mp.paper_scenario(duration=0.05)).q[-1])
     custom = mp.MobileManipulator(
         tiago.model, right_wheel=tiago.right_wheel, left_wheel=tiago.left_wheel, ee_frame=tiago.ee_frame
     )
