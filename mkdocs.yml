@@ -43,6 +43,7 @@ nav:
   - Reproduction: reproduction.md
   - Performance: performance.md
   - Studies: studies.md
+  - Unknown loads and robustness: robustness.md
   - TIAGo in 3D: tiago.md
   - CLI: cli.md
   - HTML animations: animation.md
@@ -69,11 +70,13 @@ nav:
       - mobman_pin.control.trajectory: api/control_trajectory.md
       - mobman_pin.control.parts: api/control_parts.md
       - mobman_pin.control.controller: api/control_controller.md
+      - mobman_pin.control.observer: api/control_observer.md
       - mobman_pin.sim.scenario: api/sim_scenario.md
       - mobman_pin.sim.configs: api/sim_configs.md
       - mobman_pin.sim.presets: api/sim_presets.md
       - mobman_pin.sim.assembly: api/sim_assembly.md
       - mobman_pin.sim.plant: api/sim_plant.md
+      - mobman_pin.sim.perturbations: api/sim_perturbations.md
       - mobman_pin.sim.engine.program: api/sim_engine_program.md
       - mobman_pin.sim.engine.compiler: api/sim_engine_compiler.md
       - mobman_pin.sim.engine.runner: api/sim_engine_runner.md
@@ -83,6 +86,7 @@ nav:
       - mobman_pin.sim.result: api/sim_result.md
       - mobman_pin.studies.sweeps: api/studies_sweeps.md
       - mobman_pin.studies.builtin: api/studies_builtin.md
+      - mobman_pin.studies.robustness: api/studies_robustness.md
       - mobman_pin.studies.executors: api/studies_executors.md
       - mobman_pin.studies.metrics: api/studies_metrics.md
       - mobman_pin.studies.reproduce: api/studies_reproduce.md
@@ -91,6 +95,7 @@ nav:
       - mobman_pin.viz.scene: api/viz_scene.md
       - mobman_pin.viz.page: api/viz_page.md
       - mobman_pin.viz.limit_figures: api/viz_limit_figures.md
+      - mobman_pin.viz.robustness_figure: api/viz_robustness_figure.md
       - mobman_pin.settings: api/settings.md
       - mobman_pin.version: api/version.md
       - mobman_pin.validation: api/validation.md

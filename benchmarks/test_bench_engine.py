@@ -36,7 +36,7 @@ def test_engine_steps(benchmark, engine, robot_name):
     """STEPS closed-loop steps (controller + RK4) in one rolled call."""
     sc = mp.paper_scenario("inertia") if robot_name == "paper" else mp.tiago_scenario("inertia")
     ctrl = mp.build_controller(sc)
-    loaded = load_program(ctrl, 1, Engine(engine), None, False)
+    loaded = load_program(ctrl, 1, Engine(engine), False)
     q, dz = mp.initial_state(sc)
     x0 = np.concatenate([q, dz, [0.0], parameter_vector(loaded.program, ctrl, sc.dt)])
     sink = _Sink(STEPS, ctrl.robot.nq, ctrl.robot.h, ctrl.task_dim)

@@ -403,7 +403,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore" if getattr(args, "quiet", False) else "always", MobmanWarning)
             warnings.showwarning = _one_line_warning(args.command)
-            return handler(args)
+            code = handler(args)
+            _finish_compiles(args)
+        return code
     except MobmanError as exc:
         print(f"mobman-pin {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -414,6 +416,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _finish_compiles(args) -> None:
+    """Wait for the compiled steps the run started in the background (for the next run), saying so."""
+    from .sim.engine import EngineFallbackWarning
+    from .sim.engine.compiler import failed_compiles, pending_compiles
+
+    jobs = pending_compiles()
+    if jobs and not getattr(args, "quiet", False):
+        print(
+            f"mobman-pin {args.command}: done; compiling {len(jobs)} step(s) for the next run (this run "
+            "used CasADi's VM)",
+            file=sys.stderr,
+            flush=True,
+        )
+    for job in jobs:
+        job.join()
+    for job in failed_compiles():
+        warnings.warn(
+            f"{job.error}; running the fast engine on CasADi's VM", EngineFallbackWarning, stacklevel=2
+        )
 
 
 def _one_line_warning(command: str):

@@ -26,6 +26,7 @@ __all__ = [
     "non_negative",
     "parse_enum",
     "positive",
+    "qualified_name",
     "require_methods",
 ]
 
@@ -162,3 +163,10 @@ def require_methods(obj: object, methods: Iterable[str], what: str, protocol: st
         raise ConfigError(
             f"{what} must implement {protocol}; {type(obj).__name__} lacks {', '.join(missing)}"
         )
+
+
+def qualified_name(obj: object) -> str:
+    """``module.QualName`` of ``obj``'s class (a part's identity in a structure key: a subclass,
+    or a class of the same name elsewhere, is another part)."""
+    cls = type(obj)
+    return f"{cls.__module__}.{cls.__qualname__}"

@@ -149,6 +149,7 @@ def shots(chromium, paper_robot, tmp_path_factory):
     return images
 
 
+@pytest.mark.slow  # headless Chromium renders the page (~15 s with its start)
 def test_screenshot_shows_the_robot_and_the_paths(shots):
     for budget, img in shots.items():
         assert img.std() > 0.05, f"{budget} ms: blank canvas"
@@ -164,6 +165,7 @@ def test_screenshot_shows_the_robot_and_the_paths(shots):
         assert 20 < xs.min() and xs.max() < WINDOW[0] - 20 and 20 < ys.min() and ys.max() < WINDOW[1] - 20
 
 
+@pytest.mark.slow
 def test_animation_plays_and_loops(shots):
     (early, img_a), (late, img_b), (_, img_c) = sorted(shots.items())
     assert np.abs(img_a - img_b).mean() > 1e-3, "the two screenshots are identical"

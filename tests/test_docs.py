@@ -171,6 +171,10 @@ def _pages_with_examples() -> list[str]:
     return [p for p in _nav_pages() if _fenced_blocks((DOCS / p).read_text(encoding="utf-8"), "python")]
 
 
+#: Pages whose examples take over 10 s: in the slow group.
+SLOW_EXAMPLES = ("studies.md", "extending.md", "robustness.md", "animation.md")
+
+
 def _run_script(code: str, folder: Path, name: str) -> subprocess.CompletedProcess:
     script = folder / name
     script.write_text(code, encoding="utf-8")
@@ -182,8 +186,9 @@ def _run_script(code: str, folder: Path, name: str) -> subprocess.CompletedProce
 
 @pytest.mark.parametrize(
     "page",
-    # studies.md runs a sweep over a process pool (~15 s): in the slow group
-    [pytest.param(p, marks=pytest.mark.slow) if p == "studies.md" else p for p in _pages_with_examples()],
+    # the pages whose examples take over 10 s (a sweep over a process pool, TIAGo runs, a browser
+    # page) are in the slow group
+    [pytest.param(p, marks=pytest.mark.slow) if p in SLOW_EXAMPLES else p for p in _pages_with_examples()],
 )
 def test_every_python_example_runs_as_a_saved_script(page, tmp_path):
     """The ```python blocks of a page, in order, saved as one script and run with ``python file.py``
@@ -246,15 +251,18 @@ def site(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow  # the site is built once for them (~17 s)
 def test_docs_build_strict(site):
     assert (site / "index.html").is_file()
 
 
+@pytest.mark.slow  # the site is built once for them (~17 s)
 def test_every_nav_page_is_built(site):
     missing = [p for p in _nav_pages() if not (site / p).with_suffix(".html").is_file()]
     assert not missing, f"nav pages missing from the built site: {missing}"
 
 
+@pytest.mark.slow  # the site is built once for them (~17 s)
 def test_site_loads_nothing_from_the_network(site):
     """No web fonts, CDN scripts or stylesheets: the site must work offline, from file://."""
     remote = re.compile(
@@ -269,6 +277,7 @@ def test_site_loads_nothing_from_the_network(site):
     assert not offenders, f"pages that load remote resources: {offenders}"
 
 
+@pytest.mark.slow  # the site is built once for them (~17 s)
 def test_generated_reference_is_complete(site):
     """The CLI page lists every subcommand and option; the API overview every public name."""
     import mobman_pin
@@ -287,6 +296,7 @@ def test_generated_reference_is_complete(site):
         assert f"<code>{name}</code>" in api_html, f"api.html does not list mobman_pin.{name}"
 
 
+@pytest.mark.slow  # the site is built once for them (~17 s)
 def test_equations_are_typeset_offline(site):
     """The equations are MathML in the built pages (typeset at build time, no script), none is left
     as LaTeX source, and eq. 13 reads as written: J̄ = Q⁻¹ Jᵀ (J Q⁻¹ Jᵀ)⁻¹."""

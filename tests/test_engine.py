@@ -37,7 +37,10 @@ from mobman_pin.sim.engine import (
     find_compiler,
     load_program,
 )
-from mobman_pin.sim.engine.compiler import compiled_functions
+from mobman_pin.sim.engine.compiler import compiled_functions, pending_compiles
+from mobman_pin.sim.presets import TIAGO_SCENARIO
+
+from _helpers import run_main
 
 DQ, DTAU = 1e-9, 1e-8
 HAVE_CC = find_compiler() is not None
@@ -315,6 +318,59 @@ class _PD:
         return 30.0 * e + 12.0 * de
 
 
+def _key(sc):
+    from mobman_pin.sim.engine.runner import program_key
+
+    return program_key(mp.build_controller(sc), sc.plant.substeps)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"weighting": "torque"},
+        {"control_law": "acceleration"},
+        {"jbar_dot": False},
+        {"damping_threshold": 1e-4},
+        {"fuzzy_resolution": 51},
+        {"arm_damping": 1.0},
+        {"plant_substeps": 2},
+        {"robot": "tiago", **{k: v for k, v in TIAGO_SCENARIO.items() if k != "robot"}},
+    ],
+    ids=lambda c: next(iter(c)),
+)
+def test_a_structural_change_makes_a_new_program(change):
+    """The memo key is derived from the parts (each part's ``structure()``) and the robot: any
+    field the traced graph bakes in gives a new key."""
+    assert _key(mp.paper_scenario().replace(**change)) != _key(mp.paper_scenario())
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{"k1": 3.0}, {"fuzzy_e_max": 0.5}, {"ee_speed": 0.3}, {"tau_limits": 12.0}, {"payload": 1.5},
+     {"wheel_armature": 0.01}, {"limits": "qp"}, {"disturbance_observer": 20.0}, {"duration": 3.0}],
+    ids=lambda c: next(iter(c)),
+)  # fmt: skip
+def test_a_parameter_or_an_untraced_part_keeps_the_program(change):
+    """Gains, trajectory numbers, limits' values and inertias are the graph's inputs; the limiter
+    and the observer run outside it: the same key, so the same program in a process."""
+    assert _key(mp.paper_scenario().replace(**change)) == _key(mp.paper_scenario())
+
+
+def test_the_task_dimension_and_a_users_part_are_in_the_key():
+    tiago = mp.tiago_scenario("inertia")
+    assert _key(tiago.replace(ee_orientation=(0.0, 0.0, 0.0))) != _key(tiago)
+    assert _key(tiago.replace(ee_z0=0.8)) == _key(tiago)  # its value is a parameter
+
+    class PD:
+        def feedback(self, e, de):
+            return 30.0 * e + 12.0 * de
+
+    from mobman_pin.sim.engine.runner import program_key
+
+    sc = mp.paper_scenario()
+    assert program_key(mp.build_controller(sc, task_controller=PD()), 1) is None  # traced every time
+
+
 def test_an_untraceable_part_falls_back_with_a_warning_naming_it():
     sc = mp.paper_scenario(duration=0.3)
     ctrl = mp.build_controller(sc, task_controller=_MathPD())
@@ -348,7 +404,7 @@ def test_without_a_compiler_fast_runs_on_the_vm_and_compiled_refuses(monkeypatch
     assert find_compiler() is None
     sc = mp.paper_scenario(duration=0.2)
     ctrl = mp.build_controller(sc)
-    assert load_program(ctrl, 1, Engine.FAST, None, False).backend is Engine.VM
+    assert load_program(ctrl, 1, Engine.FAST, False, memo=False).backend is Engine.VM
     with pytest.raises(ConfigError, match="C compiler"):
         mp.simulate(sc, engine="compiled")
     mp.simulate(sc, engine="fast")  # runs
@@ -362,11 +418,43 @@ def test_a_failing_compiler_makes_fast_fall_back_to_the_vm(tmp_path, monkeypatch
     monkeypatch.setenv("MOBMAN_PIN_CACHE", str(tmp_path / "cache"))
     sc = mp.paper_scenario(duration=0.2)
     ctrl = mp.build_controller(sc)
-    with pytest.warns(EngineFallbackWarning, match="no space.*VM"):
-        assert load_program(ctrl, 1, Engine.FAST, None, False).backend is Engine.VM
+    assert load_program(ctrl, 1, Engine.FAST, False, memo=False).backend is Engine.VM  # compiling
+    for job in pending_compiles():
+        job.join()
+    with pytest.warns(EngineFallbackWarning, match="no space.*VM"):  # the next run says why
+        assert load_program(ctrl, 1, Engine.FAST, False, memo=False).backend is Engine.VM
     with pytest.raises(CompileError, match="no space"):
-        load_program(mp.build_controller(sc), 1, Engine.COMPILED, None, False)
+        load_program(mp.build_controller(sc), 1, Engine.COMPILED, False, memo=False)
     assert not list((tmp_path / "cache" / "engine").glob("*.so"))
+
+
+@pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
+def test_a_new_structure_runs_on_the_vm_while_its_library_compiles(tmp_path, monkeypatch):
+    """No slow first run: ``fast`` does not wait for the compiler; the next run loads the library
+    (equal to the VM bit for bit), and the compile left no temporary file."""
+    monkeypatch.setenv("MOBMAN_PIN_CACHE", str(tmp_path))
+    sc = mp.paper_scenario("identity", duration=0.3, fuzzy_resolution=37)  # a structure of its own
+    first = mp.simulate(sc, engine="fast")
+    assert first.engine == "vm" and len(pending_compiles()) == 1
+    for job in pending_compiles():
+        job.join()
+    second = mp.simulate(sc, engine="fast")
+    assert second.engine == "compiled"
+    assert np.array_equal(first.q, second.q)
+    folder = tmp_path / "engine"
+    assert len(list(folder.glob("step-*.so"))) == 1 and not list(folder.glob(".*tmp"))
+
+
+@pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
+def test_the_cli_finishes_the_next_runs_library_before_it_exits(tmp_path, monkeypatch):
+    monkeypatch.setenv("MOBMAN_PIN_CACHE", str(tmp_path / "cache"))
+    code, _ = run_main(
+        "simulate", "--out", str(tmp_path / "o"), "--duration", "0.2", "--set", "fuzzy_resolution=39",
+        "--engine", "fast",
+    )  # fmt: skip
+    assert code == 0
+    assert not pending_compiles()  # the command waited for it (saying so if it was still running)
+    assert len(list((tmp_path / "cache" / "engine").glob("step-*.so"))) == 1
 
 
 _RACE = """
@@ -458,9 +546,9 @@ def test_a_cache_others_can_write_is_refused(tmp_path, monkeypatch):
     monkeypatch.setenv("MOBMAN_PIN_CACHE", str(tmp_path / "cache"))
     sc = mp.paper_scenario(duration=0.2)
     with pytest.raises(UntrustedCacheError, match=r"is writable by others \(mode 777\)"):
-        load_program(mp.build_controller(sc), 1, Engine.COMPILED, None, False)
+        load_program(mp.build_controller(sc), 1, Engine.COMPILED, False, memo=False)
     with pytest.warns(EngineFallbackWarning, match="writable by others.*VM"):
-        assert load_program(mp.build_controller(sc), 1, Engine.FAST, None, False).backend is Engine.VM
+        assert load_program(mp.build_controller(sc), 1, Engine.FAST, False, memo=False).backend is Engine.VM
     assert not list(folder.glob("*.so"))
 
 

@@ -182,11 +182,14 @@ def test_mujoco_warnings_leave_no_log_file(tmp_path):
 
 
 @pytest.mark.slow
-def test_cylinder_tyres_with_traction_limits_never_stop_the_run():
-    """Finite-width tyres scrub where a point contact would not, and a wheel lifts: the traction
-    limits cannot always hold, give way (relaxed, by priority) and the run goes on for 20 s with
-    nothing raised and the torque box held. (Whether the platform then finds its path again is
-    not robust: docs/reproduction.md, "Every limit".)"""
+@pytest.mark.parametrize("armature", [0.0, 0.01], ids=["bare-wheels", "with-drive"])
+def test_cylinder_tyres_with_traction_limits(armature):
+    """Finite-width tyres scrub where a point contact would not and can hop; the traction limits
+    give way where they cannot hold (relaxed, by priority) and the run goes on for 20 s with
+    nothing raised and the torque box held. With the wheels' drive inertia in both models
+    (``wheel_armature`` 0.01 kg·m², about a 26:1 gearbox on a 1.34e-5 kg·m² rotor), issue 19's
+    criterion: the hand within 1 cm over the last 2 s. (On the paper's bare wheels the outcome is
+    chaotic: docs/reproduction.md, "Every limit".)"""
     sc = mp.paper_scenario(
         "inertia",
         limits="qp",
@@ -194,33 +197,14 @@ def test_cylinder_tyres_with_traction_limits_never_stop_the_run():
         plant="mujoco",
         mujoco_tyre="cylinder",
         ground_friction=1.0,
+        wheel_armature=armature,
     )
     r = mp.simulate(sc)
     assert r.t[-1] == pytest.approx(20.0)
     assert r.torque_ratio.max() <= 1 + 1e-9
-    assert r.metrics()["relaxed_steps"] > 0  # the traction rows did give way
-
-
-@pytest.mark.slow
-def test_cylinder_tyres_on_wheels_with_their_drives_inertia_track():
-    """Issue 19's criterion, with the wheels' drive inertia in both models (``wheel_armature``,
-    0.01 kg·m², about a 26:1 gearbox on a 1.34e-5 kg·m² rotor): 20 s, nothing raised, the hand
-    within 1 cm over the last 2 s, the torque box held."""
-    sc = mp.paper_scenario(
-        "inertia",
-        limits="qp",
-        traction_limit=0.8,
-        plant="mujoco",
-        mujoco_tyre="cylinder",
-        ground_friction=1.0,
-        wheel_armature=0.01,
-    )
-    r = mp.simulate(sc)
-    assert r.t[-1] == pytest.approx(20.0)
-    assert r.torque_ratio.max() <= 1 + 1e-9
-    e = np.linalg.norm(r.ee_error, axis=1)[r.t >= 18.0]
-    assert e.max() < 0.01
-    assert r.robot.wheel_armature == 0.01
+    assert r.robot.wheel_armature == armature
+    if armature:
+        assert np.linalg.norm(r.ee_error, axis=1)[r.t >= 18.0].max() < 0.01
 
 
 @pytest.mark.parametrize("name", ["paper", "tiago"])

@@ -34,6 +34,7 @@ import numpy as np
 from ..model.constraints import DiffDriveGeometry
 from ..ops import ops_of
 from ..settings import Positive, Settings, setting
+from ..validation import qualified_name
 from .trajectory import PlatformReference
 
 __all__ = ["BacksteppingController", "BacksteppingGains", "PlatformCommand", "wrap_angle"]
@@ -42,12 +43,15 @@ __all__ = ["BacksteppingController", "BacksteppingGains", "PlatformCommand", "wr
 def wrap_angle(a: float) -> float:
     """``a`` wrapped to (−π, π] [rad].
 
-    Symbolically (the fast engine) ``a − 2π ⌊a/2π + ½⌋``: exactly ``a`` for ``|a| < π``, the
-    reference's ``math.remainder`` to one rounding beyond.
+    Symbolically (the fast engine) ``a + 2π ⌊½ − a/2π⌋``: exactly ``a`` for ``|a| < π``, π at
+    every odd multiple of π (as the reference), and the reference's ``math.remainder`` to one
+    rounding beyond.
     """
     o = ops_of(a)
     if o.symbolic:
-        return a - 2.0 * math.pi * o.floor(a / (2.0 * math.pi) + 0.5)
+        w = a + 2.0 * math.pi * o.floor(0.5 - a / (2.0 * math.pi))
+        w = o.select(w <= -math.pi, w + 2.0 * math.pi, w)  # the rounding of a far multiple of π
+        return o.fmin(w, math.pi)
     w = math.remainder(a, 2.0 * math.pi)  # in [−π, π]
     return math.pi if w == -math.pi else w
 
@@ -147,6 +151,10 @@ class BacksteppingController:
         """The gains ``k1, k2, k3, K_pv, K_pw``: run-time parameters of the compiled step (the
         wheel geometry is the robot's structure)."""
         return {f.name: getattr(self.gains, f.name) for f in fields(self.gains)}
+
+    def structure(self) -> tuple:
+        """What the compiled step bakes in: the wheel geometry's map (the gains are parameters)."""
+        return (qualified_name(self), self._vw, self._R)
 
     def with_parameters(self, values: dict) -> BacksteppingController:
         """A copy whose gains are ``values`` (e.g. CasADi symbols), without validation."""

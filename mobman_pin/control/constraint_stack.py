@@ -52,8 +52,11 @@ __all__ = [
 STOP_SHARE = 0.1
 #: The least deceleration a joint is assumed to have for its position limit [rad/s²].
 MIN_STOP_ACCELERATION = 0.5
-#: Velocity limits are held at this fraction of the URDF's (the RK4 step curves within a period).
-VELOCITY_MARGIN = 0.98
+#: Velocity limits are held at this fraction of the URDF's: the rows bound the first-order
+#: prediction ``ż + dt z̈``, and the RK4 step curves within a period. Measured on TIAGo's
+#: out-of-reach target (bang-bang wrists, the disturbance observer on): the step ends up to 2.5 %
+#: of the limit beyond its prediction (0.98 let the wrist reach 1.011× its limit; 0.95: 0.975×).
+VELOCITY_MARGIN = 0.95
 
 
 class Priority(IntEnum):

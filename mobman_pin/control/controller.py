@@ -17,6 +17,7 @@ from ..model.terms import TASK_DIMS
 from ..ops import ops_of
 from ..validation import non_negative
 from .limits import Limiter, LimiterInput
+from .observer import DisturbanceObserver, ObserverState
 from .parts import Law, PlatformController, Reference, TaskController
 
 __all__ = ["Command", "ControlOutput", "Controller", "apply_limiter"]
@@ -91,6 +92,9 @@ class Controller:
         platform_controller: :class:`~mobman_pin.control.parts.PlatformController`.
         law: :class:`~mobman_pin.control.parts.Law`.
         limiter: :class:`~mobman_pin.control.limits.Limiter`, or ``None`` (torques unbounded).
+        observer: :class:`~mobman_pin.control.observer.DisturbanceObserver`, or ``None`` (the
+            paper: the model is taken as exact). Its state is the controller's
+            (:attr:`observer_state`), advanced by :meth:`step`.
         arm_damping: Null-space command of the arm, ``u_N,arm = −arm_damping · θ̇_arm`` [1/s]
             (the paper: 0).
         task_dim: The task's dimension m: 2 (the end effector's (x, y), the paper), 3 (its
@@ -109,10 +113,16 @@ class Controller:
         platform_controller: PlatformController,
         law: Law,
         limiter: Limiter | None = None,
+        observer: DisturbanceObserver | None = None,
         arm_damping: float = 0.0,
         task_dim: int = 2,
     ) -> None:
         self.robot = robot
+        self.observer = observer
+        #: The observer's state (:class:`~mobman_pin.control.observer.ObserverState`), or ``None``.
+        self.observer_state: ObserverState | None = (
+            None if observer is None else observer.initial_state(robot.h)
+        )
         self.reference = reference
         self.task_controller = task_controller
         self.platform_controller = platform_controller
@@ -132,14 +142,30 @@ class Controller:
             "platform_controller": self.platform_controller,
             "law": self.law,
             "limiter": self.limiter,
+            "observer": self.observer,
         }
 
     def reset(self) -> None:
-        """Reset every part that has a ``reset()`` (before a new run)."""
+        """Reset every part that has a ``reset()``, and the observer's state (before a new run)."""
         for part in self.parts.values():
             reset = getattr(part, "reset", None)
             if callable(reset):
                 reset()
+        if self.observer is not None:
+            self.observer_state = self.observer.initial_state(self.robot.h)
+
+    def observe(self, step: LimiterInput) -> LimiterInput:
+        """The step with the observer's estimate, updated by this step's measurement, among the
+        bias forces (``step`` itself without an observer)."""
+        if self.observer is None:
+            return step
+        self.observer_state = self.observer.update(self.observer_state, step)
+        return self.observer.compensate(step, self.observer_state.d)
+
+    def remember(self, out: ControlOutput) -> None:
+        """Give the observer the torque applied from this step on."""
+        if self.observer is not None:
+            self.observer_state = self.observer.remember(self.observer_state, out.tau)
 
     def command(self, t: float, q: np.ndarray, dz: np.ndarray) -> Command:
         """Everything before the limiter at time ``t`` [s] and state ``(q, ż)``: the law's torque
@@ -152,12 +178,7 @@ class Controller:
         law = self.law.terms(robot, q, dz, ct, Minv)
 
         x_d, dx_d, ddx_d = self.reference.task_at(t)
-        if self.task_dim == 6:  # position, then orientation by the log map (world axes)
-            R_d = o.exp3(x_d[3:])
-            e = o.concat([x_d[:3] - x_ee, o.log3(R_d @ R_ee.T)])
-            x_ee = o.concat([x_ee, o.log3(R_ee)])
-        else:
-            e = x_d - x_ee
+        x_ee, e = self.task_error(x_d, x_ee, R_ee)
         de = dx_d - J @ dz
         fb = self.task_controller.feedback(e, de)
         u_T = ddx_d + fb
@@ -167,7 +188,17 @@ class Controller:
         u_N = o.concat([cmd.u_wheels, arm])
         tau = law.terms.torque(u_T, u_N)
         limiter_input = LimiterInput(t, q, dz, tau, law.terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz)
-        return Command(limiter_input, u_T, x_ee, e, de, cmd.e, law.resolution.damping)
+        return Command(self.observe(limiter_input), u_T, x_ee, e, de, cmd.e, law.resolution.damping)
+
+    def task_error(self, x_d, x_ee, R_ee) -> tuple:
+        """The task coordinates of the hand and their error ``x_d − x_ee``, from its position
+        ``x_ee`` and orientation ``R_ee``; with m = 6 the orientation part is the rotation vector
+        ``log₃(R_ee)`` and its error ``log₃(R_d R_eeᵀ)`` (world axes)."""
+        if self.task_dim != 6:
+            return x_ee, x_d - x_ee
+        o = ops_of(x_d, x_ee)
+        R_d = o.exp3(x_d[3:])
+        return o.concat([x_ee, o.log3(R_ee)]), o.concat([x_d[:3] - x_ee, o.log3(R_d @ R_ee.T)])
 
     def output(self, c: Command, tau: np.ndarray, active: bool) -> ControlOutput:
         """The step's :class:`ControlOutput` for the applied torques ``tau``: the accelerations
@@ -195,7 +226,9 @@ class Controller:
         """Torques at time ``t`` [s] for the state ``q`` (5 + n,), ``ż`` (h,) [rad/s]."""
         c = self.command(t, q, dz)
         tau, active = apply_limiter(self.limiter, c.limiter_input)
-        return self.output(c, tau, active)
+        out = self.output(c, tau, active)
+        self.remember(out)
+        return out
 
     __call__ = step
 

@@ -35,7 +35,7 @@ from ..errors import ConfigError
 from ..model.robot import MobileManipulator
 from ..model.terms import ControlTerms
 from ..ops import ops_of
-from ..validation import parse_enum
+from ..validation import parse_enum, qualified_name
 from .redundancy import (
     DEFAULT_DAMPING_THRESHOLD,
     Resolution,
@@ -287,6 +287,18 @@ class PrioritizedLaw:
         uses them: a run-time parameter of the compiled step. The law, the weighting and the
         damping threshold are structure."""
         return {} if self.L2 is None else {"L2": self.L2}
+
+    def structure(self) -> tuple:
+        """What the compiled step bakes in: the law, the weighting, ``J̄̇Ẋ``, the damping threshold
+        and whether the weighting uses the torque limits (their values are a parameter)."""
+        return (
+            qualified_name(self),
+            self.law.value,
+            self.weighting.value,
+            self.jbar_dot,
+            self.damping_threshold,
+            self.L2 is None,
+        )
 
     def with_parameters(self, values: dict) -> PrioritizedLaw:
         """A copy whose ``L2`` is ``values["L2"]`` (e.g. a CasADi symbol)."""

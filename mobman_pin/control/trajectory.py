@@ -29,6 +29,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..ops import ops_of
 from ..settings import Angles, Finite, Optional, Positive, Settings, setting
+from ..validation import qualified_name
 
 __all__ = ["PaperTrajectory", "PlatformReference", "TaskReference"]
 
@@ -175,6 +176,11 @@ class PaperTrajectory(Settings):
         """
         names = [f.name for f in fields(self)]
         return {n: getattr(self, n) for n in names if getattr(self, n) is not None}
+
+    def structure(self) -> tuple:
+        """What the compiled step bakes in: whether ``ee_z0`` and ``ee_orientation`` are given
+        (they set the task's dimension); every number is a parameter."""
+        return (qualified_name(self), self.ee_z0 is None, self.ee_orientation is None)
 
     def with_parameters(self, values: dict) -> PaperTrajectory:
         """A copy whose numbers are ``values`` (e.g. CasADi symbols), without validation."""

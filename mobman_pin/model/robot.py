@@ -328,6 +328,23 @@ class MobileManipulator:
         name = self.name.split(" + wheel armature")[0]
         return self._copy(model, f"{name} + wheel armature {armature:g} kg·m²" if armature else name, source)
 
+    def with_mass_scale(self, scale: float) -> MobileManipulator:
+        """A copy of the robot with every body's mass and inertia multiplied by ``scale`` (> 0):
+        the same centres of mass, all ten dynamic parameters scaled (the drives' armature kept)."""
+        if (
+            isinstance(scale, bool)
+            or not isinstance(scale, numbers.Real)
+            or not (math.isfinite(scale) and scale > 0)
+        ):
+            raise ModelError(f"mass scale must be a finite number > 0, got {scale!r}")
+        model = pin.Model(self.model)
+        for j in range(1, model.njoints):
+            model.inertias[j] = pin.Inertia.FromDynamicParameters(
+                float(scale) * model.inertias[j].toDynamicParameters()
+            )
+        name = f"{self.name} × {scale:g} mass" if scale != 1 else self.name
+        return self._copy(model, name, None)  # not a registry robot any more
+
     @property
     def wheel_armature(self) -> float:
         """The armature of the driven wheels [kg·m²] (:meth:`with_wheel_armature`)."""

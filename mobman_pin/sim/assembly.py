@@ -16,6 +16,7 @@ from ..control.constraint_stack import JointPositionLimit, JointVelocityLimit
 from ..control.controller import Controller
 from ..control.fuzzy import FuzzyTaskController
 from ..control.limits import LimitMechanism, TractionConstraint, make_limiter
+from ..control.observer import DisturbanceObserver
 from ..control.self_collision import self_collision_limit
 from ..control.task_space import PrioritizedLaw
 from ..errors import ConfigError
@@ -31,13 +32,14 @@ __all__ = [
     "build_controller",
     "constraint_stack",
     "initial_state",
+    "plant_robot",
     "scenario_robot",
     "torque_limits",
     "traction_constraint",
 ]
 
 #: Names of the parts :func:`build_controller` accepts as keyword arguments.
-PARTS: tuple[str, ...] = ("reference", "task_controller", "platform_controller", "law", "limiter")
+PARTS: tuple[str, ...] = ("reference", "task_controller", "platform_controller", "law", "limiter", "observer")
 #: Each part's protocol (:mod:`mobman_pin.control.parts`): its methods, and a signature for messages.
 _PROTOCOLS: dict[str, tuple[tuple[str, ...], str]] = {
     "reference": (
@@ -48,6 +50,10 @@ _PROTOCOLS: dict[str, tuple[tuple[str, ...], str]] = {
     "platform_controller": (("command",), "command(pose, wheel_rates, ref)"),
     "law": (("terms",), "terms(robot, q, dz, ct, Minv)"),
     "limiter": (("limit",), "limit(step) (or None: no limits)"),
+    "observer": (
+        ("initial_state", "update", "compensate", "remember"),
+        "initial_state(h), update(state, step), compensate(step, d), remember(state, tau) (or None)",
+    ),
 }
 
 
@@ -69,6 +75,34 @@ def scenario_robot(scenario: Scenario, robot: MobileManipulator | None = None) -
         return robot
     rc = scenario.robot
     return load_robot(rc.name, payload=rc.payload, wheel_armature=rc.wheel_armature)
+
+
+def plant_robot(scenario: Scenario, robot: MobileManipulator | None = None) -> MobileManipulator:
+    """The robot the plant simulates: the controller's (:func:`scenario_robot`) unless the scenario
+    puts a model error in (``plant_payload``, ``plant_mass_scale``): then the same robot with every
+    link's mass and inertia × ``plant_mass_scale`` and ``plant_payload`` [kg] at the end effector.
+
+    Raises:
+        ConfigError: For a robot given in code whose plant would carry less than the controller
+            is told (its payload cannot be taken out of its inertias).
+    """
+    pc, told = scenario.plant, scenario.robot.payload
+    carried = told if pc.payload is None else pc.payload
+    own = scenario_robot(scenario, robot)
+    if carried == told and pc.mass_scale == 1.0:
+        return own
+    if robot is None:
+        rc = scenario.robot
+        bare = load_robot(rc.name, wheel_armature=rc.wheel_armature)
+        out = bare.with_mass_scale(pc.mass_scale)
+        return out.with_payload(carried) if carried else out
+    if carried < told:
+        raise ConfigError(
+            f"plant_payload={carried:g} kg is less than the payload the controller is told ({told:g} kg): "
+            "with a robot given in code, the plant can only carry more"
+        )
+    out = own.with_mass_scale(pc.mass_scale)
+    return out.with_payload(carried - told) if carried > told else out
 
 
 def torque_limits(scenario: Scenario, robot: MobileManipulator | None = None) -> np.ndarray:
@@ -229,10 +263,13 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
             traction=traction_constraint(scenario, robot),
             limits=constraint_stack(scenario, robot),
         ),
+        "observer": lambda: (
+            None if c.disturbance_observer is None else DisturbanceObserver(c.disturbance_observer)
+        ),
     }
     built = {name: parts[name] if name in parts else make() for name, make in defaults.items()}
     for name, part in built.items():
-        if not (name == "limiter" and part is None):
+        if not (name in ("limiter", "observer") and part is None):
             methods, signature = _PROTOCOLS[name]
             require_methods(part, methods, name, signature)
     return Controller(robot, arm_damping=c.arm_damping, task_dim=scenario.trajectory.task_dim, **built)

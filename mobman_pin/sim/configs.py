@@ -157,6 +157,8 @@ class ControlConfig(Settings):
         jbar_dot: Include the ``J̄̇ Ẋ`` term of eq. 17's null-space part (computed exactly).
         arm_damping: ``u_N,arm = −arm_damping · θ̇_arm`` [1/s]; the paper: 0.
         damping_threshold: Relative singular-value threshold of the damped pseudo-inverse.
+        disturbance_observer: Bandwidth ``K_O`` [1/s] of the disturbance observer
+            (:class:`~mobman_pin.control.observer.DisturbanceObserver`); ``None``: off (the paper).
     """
 
     weighting: Weighting = setting(
@@ -181,6 +183,12 @@ class ControlConfig(Settings):
         "damping_threshold",
         Positive(),
         "relative singular-value threshold of the damped pseudo-inverse",
+    )
+    disturbance_observer: float | None = setting(
+        None,
+        "disturbance_observer",
+        Optional(Positive("1/s")),
+        "bandwidth of the disturbance observer that compensates unknown loads (none: off)",
     )
 
 
@@ -291,7 +299,27 @@ class PlantConfig(Settings):
         cone: MuJoCo's friction cone (:class:`FrictionCone`; pyramidal cones tip the robot over
             within 1 ms at μ = 100).
         timeconst: Time constant of the contacts [s] (:data:`CONTACT_TIMECONST`).
+        payload: What the plant carries at the end effector [kg]; ``None``: the robot's
+            ``payload`` (what the controller is told).
+        mass_scale: Factor on every link's mass and inertia of the plant's model (the payload
+            is not a link).
+        viscous_friction, coulomb_friction: Joint friction in the plant, ``τ_f = −b ż − c
+            sgn(ż)`` on every joint (wheels and arm) [N·m·s/rad, N·m].
+        noise_q, noise_dz: Standard deviations of Gaussian noise on the measured joint angles
+            and rates (the platform pose is measured exactly) [rad, rad/s].
+        delay: The measurement the controller gets is this many control periods old.
+        noise_seed: Seed of the noise.
+
+    The friction, noise and delay are the plant's perturbations (:mod:`mobman_pin.sim.perturbations`);
+    ``payload`` and ``mass_scale`` a model that is off (:func:`~mobman_pin.sim.assembly.plant_robot`).
     """
+
+    @property
+    def perturbed(self) -> bool:
+        """Whether friction, noise or delay act between the controller and the plant."""
+        return bool(
+            self.viscous_friction or self.coulomb_friction or self.noise_q or self.noise_dz or self.delay
+        )
 
     kind: PlantKind = setting(
         PlantKind.IDEAL,
@@ -301,6 +329,34 @@ class PlantConfig(Settings):
         flag="--plant",
     )
     substeps: int = setting(1, "plant_substeps", Integer(1, 1000), "RK4 steps of the ideal plant per period")
+    payload: float | None = setting(
+        None,
+        "plant_payload",
+        Optional(NonNegative("kg")),
+        "mass the plant carries at the end effector (none: the payload the controller is told)",
+    )
+    mass_scale: float = setting(
+        1.0, "plant_mass_scale", Positive(), "factor on every link's mass and inertia in the plant"
+    )
+    viscous_friction: float = setting(
+        0.0,
+        "plant_viscous_friction",
+        NonNegative("N·m·s/rad"),
+        "viscous friction of every joint in the plant",
+    )
+    coulomb_friction: float = setting(
+        0.0, "plant_coulomb_friction", NonNegative("N·m"), "Coulomb friction of every joint in the plant"
+    )
+    noise_q: float = setting(
+        0.0, "encoder_noise_q", NonNegative("rad"), "standard deviation of the measured joint angles' noise"
+    )
+    noise_dz: float = setting(
+        0.0, "encoder_noise_dz", NonNegative("rad/s"), "standard deviation of the measured joint rates' noise"
+    )
+    delay: int = setting(
+        0, "measurement_delay", Integer(0, 100), "control periods between a measurement and its use"
+    )
+    noise_seed: int = setting(0, "noise_seed", Integer(0), "seed of the measurement noise")
     ground_friction: float = setting(
         1.0,
         "ground_friction",

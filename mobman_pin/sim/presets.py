@@ -56,6 +56,9 @@ TIAGO_HAND_ORIENTATION = (1.0608, -0.9327, 1.5682)
 #: u_max [m/s²]; small-signal gains k_p = 90 1/s², k_d = 22.5 1/s.
 TIAGO_FUZZY_SCALING = FuzzyScaling(e_max=0.05, de_max=0.2, u_max=3.0)
 
+#: ``K_O`` of TIAGo's disturbance observer [1/s] (a 20 ms time constant; docs/robustness.md).
+TIAGO_OBSERVER_BANDWIDTH = 50.0
+
 TIAGO_SCENARIO: dict[str, Any] = {
     "robot": "tiago",
     "initial_pose": (0.0, 0.0, 0.0),
@@ -74,6 +77,7 @@ TIAGO_SCENARIO: dict[str, Any] = {
     "fuzzy_de_max": TIAGO_FUZZY_SCALING.de_max,
     "fuzzy_u_max": TIAGO_FUZZY_SCALING.u_max,
     "arm_damping": 2.0,
+    "disturbance_observer": TIAGO_OBSERVER_BANDWIDTH,
 }
 """Every parameter of :func:`tiago_scenario` that differs from the paper scenario's, by flat name."""
 
@@ -89,7 +93,9 @@ def tiago_scenario(
     ``z_d = 0.72 + 0.1 sin(2π t/5)`` [m]. TIAGo's torque limits are its URDF's
     (6 N·m on the wheels, 39 … 3 N·m on the arm); the law compensates gravity (``G ≠ 0``). The
     fuzzy scalings are :data:`TIAGO_FUZZY_SCALING`; ``arm_damping = 2`` 1/s damps the arm's
-    4-dimensional self-motion (the paper's 0 would leave it free). All choices of this package.
+    4-dimensional self-motion (the paper's 0 would leave it free); a disturbance observer
+    (``disturbance_observer`` = :data:`TIAGO_OBSERVER_BANDWIDTH`) finds and compensates what the
+    model does not know, e.g. an object in the hand (``plant_payload``). All choices of this package.
 
     Args:
         weighting: The weighting of eq. 13.

@@ -356,6 +356,7 @@ class SimulationResult:
             "ee_rms_error": float(np.sqrt(np.mean(ee**2))),
             "ee_final_error": float(ee[-1]),
             "ee_peak_error_after_1s": float(ee[self.t >= 1.0].max()) if np.any(self.t >= 1.0) else math.nan,
+            "ee_max_error_last_1s": float(ee[self.t >= self.t[-1] - 1.0].max()),
             "platform_rms_error": float(np.sqrt(np.mean(pl**2))),
             "platform_final_error": float(pl[-1]),
             "settling_time": settle,

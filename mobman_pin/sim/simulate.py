@@ -13,7 +13,7 @@ from ..errors import ConfigError, SimulationError
 from ..model.robot import MobileManipulator
 from ..progress import Progress
 from ..validation import parse_enum, require_methods
-from .assembly import build_controller, initial_state, scenario_robot, torque_limits
+from .assembly import build_controller, initial_state, plant_robot, scenario_robot, torque_limits
 from .configs import PlantKind
 from .engine import (
     Engine,
@@ -26,6 +26,7 @@ from .engine import (
     roll,
 )
 from .engine.runner import fallback_warning, floor_wrenches
+from .perturbations import PerturbedPlant
 from .plant import IdealPlant, Plant
 from .result import SimulationResult
 from .scenario import Scenario
@@ -153,14 +154,20 @@ def simulate(
             f"simulate() takes a Scenario (see mobman_pin.paper_scenario), got {type(scenario).__name__}"
         )
     engine = default_engine() if engine is None else parse_enum(Engine, engine, "engine")
-    structure = None if controller is not None else _structure(scenario)
     if controller is not None:
         if not isinstance(controller, Controller):
             raise ConfigError(
                 f"controller must be a Controller (build_controller), got {type(controller).__name__}"
             )
         robot = controller.robot if robot is None else robot
+    if plant is not None and (scenario.plant.payload is not None or scenario.plant.mass_scale != 1.0):
+        raise ConfigError(
+            "plant_payload and plant_mass_scale make the scenario's own plant; a plant given to "
+            "simulate() carries what it was built with (build it on robot.with_payload(...))"
+        )
+    plant_model = plant_robot(scenario, robot)
     robot = scenario_robot(scenario, robot)
+    exact = plant_model is robot  # the plant is the controller's model
     lim = torque_limits(scenario, robot)
     q, dz = initial_state(scenario, robot)
     if controller is None:
@@ -174,27 +181,32 @@ def simulate(
                 controller,
                 scenario.plant.substeps,
                 engine,
-                structure,
                 controller.limiter is not None or not ideal,
             )
         except UntraceableError as exc:
             if engine is not Engine.FAST:
                 raise
             fallback_warning(exc)
+    perturbed = scenario.plant.perturbed
     if loaded is not None:
         p = parameter_vector(loaded.program, controller, scenario.dt)
-        if ideal and controller.limiter is None:
+        if ideal and exact and not perturbed and controller.limiter is None and controller.observer is None:
             return _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress)
-        controller = FastController(controller, loaded, p)  # type: ignore[assignment]
+        p_plant = p if exact else parameter_vector(loaded.program, controller, scenario.dt, plant_model)
         if ideal:
-            plant = FastPlant(robot, loaded, p)
-    plant = _check_plant(make_plant(scenario, robot) if plant is None else plant)
+            plant = FastPlant(plant_model, loaded, p_plant)
+        controller = FastController(controller, loaded, p)  # type: ignore[assignment]
+    plant = make_plant(scenario, plant_model) if plant is None else plant
+    plant = _check_plant(PerturbedPlant(plant, scenario.plant) if perturbed else plant)
     plant.reset(q, dz)
     _plant_state(plant, robot)
     diagnose = getattr(plant, "diagnostics", None)
     diagnose = diagnose if callable(diagnose) else None
-    predicted = getattr(plant, "step_predicted", None)  # optional: the plant reuses the prediction
+    # optional: the plant reuses the prediction (only where the prediction is the plant's own)
+    predicted = getattr(plant, "step_predicted", None) if exact and controller.observer is None else None
     predicted = predicted if callable(predicted) else None
+    true_state = getattr(plant, "true_state", None)  # a perturbed plant: record what happened
+    observed = getattr(controller, "observer_state", None) is not None
     limits_said = getattr(controller.limiter, "diagnostics", None)  # optional: what the limiter did
     limits_said = limits_said if callable(limits_said) else None
 
@@ -226,9 +238,11 @@ def simulate(
                     rec.engine = Engine.REFERENCE.value if loaded is None else loaded.backend.value
                     if diagnose is not None:
                         rec.record_diagnostics(first_diag)
-                rec.record(i, q, dz, out)
+                rec.record(i, *(true_state() if true_state is not None else (q, dz)), out)
                 if limits_said is not None:
                     rec.record_diagnostics(limits_said())
+                if observed:
+                    rec.record_diagnostics({"disturbance": controller.observer_state.d})
                 if i == n - 1:
                     break
                 if predicted is not None:
@@ -253,23 +267,20 @@ def simulate(
         bar.close()
     wall = time.perf_counter() - start
     assert rec is not None
+    if true_state is not None:
+        _true_task(rec, robot, controller, t_arr)
     if loaded is not None and loaded.ground is not None and "ground_forces" not in rec.diagnostics:
-        rec.floor_wrench = floor_wrenches(loaded, rec.q, rec.dz, rec.tau, p)
+        rec.floor_wrench = floor_wrenches(loaded, rec.q, rec.dz, rec.tau, p_plant)  # the plant's floor
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
 
 
-def _structure(scenario: Scenario) -> tuple:
-    """What of a scenario, besides the robot, fixes the fast engine's graph (its memo key)."""
-    c, tr = scenario.control, scenario.trajectory
-    return (
-        c.law,
-        c.weighting,
-        c.jbar_dot,
-        c.damping_threshold,
-        scenario.fuzzy.resolution,
-        tr.ee_z0 is None,
-        tr.ee_orientation is None,
-    )
+def _true_task(rec: _Recorder, robot: MobileManipulator, controller, t_arr: np.ndarray) -> None:
+    """The hand's task coordinates and error of the true motion (the recorded state), where the
+    controller saw a perturbed measurement of it."""
+    c = getattr(controller, "numeric", controller)  # the fast engine's wraps the numeric one
+    for i in range(rec.n):
+        ct = robot.control_terms(rec.q[i], rec.dz[i], c.task_dim)
+        rec.ee[i], rec.ee_error[i] = c.task_error(c.reference.task_at(float(t_arr[i]))[0], ct.x_ee, ct.R_ee)
 
 
 def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> SimulationResult:

@@ -1,10 +1,13 @@
-"""The built-in parameter studies (``mobman-pin sweep STUDY``): payload, torque_limits, speed, friction.
+"""The built-in parameter studies (``mobman-pin sweep STUDY``): payload, torque_limits, speed,
+friction, robustness.
 
 The first three compare the ``inertia`` and ``torque`` weightings with the limit mechanisms
 ``None``, ``"scale"`` and ``"qp"`` over five values of one parameter (30 runs) on the ideal
 plant; ``friction`` runs the MuJoCo plant over six ground frictions, without limits, with ``qp``
-and with ``qp`` plus traction limits (36 runs). :func:`run_study` runs one into a folder, with its
-table and figure (docs/studies.md).
+and with ``qp`` plus traction limits (36 runs); ``robustness`` puts a plant that differs from the
+model under the paper's controller and under one with a disturbance observer, on TIAGo and the
+paper robot (36 runs, :mod:`mobman_pin.studies.robustness`). :func:`run_study` runs one into a
+folder, with its table and figure (docs/studies.md, docs/robustness.md).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from ..sim.presets import paper_scenario
 from ..sim.scenario import Scenario
 from ..viz.figures import STUDY_PANELS, SURVIVAL, plot_study
 from .executors import dask_executor
+from .robustness import plot_robustness_study, robustness_case, robustness_study
 from .sweeps import sweep
 
 if TYPE_CHECKING:
@@ -157,6 +161,8 @@ class Study(NamedTuple):
     xlabel: str
     x: Callable[[pd.DataFrame], Any]
     panels: tuple[tuple[str, str], ...] = STUDY_PANELS
+    #: ``plot(table, path, title)`` instead of the line plot over ``x`` (e.g. categorical studies).
+    plot: Callable[[pd.DataFrame, Path, str], Any] | None = None
 
 
 #: Built-in studies by name.
@@ -180,6 +186,12 @@ STUDIES: dict[str, Study] = {
             ("peak_friction_required", "peak friction used (MuJoCo's contact forces)"),
             ("max_torque_ratio", "peak |τ| / τ_lim"),
         ),
+    ),
+    "robustness": Study(
+        robustness_study,
+        "perturbation",
+        lambda t: t.apply(robustness_case, axis=1),
+        plot=plot_robustness_study,
     ),
 }
 
@@ -236,7 +248,15 @@ def run_study(
     finally:
         if client is not None:
             client.close()
-    plot_study(
-        table, spec.x(table), spec.xlabel, out / f"{study}.png", title=f"study {study!r}", panels=spec.panels
-    )
+    if spec.plot is not None:
+        spec.plot(table, out, f"study {study!r}")
+    else:
+        plot_study(
+            table,
+            spec.x(table),
+            spec.xlabel,
+            out / f"{study}.png",
+            title=f"study {study!r}",
+            panels=spec.panels,
+        )
     return table

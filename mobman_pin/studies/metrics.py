@@ -18,6 +18,7 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "ee_rms_error",
     "ee_final_error",
     "ee_peak_error_after_1s",
+    "ee_max_error_last_1s",
     "platform_rms_error",
     "platform_final_error",
     "settling_time",

@@ -11,6 +11,7 @@ import numpy as np
 
 from ...errors import ConfigError, InputError
 from ...ops import ops_of
+from ...validation import qualified_name
 from .inference import mamdani_normalized
 from .lookup import DEFAULT_RESOLUTION, compiled_table, validate_resolution
 from .reference import ReferenceEvaluator
@@ -160,6 +161,11 @@ class FuzzyController:
         hi = max(float(t.nodes.max()), float(t.centres.max()))
         return lo * self._u_max, hi * self._u_max
 
+    def structure(self) -> tuple:
+        """What the compiled step bakes in: the lookup table's resolution and rule table (the
+        scaling is a parameter)."""
+        return (qualified_name(self), self._resolution, tuple(map(tuple, self._rule_table)))
+
     def with_parameters(self, values: dict) -> FuzzyController:
         """A copy whose scaling is ``values["scaling"] = (e_max, de_max, u_max)`` (e.g. CasADi
         symbols: the fast engine's parameters), without validation; the table is shared."""
@@ -206,7 +212,10 @@ class FuzzyController:
         k = i * r + j
         a, b, c, d = o.gather(self._flat_nodes, (k, k + 1, k + r, k + r + 1))
         (m,) = o.gather(self._flat_centres, (k - i,))  # centre of cell (i, j): index i·(R−1) + j
-        return _union_jack(o.select, p, q, m, a, b, c, d) * self._u_max
+        u = _union_jack(o.select, p, q, m, a, b, c, d) * self._u_max
+        if o.symbolic:  # where the numeric path refuses a non-finite input: NaN, which stops the run
+            u = o.select(o.fabs(e) + o.fabs(de) < math.inf, u, math.nan)
+        return u
 
     def evaluate(self, e: np.ndarray | float, de: np.ndarray | float) -> np.ndarray:
         """Vectorized compiled evaluator (the same interpolation as :meth:`__call__`).
@@ -379,6 +388,10 @@ class FuzzyTaskController:
         return {
             "scalings": np.array([[a.scaling.e_max, a.scaling.de_max, a.scaling.u_max] for a in self.axes])
         }
+
+    def structure(self) -> tuple:
+        """What the compiled step bakes in: each axis's table (the scalings are parameters)."""
+        return (qualified_name(self), tuple(a.structure() for a in self.axes))
 
     def with_parameters(self, values: dict) -> FuzzyTaskController:
         """A copy whose scalings are ``values["scalings"]`` (m, 3) (e.g. CasADi symbols)."""

@@ -18,19 +18,28 @@ whose content does not match is compiled again. To share a prebuilt cache (a clu
 let one account build it, then make it read-only for everyone else (``chmod -R go-w``) and owned
 by that account or root; every user points ``MOBMAN_PIN_CACHE`` at it.
 
+**No slow first run.** ``engine="fast"`` does not wait for a library that is not in the cache:
+:func:`compile_in_background` compiles it in a thread (from serialized copies of the functions,
+so nothing is shared with the run) while the run goes on CasADi's VM; the next run of that
+structure, in this process or another, loads the library. The thread is not a daemon: a process
+that ends first waits for it, so no compiler is left running and no library half written.
+
 Environment: ``MOBMAN_PIN_CACHE`` (the cache folder; default ``$XDG_CACHE_HOME/mobman_pin`` or
 ``~/.cache/mobman_pin``), ``CC`` (the compiler; default ``gcc``, then ``cc``).
 """
 
 from __future__ import annotations
 
+import atexit
 import fcntl
 import hashlib
 import os
 import shlex
 import shutil
 import subprocess
+import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import casadi as ca
@@ -42,9 +51,13 @@ __all__ = [
     "CompileError",
     "UntrustedCacheError",
     "cache_dir",
+    "compile_in_background",
     "compiled_functions",
+    "failed_compiles",
     "find_compiler",
+    "is_cached",
     "library_key",
+    "pending_compiles",
 ]
 
 #: Flags of the compilation (``-O1``: on these straight-line graphs ``-O2``/``-O3`` take several
@@ -191,3 +204,73 @@ def compiled_functions(
             finally:
                 fcntl.flock(lock, fcntl.LOCK_UN)
     return [ca.external(f.name(), str(lib)) for f in functions], lib, built
+
+
+def is_cached(functions: list[ca.Function], compiler: list[str]) -> bool:
+    """Whether the library of ``functions`` is in the cache, whole and trusted (nothing to compile).
+
+    Raises:
+        UntrustedCacheError: If the cache or the library is not private.
+    """
+    return _trusted(cache_dir() / f"step-{library_key(functions, compiler)}.so")
+
+
+class BackgroundCompile(threading.Thread):
+    """A library being compiled into the cache (:func:`compile_in_background`).
+
+    Attributes:
+        error: The :class:`CompileError` (or other exception) it ended with, or ``None``.
+    """
+
+    def __init__(self, blobs: list[str], compiler: list[str], key: str) -> None:
+        super().__init__(name=f"mobman-compile-{key[:12]}", daemon=False)
+        self._blobs, self._compiler = blobs, compiler
+        self.error: BaseException | None = None
+        #: Whether its error has been told (:func:`failed_compiles`).
+        self.reported = False
+
+    def run(self) -> None:
+        try:
+            compiled_functions([ca.Function.deserialize(b) for b in self._blobs], self._compiler)
+        except BaseException as exc:  # kept for the next run to report
+            self.error = exc
+
+
+_BACKGROUND: dict[str, BackgroundCompile] = {}
+_BACKGROUND_LOCK = threading.Lock()
+
+
+def compile_in_background(functions: list[ca.Function], compiler: list[str]) -> BackgroundCompile:
+    """Start compiling ``functions`` into the cache in a thread, once per library and process;
+    the thread already started for it if there is one (running, or ended: see its ``error``)."""
+    key = library_key(functions, compiler)
+    with _BACKGROUND_LOCK:
+        job = _BACKGROUND.get(key)
+        if job is None or (not job.is_alive() and job.error is None):  # none yet, or its library gone
+            job = _BACKGROUND[key] = BackgroundCompile([f.serialize() for f in functions], compiler, key)
+            job.start()
+    return job
+
+
+def pending_compiles() -> list[BackgroundCompile]:
+    """The background compilations still running in this process."""
+    with _BACKGROUND_LOCK:
+        return [job for job in _BACKGROUND.values() if job.is_alive()]
+
+
+def failed_compiles() -> list[BackgroundCompile]:
+    """The background compilations that ended with an error not yet reported (each is returned
+    once: the caller reports it)."""
+    with _BACKGROUND_LOCK:
+        failed = [
+            job for job in _BACKGROUND.values() if not job.is_alive() and job.error and not job.reported
+        ]
+        for job in failed:
+            job.reported = True
+        return failed
+
+
+@atexit.register
+def _report_failures_at_exit() -> None:  # a script's last run: say what the next one will meet
+    for job in failed_compiles():
+        print(f"mobman_pin: {job.error}; the fast engine runs on CasADi's VM", file=sys.stderr)

@@ -124,9 +124,11 @@ def _parameters(part: Any) -> dict[str, Any] | None:
     return get() if callable(get) and callable(put) else None
 
 
-def parameter_vector(program: Program, controller: Controller, dt: float) -> np.ndarray:
-    """``p`` for a controller with the program's structure and the control period ``dt`` [s]."""
-    values: dict[str, Any] = {"dt": dt, "robot.inertia": dynamic_parameters(controller.robot)}
+def parameter_vector(program: Program, controller: Controller, dt: float, robot: Any = None) -> np.ndarray:
+    """``p`` for a controller with the program's structure and the control period ``dt`` [s]; with
+    ``robot`` (one of the same structure, e.g. the plant's when its model is off), its inertias."""
+    inertia = dynamic_parameters(controller.robot if robot is None else robot)
+    values: dict[str, Any] = {"dt": dt, "robot.inertia": inertia}
     for name in TRACED_PARTS:
         for k, v in (_parameters(getattr(controller, name)) or {}).items():
             values[f"{name}.{k}"] = v

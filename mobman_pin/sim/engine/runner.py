@@ -19,8 +19,8 @@ from ...errors import ConfigError, MobmanWarning, SimulationError
 from ...model.robot import MobileManipulator
 from ...model.symbolic import structure_key
 from ...validation import parse_enum
-from .compiler import CompileError, compiled_functions, find_compiler
-from .program import Program, UntraceableError, build_program
+from .compiler import CompileError, compile_in_background, compiled_functions, find_compiler, is_cached
+from .program import TRACED_PARTS, Program, UntraceableError, build_program
 
 __all__ = [
     "CHUNK",
@@ -86,15 +86,23 @@ _LOADED: dict[tuple, tuple[Program, tuple[ca.Function, ...]]] = {}
 _ROLLS: dict[tuple, Any] = {}
 
 
-def program_key(controller: Controller, substeps: int, structure: tuple | None) -> tuple | None:
-    """The memo key of a controller's program, or ``None`` (not memoized: always traced)."""
-    if structure is None:
-        return None
-    return (structure_key(controller.robot), controller.task_dim, controller.arm_damping, substeps, structure)
+def program_key(controller: Controller, substeps: int) -> tuple | None:
+    """The memo key of a controller's program: what the traced graph bakes in — the robot's
+    structure (:func:`~mobman_pin.model.symbolic.structure_key`), the task's dimension, the arm's
+    null-space damping, the RK4 substeps and each traced part's own ``structure()`` (its
+    parameters are inputs of the graph, not in the key). ``None`` (not memoized: traced again)
+    if a part does not declare its structure (a part of the user's)."""
+    parts = []
+    for name in TRACED_PARTS:
+        declare = getattr(getattr(controller, name), "structure", None)
+        if not callable(declare):
+            return None
+        parts.append(declare())
+    return (structure_key(controller.robot), controller.task_dim, controller.arm_damping, substeps, *parts)
 
 
 def load_program(
-    controller: Controller, substeps: int, engine: Engine, structure: tuple | None, limited: bool
+    controller: Controller, substeps: int, engine: Engine, limited: bool, memo: bool = True
 ) -> Loaded:
     """The program of ``controller`` on the backend ``engine`` asks for (compiled if it can).
 
@@ -102,10 +110,10 @@ def load_program(
         controller: The assembled numeric controller (its parts are traced).
         substeps: RK4 steps per control period.
         engine: ``fast``, ``compiled`` or ``vm``.
-        structure: What besides the robot fixes the graph (from the scenario), to reuse a program
-            within the process; ``None`` traces again.
         limited: Whether the run needs ``command`` and ``plant`` (a limiter between them) rather
             than ``step``: only those are compiled.
+        memo: Reuse a program traced before in this process for the same :func:`program_key`
+            (``False``: trace again).
 
     Raises:
         UntraceableError: If a part cannot be traced.
@@ -120,7 +128,7 @@ def load_program(
             "engine='vm' or 'fast' run without one"
         )
     outline = compiler is not None
-    key = program_key(controller, substeps, structure)
+    key = program_key(controller, substeps) if memo else None
     key = None if key is None else (*key, outline)
     program = _PROGRAMS.get(key) if key is not None else None
     if program is None:
@@ -137,8 +145,15 @@ def load_program(
     lkey = (id(program), names)
     hit = _LOADED.get(lkey)
     if hit is None or hit[0] is not program:
+        wanted = [fns[n] for n in names]
         try:
-            hit = _LOADED[lkey] = (program, tuple(compiled_functions([fns[n] for n in names], compiler)[0]))
+            if engine is Engine.FAST and not is_cached(wanted, compiler):
+                job = compile_in_background(wanted, compiler)  # for the next run: this one on the VM
+                if job.error is None:
+                    return vm
+                job.reported = True
+                raise job.error if isinstance(job.error, CompileError) else CompileError(str(job.error))
+            hit = _LOADED[lkey] = (program, tuple(compiled_functions(wanted, compiler)[0]))
         except CompileError as exc:
             if engine is not Engine.FAST:
                 raise
@@ -277,9 +292,12 @@ class FastController:
     def __init__(self, controller: Controller, loaded: Loaded, p: np.ndarray) -> None:
         prog = loaded.program
         self._controller = controller
+        #: The numeric controller whose command this runs (its limiter, observer and output).
+        self.numeric = controller
         self.robot: MobileManipulator = controller.robot
         self.reference = controller.reference
         self.limiter = controller.limiter
+        self.observer = controller.observer
         self._nq, self._h = prog.nq, prog.h
         self._dt = float(prog.params.unpack(p)["dt"])
         self._x = np.concatenate([np.zeros(prog.nq + prog.h + 1), p])
@@ -296,6 +314,11 @@ class FastController:
     def reset(self) -> None:
         self._controller.reset()
 
+    @property
+    def observer_state(self):
+        """The numeric controller's observer state (``None`` without an observer)."""
+        return self._controller.observer_state
+
     def step(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
         """The controller's step; its arrays are views of one buffer, valid until the next step
         (the simulator records them at once)."""
@@ -307,6 +330,7 @@ class FastController:
             t, q, dz, o["tau"], self._terms, o["ddx_d"], o["feedback"], o["u_N"], o["M"], o["Minv"], o["CG"],
             o["J"], o["Jdot_dz"],
         )  # fmt: skip
+        li = self._controller.observe(li)
         c = Command(
             li,
             o["u_T"],
@@ -317,7 +341,9 @@ class FastController:
             self._out[self._damping],
         )
         tau, active = apply_limiter(self.limiter, li)
-        return self._controller.output(c, tau, active)
+        out = self._controller.output(c, tau, active)
+        self._controller.remember(out)
+        return out
 
 
 class FastPlant:
