@@ -206,6 +206,7 @@ def _limits_hold(result, robot, tol_q=1e-3):
     return m
 
 
+@pytest.mark.slow  # TIAGo under every limit on the reference engine (~10 s)
 def test_an_out_of_reach_target_keeps_every_limit():
     """TIAGo's hand asked ±2 m sideways (out of reach), 3 s: the run completes, the joints stay in
     their ranges (to 1e-3 rad), the velocities under their limits, the arm off the torso."""

@@ -492,6 +492,7 @@ def test_cache_dir_follows_the_environment(tmp_path, monkeypatch):
     assert cache_dir() == tmp_path / "c" / "engine" and cache_dir().is_dir()
 
 
+@pytest.mark.slow  # a process pool that compiles (~8 s)
 def test_sweep_runs_on_the_engine_it_is_given():
     runs = [mp.paper_scenario(w, duration=0.5) for w in ("inertia", "identity")]
     fast = mp.sweep(runs, workers=1, engine="vm")

@@ -48,7 +48,10 @@ class LagrangePlant:
         return {"steps": self.steps, "speed": float(np.abs(self.dz).max())}
 
 
-@pytest.mark.parametrize("weighting, law", [("inertia", "eq17"), ("torque", "acceleration")])
+@pytest.mark.parametrize(
+    "weighting, law",
+    [pytest.param("inertia", "eq17", marks=pytest.mark.slow), ("torque", "acceleration")],  # 8.6 s, 3.4 s
+)
 def test_an_outside_plant_on_an_independent_model_gives_the_same_run(weighting, law):
     sc = mp.paper_scenario(weighting, control_law=law, duration=2.0)
     ideal = mp.simulate(sc)

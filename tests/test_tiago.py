@@ -226,6 +226,7 @@ def _null_space_measures(result, weighting, times):
     return np.array(out)
 
 
+@pytest.mark.slow  # 5 s of TIAGo on the reference engine (~7 s)
 def test_why_eq_13_diverges_on_tiago():
     """docs/tiago.md: with TIAGo's unequal limits eq. 13's Q = M L⁻² is not symmetric; the null
     space leaks into the task (growing) and the null-space damping is not dissipative, where the
