@@ -51,10 +51,12 @@ def _symmetrize_upper(H: np.ndarray) -> np.ndarray:
     return np.triu(H) + np.triu(H, 1).T
 
 
-def _non_negative(value: Any, what: str, unit: str) -> float:
+def _checked(value: Any, what: str, unit: str = "", *, positive: bool = False) -> float:
+    """``value`` as a float if it is a finite real ≥ 0 (> 0 with ``positive``), else ModelError."""
     real = isinstance(value, numbers.Real) and not isinstance(value, bool)
-    if not (real and math.isfinite(value) and value >= 0):
-        raise ModelError(f"{what} must be a finite number ≥ 0 [{unit}], got {value!r}")
+    if not (real and math.isfinite(value) and (value > 0 if positive else value >= 0)):
+        bound = ("> 0" if positive else "≥ 0") + (f" [{unit}]" if unit else "")
+        raise ModelError(f"{what} must be a finite number {bound}, got {value!r}")
     return float(value)
 
 
@@ -303,7 +305,7 @@ class MobileManipulator:
 
         The mass is added to the inertia of the body that carries the end-effector frame.
         """
-        mass = _non_negative(mass, "payload mass", "kg")
+        mass = _checked(mass, "payload mass", "kg")
         model = pin.Model(self.model)
         frame = model.frames[self._ee_id]
         jid = frame.parentJoint
@@ -321,7 +323,7 @@ class MobileManipulator:
         CRBA and RNEA (``model.armature``), the fast engine's RNEA adds ``armature · z̈`` to the
         wheel's torque, and the MuJoCo plant gives each wheel hinge the same ``armature``.
         """
-        armature = _non_negative(armature, "wheel armature", "kg·m²")
+        armature = _checked(armature, "wheel armature", "kg·m²")
         model = pin.Model(self.model)
         model.armature[self._iv[:2]] = armature
         source = None if self.source is None else self.source.with_wheel_armature(armature)
@@ -331,16 +333,11 @@ class MobileManipulator:
     def with_mass_scale(self, scale: float) -> MobileManipulator:
         """A copy of the robot with every body's mass and inertia multiplied by ``scale`` (> 0):
         the same centres of mass, all ten dynamic parameters scaled (the drives' armature kept)."""
-        if (
-            isinstance(scale, bool)
-            or not isinstance(scale, numbers.Real)
-            or not (math.isfinite(scale) and scale > 0)
-        ):
-            raise ModelError(f"mass scale must be a finite number > 0, got {scale!r}")
+        scale = _checked(scale, "mass scale", positive=True)
         model = pin.Model(self.model)
         for j in range(1, model.njoints):
             model.inertias[j] = pin.Inertia.FromDynamicParameters(
-                float(scale) * model.inertias[j].toDynamicParameters()
+                scale * model.inertias[j].toDynamicParameters()
             )
         name = f"{self.name} × {scale:g} mass" if scale != 1 else self.name
         return self._copy(model, name, None)  # not a registry robot any more
