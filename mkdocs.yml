@@ -45,6 +45,7 @@ nav:
   - Studies: studies.md
   - Unknown loads and robustness: robustness.md
   - TIAGo in 3D: tiago.md
+  - TIAGo Pro, sideways: tiago_pro.md
   - CLI: cli.md
   - HTML animations: animation.md
   - Architecture: architecture.md
@@ -53,19 +54,23 @@ nav:
       - Overview: api.md
       - mobman_pin.model.robot: api/model_robot.md
       - mobman_pin.model.constraints: api/model_constraints.md
+      - mobman_pin.model.mecanum: api/model_mecanum.md
       - mobman_pin.model.urdf: api/model_urdf.md
       - mobman_pin.model.robots: api/model_robots.md
       - mobman_pin.model.registry: api/model_registry.md
       - mobman_pin.model.source: api/model_source.md
       - mobman_pin.model.ground: api/model_ground.md
+      - mobman_pin.model.mecanum_ground: api/model_mecanum_ground.md
       - mobman_pin.model.terms: api/model_terms.md
       - mobman_pin.model.symbolic: api/model_symbolic.md
       - mobman_pin.control.redundancy: api/control_redundancy.md
       - mobman_pin.control.task_space: api/control_task_space.md
       - mobman_pin.control.fuzzy: api/control_fuzzy.md
       - mobman_pin.control.backstepping: api/control_backstepping.md
+      - mobman_pin.control.holonomic: api/control_holonomic.md
       - mobman_pin.control.limits: api/control_limits.md
       - mobman_pin.control.constraint_stack: api/control_constraint_stack.md
+      - mobman_pin.control.traction: api/control_traction.md
       - mobman_pin.control.self_collision: api/control_self_collision.md
       - mobman_pin.control.trajectory: api/control_trajectory.md
       - mobman_pin.control.parts: api/control_parts.md

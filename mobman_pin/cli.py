@@ -255,7 +255,7 @@ _OWN_OPTIONS = {name: st.flag for name, st in SETTINGS.items() if st.flag is not
 
 def _simulate_scenario(args):
     from .sim.assembly import initial_state, torque_limits
-    from .sim.presets import paper_scenario, tiago_scenario
+    from .sim.presets import ROBOT_SCENARIOS, paper_scenario
 
     over = _parse_set(args.set)
     clash = sorted(set(over) & set(_OWN_OPTIONS))
@@ -268,8 +268,8 @@ def _simulate_scenario(args):
         if value is not None:
             over[name] = value
     weighting = over.pop("weighting", "inertia")
-    # TIAGo follows its own 3D path (tiago_scenario); any other robot the paper's planar one.
-    make = tiago_scenario if over.get("robot") == "tiago" else paper_scenario
+    # TIAGo and TIAGo Pro follow their own 3D paths (ROBOT_SCENARIOS); any other robot the paper's.
+    make = ROBOT_SCENARIOS.get(over.get("robot"), paper_scenario)
     scenario = make(weighting, **over)
     _check_effective(scenario, over)
     # Does it fit the robot? (before any folder is created or any work is done)

@@ -134,9 +134,10 @@ def _upper_bound(q, v, q_max, a_stop, dt):
     return np.minimum(a_pos, a_viab)
 
 
-def _joint_rows(step, idx: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Rows:
-    """Rows for ``lo ≤ z̈_idx ≤ hi`` with ``z̈ = M⁻¹ (τ − C − G)``."""
-    Mi = step.Minv[idx]
+def _joint_rows(step, idx: np.ndarray, lo: np.ndarray, hi: np.ndarray, rate_map=None) -> Rows:
+    """Rows for ``lo ≤ z̈_idx ≤ hi`` with ``z̈ = M⁻¹ (τ − C − G)`` (or ``lo ≤ (V z̈)_idx ≤ hi`` with
+    the joints' rate map ``V``)."""
+    Mi = step.Minv[idx] if rate_map is None else rate_map[idx] @ step.Minv
     bias = Mi @ step.CG
     return Rows(np.vstack([Mi, -Mi]), np.concatenate([hi + bias, -(lo + bias)]))
 
@@ -148,9 +149,12 @@ class JointPositionLimit:
         lower: Lower bounds of the feasible coordinates (h,) [rad or m]; joints with an infinite
             bound (continuous joints) are left out.
         upper: Upper bounds (h,) [rad or m].
-        tau_limits: ``τ^lim`` (h,) [N·m], for each joint's stopping deceleration.
+        tau_limits: ``τ^lim`` (h,) [N·m], for each joint's stopping deceleration (the generalized
+            forces' bounds on an over-actuated base).
         dt: The control period [s].
         names: Names of the h joints (for reports).
+        q_index: Each entry of ``ż``'s coordinate in ``q`` (h,) (default ``3 + k``; −1 for a
+            holonomic base's twist, whose bounds must be infinite).
     """
 
     name = "joint ranges"
@@ -163,6 +167,7 @@ class JointPositionLimit:
         tau_limits: np.ndarray,
         dt: float,
         names: tuple[str, ...] = (),
+        q_index: np.ndarray | None = None,
     ) -> None:
         lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
         self.idx = np.flatnonzero(np.isfinite(lower) & np.isfinite(upper))
@@ -172,7 +177,10 @@ class JointPositionLimit:
         self.tau_limits = np.asarray(tau_limits, dtype=float)[self.idx]
         self.dt = float(dt)
         self.names = tuple(names[k] for k in self.idx) if names else ()
-        self._qi = 3 + self.idx  # positions of these joints in q = [x, y, φ, …]
+        # positions of these joints in q = [x, y, φ, …]
+        self._qi = 3 + self.idx if q_index is None else np.asarray(q_index, dtype=int)[self.idx]
+        if np.any(self._qi < 3):
+            raise ConfigError("a bounded entry of ż must be the rate of a joint coordinate of q")
 
     def stopping_accelerations(self, step) -> np.ndarray:
         """``STOP_SHARE · (τ^lim − |C + G|) / M_kk`` per joint, at least :data:`MIN_STOP_ACCELERATION`."""
@@ -195,27 +203,31 @@ class JointPositionLimit:
 
 
 class JointVelocityLimit:
-    """``|ż_k + dt z̈_k| ≤ VELOCITY_MARGIN · v^lim_k`` for the joints with a finite limit.
+    """``|v_k + dt v̇_k| ≤ VELOCITY_MARGIN · v^lim_k`` for the joints with a finite limit, with the
+    joints' rates ``v = ż`` (or ``v = V ż``: a holonomic base's wheel rates follow from its twist).
 
     Args:
-        limits: The URDF's velocity limits (h,) [rad/s] (``inf``: none).
+        limits: The URDF's velocity limits (k,) [rad/s] (``inf``: none).
         dt: The control period [s].
+        rate_map: ``V`` (k, h), the joints' rates from ``ż`` (``None``: the identity, k = h).
     """
 
     name = "joint velocities"
     priority = Priority.VELOCITY
 
-    def __init__(self, limits: np.ndarray, dt: float) -> None:
+    def __init__(self, limits: np.ndarray, dt: float, rate_map: np.ndarray | None = None) -> None:
         limits = np.asarray(limits, dtype=float)
         self.idx = np.flatnonzero(np.isfinite(limits))
         self.vmax = VELOCITY_MARGIN * limits[self.idx]
         self.dt = float(dt)
+        self.rate_map = None if rate_map is None else np.asarray(rate_map, dtype=float)
 
     def rows(self, step) -> Rows:
         if self.idx.size == 0:
             return Rows(np.zeros((0, step.tau.size)), np.zeros(0))
-        v = step.dz[self.idx]
-        return _joint_rows(step, self.idx, (-self.vmax - v) / self.dt, (self.vmax - v) / self.dt)
+        v = step.dz[self.idx] if self.rate_map is None else self.rate_map[self.idx] @ step.dz
+        lo, hi = (-self.vmax - v) / self.dt, (self.vmax - v) / self.dt
+        return _joint_rows(step, self.idx, lo, hi, self.rate_map)
 
 
 class Stacked(NamedTuple):
@@ -234,14 +246,18 @@ class Stacked(NamedTuple):
     owner: np.ndarray
 
 
-def stack(limits, step) -> Stacked:
+def stack(limits, step, actuation: np.ndarray | None = None) -> Stacked:
     """The rows of ``limits`` at ``step``, each row normalized (``‖G_i‖ = 1``, so that one slack
-    unit means the same torque for every row)."""
+    unit means the same torque for every row). With ``actuation`` (``Sᵀ E`` (h, n_act) of an
+    over-actuated base) the rows are in the actuators' torques ``T``: those of the limits whose
+    rows are in ``τ`` composed with it, those of a limit with ``in_actuators`` as they are."""
     Gs, hs, ps, os_ = [], [], [], []
     for i, limit in enumerate(limits):
         G, h = limit.rows(step)
         if len(h) == 0:
             continue
+        if actuation is not None and not getattr(limit, "in_actuators", False):
+            G = G @ actuation
         norm = np.linalg.norm(G, axis=1)
         norm = np.where(norm > 0.0, norm, 1.0)
         Gs.append(G / norm[:, None])
@@ -249,7 +265,7 @@ def stack(limits, step) -> Stacked:
         ps.append(np.full(len(h), int(limit.priority)))
         os_.append(np.full(len(h), i))
     if not Gs:
-        n = step.tau.size
+        n = step.tau.size if actuation is None else actuation.shape[1]
         return Stacked(np.zeros((0, n)), np.zeros(0), np.zeros(0, dtype=int), np.zeros(0, dtype=int))
     return Stacked(np.vstack(Gs), np.concatenate(hs), np.concatenate(ps), np.concatenate(os_))
 

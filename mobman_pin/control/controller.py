@@ -27,8 +27,10 @@ class ControlOutput(NamedTuple):
     """One control step.
 
     Attributes:
-        tau: Torques to apply (h,) [N·m] (after the limit mechanism, if any).
-        tau_unlimited: Torques of the control law before any limit mechanism (h,) [N·m].
+        tau: Torques to apply (n_act,) [N·m] (after the limit mechanism, if any): the wheels' and
+            the arm's (on a differential drive n_act = h and ``τ = T``).
+        tau_unlimited: Torques of the control law before any limit mechanism (n_act,) [N·m]
+            (on a holonomic base the least-norm allocation of the law's generalized force).
         u_T: Task acceleration command (m,) [m/s²].
         u_N: Null-space acceleration command (h,) [rad/s²].
         ee: End-effector task coordinates (m,) [m].
@@ -38,8 +40,8 @@ class ControlOutput(NamedTuple):
         damping: ``λ²`` of the damped pseudo-inverse (0 away from singularities).
         limit_active: Whether the limit mechanism changed the torques.
         task_error: ``‖J z̈ + J̇ż − u_T‖`` implied by the applied torques [m/s²].
-        ddz: The feasible accelerations the applied torques produce, ``M⁻¹ (τ − C − G)`` (h,)
-            [rad/s²], as the controller's model predicts them.
+        ddz: The feasible accelerations the applied torques produce, ``M⁻¹ (Sᵀ E T − C − G)``
+            (h,) [rad/s²], as the controller's model predicts them.
     """
 
     tau: np.ndarray
@@ -165,7 +167,8 @@ class Controller:
     def remember(self, out: ControlOutput) -> None:
         """Give the observer the torque applied from this step on."""
         if self.observer is not None:
-            self.observer_state = self.observer.remember(self.observer_state, out.tau)
+            tau = self.robot.generalized_force(out.tau)
+            self.observer_state = self.observer.remember(self.observer_state, tau)
 
     def command(self, t: float, q: np.ndarray, dz: np.ndarray) -> Command:
         """Everything before the limiter at time ``t`` [s] and state ``(q, ż)``: the law's torque
@@ -184,7 +187,8 @@ class Controller:
         u_T = ddx_d + fb
 
         cmd = self.platform_controller.command(q, dz, self.reference.platform(t))
-        arm = -self.arm_damping * dz[2:] if self.arm_damping else o.zeros(robot.h - 2)
+        nb = robot.h - robot.n_arm  # the base's entries of ż
+        arm = -self.arm_damping * dz[nb:] if self.arm_damping else o.zeros(robot.n_arm)
         u_N = o.concat([cmd.u_wheels, arm])
         tau = law.terms.torque(u_T, u_N)
         limiter_input = LimiterInput(t, q, dz, tau, law.terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz)
@@ -205,11 +209,12 @@ class Controller:
         they produce and the task error they leave."""
         step = c.limiter_input
         o = ops_of(tau, step.Minv)
-        ddz = step.Minv @ (tau - step.CG)
+        robot = self.robot
+        ddz = step.Minv @ (robot.generalized_force(tau) - step.CG)
         r = step.J @ ddz + step.Jdot_dz - c.u_T
         return ControlOutput(
             tau=tau,
-            tau_unlimited=step.tau,
+            tau_unlimited=robot.allocate(step.tau),
             u_T=c.u_T,
             u_N=step.u_N,
             ee=c.ee,
@@ -225,7 +230,7 @@ class Controller:
     def step(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
         """Torques at time ``t`` [s] for the state ``q`` (5 + n,), ``ż`` (h,) [rad/s]."""
         c = self.command(t, q, dz)
-        tau, active = apply_limiter(self.limiter, c.limiter_input)
+        tau, active = apply_limiter(self.limiter, c.limiter_input, self.robot)
         out = self.output(c, tau, active)
         self.remember(out)
         return out
@@ -237,19 +242,23 @@ class Controller:
         return f"Controller({self.robot.name!r}, {parts})"
 
 
-def apply_limiter(limiter: Limiter | None, step: LimiterInput) -> tuple[np.ndarray, bool]:
-    """``limiter.limit(step)`` checked: ``(τ, active)`` with τ of the law's shape; the law's own
-    torque without a limiter.
+def apply_limiter(
+    limiter: Limiter | None, step: LimiterInput, robot: MobileManipulator | None = None
+) -> tuple[np.ndarray, bool]:
+    """``limiter.limit(step)`` checked: ``(T, active)`` with ``T`` the actuators' torques (the
+    law's shape on a differential drive, ``robot.n_act`` entries on a holonomic base); without a
+    limiter the law's own torque (its least-norm allocation, :meth:`MobileManipulator.allocate`).
 
     Raises:
         ConfigError: If the limiter returns anything else (the message names the part).
     """
     if limiter is None:
-        return step.tau, False
+        return (step.tau if robot is None else robot.allocate(step.tau)), False
     out = limiter.limit(step)
+    shape = step.tau.shape if robot is None else (robot.n_act,)
     try:
         tau, active = out
-        ok = isinstance(tau, np.ndarray) and tau.shape == step.tau.shape and tau.dtype.kind == "f"
+        ok = isinstance(tau, np.ndarray) and tau.shape == shape and tau.dtype.kind == "f"
     except (TypeError, ValueError):
         ok = False
     if not ok:
@@ -258,6 +267,6 @@ def apply_limiter(limiter: Limiter | None, step: LimiterInput) -> tuple[np.ndarr
             got = f"(array of shape {out[0].shape} and dtype {out[0].dtype}, {type(out[1]).__name__})"
         raise ConfigError(
             f"limiter {type(limiter).__name__}.limit(step) must return (tau, active): tau a float array "
-            f"of shape {step.tau.shape} [N·m] and active a bool; it returned {got}"
+            f"of shape {shape} [N·m] and active a bool; it returned {got}"
         )
     return tau, bool(active)

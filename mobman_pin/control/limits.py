@@ -41,6 +41,19 @@ URDF's joint ranges and velocities, self-collision and traction, as rows ``G τ 
 box alone is always feasible; with the stack the rows may not all hold, and the fallback
 ``relax`` (the default) relaxes them by priority (:func:`~mobman_pin.control.constraint_stack.relax`).
 
+**Over-actuated bases** (mecanum wheels, :mod:`mobman_pin.model.mecanum`): the law's torque is a
+generalized force ``τ`` (h,) on ``ż`` and the actuators' torques ``T`` (n_act,) give it through
+``τ = Sᵀ E T`` (``actuation``). Both mechanisms then work in ``T``: the box is ``|T| ≤ T^lim``, every
+row and objective above is composed with ``Sᵀ E``, and the torques that give one ``τ`` differ by
+internal forces among the wheels: both levels add ``δ ‖(I − (Sᵀ E)⁺ Sᵀ E) T‖²``, which weighs
+only the internal forces, with ``δ`` = :data:`INTERNAL_FORCE_WEIGHT` × the smallest non-zero
+eigenvalue of ``(Sᵀ E)ᵀ P Sᵀ E``: of the torques that are equally good it takes the least, and
+the box or a row moves load from one wheel to the others when it must, at a cost of that order
+to ``‖τ − τ_law‖²_P`` (9e-6 of the generalized force, measured with one wheel's box binding:
+tests/test_mecanum.py). Traction rows come in ``T`` already (each mecanum wheel's floor force
+depends on its own torque, :mod:`mobman_pin.control.traction`). ``scale`` scales the least-norm
+allocation ``(Sᵀ E)⁺ τ``.
+
 Solver (``qp_solver``): ``quadprog`` (Goldfarb-Idnani dual active set, exact, the default) or
 ``proxsuite`` (ProxQP dense, warm-started from the previous step, at most 2000 iterations).
 Measured on the paper scenario: both agree where both converge; ProxQP, warm-started, is
@@ -55,20 +68,20 @@ and it is applied unchanged.
 
 from __future__ import annotations
 
-import math
 from enum import Enum
 from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from ..errors import ConfigError, InfeasibleError
-from ..model.ground import GroundModel
 from ..validation import parse_enum
-from .constraint_stack import Priority, Stacked, relax, stack
+from .constraint_stack import Stacked, relax, stack
 from .redundancy import Weighting, as_weighting, weight_matrix
 from .task_space import LawTerms
+from .traction import TractionConstraint
 
 __all__ = [
+    "INTERNAL_FORCE_WEIGHT",
     "Fallback",
     "LimitMechanism",
     "LimitResult",
@@ -83,6 +96,14 @@ __all__ = [
     "make_limiter",
     "require_qp",
 ]
+
+
+#: The weight of the internal forces of an over-actuated base in the QPs, relative to the smallest
+#: curvature of the metric along the generalized forces: small, so that it hardly bends a
+#: generalized force the limits allow, not so small that the QPs' Hessians become ill-conditioned
+#: (1e-6 left TIAGo Pro's wheels at their limits with internal forces, and a joint 1e-4 rad past
+#: its range: the solver's error on a Hessian of condition 1e13).
+INTERNAL_FORCE_WEIGHT = 1e-4
 
 
 class LimitMechanism(str, Enum):
@@ -202,51 +223,6 @@ def _clip(x: np.ndarray, lim: np.ndarray, nlim: np.ndarray) -> np.ndarray:
     return np.minimum(np.maximum(x, nlim), lim)
 
 
-class TractionConstraint:
-    """The floor's limits as linear inequalities on the torques: ``C τ ≤ d`` at one step.
-
-    With the ideal model's ground forces ``f = f0 + G τ`` (:meth:`GroundModel.affine`), the
-    friction cone of each wheel, linearised as the inscribed square pyramid, and a lift-off
-    margin on every support:
-
-    .. code-block:: text
-
-        |F_long,k| ≤ μ/√2 · N_k   (each wheel),       |F_y| ≤ μ/√2 · (N_R + N_L)   (the lateral
-        force, shared in proportion to the loads),    N_i ≥ N_min,i   (wheels and supports)
-
-    so that ``‖F_t,k‖ ≤ μ N_k`` holds for each wheel.
-
-    Args:
-        ground: The robot's :class:`~mobman_pin.model.ground.GroundModel`.
-        mu: The friction coefficient the controller may use (``traction_limit``).
-        min_load: ``N_min`` [N]: one number for every support, or one per support (2 + k).
-    """
-
-    name = "traction"
-    priority = Priority.TRACTION
-
-    def __init__(self, ground: GroundModel, mu: float, min_load: float | np.ndarray) -> None:
-        self.ground = ground
-        self.mu = float(mu)
-        n = ground.n_out
-        self.min_load = np.broadcast_to(np.asarray(min_load, dtype=float), (n - 3,)).copy()
-        m = self.mu / math.sqrt(2.0)
-        E = np.zeros((6 + n - 3, n))  # rows on f = [F_R, F_L, F_y, N_R, N_L, N_s…]
-        for k in (0, 1):  # wheel k: ±F_k − μ/√2 N_k ≤ 0
-            E[2 * k : 2 * k + 2, k] = (1.0, -1.0)
-            E[2 * k : 2 * k + 2, 3 + k] = -m
-        E[4, 2], E[4, 3], E[4, 4] = 1.0, -m, -m
-        E[5, 2], E[5, 3], E[5, 4] = -1.0, -m, -m
-        E[6:, 3:] = -np.eye(n - 3)
-        self._E = E
-        self._d = np.concatenate([np.zeros(6), -self.min_load])
-
-    def rows(self, step: LimiterInput) -> tuple[np.ndarray, np.ndarray]:
-        """``(C, d)`` with ``C τ ≤ d`` at the step's state."""
-        f0, G = self.ground.affine(step.q, step.dz, step.M, step.CG, step.Minv)
-        return self._E @ G, self._d - self._E @ f0
-
-
 class ScaleLimiter:
     """The closed-form mechanism ``scale`` (module docstring).
 
@@ -254,6 +230,8 @@ class ScaleLimiter:
         tau_limits: ``τ^lim`` (h,) [N·m].
         fallback: When ``C + G`` alone is not admissible: :class:`Fallback` (or its name).
         joint_names: Names of the joints, for error messages.
+        allocation: ``(Sᵀ E)⁺`` (n_act, h) of an over-actuated base: the law's generalized forces
+            are scaled in their least-norm allocation (``None``: ``T = τ``).
     """
 
     def __init__(
@@ -261,7 +239,9 @@ class ScaleLimiter:
         tau_limits: np.ndarray,
         fallback: Fallback | str = Fallback.RAISE,
         joint_names: tuple[str, ...] | None = None,
+        allocation: np.ndarray | None = None,
     ) -> None:
+        self.allocation = None if allocation is None else np.asarray(allocation, dtype=float)
         self.lim = np.asarray(tau_limits, dtype=float)
         self._nlim = -self.lim
         self.fallback = parse_enum(Fallback, fallback, "limits_fallback")
@@ -271,18 +251,23 @@ class ScaleLimiter:
         #: What the infeasibility error advises.
         self.advice = "use limits='qp', larger tau_limits, or limits_fallback='clip'"
 
+    def _alloc(self, tau: np.ndarray) -> np.ndarray:
+        return tau if self.allocation is None else self.allocation @ tau
+
     def limit(self, step: LimiterInput) -> LimitResult:
         """An admissible torque; the law's own torque when it already is admissible."""
-        if _admissible(step.tau, self.lim):
-            return LimitResult(step.tau, False)
+        tau = self._alloc(step.tau)
+        if _admissible(tau, self.lim):
+            return LimitResult(tau, False)
         return self.scaled(step)
 
     def scaled(self, step: LimiterInput) -> LimitResult:
         """The closed form for a step whose law torque is not admissible."""
-        lim, terms, CG = self.lim, step.terms, step.CG
-        tau_ff = terms.b + terms.A_T @ step.ddx_d
-        tau_fb = terms.A_T @ step.feedback
-        tau_N = terms.A_N @ step.u_N
+        lim, terms, al = self.lim, step.terms, self._alloc
+        CG = al(step.CG)
+        tau_ff = al(terms.b + terms.A_T @ step.ddx_d)
+        tau_fb = al(terms.A_T @ step.feedback)
+        tau_N = al(terms.A_N @ step.u_N)
         base = tau_ff + tau_fb
         if _admissible(base, lim):
             s = largest_admissible_scale(base, tau_N, lim)
@@ -320,6 +305,8 @@ class QPLimiter:
         joint_names: Names of the joints, for error messages.
         traction: The floor's limits (:class:`TractionConstraint`), or ``None``.
         limits: The other limits of the stack (joint ranges, velocities, self-collision).
+        actuation: ``Sᵀ E`` (h, n_act) of an over-actuated base (module docstring): the QPs are
+            then in the actuators' torques ``T``, ``τ = Sᵀ E T`` (``None``: ``T = τ``).
     """
 
     def __init__(
@@ -331,14 +318,22 @@ class QPLimiter:
         joint_names: tuple[str, ...] | None = None,
         traction: TractionConstraint | None = None,
         limits: tuple = (),
+        actuation: np.ndarray | None = None,
     ) -> None:
         self.lim = np.asarray(tau_limits, dtype=float)
         self._nlim = -self.lim
         self.weighting = as_weighting(weighting)
         self.solver = parse_enum(QPSolver, solver, "qp_solver")
         self.fallback = parse_enum(Fallback, fallback, "limits_fallback")
+        self.actuation = None if actuation is None else np.asarray(actuation, dtype=float)
+        allocation = None if actuation is None else np.linalg.pinv(self.actuation)
+        self._allocation = allocation
+        # the projector onto the internal forces (the torques that give no generalized force)
+        self._internal = None if actuation is None else np.eye(self.lim.size) - allocation @ self.actuation
+        #: The generalized forces' bounds ``|Sᵀ E| T^lim`` (h,), the weighting's limits.
+        self.generalized_limits = self.lim if actuation is None else np.abs(self.actuation) @ self.lim
         closed_form = Fallback.RAISE if self.fallback is Fallback.RAISE else Fallback.CLIP
-        self._scale = ScaleLimiter(self.lim, closed_form, joint_names)
+        self._scale = ScaleLimiter(self.lim, closed_form, joint_names, allocation)
         self._scale.advice = "larger tau_limits, or limits_fallback='clip'"
         self._qps: dict = {}
         self._eye = np.eye(self.lim.size)
@@ -367,13 +362,14 @@ class QPLimiter:
     def limit(self, step: LimiterInput) -> LimitResult:
         """An admissible torque; the law's own torque when it already is admissible."""
         tau_law = step.tau
-        lim = self.lim
-        rows = stack(self.limits, step) if self.limits else None
-        if _admissible(tau_law, lim) and (rows is None or bool((rows.G @ tau_law <= rows.h).all())):
-            self._record(rows, rows.h if rows is not None else None, tau_law, 0)
-            return LimitResult(tau_law, False)
+        lim, A = self.lim, self.actuation
+        rows = stack(self.limits, step, A) if self.limits else None
+        T_law = tau_law if A is None else self._allocation @ tau_law
+        if _admissible(T_law, lim) and (rows is None or bool((rows.G @ T_law <= rows.h).all())):
+            self._record(rows, rows.h if rows is not None else None, T_law, 0)
+            return LimitResult(T_law, False)
         M, Minv, J = step.M, step.Minv, step.J
-        Q = weight_matrix(self.weighting, M, lim)
+        Q = weight_matrix(self.weighting, M, self.generalized_limits)
         h = M.shape[0]
         u_T = step.ddx_d + step.feedback
         # In torque coordinates: z̈ = M⁻¹ (τ − C − G); the bounds are a box on τ.
@@ -381,9 +377,15 @@ class QPLimiter:
         b = u_T - step.Jdot_dz + JMi @ step.CG  # J z̈ + J̇ż = u_T  ⇔  J M⁻¹ τ = b
         P = Minv.T @ (0.5 * (Q + Q.T)) @ Minv  # ‖z̈ − z̈*‖²_Q = ‖τ − τ_law‖²_P
         P = _positive_definite(P * (h / np.trace(P)))
+        Pf = P @ tau_law
+        if A is not None:  # in the actuators' torques T, τ = A T (module docstring)
+            JMi, Pf = JMi @ A, A.T @ Pf
+            P = A.T @ P @ A  # singular along the internal forces: weigh them by δ
+            delta = INTERNAL_FORCE_WEIGHT * float(np.linalg.eigvalsh(P)[A.shape[1] - A.shape[0]])
+            P = P + delta * self._internal
         H1 = JMi.T @ JMi
         eps = 1e-9 * np.trace(H1) / h
-        H1, f1 = H1 + eps * P, JMi.T @ b + eps * (P @ tau_law)
+        H1, f1 = H1 + eps * P, JMi.T @ b + eps * Pf
         bounds = None if rows is None else rows.h
         tau1 = self._solve(1, H1, f1, None, None, self._rows(rows, bounds))
         relaxed = 0
@@ -418,7 +420,7 @@ class QPLimiter:
         # level 2 keeps level 1's task acceleration; the rows get the solver's tolerance, which
         # level 1's solution may use (else the two together are inconsistent at a vertex)
         loose = None if bounds is None else bounds + 1e-7 * (1.0 + np.abs(bounds))
-        tau2 = self._solve(2, P, P @ tau_law, JMi, JMi @ tau1, self._rows(rows, loose))
+        tau2 = self._solve(2, P, Pf, JMi, JMi @ tau1, self._rows(rows, loose))
         if tau2 is None:
             self.fallbacks += 1
             tau2 = tau1
@@ -527,12 +529,14 @@ def make_limiter(
     joint_names: tuple[str, ...] | None = None,
     traction: TractionConstraint | None = None,
     limits: tuple = (),
+    actuation: np.ndarray | None = None,
 ) -> ScaleLimiter | QPLimiter | None:
     """The limiter of a mechanism (``None`` for none: the paper's unbounded torques).
 
     Args:
         fallback: ``None``: the mechanism's default (:func:`default_fallback`).
         limits: The constraint stack beyond the torque box and traction (``qp`` only).
+        actuation: ``Sᵀ E`` (h, n_act) of an over-actuated base (``None``: ``T = τ``).
 
     Raises:
         ConfigError: For traction limits or a constraint stack with another mechanism than ``qp``.
@@ -546,8 +550,11 @@ def make_limiter(
         return None
     fallback = default_fallback(mech) if fallback is None else fallback
     if mech is LimitMechanism.SCALE:
-        return ScaleLimiter(tau_limits, fallback, joint_names)
-    return QPLimiter(tau_limits, weighting, qp_solver, fallback, joint_names, traction, tuple(limits))
+        allocation = None if actuation is None else np.linalg.pinv(actuation)
+        return ScaleLimiter(tau_limits, fallback, joint_names, allocation)
+    return QPLimiter(
+        tau_limits, weighting, qp_solver, fallback, joint_names, traction, tuple(limits), actuation
+    )
 
 
 def default_fallback(mechanism: LimitMechanism) -> Fallback:

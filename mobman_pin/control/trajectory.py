@@ -11,6 +11,12 @@ The paper gives only the platform's position; its reference heading is taken as 
 direction of that straight line (φ_d = atan2 of the velocity, 0 here), with reference
 velocities ``v_d = v_p = 0.2 m/s`` and ``w_d = 0`` (the inputs of eq. 20).
 
+**Any direction** (this package): ``path_direction`` δ turns the motion of both — the platform's
+line and the hand's travel and sweep — about the world's z axis (the start points stay):
+``x_d = x_0 + cos δ · v_ee t − sin δ · a sin(ω t)``, ``y_d = y_0 + sin δ · v_ee t + cos δ · a sin(ω t)``;
+``platform_heading`` holds the platform's reference heading (default: along the line, the only
+choice of a differential drive; a holonomic base may drive sideways).
+
 **Beyond the plane** (this package): with ``ee_z0`` the task is the hand's 3D position (m = 3),
 ``z_d(t) = z_0 + a_z sin(ω_z t)``; with ``ee_orientation`` too (a rotation vector, world axes,
 held constant) it is the full pose (m = 6). The task coordinates of m = 6 are the position and
@@ -55,8 +61,10 @@ class PlatformReference(NamedTuple):
         x: x_P^d [m].
         y: y_P^d [m].
         phi: φ^d [rad].
-        v: v_d [m/s].
+        v: v_d [m/s], along the heading φ^d.
         w: w_d [rad/s].
+        v_lateral: The reference's velocity across its heading [m/s] (0 for a differential drive;
+            a holonomic base may drive sideways).
     """
 
     x: float
@@ -64,6 +72,7 @@ class PlatformReference(NamedTuple):
     phi: float
     v: float
     w: float
+    v_lateral: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -76,8 +85,10 @@ class PaperTrajectory(Settings):
         ee_y0: Mean of y_d [m] (0.5).
         ee_amplitude: Amplitude of the sinusoid [m] (0.25).
         ee_omega: Angular frequency of the sinusoid [rad/s] (0.2π).
-        platform_speed: Speed of the platform along x [m/s] (0.2).
+        platform_speed: Speed of the platform along its line [m/s] (0.2).
         platform_y: Lateral position of the platform's line [m] (0).
+        path_direction: Direction of travel δ of the platform and the hand [rad] (0: along x).
+        platform_heading: The platform's reference heading [rad]; ``None``: along its line (δ).
         ee_z0: Mean height of the hand [m]; ``None`` (the paper): a planar task (m = 2).
         ee_z_amplitude: Amplitude of the vertical sinusoid [m].
         ee_z_omega: Its angular frequency [rad/s].
@@ -92,6 +103,15 @@ class PaperTrajectory(Settings):
     ee_omega: float = setting(0.2 * math.pi, "ee_omega", Finite("rad/s"), "angular frequency of y_d")
     platform_speed: float = setting(0.2, "platform_speed", Positive("m/s"), "speed of the platform along x")
     platform_y: float = setting(0.0, "platform_y", Finite("m"), "lateral position of the platform's line")
+    path_direction: float = setting(
+        0.0, "path_direction", Finite("rad"), "direction of travel of the platform and the hand (0: along x)"
+    )
+    platform_heading: float | None = setting(
+        None,
+        "platform_heading",
+        Optional(Finite("rad")),
+        "the platform's reference heading (none: along its line; a holonomic base may differ)",
+    )
     ee_z0: float | None = setting(
         None, "ee_z0", Optional(Finite("m")), "mean height of the hand (none: a planar task, m = 2)"
     )
@@ -125,9 +145,13 @@ class PaperTrajectory(Settings):
         w, a = self.ee_omega, self.ee_amplitude
         s, c = np.sin(w * t), np.cos(w * t)
         one = np.ones_like(t)
-        x = [self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s]
-        dx = [self.ee_speed * one, a * w * c]
-        ddx = [0.0 * one, -a * w * w * s]
+        cd, sd = math.cos(self.path_direction), math.sin(self.path_direction)
+        along, across = self.ee_speed * t, a * s
+        d_along, d_across = self.ee_speed * one, a * w * c
+        dd_along, dd_across = 0.0 * one, -a * w * w * s
+        x = [cd * along - sd * across + self.ee_x0, sd * along + cd * across + self.ee_y0]
+        dx = [cd * d_along - sd * d_across, sd * d_along + cd * d_across]
+        ddx = [cd * dd_along - sd * dd_across, sd * dd_along + cd * dd_across]
         if self.ee_z0 is not None:
             wz, az = self.ee_z_omega, self.ee_z_amplitude
             x.append(self.ee_z0 + az * np.sin(wz * t))
@@ -146,17 +170,18 @@ class PaperTrajectory(Settings):
         o = ops_of(t, self.ee_x0)
         w, a = self.ee_omega, self.ee_amplitude
         s, c = o.sin(w * t), o.cos(w * t)
+        cd, sd = o.cos(self.path_direction), o.sin(self.path_direction)
+        along, across, d_across, dd_across = self.ee_speed * t, a * s, a * w * c, -a * w * w * s
+        xy = [cd * along - sd * across + self.ee_x0, sd * along + cd * across + self.ee_y0]
+        dxy = [cd * self.ee_speed - sd * d_across, sd * self.ee_speed + cd * d_across]
+        ddxy = [-sd * dd_across, cd * dd_across]
         if self.ee_z0 is None:
-            return (
-                o.vector([self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s]),
-                o.vector([self.ee_speed, a * w * c]),
-                o.vector([0.0, -a * w * w * s]),
-            )
+            return o.vector(xy), o.vector(dxy), o.vector(ddxy)
         wz, az = self.ee_z_omega, self.ee_z_amplitude
         sz, cz = o.sin(wz * t), o.cos(wz * t)
-        x = [self.ee_speed * t + self.ee_x0, self.ee_y0 + a * s, self.ee_z0 + az * sz]
-        dx = [self.ee_speed, a * w * c, az * wz * cz]
-        ddx = [0.0, -a * w * w * s, -az * wz * wz * sz]
+        x = [*xy, self.ee_z0 + az * sz]
+        dx = [*dxy, az * wz * cz]
+        ddx = [*ddxy, -az * wz * wz * sz]
         if self.ee_orientation is not None:
             x += list(self.ee_orientation)
             dx += [0.0, 0.0, 0.0]
@@ -164,15 +189,23 @@ class PaperTrajectory(Settings):
         return o.vector(x), o.vector(dx), o.vector(ddx)
 
     def platform(self, t: float) -> PlatformReference:
-        """Desired platform pose and velocities at ``t`` [s] (heading along the line)."""
-        return PlatformReference(self.platform_speed * t, self.platform_y, 0.0, self.platform_speed, 0.0)
+        """Desired platform pose and velocities at ``t`` [s] (heading along the line unless
+        ``platform_heading`` is given; ``v``, ``v_lateral`` in the reference's own frame)."""
+        o = ops_of(t, self.platform_speed)
+        d, v = self.path_direction, self.platform_speed
+        cd, sd = o.cos(d), o.sin(d)
+        if self.platform_heading is None:
+            return PlatformReference(cd * v * t, sd * v * t + self.platform_y, d, v, 0.0)
+        off = d - self.platform_heading
+        x, y = cd * v * t, sd * v * t + self.platform_y
+        return PlatformReference(x, y, self.platform_heading, o.cos(off) * v, 0.0, o.sin(off) * v)
 
     # ---- the fast engine's parameter protocol (docs/performance.md) ----------------------------
     def parameters(self) -> dict[str, float | tuple[float, ...]]:
         """The trajectory's numbers, which the compiled step takes as run-time parameters.
 
-        Whether ``ee_z0`` and ``ee_orientation`` are given is structure (it sets m); their values
-        are parameters.
+        Whether ``ee_z0``, ``ee_orientation`` and ``platform_heading`` are given is structure (it
+        sets m, or the reference's form); their values are parameters.
         """
         names = [f.name for f in fields(self)]
         return {n: getattr(self, n) for n in names if getattr(self, n) is not None}
@@ -180,7 +213,12 @@ class PaperTrajectory(Settings):
     def structure(self) -> tuple:
         """What the compiled step bakes in: whether ``ee_z0`` and ``ee_orientation`` are given
         (they set the task's dimension); every number is a parameter."""
-        return (qualified_name(self), self.ee_z0 is None, self.ee_orientation is None)
+        return (
+            qualified_name(self),
+            self.ee_z0 is None,
+            self.ee_orientation is None,
+            self.platform_heading is None,
+        )
 
     def with_parameters(self, values: dict) -> PaperTrajectory:
         """A copy whose numbers are ``values`` (e.g. CasADi symbols), without validation."""
@@ -194,4 +232,5 @@ class PaperTrajectory(Settings):
     def platform_path(self, t: np.ndarray) -> np.ndarray:
         """Desired platform positions at times ``t`` (N,) → (N, 2) [m]."""
         t = np.asarray(t, dtype=float)
-        return np.stack([self.platform_speed * t, np.full_like(t, self.platform_y)], axis=-1)
+        d, v = self.path_direction, self.platform_speed
+        return np.stack([math.cos(d) * v * t, math.sin(d) * v * t + self.platform_y], axis=-1)

@@ -10,7 +10,7 @@ Nothing here imports the control, simulation, studies, visualization or CLI laye
 from .constraints import DiffDriveGeometry
 from .registry import RobotEntry, default_arm, load_robot, register_robot, robot_entry, robot_names
 from .robot import MobileManipulator
-from .robots import load_paper_robot, load_tiago, paper_urdf_path, planar_chain_robot
+from .robots import load_paper_robot, load_tiago, load_tiago_pro, paper_urdf_path, planar_chain_robot
 from .source import RobotSource, SourceKind
 from .terms import ControlTerms, Dynamics, DynamicsRates, UnconstrainedDynamics
 
@@ -28,6 +28,7 @@ __all__ = [
     "load_paper_robot",
     "load_robot",
     "load_tiago",
+    "load_tiago_pro",
     "paper_urdf_path",
     "planar_chain_robot",
     "register_robot",

@@ -43,7 +43,7 @@ import pinocchio as pin
 
 from ..errors import ModelError
 
-__all__ = ["DiffDriveGeometry", "wheel_geometry_from_model"]
+__all__ = ["DiffDriveGeometry", "wheel_axis_and_centre", "wheel_geometry_from_model"]
 
 _AXIS_TOL = 1e-9
 
@@ -67,6 +67,12 @@ class DiffDriveGeometry:
     x_axle: float = 0.0
     s_right: float = 1.0
     s_left: float = 1.0
+
+    #: The base's entries of ``ż``: the two wheel rates.
+    n_base = 2
+    holonomic = False
+    #: Names of the base's entries of ``ż`` (``None``: the wheel joints' own names).
+    velocity_names = None
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.r) and self.r > 0):
@@ -101,6 +107,10 @@ class DiffDriveGeometry:
             ]
         )
 
+    def wheel_rate_map(self) -> np.ndarray:
+        """The wheel rates from the base's ``ż``: the identity (2, 2), ``ż`` holds them."""
+        return np.eye(2)
+
     def constraint_matrix(self, phi: float | np.ndarray, n_arm: int) -> np.ndarray:
         """``A(q)`` of eq. 2, shape (3, 5 + n): no lateral slip, right rolls, left rolls.
 
@@ -127,7 +137,7 @@ class DiffDriveGeometry:
         )
 
 
-def _spin_axis_and_centre(model: pin.Model, data: pin.Data, planar_id: int, jid: int, name: str):
+def wheel_axis_and_centre(model: pin.Model, data: pin.Data, planar_id: int, jid: int, name: str):
     """Wheel centre and spin axis of joint ``jid`` in the planar-joint frame at the neutral pose."""
     joint = model.joints[jid]
     if joint.nv != 1:
@@ -189,8 +199,8 @@ def wheel_geometry_from_model(
     """
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
-    p_r, s_r = _spin_axis_and_centre(model, data, planar_id, right_id, model.names[right_id])
-    p_l, s_l = _spin_axis_and_centre(model, data, planar_id, left_id, model.names[left_id])
+    p_r, s_r = wheel_axis_and_centre(model, data, planar_id, right_id, model.names[right_id])
+    p_l, s_l = wheel_axis_and_centre(model, data, planar_id, left_id, model.names[left_id])
     if abs(p_r[0] - p_l[0]) > 1e-6:
         raise ModelError(
             f"the wheels must be coaxial: right wheel at x={p_r[0]:.6g} m, left at x={p_l[0]:.6g} m "

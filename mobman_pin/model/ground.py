@@ -113,44 +113,38 @@ def support_points(robot: MobileManipulator) -> np.ndarray:
     return np.array(pts, dtype=float).reshape(-1, 2)
 
 
-class GroundModel:
-    """Ground reaction forces of a robot's ideal motion (module docstring).
+class FloorWrench:
+    """The floor's total wrench on a robot in its ideal motion, and the normal loads it puts on
+    contact points (module docstring): what every base's ground model shares.
 
     Args:
         robot: The robot.
-        supports: Passive supports ``(x, y)`` (k, 2) [m] in the platform frame; by default read
-            from the robot's collision model (:func:`support_points`). With none, the two wheels
-            must carry the robot alone, which they can only if its mass is on the axle.
+        wheels: The driven wheels' contact points ``(x, y)`` (n_w, 2) [m] in the platform frame.
+        supports: Passive supports ``(x, y)`` (k, 2) [m] (default: :func:`support_points`).
 
     Raises:
-        ModelError: If the supports and wheels cannot carry a vertical load (all on one line).
+        ModelError: If the contacts cannot carry a vertical load (all on one line).
     """
 
-    def __init__(self, robot: MobileManipulator, supports: np.ndarray | None = None) -> None:
+    def __init__(
+        self, robot: MobileManipulator, wheels: np.ndarray, supports: np.ndarray | None = None
+    ) -> None:
         self.robot = robot
-        g = robot.geometry
         self.supports = (
             support_points(robot) if supports is None else np.asarray(supports, float).reshape(-1, 2)
         )
-        k = len(self.supports)
-        xs = np.concatenate([[g.x_axle, g.x_axle], self.supports[:, 0]])
-        ys = np.concatenate([[g.y_right, g.y_left], self.supports[:, 1]])
-        self.points = np.column_stack([xs, ys])
+        self.points = np.vstack([np.asarray(wheels, float).reshape(-1, 2), self.supports])
+        xs, ys = self.points[:, 0], self.points[:, 1]
         # Normal loads from (F_z, M_x, M_y): rows [1, y_i, −x_i]; minimum-norm solution.
-        A = np.vstack([np.ones(2 + k), ys, -xs])
-        if np.linalg.matrix_rank(A) < 3 and k > 0:
+        A = np.vstack([np.ones(len(xs)), ys, -xs])
+        if np.linalg.matrix_rank(A) < 3 and len(self.supports) > 0:
             raise ModelError(f"the wheels and supports of {robot.name!r} are on one line: no stable support")
-        self._normal = np.linalg.pinv(A)  # (2 + k, 3)
-        # Tangential from (F_x, M_z − x_a F_y): [[1, 1], [−y_R, −y_L]] [F_R, F_L]ᵀ.
-        self._tangent = np.linalg.inv(np.array([[1.0, 1.0], [-g.y_right, -g.y_left]]))
-        self._x_axle = g.x_axle
+        self._normal = np.linalg.pinv(A)  # (n_w + k, 3)
         self._data = robot.model.createData()
         self._mass = float(sum(body.mass for body in robot.model.inertias))
         self._v0 = np.zeros(robot.model.nv)
         self._S_pin = robot.S_pin
         self._weight = np.array([0.0, 0.0, self._mass * _G])  # −m g
-        #: Number of outputs of :meth:`affine`: ``[F_R, F_L, F_y, N_R, N_L, N_s1 … N_sk]``.
-        self.n_out = 5 + k
 
     @property
     def mass(self) -> float:
@@ -187,6 +181,34 @@ class GroundModel:
         dh = pin.computeCentroidalMomentumTimeVariation(m, d, robot.to_pinocchio(q), Sp @ dz, Sp @ ddz)
         r, Rt = self._frame(q)
         return self._to_platform(dh.linear + self._weight, dh.angular, r, Rt)
+
+
+class GroundModel(FloorWrench):
+    """Ground reaction forces of a robot's ideal motion (module docstring).
+
+    Args:
+        robot: The robot.
+        supports: Passive supports ``(x, y)`` (k, 2) [m] in the platform frame; by default read
+            from the robot's collision model (:func:`support_points`). With none, the two wheels
+            must carry the robot alone, which they can only if its mass is on the axle.
+
+    Raises:
+        ModelError: If the supports and wheels cannot carry a vertical load (all on one line).
+    """
+
+    def __init__(self, robot: MobileManipulator, supports: np.ndarray | None = None) -> None:
+        if robot.holonomic:
+            raise ModelError(
+                f"GroundModel is a differential drive's; {robot.name!r} has mecanum wheels "
+                "(mobman_pin.model.mecanum_ground.MecanumGroundModel)"
+            )
+        g = robot.geometry
+        super().__init__(robot, [[g.x_axle, g.y_right], [g.x_axle, g.y_left]], supports)
+        # Tangential from (F_x, M_z − x_a F_y): [[1, 1], [−y_R, −y_L]] [F_R, F_L]ᵀ.
+        self._tangent = np.linalg.inv(np.array([[1.0, 1.0], [-g.y_right, -g.y_left]]))
+        self._x_axle = g.x_axle
+        #: Number of outputs of :meth:`affine`: ``[F_R, F_L, F_y, N_R, N_L, N_s1 … N_sk]``.
+        self.n_out = 5 + len(self.supports)
 
     def _split(self, W: np.ndarray) -> np.ndarray:
         """``[F_R, F_L, F_y, N_R, N_L, N_s…]`` of wrenches ``W`` (6,) or (6, n): linear."""

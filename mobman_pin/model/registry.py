@@ -18,7 +18,7 @@ from typing import Any, NamedTuple
 from ..errors import ConfigError
 from ..validation import non_negative
 from .robot import MobileManipulator
-from .robots import load_paper_robot, load_tiago, planar_chain_robot
+from .robots import load_paper_robot, load_tiago, load_tiago_pro, planar_chain_robot
 from .source import RobotSource
 
 __all__ = ["RobotEntry", "default_arm", "load_robot", "register_robot", "robot_entry", "robot_names"]
@@ -27,6 +27,9 @@ __all__ = ["RobotEntry", "default_arm", "load_robot", "register_robot", "robot_e
 PAPER_INITIAL_ARM = (math.pi / 4, -math.pi / 2)
 #: TIAGo's default arm configuration [rad]: the hand in front of the base at table height.
 TIAGO_INITIAL_ARM = (0.2, -1.3, -0.2, 1.9, -1.57, 1.2, 0.0)
+#: TIAGo Pro's default right-arm configuration [rad]: the hand 0.6 m ahead of the base, 0.3 m to
+#: its right, at table height (0.75 m), the tool pointing forward (tests/test_mecanum.py checks it).
+TIAGO_PRO_TABLE_ARM = (-1.866, -1.275, 0.377, -2.215, -0.273, 0.717, -1.245)
 
 
 class RobotEntry(NamedTuple):
@@ -159,6 +162,12 @@ register_robot(
     load_tiago,
     default_arm=TIAGO_INITIAL_ARM,
     description="TIAGo (example-robot-data): differential drive and a 7-joint arm",
+)
+register_robot(
+    "tiago_pro",
+    load_tiago_pro,
+    default_arm=lambda robot: TIAGO_PRO_TABLE_ARM if "right" in robot.arm_joints[0] else (0.0,) * 7,
+    description="TIAGo Pro (example-robot-data): a holonomic base on 4 mecanum wheels and a 7-joint arm",
 )
 register_robot(
     "planar_chain",

@@ -37,6 +37,7 @@ from numpy.typing import ArrayLike
 from ..errors import InputError, ModelError
 from ..validation import as_vector
 from .constraints import DiffDriveGeometry, wheel_geometry_from_model
+from .mecanum import MecanumGeometry, mecanum_geometry_from_model
 from .source import RobotSource
 from .terms import TASK_DIMS, ControlTerms, Dynamics, DynamicsRates, UnconstrainedDynamics
 from .urdf import load_urdf_model
@@ -61,27 +62,38 @@ def _checked(value: Any, what: str, unit: str = "", *, positive: bool = False) -
 
 
 class MobileManipulator:
-    """A differential-drive platform carrying an arm, with the paper's coordinates.
+    """A wheeled platform carrying an arm, with the paper's coordinates.
 
     Build it from a Pinocchio model whose root joint is planar (``pin.JointModelPlanar``),
-    with two driven wheel joints on the platform and an arm chain of one-degree-of-freedom
-    joints; every other joint must be locked beforehand (see :meth:`from_urdf`).
+    with driven wheel joints on the platform — two standard wheels of a differential drive
+    (``right_wheel``, ``left_wheel``) or the mecanum wheels of a holonomic base
+    (``mecanum_wheels``, :mod:`mobman_pin.model.mecanum`) — and an arm chain of
+    one-degree-of-freedom joints; every other joint must be locked beforehand (see :meth:`from_urdf`).
+
+    On a holonomic base the base's entries of ``ż`` are its body twist ``[v_x, v_y, ω]`` and the
+    wheel rates follow from it; ``q`` keeps the wheel angles: ``q = [x, y, φ, θ_w1 … θ_wk, θ_1 …
+    θ_n]``, ``ż = [v_x, v_y, ω, θ̇_1 … θ̇_n]`` and the torques ``T`` (:attr:`n_act`,) are the wheels'
+    and the arm's, acting on ``ż`` through :attr:`actuation` (``Sᵀ E``).
 
     Coordinates (eqs. 1 and 3), used by every method:
 
     - ``q = [x, y, φ, θ_R, θ_L, θ_1 … θ_n]`` (5 + n,) — platform position [m] and heading
       [rad], wheel angles and arm joint angles [rad] (plain angles, not cos/sin);
     - ``dz = [θ̇_R, θ̇_L, θ̇_1 … θ̇_n]`` (h,) = (2 + n,) [rad/s];
-    - ``tau`` (h,) [N·m], the torques of the same joints (``Sᵀ E = I``, so ``τ = T``).
+    - ``tau`` (h,) [N·m], the torques of the same joints (``Sᵀ E = I``, so ``τ = T``; on a
+      holonomic base ``T`` has :attr:`n_act` entries and ``τ = Sᵀ E T``).
 
     Args:
         model: Pinocchio model with a planar root joint. It is copied; the object never
             modifies the model you pass.
-        right_wheel: Name of the right wheel joint.
+        right_wheel: Name of the right wheel joint (a differential drive).
         left_wheel: Name of the left wheel joint.
         ee_frame: Name of the end-effector frame.
         arm_joints: Names of the arm joints in the order of ``θ_1 … θ_n``; by default every
             other joint, in the model's (tree) order.
+        mecanum_wheels: A holonomic base instead: each mecanum wheel's joint name → its roller
+            angle [rad] (the URDF has no rollers; 45° = π/4 on usual mecanum wheels), in the
+            order of their angles in ``q``.
         wheel_radius: Wheel radius [m]; by default the height of the wheel centres above the
             planar frame.
         half_track: Half the axle track ``b`` [m]; by default read from the wheel placements.
@@ -99,10 +111,11 @@ class MobileManipulator:
         self,
         model: pin.Model,
         *,
-        right_wheel: str,
-        left_wheel: str,
+        right_wheel: str | None = None,
+        left_wheel: str | None = None,
         ee_frame: str,
         arm_joints: Sequence[str] | None = None,
+        mecanum_wheels: dict[str, float] | None = None,
         wheel_radius: float | None = None,
         half_track: float | None = None,
         visual_model: pin.GeometryModel | None = None,
@@ -129,11 +142,22 @@ class MobileManipulator:
         self._planar_id = roots[0]
 
         names = list(m.names)[1:]
-        rid = self._joint_id(right_wheel, "right wheel")
-        lid = self._joint_id(left_wheel, "left wheel")
-        if rid == lid:
-            raise ModelError(f"the right and left wheel joints must differ, both are {right_wheel!r}")
-        others = [n for n in names if m.getJointId(n) not in (self._planar_id, rid, lid)]
+        if (mecanum_wheels is None) == (right_wheel is None or left_wheel is None):
+            raise ModelError(
+                "give either right_wheel and left_wheel (a differential drive) or mecanum_wheels "
+                f"(a holonomic base), got right_wheel={right_wheel!r}, left_wheel={left_wheel!r}, "
+                f"mecanum_wheels={mecanum_wheels!r}"
+            )
+        if mecanum_wheels is None:
+            wheel_names: tuple[str, ...] = (right_wheel, left_wheel)
+            roles = ("right wheel", "left wheel")
+        else:
+            wheel_names = tuple(dict(mecanum_wheels))
+            roles = ("mecanum wheel",) * len(wheel_names)
+        wheel_ids = [self._joint_id(n, role) for n, role in zip(wheel_names, roles, strict=True)]
+        if len(set(wheel_ids)) != len(wheel_ids):
+            raise ModelError(f"the wheel joints must differ, got {list(wheel_names)}")
+        others = [n for n in names if m.getJointId(n) not in (self._planar_id, *wheel_ids)]
         if arm_joints is None:
             arm_joints = others
         else:
@@ -160,41 +184,69 @@ class MobileManipulator:
             raise ModelError(f"no frame named {ee_frame!r}; body frames of the model: {frames}")
 
         self.right_wheel, self.left_wheel, self.ee_frame = right_wheel, left_wheel, ee_frame
+        #: The driven wheels' joint names, in the order of their angles in ``q``.
+        self.wheel_joints: tuple[str, ...] = wheel_names
+        #: The roller angle of each mecanum wheel [rad] (``None``: a differential drive).
+        self.mecanum_wheels = (
+            None if mecanum_wheels is None else {k: float(v) for k, v in mecanum_wheels.items()}
+        )
         self.arm_joints: tuple[str, ...] = tuple(arm_joints)
         self.n_arm = len(arm_ids)
-        self.h = 2 + self.n_arm
-        self.nq = 5 + self.n_arm
         self._ee_id = m.getFrameId(ee_frame)
-        self.geometry: DiffDriveGeometry = wheel_geometry_from_model(
-            m, self._planar_id, rid, lid, wheel_radius=wheel_radius, half_track=half_track
-        )
+        if mecanum_wheels is None:
+            rid, lid = wheel_ids
+            self.geometry: DiffDriveGeometry | MecanumGeometry = wheel_geometry_from_model(
+                m, self._planar_id, rid, lid, wheel_radius=wheel_radius, half_track=half_track
+            )
+        else:
+            self.geometry = mecanum_geometry_from_model(
+                m, self._planar_id, wheel_ids, list(self.mecanum_wheels.values()), wheel_radius
+            )
+        nb, nw = self.geometry.n_base, len(wheel_ids)
+        #: Whether the base moves in every direction of the plane (mecanum wheels).
+        self.holonomic: bool = bool(self.geometry.holonomic)
+        self.n_base, self.n_wheels = nb, nw
+        self.h = nb + self.n_arm
+        self.nq = 3 + nw + self.n_arm
+        #: The number of actuated joints (wheels and arm), the entries of a torque ``T``.
+        self.n_act = nw + self.n_arm
 
         # Index maps between the paper's coordinates and Pinocchio's, by joint name.
-        z_ids = [rid, lid, *arm_ids]
-        self._z_ids = tuple(z_ids)
+        act_ids = [*wheel_ids, *arm_ids]  # the joints of q[3:], in order
+        self._act_ids = tuple(act_ids)
         self._pq = m.joints[self._planar_id].idx_q
         self._pv = m.joints[self._planar_id].idx_v
-        self._iv = np.array([m.joints[j].idx_v for j in z_ids])
-        unbounded = [k for k, j in enumerate(z_ids) if m.joints[j].nq == 2]
-        bounded = [k for k, j in enumerate(z_ids) if m.joints[j].nq == 1]
+        self._iv_act = np.array([m.joints[j].idx_v for j in act_ids])
+        iv_arm = self._iv_act[nw:]
+        # the entries of Pinocchio's v that are ż's own: the wheels (differential drive) or the
+        # planar twist (holonomic), then the arm
+        base_v = self._iv_act[:nw] if not self.holonomic else self._pv + np.arange(3)
+        self._iz = np.concatenate([base_v, iv_arm]).astype(int)
+        unbounded = [k for k, j in enumerate(act_ids) if m.joints[j].nq == 2]
+        bounded = [k for k, j in enumerate(act_ids) if m.joints[j].nq == 1]
         self._ub_k = 3 + np.array(unbounded, dtype=int)  # positions in q of the cos/sin joints
-        self._ub_iq = np.array([m.joints[z_ids[k]].idx_q for k in unbounded], dtype=int)
+        self._ub_iq = np.array([m.joints[act_ids[k]].idx_q for k in unbounded], dtype=int)
         self._b_k = 3 + np.array(bounded, dtype=int)
-        self._b_iq = np.array([m.joints[z_ids[k]].idx_q for k in bounded], dtype=int)
+        self._b_iq = np.array([m.joints[act_ids[k]].idx_q for k in bounded], dtype=int)
 
         B = self.geometry.body_twist_map()
+        W = self.geometry.wheel_rate_map()
         S_pin = np.zeros((m.nv, self.h))
-        S_pin[self._pv : self._pv + 3, :2] = B
-        S_pin[self._iv, np.arange(self.h)] = 1.0
+        S_pin[self._pv : self._pv + 3, :nb] = B
+        S_pin[np.ix_(self._iv_act[:nw], np.arange(nb))] = W
+        S_pin[iv_arm, nb + np.arange(self.n_arm)] = 1.0
         self._S_pin = S_pin
-        self._B = B
-        A_pin = np.zeros((3, m.nv))
+        self._B, self._W = B, W
         A_small = self.geometry.pinocchio_constraint_matrix()
+        A_pin = np.zeros((A_small.shape[0], m.nv))
         A_pin[:, self._pv : self._pv + 3] = A_small[:, :3]
-        A_pin[:, self._iv[:2]] = A_small[:, 3:]
+        A_pin[:, self._iv_act[:nw]] = A_small[:, 3:]
         self._A_pin = A_pin
+        # ``Sᵀ E`` (h, n_act): the torques' generalized force on ż (the identity on a differential drive)
+        self._actuation = S_pin[self._iv_act].T.copy()
+        self._allocation = None if not self.holonomic else np.linalg.pinv(self._actuation)
         self._tau_pin = np.zeros(m.nv)
-        self._g0 = np.zeros(3)
+        self._g0 = np.zeros(A_pin.shape[0])
         self._data = m.createData()
         self._a0 = np.zeros(m.nv)
         self._q_template = pin.neutral(m)
@@ -203,6 +255,7 @@ class MobileManipulator:
         self._crba_full = bool(np.allclose(H0, H0.T))
         self._ub_any, self._b_any = bool(self._ub_iq.size), bool(self._b_iq.size)
         self._Bx, self._By, self._Bw = (B[0, 0], B[0, 1]), (B[1, 0], B[1, 1]), (B[2, 0], B[2, 1])
+        self._base_q = slice(3, 3 + nw)  # the wheel angles in q
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -210,10 +263,11 @@ class MobileManipulator:
         cls,
         urdf_path: str | Path,
         *,
-        right_wheel: str,
-        left_wheel: str,
+        right_wheel: str | None = None,
+        left_wheel: str | None = None,
         ee_frame: str,
         arm_joints: Sequence[str] | None = None,
+        mecanum_wheels: dict[str, float] | None = None,
         locked_joints: dict[str, float] | Sequence[str] = (),
         lock_other_joints: bool = False,
         package_dirs: Sequence[str | Path] | None = None,
@@ -227,10 +281,11 @@ class MobileManipulator:
 
         Args:
             urdf_path: Path of the URDF.
-            right_wheel: Name of the right wheel joint.
+            right_wheel: Name of the right wheel joint (a differential drive).
             left_wheel: Name of the left wheel joint.
             ee_frame: Name of the end-effector frame (a link name works).
             arm_joints: Arm joints in the order ``θ_1 … θ_n`` (default: every joint left).
+            mecanum_wheels: A holonomic base instead: wheel joint name → roller angle [rad].
             locked_joints: Joints to remove, as names (locked at their neutral value) or a
                 mapping name → value (locked there) [rad or m].
             lock_other_joints: Also lock, at neutral, every joint that is not the planar
@@ -250,7 +305,10 @@ class MobileManipulator:
         """
         model, visual, collision = load_urdf_model(
             urdf_path,
-            keep=(right_wheel, left_wheel, *(arm_joints or ())),
+            keep=(
+                *((right_wheel, left_wheel) if mecanum_wheels is None else tuple(mecanum_wheels)),
+                *(arm_joints or ()),
+            ),
             locked_joints=locked_joints,
             lock_other_joints=lock_other_joints,
             arm_joints_given=arm_joints is not None,
@@ -263,6 +321,9 @@ class MobileManipulator:
             "left_wheel": left_wheel,
             "ee_frame": ee_frame,
             "arm_joints": None if arm_joints is None else list(arm_joints),
+            "mecanum_wheels": (
+                None if mecanum_wheels is None else {k: float(v) for k, v in mecanum_wheels.items()}
+            ),
             "locked_joints": dict(locked_joints) if isinstance(locked_joints, dict) else list(locked_joints),
             "lock_other_joints": lock_other_joints,
             "package_dirs": [str(d) for d in (package_dirs or [])],
@@ -277,6 +338,7 @@ class MobileManipulator:
             left_wheel=left_wheel,
             ee_frame=ee_frame,
             arm_joints=arm_joints,
+            mecanum_wheels=mecanum_wheels,
             wheel_radius=wheel_radius,
             half_track=half_track,
             visual_model=visual,
@@ -294,10 +356,10 @@ class MobileManipulator:
 
     def __repr__(self) -> str:
         g = self.geometry
+        kind = "mecanum wheels" if self.holonomic else "wheels"
         return (
-            f"MobileManipulator({self.name!r}, h={self.h}, wheels=({self.right_wheel!r}, "
-            f"{self.left_wheel!r}), arm={list(self.arm_joints)}, ee={self.ee_frame!r}, "
-            f"r={g.r:.4g} m, b={g.half_track:.4g} m)"
+            f"MobileManipulator({self.name!r}, h={self.h}, {kind}={self.wheel_joints!r}, "
+            f"arm={list(self.arm_joints)}, ee={self.ee_frame!r}, r={g.r:.4g} m, b={g.half_track:.4g} m)"
         )
 
     def with_payload(self, mass: float) -> MobileManipulator:
@@ -325,7 +387,7 @@ class MobileManipulator:
         """
         armature = _checked(armature, "wheel armature", "kg·m²")
         model = pin.Model(self.model)
-        model.armature[self._iv[:2]] = armature
+        model.armature[self._iv_act[: self.n_wheels]] = armature
         source = None if self.source is None else self.source.with_wheel_armature(armature)
         name = self.name.split(" + wheel armature")[0]
         return self._copy(model, f"{name} + wheel armature {armature:g} kg·m²" if armature else name, source)
@@ -345,19 +407,21 @@ class MobileManipulator:
     @property
     def wheel_armature(self) -> float:
         """The armature of the driven wheels [kg·m²] (:meth:`with_wheel_armature`)."""
-        return float(self.model.armature[self._iv[0]])
+        return float(self.model.armature[self._iv_act[0]])
 
     def _copy(self, model: pin.Model, name: str, source: RobotSource | None) -> MobileManipulator:
         """The robot on another (modified) copy of its Pinocchio model."""
         g = self.geometry
+        holo = self.holonomic
         return MobileManipulator(
             model,
             right_wheel=self.right_wheel,
             left_wheel=self.left_wheel,
             ee_frame=self.ee_frame,
             arm_joints=self.arm_joints,
-            wheel_radius=g.r,
-            half_track=g.half_track,
+            mecanum_wheels=self.mecanum_wheels,
+            wheel_radius=None if holo and len({w.r for w in g.wheels}) > 1 else g.r,
+            half_track=None if holo else g.half_track,
             visual_model=self.visual_model,
             collision_model=self.collision_model,
             name=name,
@@ -368,21 +432,54 @@ class MobileManipulator:
     @property
     def coordinate_names(self) -> tuple[str, ...]:
         """Names of the entries of ``q``: ``x, y, φ``, then the wheel and arm joint names."""
-        return ("x", "y", "phi", self.right_wheel, self.left_wheel, *self.arm_joints)
+        return ("x", "y", "phi", *self.wheel_joints, *self.arm_joints)
+
+    @property
+    def actuator_names(self) -> tuple[str, ...]:
+        """Names of the actuated joints, the entries of a torque (:attr:`n_act`): wheels, then arm."""
+        return (*self.wheel_joints, *self.arm_joints)
+
+    @property
+    def velocity_names(self) -> tuple[str, ...]:
+        """Names of the entries of ``ż`` (h): the wheels' (differential drive) or ``v_x, v_y,
+        omega`` (holonomic), then the arm joints'."""
+        base = self.geometry.velocity_names or self.wheel_joints
+        return (*base, *self.arm_joints)
+
+    @property
+    def actuation(self) -> np.ndarray:
+        """``Sᵀ E`` (h, n_act): the generalized force on ``ż`` of the actuators' torques ``T``
+        (the identity on a differential drive; ``[Wᵀ 0; 0 I]`` on a holonomic base)."""
+        return self._actuation.copy()
+
+    def allocate(self, tau: np.ndarray) -> np.ndarray:
+        """The actuator torques (n_act,) of least norm that give the generalized force ``tau``
+        (h,) [N·m]: ``tau`` itself on a differential drive, ``(Sᵀ E)⁺ τ`` on a holonomic base.
+        (Under limits the limiter chooses among them instead.)"""
+        return tau if self._allocation is None else self._allocation @ tau
+
+    def generalized_limits(self, limits: np.ndarray) -> np.ndarray:
+        """The bounds (h,) of the generalized forces the actuators' torque box ``|T| ≤ limits``
+        (n_act,) [N·m] reaches on each entry of ``ż`` alone, ``|Sᵀ E| limits`` (the box itself on
+        a differential drive): what a weighting of eq. 13 scales each entry by."""
+        return limits if self._allocation is None else np.abs(self._actuation) @ limits
+
+    def generalized_force(self, torques: np.ndarray) -> np.ndarray:
+        """``τ = Sᵀ E T`` (h,) of the actuator torques ``T`` (n_act,) [N·m]."""
+        return torques if self._allocation is None else self._actuation @ torques
 
     @property
     def tau_limits(self) -> np.ndarray:
-        """Effort limits of the wheel and arm joints from the URDF, (h,) [N·m]."""
-        return self.model.effortLimit[self._iv].copy()
+        """Effort limits of the wheel and arm joints from the URDF, (n_act,) [N·m]."""
+        return self.model.effortLimit[self._iv_act].copy()
 
     @property
-    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """The URDF's joint ranges of the wheel and arm joints, ``(lower, upper)``, each (h,)
-        [rad or m]; ``∓inf`` for continuous joints (Pinocchio's cos/sin joints) and for joints
-        whose range is unbounded."""
+    def joint_ranges(self) -> tuple[np.ndarray, np.ndarray]:
+        """The URDF's ranges of the actuated joints (n_act,) ``(lower, upper)`` [rad or m],
+        ``∓inf`` where unbounded (the same as :attr:`position_limits` on a differential drive)."""
         m = self.model
-        lo, hi = np.full(self.h, -np.inf), np.full(self.h, np.inf)
-        for k, j in enumerate(self._z_ids):
+        lo, hi = np.full(self.n_act, -np.inf), np.full(self.n_act, np.inf)
+        for k, j in enumerate(self._act_ids):
             joint = m.joints[j]
             if joint.nq == 1:
                 a, b = float(m.lowerPositionLimit[joint.idx_q]), float(m.upperPositionLimit[joint.idx_q])
@@ -391,11 +488,39 @@ class MobileManipulator:
         return lo, hi
 
     @property
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The URDF's joint ranges of the entries of ``ż``, ``(lower, upper)``, each (h,) [rad or
+        m]; ``∓inf`` for continuous joints (Pinocchio's cos/sin joints), for joints whose range
+        is unbounded and for a holonomic base's twist."""
+        lo, hi = self.joint_ranges
+        nb, nw = self.n_base, self.n_wheels
+        if not self.holonomic:
+            return lo, hi
+        inf = np.full(nb, np.inf)
+        return np.concatenate([-inf, lo[nw:]]), np.concatenate([inf, hi[nw:]])
+
+    @property
     def velocity_limits(self) -> np.ndarray:
-        """The URDF's velocity limits of the wheel and arm joints, (h,) [rad/s or m/s]; ``inf``
-        where the URDF gives none (or 0)."""
-        v = self.model.velocityLimit[self._iv].astype(float)
+        """The URDF's velocity limits of the actuated joints (n_act,) [rad/s or m/s] (wheels,
+        then arm); ``inf`` where the URDF gives none (or 0). The joints' rates are
+        :attr:`joint_rate_map` ``ż``."""
+        v = self.model.velocityLimit[self._iv_act].astype(float)
         return np.where((v > 0) & (v < 1e300), v, np.inf)
+
+    @property
+    def joint_rate_map(self) -> np.ndarray | None:
+        """The actuated joints' rates from ``ż``, (n_act, h); ``None`` where it is the identity
+        (a differential drive: ``ż`` holds them)."""
+        return None if self._allocation is None else self._S_pin[self._iv_act].copy()
+
+    @property
+    def q_index(self) -> np.ndarray:
+        """For each entry of ``ż`` (h,), the index in ``q`` of the coordinate it is the rate of
+        (−1 for a holonomic base's twist, which is not a coordinate's rate)."""
+        nb, nw = self.n_base, self.n_wheels
+        arm = 3 + nw + np.arange(self.n_arm)
+        base = 3 + np.arange(nw) if not self.holonomic else np.full(nb, -1)
+        return np.concatenate([base, arm]).astype(int)
 
     @property
     def S_pin(self) -> np.ndarray:
@@ -408,10 +533,19 @@ class MobileManipulator:
         return self._A_pin.copy()
 
     def _check_q(self, q) -> np.ndarray:
+        if self.holonomic:
+            return as_vector(q, self.nq, "q", "= [x, y, φ, wheel angles…, θ_1 … θ_n]")
         return as_vector(q, self.nq, "q", "= [x, y, φ, θ_R, θ_L, θ_1 … θ_n]")
 
     def _check_dz(self, dz) -> np.ndarray:
+        if self.holonomic:
+            return as_vector(dz, self.h, "dz", "= [v_x, v_y, ω, θ̇_1 … θ̇_n]")
         return as_vector(dz, self.h, "dz", "= [θ̇_R, θ̇_L, θ̇_1 … θ̇_n]")
+
+    def _check_torques(self, tau) -> np.ndarray:
+        if self.holonomic:
+            return as_vector(tau, self.n_act, "tau", f"= the torques of {list(self.actuator_names)} [N·m]")
+        return as_vector(tau, self.h, "tau", "= [τ_R, τ_L, τ_1 … τ_n] [N·m]")
 
     def _q_pin(self, q: np.ndarray) -> np.ndarray:
         qp = self._q_template.copy()
@@ -427,13 +561,19 @@ class MobileManipulator:
         return qp
 
     def qdot(self, q: np.ndarray, dz: np.ndarray) -> np.ndarray:
-        """``q̇ = S(q) ż`` (5 + n,) without forming S; unchecked (the integrator's hot path)."""
-        wr, wl = float(dz[0]), float(dz[1])
-        Bx, By, Bw = self._Bx, self._By, self._Bw
-        vx, vy = Bx[0] * wr + Bx[1] * wl, By[0] * wr + By[1] * wl
+        """``q̇ = S(q) ż`` (nq,) without forming S; unchecked (the integrator's hot path)."""
         phi = float(q[2])
         c, s = math.cos(phi), math.sin(phi)
         dq = np.empty(self.nq)
+        if self.holonomic:
+            vx, vy, w = float(dz[0]), float(dz[1]), float(dz[2])
+            dq[0], dq[1], dq[2] = c * vx - s * vy, s * vx + c * vy, w
+            dq[self._base_q] = self._W @ dz[:3]
+            dq[3 + self.n_wheels :] = dz[3:]
+            return dq
+        wr, wl = float(dz[0]), float(dz[1])
+        Bx, By, Bw = self._Bx, self._By, self._Bw
+        vx, vy = Bx[0] * wr + Bx[1] * wl, By[0] * wr + By[1] * wl
         dq[0], dq[1], dq[2] = c * vx - s * vy, s * vx + c * vy, Bw[0] * wr + Bw[1] * wl
         dq[3:] = dz
         return dq
@@ -465,18 +605,20 @@ class MobileManipulator:
 
     # ------------------------------------------------------------------ constraints
     def constraint_matrix(self, q) -> np.ndarray:
-        """``A(q)`` of eq. 2, (3, 5 + n): no lateral slip, right wheel rolls, left wheel rolls."""
+        """``A(q)`` of eq. 2, (k, nq): no lateral slip, right wheel rolls, left wheel rolls (a
+        differential drive, k = 3), or no slip along each mecanum wheel's roller axis (k = n_w)."""
         q = self._check_q(q)
         return self.geometry.constraint_matrix(q[2], self.n_arm)
 
     def _S(self, phi: float) -> np.ndarray:
         c, s = np.cos(phi), np.sin(phi)
-        B = self._B
+        B, nb, nw = self._B, self.n_base, self.n_wheels
         S = np.zeros((self.nq, self.h))
-        S[0, :2] = c * B[0] - s * B[1]
-        S[1, :2] = s * B[0] + c * B[1]
-        S[2, :2] = B[2]
-        S[3:, :] = np.eye(self.h)
+        S[0, :nb] = c * B[0] - s * B[1]
+        S[1, :nb] = s * B[0] + c * B[1]
+        S[2, :nb] = B[2]
+        S[3 : 3 + nw, :nb] = self._W
+        S[3 + nw :, nb:] = np.eye(self.n_arm)
         return S
 
     def feasible_velocity_matrix(self, q) -> np.ndarray:
@@ -487,17 +629,17 @@ class MobileManipulator:
         """``Ṡ(q, ż)``, (5 + n, h): only the platform rows depend on ``φ``, ``φ̇ = ω``."""
         q, dz = self._check_q(q), self._check_dz(dz)
         c, s = np.cos(q[2]), np.sin(q[2])
-        B = self._B
-        w = B[2] @ dz[:2]
+        B, nb = self._B, self.n_base
+        w = B[2] @ dz[:nb]
         Sd = np.zeros((self.nq, self.h))
-        Sd[0, :2] = w * (-s * B[0] - c * B[1])
-        Sd[1, :2] = w * (c * B[0] - s * B[1])
+        Sd[0, :nb] = w * (-s * B[0] - c * B[1])
+        Sd[1, :nb] = w * (c * B[0] - s * B[1])
         return Sd
 
     def input_matrix(self) -> np.ndarray:
-        """``E`` of eq. 1, (5 + n, h): the wheel and arm torques act on their own coordinates."""
-        E = np.zeros((self.nq, self.h))
-        E[3:, :] = np.eye(self.h)
+        """``E`` of eq. 1, (nq, n_act): the wheel and arm torques act on their own coordinates."""
+        E = np.zeros((self.nq, self.n_act))
+        E[3:, :] = np.eye(self.n_act)
         return E
 
     # ------------------------------------------------------------------ dynamics
@@ -518,11 +660,11 @@ class MobileManipulator:
         of ``a`` (``a = S_pin z̈``). One C++ call: cheaper than CRBA + RNEA + a numpy solve.
         """
         tp = self._tau_pin
-        tp[self._iv] = tau
+        tp[self._iv_act] = tau
         a = pin.forwardDynamics(
             self.model, self._data, self._q_pin(q), self._S_pin @ dz, tp, self._A_pin, self._g0
         )
-        return a[self._iv]
+        return a[self._iz]
 
     # ------------------------------------------------------------------ unchecked fast path
     # The control loop's entry points: q and dz are trusted to be finite float arrays of the
@@ -621,7 +763,7 @@ class MobileManipulator:
         p = self._pv
         Tinv[p : p + 2, :2] = [[c, s], [-s, c]]
         Tinv[p + 2, 2] = 1.0
-        Tinv[self._iv, np.arange(3, self.nq)] = 1.0
+        Tinv[self._iv_act, np.arange(3, self.nq)] = 1.0
         dTinv_dq = np.zeros(m.nv)
         dTinv_dq[p : p + 2] = dq[2] * np.array([[-s, c], [-c, -s]]) @ dq[:2]
         qp = self._q_pin(q)
@@ -645,12 +787,12 @@ class MobileManipulator:
         Args:
             q: Configuration (5 + n,).
             dz: Feasible velocity (h,) [rad/s].
-            tau: Wheel and arm joint torques (h,) [N·m].
+            tau: Wheel and arm joint torques (n_act,) [N·m].
         """
         q, dz = self._check_q(q), self._check_dz(dz)
-        tau = as_vector(tau, self.h, "tau", "= [τ_R, τ_L, τ_1 … τ_n] [N·m]")
+        tau = self._check_torques(tau)
         M, CG = self._mass_bias(self._q_pin(q), self._S_pin @ dz)
-        return np.linalg.solve(M, tau - CG)
+        return np.linalg.solve(M, self.generalized_force(tau) - CG)
 
     def end_effector_position(self, q) -> np.ndarray:
         """End-effector (x, y) in the world plane, (2,) [m]."""

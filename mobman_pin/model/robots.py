@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import importlib.resources
+import math
 from pathlib import Path
 
 from ..errors import ModelError
@@ -18,6 +19,7 @@ __all__ = [
     "example_robot_data_share",
     "load_paper_robot",
     "load_tiago",
+    "load_tiago_pro",
     "paper_urdf_path",
     "planar_chain_robot",
 ]
@@ -108,6 +110,69 @@ def load_tiago(
     if locked_configuration:
         options["locked_configuration"] = {k: float(v) for k, v in locked_configuration.items()}
     robot.source = RobotSource.registry("tiago", options)
+    return robot
+
+
+#: TIAGo Pro's mecanum wheels (front/rear, left/right) → roller angle [rad]: the usual "X"
+#: arrangement (front-left and rear-right rollers at +45° from the axle, the others at −45°); the
+#: URDF has no rollers, this is the package's declaration.
+TIAGO_PRO_WHEELS = {
+    "wheel_front_left_joint": math.pi / 4,
+    "wheel_front_right_joint": -math.pi / 4,
+    "wheel_rear_left_joint": -math.pi / 4,
+    "wheel_rear_right_joint": math.pi / 4,
+}
+#: Where :func:`load_tiago_pro` locks the torso lift [m] (its range is 0-0.35 m).
+TIAGO_PRO_TORSO = 0.15
+TIAGO_PRO_ARMS = ("right", "left")
+
+
+def load_tiago_pro(
+    *,
+    arm: str = "right",
+    ee_frame: str | None = None,
+    locked_configuration: dict[str, float] | None = None,
+    load_geometry: bool = True,
+) -> MobileManipulator:
+    """TIAGo Pro (PAL Robotics) from example-robot-data: a holonomic omni base on four mecanum
+    wheels (:data:`TIAGO_PRO_WHEELS`) carrying one 7-joint arm (h = 3 + 7 = 10, 4 + 7 torques).
+
+    The torso lift is locked at :data:`TIAGO_PRO_TORSO` (0.15 m); the other arm, the head and both
+    grippers at their URDF zero, or at the values of ``locked_configuration`` (joint name → value
+    [m or rad]). ``q = [x, y, φ, θ_FL, θ_FR, θ_RL, θ_RR, θ_arm_1 … θ_arm_7]``, ``ż = [v_x, v_y, ω,
+    θ̇_arm_1 … θ̇_arm_7]``.
+
+    Args:
+        arm: ``"right"`` or ``"left"``: the arm that is controlled.
+        ee_frame: End-effector frame (default: that arm's ``arm_<side>_tool_link``).
+        locked_configuration: Values of locked joints that differ from the defaults.
+        load_geometry: Also load the meshes (for animation).
+    """
+    if arm not in TIAGO_PRO_ARMS:
+        raise ModelError(f"arm must be one of {TIAGO_PRO_ARMS}, got {arm!r}")
+    share = example_robot_data_share()
+    urdf = share / "example-robot-data" / "robots" / "tiago_pro_description" / "robots" / "tiago_pro.urdf"
+    locked = {"torso_lift_joint": TIAGO_PRO_TORSO, **dict(locked_configuration or {})}
+    robot = MobileManipulator.from_urdf(
+        urdf,
+        mecanum_wheels=TIAGO_PRO_WHEELS,
+        arm_joints=tuple(f"arm_{arm}_{i}_joint" for i in range(1, 8)),
+        ee_frame=ee_frame or f"arm_{arm}_tool_link",
+        locked_joints=locked,
+        lock_other_joints=True,
+        package_dirs=[share],
+        add_planar_root=True,
+        load_geometry=load_geometry,
+        name="TIAGo Pro",
+    )
+    options: dict = {}
+    if arm != "right":
+        options["arm"] = arm
+    if ee_frame is not None:
+        options["ee_frame"] = ee_frame
+    if locked_configuration:
+        options["locked_configuration"] = {k: float(v) for k, v in locked_configuration.items()}
+    robot.source = RobotSource.registry("tiago_pro", options)
     return robot
 
 

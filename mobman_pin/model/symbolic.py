@@ -175,6 +175,10 @@ class SymbolicRobot:
     """
 
     def __init__(self, robot: MobileManipulator, inertia: Any = None, *, outline: bool = False) -> None:
+        if robot.holonomic:
+            raise ModelError(
+                f"the fast engine models differential drives only; {robot.name!r} has mecanum wheels"
+            )
         self.robot = robot
         self.outline = bool(outline)
         self.h, self.nq, self.n_arm = robot.h, robot.nq, robot.n_arm
@@ -288,6 +292,13 @@ class SymbolicRobot:
         return R @ ca.DM(self._ee_R), p + R @ ca.DM(self._ee_p)
 
     # ---- the fast-path methods of MobileManipulator --------------------------------------------
+    @staticmethod
+    def allocate(tau):
+        """A differential drive's torques are its generalized forces: ``tau`` itself."""
+        return tau
+
+    generalized_force = allocate
+
     def S(self, q):
         """``S(q)`` of eq. 3 (5 + n, h)."""
         c, s = ca.cos(q[2]), ca.sin(q[2])

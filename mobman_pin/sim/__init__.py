@@ -6,7 +6,7 @@ from .assembly import PARTS, build_controller, initial_state, scenario_robot, to
 from .configs import ControlConfig, FuzzyConfig, LimitsConfig, PlantConfig, PlantKind, RobotConfig
 from .engine import ENGINES, Engine, EngineFallbackWarning
 from .plant import IdealPlant, Plant, rk4_step
-from .presets import paper_scenario, tiago_scenario
+from .presets import paper_scenario, tiago_pro_scenario, tiago_scenario
 from .result import SimulationResult
 from .scenario import FLAT_FIELDS, Scenario, field_names
 from .simulate import make_plant, simulate
@@ -35,6 +35,7 @@ __all__ = [
     "rk4_step",
     "scenario_robot",
     "simulate",
+    "tiago_pro_scenario",
     "tiago_scenario",
     "torque_limits",
 ]

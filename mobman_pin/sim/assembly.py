@@ -7,6 +7,7 @@ from the config it needs and passed to :class:`~mobman_pin.control.controller.Co
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -15,12 +16,14 @@ from ..control.backstepping import BacksteppingController
 from ..control.constraint_stack import JointPositionLimit, JointVelocityLimit
 from ..control.controller import Controller
 from ..control.fuzzy import FuzzyTaskController
-from ..control.limits import LimitMechanism, TractionConstraint, make_limiter
+from ..control.holonomic import HolonomicController
+from ..control.limits import LimitMechanism, make_limiter
 from ..control.observer import DisturbanceObserver
 from ..control.self_collision import self_collision_limit
 from ..control.task_space import PrioritizedLaw
+from ..control.traction import MecanumTractionConstraint, TractionConstraint
+from ..control.traction import traction_constraint as _traction
 from ..errors import ConfigError
-from ..model.ground import GroundModel
 from ..model.registry import default_arm, load_robot
 from ..model.robot import MobileManipulator
 from ..model.source import SourceKind
@@ -106,7 +109,8 @@ def plant_robot(scenario: Scenario, robot: MobileManipulator | None = None) -> M
 
 
 def torque_limits(scenario: Scenario, robot: MobileManipulator | None = None) -> np.ndarray:
-    """The torque limits (h,) [N·m] of a run: the scenario's (one number or one per joint), or the URDF's.
+    """The torque limits (n_act,) [N·m] of a run: the scenario's (one number or one per actuated
+    joint), or the URDF's.
 
     Raises:
         ConfigError: If the scenario gives a number of limits other than one or h, or the URDF's
@@ -123,11 +127,11 @@ def torque_limits(scenario: Scenario, robot: MobileManipulator | None = None) ->
             )
         return lim
     if isinstance(given, float):
-        return np.full(robot.h, given)
-    if len(given) != robot.h:
+        return np.full(robot.n_act, given)
+    if len(given) != robot.n_act:
         raise ConfigError(
-            f"tau_limits must be one number or {robot.h} numbers (one per joint "
-            f"{list(robot.coordinate_names[3:])}), got {len(given)}"
+            f"tau_limits must be one number or {robot.n_act} numbers (one per joint "
+            f"{list(robot.actuator_names)}), got {len(given)}"
         )
     return np.array(given, dtype=float)
 
@@ -151,13 +155,13 @@ def initial_state(
             f"initial_arm must have {robot.n_arm} angles for the robot {robot.name!r} "
             f"(joints {list(robot.arm_joints)}), got {len(arm)}"
         )
-    q = np.concatenate([scenario.robot.initial_pose, [0.0, 0.0], arm])
+    q = np.concatenate([scenario.robot.initial_pose, np.zeros(robot.n_wheels), arm])
     return q, np.zeros(robot.h)
 
 
 def traction_constraint(
     scenario: Scenario, robot: MobileManipulator | None = None
-) -> TractionConstraint | None:
+) -> TractionConstraint | MecanumTractionConstraint | None:
     """The traction limits of a scenario on its robot (``None`` without ``traction_limit``).
 
     The lift-off margin ``N_min`` is ``traction_min_load`` × the robot's weight / its number of
@@ -166,11 +170,7 @@ def traction_constraint(
     lc = scenario.limits
     if lc.traction_limit is None:
         return None
-    ground = GroundModel(scenario_robot(scenario, robot))
-    n_supports = 2 + len(ground.supports)
-    return TractionConstraint(
-        ground, lc.traction_limit, lc.traction_min_load * ground.mass * 9.81 / n_supports
-    )
+    return _traction(scenario_robot(scenario, robot), lc.traction_limit, lc.traction_min_load)
 
 
 def constraint_stack(scenario: Scenario, robot: MobileManipulator | None = None) -> tuple:
@@ -186,13 +186,12 @@ def constraint_stack(scenario: Scenario, robot: MobileManipulator | None = None)
     if lc.position_limits:
         lower, upper = robot.position_limits
         if np.isfinite(lower).any() or np.isfinite(upper).any():
+            glim = robot.generalized_limits(torque_limits(scenario, robot))
             out.append(
-                JointPositionLimit(
-                    lower, upper, torque_limits(scenario, robot), scenario.dt, robot.coordinate_names[3:]
-                )
+                JointPositionLimit(lower, upper, glim, scenario.dt, robot.velocity_names, robot.q_index)
             )
     if lc.velocity_limits and np.isfinite(robot.velocity_limits).any():
-        out.append(JointVelocityLimit(robot.velocity_limits, scenario.dt))
+        out.append(JointVelocityLimit(robot.velocity_limits, scenario.dt, robot.joint_rate_map))
     if lc.self_collision is not False:
         limit = self_collision_limit(robot, lc.collision_margin, scenario.dt)
         if limit is None and lc.self_collision:
@@ -215,6 +214,19 @@ def _check_task(scenario: Scenario, robot: MobileManipulator) -> None:
         raise ConfigError(
             f"the task has {m} dimensions but {robot.name!r} can move its end effector in {rank} of them "
             "at the start (the task Jacobian's rank); a planar arm cannot follow ee_z0 or ee_orientation"
+        )
+
+
+def _check_heading(scenario: Scenario, robot: MobileManipulator, parts: dict) -> None:
+    """ConfigError if the scenario asks a differential drive to hold a heading off its line."""
+    tr = scenario.trajectory
+    if robot.holonomic or tr.platform_heading is None or "platform_controller" in parts:
+        return
+    if abs(math.remainder(tr.platform_heading - tr.path_direction, 2 * math.pi)) > 1e-12:
+        raise ConfigError(
+            f"platform_heading={tr.platform_heading:g} rad differs from path_direction="
+            f"{tr.path_direction:g} rad: {robot.name!r} is a differential drive and cannot drive "
+            "sideways (leave platform_heading unset)"
         )
 
 
@@ -243,15 +255,24 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
     robot = scenario_robot(scenario, robot)
     lim = torque_limits(scenario, robot)
     _check_task(scenario, robot)
+    _check_heading(scenario, robot, parts)
     c, lc = scenario.control, scenario.limits
     defaults = {
         "reference": lambda: scenario.trajectory,
         "task_controller": lambda: FuzzyTaskController(
             scenario.fuzzy.scaling, m=scenario.trajectory.task_dim, resolution=scenario.fuzzy.resolution
         ),
-        "platform_controller": lambda: BacksteppingController(robot.geometry, scenario.platform),
+        "platform_controller": lambda: (
+            HolonomicController(scenario.holonomic)
+            if robot.holonomic
+            else BacksteppingController(robot.geometry, scenario.platform)
+        ),
         "law": lambda: PrioritizedLaw(
-            c.law, c.weighting, lim, jbar_dot=c.jbar_dot, damping_threshold=c.damping_threshold
+            c.law,
+            c.weighting,
+            robot.generalized_limits(lim),
+            jbar_dot=c.jbar_dot,
+            damping_threshold=c.damping_threshold,
         ),
         "limiter": lambda: make_limiter(
             lc.mechanism,
@@ -259,9 +280,10 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
             weighting=c.weighting,
             fallback=lc.fallback,
             qp_solver=lc.qp_solver,
-            joint_names=robot.coordinate_names[3:],
+            joint_names=robot.actuator_names,
             traction=traction_constraint(scenario, robot),
             limits=constraint_stack(scenario, robot),
+            actuation=robot.actuation if robot.holonomic else None,
         ),
         "observer": lambda: (
             None if c.disturbance_observer is None else DisturbanceObserver(c.disturbance_observer)

@@ -299,6 +299,7 @@ class PlantConfig(Settings):
         cone: MuJoCo's friction cone (:class:`FrictionCone`; pyramidal cones tip the robot over
             within 1 ms at μ = 100).
         timeconst: Time constant of the contacts [s] (:data:`CONTACT_TIMECONST`).
+        rollers: Rollers on each mecanum wheel of the MuJoCo model (:mod:`mobman_pin.sim.mjcf`).
         payload: What the plant carries at the end effector [kg]; ``None``: the robot's
             ``payload`` (what the controller is told).
         mass_scale: Factor on every link's mass and inertia of the plant's model (the payload
@@ -378,4 +379,7 @@ class PlantConfig(Settings):
     )
     timeconst: float = setting(
         CONTACT_TIMECONST, "mujoco_timeconst", Positive("s"), "time constant of the contacts", only=_MUJOCO
+    )
+    rollers: int = setting(
+        16, "mujoco_rollers", Integer(4, 64), "rollers on each mecanum wheel (MuJoCo plant)", only=_MUJOCO
     )

@@ -14,6 +14,13 @@ Contact geometry (the known remedies for wheels that bounce and chatter on hard 
   :data:`TYRE_WIDTH` wide, about the wheel's spin axis, which touches with two rim points that
   scrub when the base turns; sliding friction ``ground_friction``, no torsional or rolling
   friction (``condim=3``);
+- **mecanum wheels** (a holonomic base): ``mujoco_rollers`` passive rollers on each wheel's rim,
+  each a body on a frictionless hinge with a sphere of half the wheel's radius, its centre half a
+  radius from the axle, its axis at the wheel's roller angle from the axle when it is the one
+  below it — so the lowest point of the rim is where the ideal model's contact is, the rim
+  dips by ``r/2 (1 − cos(π/N))`` between two rollers (0.7 mm at N = 16 on TIAGo Pro) and the
+  roller angle seen at the floor varies by ``tan γ cos(π/N)``; the rollers carry
+  :data:`ROLLER_MASS_SHARE` of the wheel's mass (the hub the rest), the ideal model none;
 - every hinge gets the Pinocchio model's ``armature`` (a wheel's drive inertia,
   :meth:`~mobman_pin.model.robot.MobileManipulator.with_wheel_armature`);
 - **supports**: every collision sphere on the chassis near the ground (casters, tip-stops),
@@ -57,6 +64,10 @@ __all__ = ["CONTACT_TIMECONST", "MjcfModel", "MjcfOptions", "mjcf_of"]
 TYRE_WIDTH = 0.025
 #: Collision spheres on the chassis whose lowest point is below this height [m] become supports.
 _SUPPORT_HEIGHT = 0.02
+#: The share of a mecanum wheel's mass its rollers carry in the MuJoCo model.
+ROLLER_MASS_SHARE = 0.1
+#: A roller's armature [kg·m²] (MuJoCo's stability with tiny rollers; they spin free otherwise).
+ROLLER_ARMATURE = 1e-5
 
 
 class MjcfModel(NamedTuple):
@@ -65,8 +76,8 @@ class MjcfModel(NamedTuple):
     Attributes:
         xml: The MJCF document.
         root: Name of the free-floating chassis body.
-        joints: Hinge names in the order of ``ż`` (wheels, then arm joints).
-        tyres: Geom names of the right and left tyres.
+        joints: Motor hinge names in the order of the torques (wheels, then arm joints).
+        tyres: Geom names of the tyres (right and left; a mecanum wheel's rollers, wheel by wheel).
         supports: Geom names of the passive supports (casters, tip-stops).
         self_pairs: The arm–body geom pairs that collide (the self-collision limit's pairs).
     """
@@ -74,9 +85,11 @@ class MjcfModel(NamedTuple):
     xml: str
     root: str
     joints: tuple[str, ...]
-    tyres: tuple[str, str]
+    tyres: tuple[str, ...]
     supports: tuple[str, ...]
     self_pairs: tuple[tuple[str, str], ...] = ()
+    #: The wheel (index in ``robot.wheel_joints``) each tyre geom belongs to.
+    tyre_wheel: tuple[int, ...] = (0, 1)
 
 
 def _v(a) -> str:
@@ -133,7 +146,6 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
     m = robot.model
     axes = _axes(m)
     planar = next(j for j in range(1, m.njoints) if m.joints[j].shortname() == "JointModelPlanar")
-    wheels = {m.getJointId(robot.right_wheel): "right", m.getJointId(robot.left_wheel): "left"}
     r = robot.geometry.r
     children: dict[int, list[int]] = {}
     for j in range(1, m.njoints):
@@ -141,6 +153,13 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
     solref = f'solref="{timeconst:.17g} 1" solimp="0.9 0.95 0.001"'
     supports: list[str] = []
     geoms_of: dict[int, list[str]] = {}
+    inner: dict[int, list[str]] = {}  # bodies inside a joint's body (a mecanum wheel's rollers)
+    if robot.holonomic:
+        tyres, tyre_wheel = _rollers(robot, axes, o.rollers, ground_friction, solref, inner)
+        wheels: dict[int, str] = {}
+    else:
+        wheels = {m.getJointId(robot.right_wheel): "right", m.getJointId(robot.left_wheel): "left"}
+        tyres, tyre_wheel = ("tyre_right", "tyre_left"), (0, 1)
     for j, side in wheels.items():
         shape = (
             f'type="sphere" size="{r:.17g}"'
@@ -179,10 +198,10 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
             )
         names = [f"hull_{k}_{b.name}" for k, b in enumerate(limit.bodies)]
         self_pairs = [(names[p.arm], names[p.body]) for p in limit.pairs]
-    lower, upper = robot.position_limits
+    lower, upper = robot.joint_ranges
     ranges = {
         m.getJointId(n): (lo, hi)
-        for n, lo, hi in zip(robot.coordinate_names[3:], lower, upper, strict=True)
+        for n, lo, hi in zip(robot.actuator_names, lower, upper, strict=True)
         if np.isfinite(lo) and np.isfinite(hi)
     }
 
@@ -207,6 +226,9 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
                 f"{limited}/>"
             )
         inertia = m.inertias[j]
+        if j in inner:  # the rollers carry part of the wheel
+            hub = (1 - ROLLER_MASS_SHARE) * inertia.toDynamicParameters()
+            inertia = pin.Inertia.FromDynamicParameters(hub)
         mass = max(float(inertia.mass), 1e-9)
         i3 = inertia.inertia
         full = [i3[0, 0], i3[1, 1], i3[2, 2], i3[0, 1], i3[0, 2], i3[1, 2]]
@@ -214,13 +236,13 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
             f'{pad}  <inertial pos="{_v(inertia.lever)}" mass="{mass:.17g}" fullinertia="{_v(full)}"/>'
         )
         lines.extend(f"{pad}  {g}" for g in geoms_of.get(j, []))
+        lines.extend(f"{pad}  {g}" for g in inner.get(j, []))
         for c in children.get(j, []):
             body(c, depth + 1)
         lines.append(f"{pad}</body>")
 
     body(planar, 2)
-    order = [robot.right_wheel, robot.left_wheel, *robot.arm_joints]
-    joints = tuple(order)
+    joints = tuple(robot.actuator_names)
     motors = "\n".join(f'    <motor name="{n}" joint="{n}" gear="1"/>' for n in joints)
     pairs = "\n".join(
         f'    <pair geom1={quoteattr(a)} geom2={quoteattr(b)} condim="1" {solref}/>' for a, b in self_pairs
@@ -243,5 +265,44 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
 </mujoco>
 """
     return MjcfModel(
-        xml, m.names[planar], joints, ("tyre_right", "tyre_left"), tuple(supports), tuple(self_pairs)
+        xml, m.names[planar], joints, tuple(tyres), tuple(supports), tuple(self_pairs), tuple(tyre_wheel)
     )
+
+
+def _rollers(robot, axes, n: int, friction: float, solref: str, inner: dict) -> tuple[list, list]:
+    """The rollers of each mecanum wheel (module docstring) as bodies in ``inner``; the names of
+    their geoms and the wheel of each."""
+    m = robot.model
+    data = m.createData()
+    pin.forwardKinematics(m, data, pin.neutral(m))
+    root = next(j for j in range(1, m.njoints) if m.joints[j].shortname() == "JointModelPlanar")
+    tyres, owner = [], []
+    for k, (name, wheel) in enumerate(zip(robot.wheel_joints, robot.geometry.wheels, strict=True)):
+        j = m.getJointId(name)
+        R = data.oMi[root].actInv(data.oMi[j]).rotation  # wheel frame → platform frame
+        u = axes[j]
+        down = R.T @ np.array([0.0, 0.0, -1.0])
+        g = wheel.roller_angle
+        a = R.T @ np.array([-np.sin(g), np.cos(g), 0.0])  # the roller axis below the axle
+        rho = 0.5 * wheel.r
+        mass = ROLLER_MASS_SHARE * float(m.inertias[j].mass) / n
+        inertia = max(0.4 * mass * rho * rho, 1e-9)
+        for i in range(n):
+            turn = pin.exp3(u * (2.0 * np.pi * i / n))
+            geom = f"roller_{k}_{i}"
+            tyres.append(geom)
+            owner.append(k)
+            inner.setdefault(j, []).extend(
+                [
+                    f'<body name="{name}_roller_{i}" pos="{_v((wheel.r - rho) * (turn @ down))}">',
+                    f'  <joint name="{name}_roller_{i}" type="hinge" axis="{_v(turn @ a)}" damping="0" '
+                    f'armature="{ROLLER_ARMATURE:.17g}"/>',
+                    f'  <inertial pos="0 0 0" mass="{max(mass, 1e-9):.17g}" '
+                    f'diaginertia="{_v([inertia] * 3)}"/>',
+                    f'  <geom name="{geom}" type="sphere" size="{rho:.17g}" condim="3" '
+                    f'friction="{friction:.17g} 0 0" {solref} contype="2" conaffinity="1" '
+                    'rgba="0.1 0.1 0.1 1"/>',
+                    "</body>",
+                ]
+            )
+    return tyres, owner

@@ -89,6 +89,9 @@ class MujocoPlant:
         self._vadr = np.array([int(m.joint(n).dofadr[0]) for n in self.spec.joints])
         self._act = np.array([m.actuator(n).id for n in self.spec.joints])
         self._tyres = [m.geom(n).id for n in self.spec.tyres]
+        self._tyre_wheel = dict(zip(self._tyres, self.spec.tyre_wheel, strict=True))
+        self._holonomic = robot.holonomic
+        self._arm_v = self._vadr[robot.n_wheels :]
         self._supports = [m.geom(n).id for n in self.spec.supports]
         self._floor = m.geom("floor").id
         self._self_geoms = {frozenset((m.geom(a).id, m.geom(b).id)) for a, b in self.spec.self_pairs}
@@ -108,8 +111,18 @@ class MujocoPlant:
         q = self._q
         q[0], q[1], q[2] = x, y, self._yaw
         q[3:] = d.qpos[self._qadr]
-        self._dz = d.qvel[self._vadr].copy()
         self._body_velocity = d.qvel[v : v + 6].copy()
+        if self._holonomic:  # ż's base entries: the chassis twist in its heading frame
+            self._dz = np.concatenate([self._planar_twist(), d.qvel[self._arm_v]])
+        else:
+            self._dz = d.qvel[self._vadr].copy()
+
+    def _planar_twist(self) -> np.ndarray:
+        """``[v_x, v_y, ω]`` of the chassis: its linear velocity in the heading frame and its yaw rate."""
+        vw, w = self._body_velocity[:3], self._body_velocity[3:]
+        c, s = math.cos(self._yaw), math.sin(self._yaw)
+        xmat = self.data.xmat[self.model.body(self.spec.root).id].reshape(3, 3)
+        return np.array([c * vw[0] + s * vw[1], -s * vw[0] + c * vw[1], float((xmat @ w)[2])])
 
     def reset(self, q: np.ndarray, dz: np.ndarray) -> None:
         """Place the robot at ``q`` at rest, let it settle on its contacts, then start at ``(q, ż)``."""
@@ -134,7 +147,16 @@ class MujocoPlant:
         tilt = _quat_mul(_quat_z(-yaw), quat)
         mujoco.mj_resetData(m, d)
         self.place(q, z=z, tilt=tilt)
-        d.qvel[self._vadr] = np.asarray(dz, float)
+        dz = np.asarray(dz, float)
+        if self._holonomic:  # the chassis' twist, the wheels' rates that follow, the arm's
+            rates = self.robot.joint_rate_map @ dz
+            c, s = math.cos(float(q[2])), math.sin(float(q[2]))
+            v = self._root_v
+            d.qvel[v : v + 2] = c * dz[0] - s * dz[1], s * dz[0] + c * dz[1]
+            d.qvel[v + 5] = dz[2]  # body z ≈ world z (the settled tilt is small)
+            d.qvel[self._vadr] = rates
+        else:
+            d.qvel[self._vadr] = dz
         mujoco.mj_forward(m, d)
         self._yaw = float(q[2])
         self.time = 0.0
@@ -197,10 +219,10 @@ class MujocoPlant:
         return math.acos(max(-1.0, min(1.0, zz)))
 
     def _contact_forces(self) -> tuple[np.ndarray, np.ndarray]:
-        """World-frame forces of the floor on each tyre (2, 3) and each support (k, 3) [N]."""
+        """World-frame forces of the floor on each wheel (n_w, 3) and each support (k, 3) [N]."""
         mujoco = _mujoco()
         m, d = self.model, self.data
-        tyres, supports = np.zeros((2, 3)), np.zeros((len(self._supports), 3))
+        tyres, supports = np.zeros((self.robot.n_wheels, 3)), np.zeros((len(self._supports), 3))
         f6 = self._force
         for i in range(d.ncon):
             c = d.contact[i]
@@ -213,8 +235,8 @@ class MujocoPlant:
             f = frame.T @ f6[:3]  # the force geom1 exerts on geom2, world frame
             if other == c.geom1:
                 f = -f
-            if other in self._tyres:
-                tyres[self._tyres.index(other)] += f
+            if other in self._tyre_wheel:
+                tyres[self._tyre_wheel[other]] += f
             elif other in self._supports:
                 supports[self._supports.index(other)] += f
         return tyres, supports
@@ -222,10 +244,11 @@ class MujocoPlant:
     def diagnostics(self) -> dict[str, np.ndarray | float]:
         """What the ideal model hides, at the current state.
 
-        Keys: ``ground_forces`` (2, 3) — the floor's force on each tyre, ``[longitudinal,
+        Keys: ``ground_forces`` (n_w, 3) — the floor's force on each wheel, ``[longitudinal,
         lateral, normal]`` [N] in the platform frame; ``support_loads`` (k,) [N];
-        ``slip`` (3,) — ``[lateral slip of the axle, longitudinal slip right, left]`` [m/s],
-        the residual of the rolling constraints ``A_pin v``; ``tilt`` [rad]; ``lift_off`` (2,) —
+        ``slip`` — the residual of the rolling constraints: ``[lateral slip of the axle,
+        longitudinal slip right, left]`` [m/s] (differential drive), or each mecanum wheel's slip
+        along its roller axis (n_w,) [m/s]; ``tilt`` [rad]; ``lift_off`` (n_w,) —
         1.0 for a wheel without contact; ``self_contacts`` — the arm's contacts with base,
         torso and head.
         """
@@ -240,14 +263,20 @@ class MujocoPlant:
         xmat = d.xmat[self.model.body(self.spec.root).id].reshape(3, 3)
         vb = xmat.T @ vw
         g = self.robot.geometry
-        wr, wl = self._dz[0], self._dz[1]
-        slip = np.array(
-            [
-                vb[1] + w[2] * g.x_axle,
-                vb[0] - w[2] * g.y_right - g.s_right * g.r * wr,
-                vb[0] - w[2] * g.y_left - g.s_left * g.r * wl,
-            ]
-        )
+        if self._holonomic:  # along each roller axis: (W twist − θ̇) r sin γ
+            rates = d.qvel[self._vadr[: self.robot.n_wheels]]
+            want = g.wheel_rate_map() @ np.array([vb[0], vb[1], w[2]])
+            sr = np.array([x.r * math.sin(x.roller_angle) for x in g.wheels])
+            slip = (want - rates) * sr
+        else:
+            wr, wl = self._dz[0], self._dz[1]
+            slip = np.array(
+                [
+                    vb[1] + w[2] * g.x_axle,
+                    vb[0] - w[2] * g.y_right - g.s_right * g.r * wr,
+                    vb[0] - w[2] * g.y_left - g.s_left * g.r * wl,
+                ]
+            )
         return {
             "ground_forces": wheels,
             "support_loads": supports[:, 2].copy(),

@@ -42,7 +42,7 @@ class Plant(Protocol):
         ...
 
     def step(self, tau: np.ndarray, dt: float) -> None:
-        """Advance by ``dt`` [s] under the torques ``tau`` (h,) [N·m], held constant."""
+        """Advance by ``dt`` [s] under the torques ``tau`` (n_act,) [N·m], held constant."""
         ...
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -108,7 +108,7 @@ class IdealPlant:
     def step(self, tau: np.ndarray, dt: float) -> None:
         """``substeps`` RK4 steps of ``dt / substeps`` [s] under ``tau`` [N·m]."""
         M, CG = self.robot.mass_and_bias(self._q, self._dz)
-        self.step_predicted(tau, dt, np.linalg.inv(M) @ (tau - CG))
+        self.step_predicted(tau, dt, np.linalg.inv(M) @ (self.robot.generalized_force(tau) - CG))
 
     def step_predicted(self, tau: np.ndarray, dt: float, ddz: np.ndarray) -> None:
         """:meth:`step` with the first stage's ``z̈ = M⁻¹ (τ − C − G)`` at the current state given

@@ -9,18 +9,23 @@ from typing import Any
 
 from ..control.fuzzy import FuzzyScaling
 from ..control.redundancy import Weighting
+from ..model.registry import TIAGO_PRO_TABLE_ARM
 from ..validation import as_bool
 from .configs import PAPER_FUZZY_SCALING
 from .scenario import Scenario, check_names
 
 __all__ = [
     "PAPER_FUZZY_SCALING",
+    "ROBOT_SCENARIOS",
     "TIAGO_FUZZY_SCALING",
     "TIAGO_HAND_ORIENTATION",
     "TIAGO_HAND_START",
+    "TIAGO_PRO_HAND_START",
+    "TIAGO_PRO_SCENARIO",
     "TIAGO_SCENARIO",
     "TIAGO_TABLE_ARM",
     "paper_scenario",
+    "tiago_pro_scenario",
     "tiago_scenario",
 ]
 
@@ -107,3 +112,58 @@ def tiago_scenario(
     if as_bool(orientation, "orientation"):
         base["ee_orientation"] = TIAGO_HAND_ORIENTATION
     return Scenario().replace(weighting=weighting, **{**base, **overrides})
+
+
+#: TIAGo Pro's hand at the start of :func:`tiago_pro_scenario`, in the base frame [m]: with
+#: :data:`~mobman_pin.model.registry.TIAGO_PRO_TABLE_ARM` and the torso at 0.15 m (tests/test_mecanum.py).
+TIAGO_PRO_HAND_START = (0.6, -0.3, 0.75)
+
+TIAGO_PRO_SCENARIO: dict[str, Any] = {
+    "robot": "tiago_pro",
+    "duration": 10.0,
+    "initial_pose": (0.0, 0.0, 0.0),
+    "initial_arm": TIAGO_PRO_TABLE_ARM,
+    "path_direction": math.pi / 2,
+    "platform_heading": 0.0,
+    "platform_speed": 0.1,
+    "platform_y": 0.0,
+    "ee_x0": TIAGO_PRO_HAND_START[0],
+    "ee_speed": 0.1,
+    "ee_y0": TIAGO_PRO_HAND_START[1],
+    "ee_amplitude": 0.1,
+    "ee_omega": 2.0 * math.pi / 8.0,
+    "ee_z0": TIAGO_PRO_HAND_START[2],
+    "ee_z_amplitude": 0.1,
+    "ee_z_omega": 2.0 * math.pi / 5.0,
+    "fuzzy_e_max": TIAGO_FUZZY_SCALING.e_max,
+    "fuzzy_de_max": TIAGO_FUZZY_SCALING.de_max,
+    "fuzzy_u_max": TIAGO_FUZZY_SCALING.u_max,
+    "arm_damping": 2.0,
+    "disturbance_observer": TIAGO_OBSERVER_BANDWIDTH,
+}
+"""Every parameter of :func:`tiago_pro_scenario` that differs from the paper scenario's, by flat name."""
+
+
+def tiago_pro_scenario(weighting: Weighting | str = "inertia", **overrides: Any) -> Scenario:
+    """TIAGo Pro driving **sideways**: its mecanum base moves 1 m along its own y axis in 10 s
+    (0.1 m/s, heading held at 0), while the hand, at table height 0.6 m ahead of the base and
+    0.3 m to its right, moves along with it, sweeps ±0.1 m towards and away from the base (period
+    8 s) and ±0.1 m up and down (period 5 s): ``x_d = 0.6 − 0.1 sin(2π t/8)``,
+    ``y_d = −0.3 + 0.1 t``, ``z_d = 0.75 + 0.1 sin(2π t/5)`` [m].
+
+    The platform controller is the holonomic one (:class:`~mobman_pin.control.holonomic.
+    HolonomicController`); the torque limits are the URDF's (6 N·m on each wheel, 43 … 26 N·m on
+    the arm); the fuzzy scalings, the arm's damping and the disturbance observer are TIAGo's
+    (:func:`tiago_scenario`). All choices of this package. The run uses the reference engine (the
+    fast engine's model is a differential drive's).
+
+    Args:
+        weighting: The weighting of eq. 13.
+        **overrides: Any flat name (:data:`FLAT_FIELDS`), as for :func:`paper_scenario`.
+    """
+    check_names(overrides)
+    return Scenario().replace(weighting=weighting, **{**TIAGO_PRO_SCENARIO, **overrides})
+
+
+#: A registered robot's own scenario (the CLI's ``--robot`` starts from it; other robots: the paper's).
+ROBOT_SCENARIOS = {"tiago": tiago_scenario, "tiago_pro": tiago_pro_scenario}

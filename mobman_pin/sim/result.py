@@ -121,7 +121,14 @@ class SimulationResult:
         """
         if "ground_forces" in self.diagnostics:
             return self.diagnostics["ground_forces"]
-        model = GroundModel(self.resolve_robot())
+        robot = self.resolve_robot()
+        if robot.holonomic:
+            from ..model.mecanum_ground import MecanumGroundModel
+
+            mecanum = MecanumGroundModel(robot)
+            steps = zip(self.q, self.dz, self.tau, strict=True)
+            return np.array([mecanum.forces(q, dz, t).wheels for q, dz, t in steps])
+        model = GroundModel(robot)
         if self.floor_wrench is not None:
             return model.wheel_forces(self.floor_wrench)
         out = np.empty((self.t.size, 2, 3))
@@ -141,17 +148,17 @@ class SimulationResult:
         return ratio.max(axis=1)
 
     @functools.cached_property
-    def _joint_limits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The robot's URDF ranges and velocity limits, resolved once (a loaded result builds its
-        robot again for them)."""
+    def _joint_limits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """The robot's URDF ranges and velocity limits of its actuated joints and their rates'
+        map from ``ż``, resolved once (a loaded result builds its robot again for them)."""
         robot = self.resolve_robot()
-        return (*robot.position_limits, robot.velocity_limits)
+        return (*robot.joint_ranges, robot.velocity_limits, robot.joint_rate_map)
 
     @property
     def position_violation(self) -> np.ndarray:
-        """How far each joint is outside its URDF range (N, h) [rad or m]; 0 inside it and for
-        joints without one."""
-        lower, upper, _ = self._joint_limits
+        """How far each actuated joint is outside its URDF range (N, n_act) [rad or m]; 0 inside
+        it and for joints without one."""
+        lower, upper, _, _ = self._joint_limits
         z = self.q[:, 3:]
         with np.errstate(invalid="ignore"):
             out = np.maximum(np.maximum(z - upper, lower - z), 0.0)
@@ -159,8 +166,11 @@ class SimulationResult:
 
     @property
     def velocity_ratio(self) -> np.ndarray:
-        """``|ż_k| / v^lim_k`` (N, h) of the URDF's velocity limits (0 for joints without one)."""
-        return np.abs(self.dz) / self._joint_limits[2]
+        """``|v_k| / v^lim_k`` (N, n_act) of the actuated joints' rates (``ż``, or the wheel rates
+        a holonomic base's twist gives) and the URDF's velocity limits (0 for joints without one)."""
+        _, _, vlim, rate_map = self._joint_limits
+        rates = self.dz if rate_map is None else self.dz @ rate_map.T
+        return np.abs(rates) / vlim
 
     @functools.cached_property
     def self_distance(self) -> np.ndarray:
@@ -405,16 +415,17 @@ def _check_arrays(a: dict[str, np.ndarray], scenario: Scenario, where: str) -> N
         raise bad(f"it holds {n} steps, its scenario has {scenario.n_steps + 1}")
     lim = a["tau_limits"]
     if lim.ndim != 1 or lim.size < 3:
-        raise bad(f"tau_limits must be a vector of h ≥ 3 limits, has shape {lim.shape}")
-    h = lim.size
+        raise bad(f"tau_limits must be a vector of n_act ≥ 3 limits, has shape {lim.shape}")
+    n_act = lim.size  # the actuated joints; ż has h ≤ n_act entries (fewer on an over-actuated base)
+    h = a["dz"].shape[1] if a["dz"].ndim == 2 and 3 <= a["dz"].shape[1] <= n_act else n_act
     m = a["ee"].shape[1] if a["ee"].ndim == 2 else -1
     if m < 1:
         raise bad(f"ee must be (N, m), has shape {a['ee'].shape}")
     shapes = {
-        "q": (n, h + 3),
+        "q": (n, n_act + 3),
         "dz": (n, h),
-        "tau": (n, h),
-        "tau_unlimited": (n, h),
+        "tau": (n, n_act),
+        "tau_unlimited": (n, n_act),
         "ee": (n, m),
         "ee_desired": (n, m),
         "ee_error": (n, m),
@@ -427,7 +438,10 @@ def _check_arrays(a: dict[str, np.ndarray], scenario: Scenario, where: str) -> N
     }
     for k, shape in shapes.items():
         if a[k].shape != shape:
-            raise bad(f"{k} has shape {a[k].shape}, expected {shape} (N = {n} steps, h = {h}, m = {m})")
+            raise bad(
+                f"{k} has shape {a[k].shape}, expected {shape} (N = {n} steps, h = {h}, "
+                f"{n_act} torques, m = {m})"
+            )
     for k, v in a.items():
         if k != "limit_active" and not np.all(np.isfinite(v)):
             raise bad(f"{k} holds non-finite values")

@@ -8,6 +8,7 @@ field              config                                     what
 ``robot``          :class:`RobotConfig`                       registry name, payload, initial state
 ``trajectory``     :class:`~mobman_pin.control.trajectory.PaperTrajectory`   the reference of eq. 23
 ``platform``       :class:`~mobman_pin.control.backstepping.BacksteppingGains`  gains of eqs. 20, 22
+``holonomic``      :class:`~mobman_pin.control.holonomic.HolonomicGains`  a mecanum base's gains
 ``fuzzy``          :class:`FuzzyConfig`                       scalings and table resolution (Sec. 3.1)
 ``control``        :class:`ControlConfig`                     weighting (eq. 13), law, null space
 ``limits``         :class:`LimitsConfig`                      torque limits and the hard mechanism
@@ -34,6 +35,7 @@ from enum import Enum
 from typing import Any
 
 from ..control.backstepping import BacksteppingGains
+from ..control.holonomic import HolonomicGains
 from ..control.redundancy import Weighting
 from ..control.trajectory import PaperTrajectory
 from ..errors import ConfigError
@@ -59,6 +61,7 @@ _GROUPS: dict[str, type] = {
     "robot": RobotConfig,
     "trajectory": PaperTrajectory,
     "platform": BacksteppingGains,
+    "holonomic": HolonomicGains,
     "fuzzy": FuzzyConfig,
     "control": ControlConfig,
     "limits": LimitsConfig,
@@ -79,6 +82,8 @@ class Scenario(Settings):
         robot: :class:`RobotConfig`.
         trajectory: :class:`~mobman_pin.control.trajectory.PaperTrajectory` (eq. 23).
         platform: :class:`~mobman_pin.control.backstepping.BacksteppingGains` (eqs. 20, 22).
+        holonomic: :class:`~mobman_pin.control.holonomic.HolonomicGains` (a holonomic base's
+            platform controller).
         fuzzy: :class:`FuzzyConfig`.
         control: :class:`ControlConfig`.
         limits: :class:`LimitsConfig`.
@@ -90,6 +95,7 @@ class Scenario(Settings):
     robot: RobotConfig = field(default_factory=RobotConfig)
     trajectory: PaperTrajectory = field(default_factory=PaperTrajectory)
     platform: BacksteppingGains = field(default_factory=BacksteppingGains)
+    holonomic: HolonomicGains = field(default_factory=HolonomicGains)
     fuzzy: FuzzyConfig = field(default_factory=FuzzyConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
@@ -227,7 +233,7 @@ def _declared() -> tuple[dict[str, tuple[str | None, str]], dict[str, Setting]]:
     """Every setting of :class:`Scenario`, from the declarations of its configs' fields."""
     flat: dict[str, tuple[str | None, str]] = {}
     decl: dict[str, Setting] = {}
-    order = ("robot", "control", "limits", "trajectory", "platform", "fuzzy", "plant")
+    order = ("robot", "control", "limits", "trajectory", "platform", "holonomic", "fuzzy", "plant")
     groups: list[tuple[str | None, type]] = [(g, _GROUPS[g]) for g in order] + [(None, Scenario)]
     for group, config in groups:
         for attr, s in settings_of(config):

@@ -77,9 +77,10 @@ def _plant_state(plant: Plant, robot: MobileManipulator) -> tuple[np.ndarray, np
 class _Recorder:
     """Preallocated arrays of a run, filled step by step."""
 
-    def __init__(self, n: int, nq: int, h: int, m: int) -> None:
+    def __init__(self, n: int, nq: int, h: int, m: int, n_act: int | None = None) -> None:
+        n_act = h if n_act is None else n_act
         self.q, self.dz = np.empty((n, nq)), np.empty((n, h))
-        self.tau, self.tau_unlimited = np.empty((n, h)), np.empty((n, h))
+        self.tau, self.tau_unlimited = np.empty((n, n_act)), np.empty((n, n_act))
         self.ee, self.ee_error, self.u_T = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
         self.heading_error, self.damping, self.task_error = np.empty(n), np.empty(n), np.empty(n)
         self.limit_active = np.zeros(n, dtype=bool)
@@ -175,6 +176,13 @@ def simulate(
     controller.reset()
     ideal = plant is None and scenario.plant.kind is PlantKind.IDEAL
     loaded = None
+    if robot.holonomic and engine is Engine.FAST:
+        engine = Engine.REFERENCE  # the fast engine's model is a differential drive's (docs/tiago_pro.md)
+    elif robot.holonomic and engine is not Engine.REFERENCE:
+        raise ConfigError(
+            f"engine={engine.value!r} models differential drives only; {robot.name!r} has mecanum "
+            "wheels: use engine='reference' (or 'fast', which runs it)"
+        )
     if engine is not Engine.REFERENCE:
         try:
             loaded = load_program(
@@ -234,7 +242,7 @@ def simulate(
                 if not math.isfinite(float(tau.sum())):
                     raise SimulationError(f"the controller's torque became non-finite at t = {t:.4f} s")
                 if rec is None:
-                    rec = _Recorder(n, robot.nq, robot.h, len(out.ee))
+                    rec = _Recorder(n, robot.nq, robot.h, len(out.ee), robot.n_act)
                     rec.engine = Engine.REFERENCE.value if loaded is None else loaded.backend.value
                     if diagnose is not None:
                         rec.record_diagnostics(first_diag)

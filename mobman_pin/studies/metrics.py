@@ -66,7 +66,9 @@ def constraint_drift(result: SimulationResult, robot: MobileManipulator | None =
     dt = float(result.t[1] - result.t[0])
     dq = np.gradient(q, dt, axis=0, edge_order=2 if n >= 3 else 1)
     residual = np.einsum("nij,nj->ni", g.constraint_matrix(q[:, 2], robot.n_arm), dq)
-    invariant = q[:, 2] - q[:, 3:5] @ g.body_twist_map()[2]
+    # φ̇ from the wheel rates: B's third row (differential drive), W⁺'s (mecanum wheels)
+    row = np.linalg.pinv(g.wheel_rate_map())[2] if robot.holonomic else g.body_twist_map()[2]
+    invariant = q[:, 2] - q[:, 3 : 3 + robot.n_wheels] @ row
     return {
         "constraint_drift": float(np.linalg.norm(residual, axis=1).max()),
         "heading_drift": float(np.abs(invariant - invariant[0]).max()),

@@ -29,7 +29,7 @@ from ..control.redundancy import WEIGHTINGS
 from ..errors import InputError, SimulationError
 from ..files import atomic_write
 from ..sim.engine import Engine, default_engine
-from ..sim.presets import paper_scenario, tiago_scenario
+from ..sim.presets import paper_scenario, tiago_pro_scenario, tiago_scenario
 from ..sim.result import SimulationResult
 from ..sim.scenario import Scenario
 from ..sim.simulate import simulate
@@ -38,6 +38,7 @@ from ..version import __version__
 
 __all__ = [
     "GROUND_RUNS",
+    "TIAGO_PRO_RUNS",
     "TIAGO_TARGETS",
     "Run",
     "claims_table",
@@ -64,6 +65,16 @@ class Run:
 TIAGO_TARGETS: dict[str, dict] = {
     "out_of_reach": {"ee_amplitude": 2.0},  # ±2 m sideways: the arm cannot follow
     "inside_torso": {"ee_x0": 0.05, "ee_y0": 0.0},  # the hand asked into the torso
+}
+
+#: The TIAGo runs that get an animation (18 MB each with the meshes).
+ANIMATED_TIAGO_RUNS = ("tiago/inertia", "tiago_pro/inertia/qp")
+
+#: TIAGo Pro's sideways runs (docs/tiago_pro.md): label → overrides of ``tiago_pro_scenario("inertia")``.
+TIAGO_PRO_RUNS: dict[str, dict] = {
+    "tiago_pro/inertia/qp": {"limits": "qp"},
+    "tiago_pro/inertia/qp+traction0.1": {"limits": "qp", "traction_limit": 0.1},
+    "tiago_pro/inertia/qp/mujoco": {"limits": "qp", "plant": "mujoco"},
 }
 
 #: The runs of the section "On real ground": label → overrides of the inertia/eq17 scenario.
@@ -112,12 +123,14 @@ def default_runs(
     limits: Sequence[str] = ("scale", "qp"),
     ground: bool = True,
     tiago: bool = True,
+    tiago_pro: bool = True,
 ) -> list[Run]:
     """The runs of the reproduction: each weighting with eq. 17 and with the acceleration-resolved
     law, then the hard-limit mechanisms with the acceleration-resolved law, then (``tiago``)
     TIAGo's 3D scenario for each weighting without and with ``qp`` limits
     (:func:`~mobman_pin.sim.presets.tiago_scenario`), then (``ground``) the runs "on real ground"
-    (:data:`GROUND_RUNS`; the MuJoCo ones only where MuJoCo is installed)."""
+    (:data:`GROUND_RUNS`; the MuJoCo ones only where MuJoCo is installed), then (``tiago_pro``)
+    TIAGo Pro driving sideways (:data:`TIAGO_PRO_RUNS`)."""
     over = {} if duration is None else {"duration": duration}
     runs = [Run(f"{w}/eq17", paper_scenario(w, control_law="eq17", **over)) for w in WEIGHTINGS]
     runs += [
@@ -144,6 +157,10 @@ def default_runs(
         for label, kw in GROUND_RUNS.items():
             if kw.get("plant") != "mujoco" or has_mujoco:
                 runs.append(Run(label, paper_scenario("inertia", **kw, **over)))
+    if tiago_pro:
+        for label, kw in TIAGO_PRO_RUNS.items():
+            if kw.get("plant") != "mujoco" or mujoco_available():
+                runs.append(Run(label, tiago_pro_scenario("inertia", **kw, **over)))
     return runs
 
 
@@ -181,6 +198,8 @@ def run_metrics(res: SimulationResult) -> dict[str, float]:
     ee = np.linalg.norm(res.ee_error, axis=1)
     tail = res.t >= res.t[-1] - 2.0
     out["ee_max_error_last_2s"] = float(ee[tail].max())
+    out["platform_travel"] = float(np.linalg.norm(res.q[-1, :2] - res.q[0, :2]))
+    out["max_heading_error"] = float(np.abs(res.heading_error).max())
     d = res.diagnostics
     if "slip" in d:  # a plant that can slip
         out["max_slip"] = float(np.abs(d["slip"]).max())
@@ -279,6 +298,7 @@ def claims_table(
                 }
             )
     rows += _tiago_rows(metrics)
+    rows += _tiago_pro_rows(metrics)
     rows += _ground_rows(metrics, fmt)
     for label, m in metrics.items():
         if label.count("/") == 2 and not label.startswith("tiago/"):
@@ -332,6 +352,37 @@ def _tiago_rows(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
                     f"limit active {100 * m['limit_active_fraction']:.3g}% of steps{limits}"
                 ),
                 "verdict": verdict,
+            }
+        )
+    return rows
+
+
+def _tiago_pro_rows(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
+    """The rows of "TIAGo Pro, sideways" (issue 21): 0.9 m sideways or more, the heading within
+    0.01 rad, the hand within 5 mm (1 cm on MuJoCo) over the last second, every limit held."""
+    rows = []
+    for label, m in metrics.items():
+        if not label.startswith("tiago_pro/"):
+            continue
+        bound = 1e-2 if label.endswith("mujoco") else 5e-3
+        held = m["max_position_violation"] <= 1e-3 and m["max_torque_ratio"] <= 1.0 + 1e-9
+        ok = (
+            m["platform_travel"] >= 0.9
+            and m["max_heading_error"] <= 0.01
+            and m["ee_max_error_last_1s"] < bound
+        )
+        rows.append(
+            {
+                "claim": f"TIAGo Pro sideways — {label.removeprefix('tiago_pro/')} (this package)",
+                "paper": "—",
+                "measured": (
+                    f"base {m['platform_travel']:.3g} m sideways, heading within "
+                    f"{m['max_heading_error']:.2g} rad, max ‖e_ee‖ over the last 1 s "
+                    f"{m['ee_max_error_last_1s'] * 1e3:.2g} mm, max |τ|/τ_lim {m['max_torque_ratio']:.3g}, "
+                    f"joint-range excess {m['max_position_violation']:.2g} rad"
+                ),
+                "verdict": ("tracks" if ok else "does not track")
+                + ("; every limit holds" if held else "; a limit is broken"),
             }
         )
     return rows
@@ -460,7 +511,7 @@ def reproduce(
             from ..viz.figures import plot_result
 
             plot_result(res, folder, title=run.label)
-        if html and (not run.label.startswith("tiago/") or run.label == "tiago/inertia"):
+        if html and (not run.label.startswith("tiago") or run.label in ANIMATED_TIAGO_RUNS):
             from ..viz.html import animate_result
 
             key = res.robot_source.to_json() if res.robot_source is not None else ""

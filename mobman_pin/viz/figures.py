@@ -77,7 +77,7 @@ def _robot(result, robot: MobileManipulator | None) -> MobileManipulator | None:
 def _joint_labels(result, robot: MobileManipulator | None) -> list[str]:
     h = result.tau.shape[1]
     if robot is not None:
-        return list(robot.coordinate_names[3:])
+        return list(robot.actuator_names)
     return list(_JOINT_LABELS) if h == 4 else [rf"$\tau_{{{k}}}$" for k in range(h)]
 
 
@@ -90,8 +90,15 @@ def robot_outline(robot: MobileManipulator, q: np.ndarray) -> tuple[np.ndarray, 
     x, y, phi = q[:3]
     g = robot.geometry
     c, s = np.cos(phi), np.sin(phi)
-    half_l = max(1.5 * g.half_track, 0.1)
-    corners = np.array([[half_l, g.y_left], [-half_l, g.y_left], [-half_l, g.y_right], [half_l, g.y_right]])
+    if robot.holonomic:  # the wheels' rectangle
+        xs, ys = [w.x for w in g.wheels], [w.y for w in g.wheels]
+        (x0, x1), (y0, y1) = (min(xs), max(xs)), (min(ys), max(ys))
+        corners = np.array([[x1, y1], [x0, y1], [x0, y0], [x1, y0]])
+    else:
+        half_l = max(1.5 * g.half_track, 0.1)
+        corners = np.array(
+            [[half_l, g.y_left], [-half_l, g.y_left], [-half_l, g.y_right], [half_l, g.y_right]]
+        )
     corners = np.vstack([corners, corners[:1]])
     rect = np.column_stack(
         [x + c * corners[:, 0] - s * corners[:, 1], y + s * corners[:, 0] + c * corners[:, 1]]

@@ -30,9 +30,9 @@ def plot_limits(result: SimulationResult, path: str | os.PathLike, title: str = 
     from .figures import save_figure
 
     robot = result.resolve_robot()
-    lower, upper = robot.position_limits
+    lower, upper = robot.joint_ranges  # of q[3:], the actuated joints
     ranged = np.flatnonzero(np.isfinite(lower) & np.isfinite(upper))
-    names = robot.coordinate_names[3:]
+    names = robot.actuator_names
     t = result.t
     distance = result.self_distance
     has_distance = bool(np.isfinite(distance).any())

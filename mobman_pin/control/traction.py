@@ -1,0 +1,111 @@
+"""The floor's limits as rows of the constraint stack (:mod:`mobman_pin.control.constraint_stack`):
+the ideal model's ground forces, affine in the torques at a step, kept inside each wheel's friction
+cone and above a lift-off margin — :class:`TractionConstraint` for a differential drive (rows in
+``τ``), :class:`MecanumTractionConstraint` for a holonomic base (rows in the actuators' torques
+``T``: each mecanum wheel's floor force depends on its own torque)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..model.ground import GroundModel
+from ..model.mecanum_ground import MecanumGroundModel
+from .constraint_stack import Priority
+
+__all__ = ["MecanumTractionConstraint", "TractionConstraint", "traction_constraint"]
+
+
+class TractionConstraint:
+    """The floor's limits as linear inequalities on the torques: ``C τ ≤ d`` at one step.
+
+    With the ideal model's ground forces ``f = f0 + G τ`` (:meth:`GroundModel.affine`), the
+    friction cone of each wheel, linearised as the inscribed square pyramid, and a lift-off
+    margin on every support:
+
+    .. code-block:: text
+
+        |F_long,k| ≤ μ/√2 · N_k   (each wheel),       |F_y| ≤ μ/√2 · (N_R + N_L)   (the lateral
+        force, shared in proportion to the loads),    N_i ≥ N_min,i   (wheels and supports)
+
+    so that ``‖F_t,k‖ ≤ μ N_k`` holds for each wheel.
+
+    Args:
+        ground: The robot's :class:`~mobman_pin.model.ground.GroundModel`.
+        mu: The friction coefficient the controller may use (``traction_limit``).
+        min_load: ``N_min`` [N]: one number for every support, or one per support (2 + k).
+    """
+
+    name = "traction"
+    priority = Priority.TRACTION
+
+    def __init__(self, ground: GroundModel, mu: float, min_load: float | np.ndarray) -> None:
+        self.ground = ground
+        self.mu = float(mu)
+        n = ground.n_out
+        self.min_load = np.broadcast_to(np.asarray(min_load, dtype=float), (n - 3,)).copy()
+        m = self.mu / math.sqrt(2.0)
+        E = np.zeros((6 + n - 3, n))  # rows on f = [F_R, F_L, F_y, N_R, N_L, N_s…]
+        for k in (0, 1):  # wheel k: ±F_k − μ/√2 N_k ≤ 0
+            E[2 * k : 2 * k + 2, k] = (1.0, -1.0)
+            E[2 * k : 2 * k + 2, 3 + k] = -m
+        E[4, 2], E[4, 3], E[4, 4] = 1.0, -m, -m
+        E[5, 2], E[5, 3], E[5, 4] = -1.0, -m, -m
+        E[6:, 3:] = -np.eye(n - 3)
+        self._E = E
+        self._d = np.concatenate([np.zeros(6), -self.min_load])
+
+    def rows(self, step) -> tuple[np.ndarray, np.ndarray]:
+        """``(C, d)`` with ``C τ ≤ d`` at the step's state."""
+        f0, G = self.ground.affine(step.q, step.dz, step.M, step.CG, step.Minv)
+        return self._E @ G, self._d - self._E @ f0
+
+
+class MecanumTractionConstraint:
+    """The floor's limits of a holonomic base as rows in the actuators' torques, ``C T ≤ d``.
+
+    A mecanum wheel's floor force lies along its roller axis (:mod:`mobman_pin.model.mecanum_ground`),
+    so its friction cone is exact as two rows, no pyramid: ``±λ_k ≤ μ |sin γ_k| N_k``
+    (``‖F_k‖ = |λ_k| / |sin γ_k| ≤ μ N_k``), and ``N_i ≥ N_min,i`` on every wheel and support.
+
+    Args:
+        ground: The robot's :class:`~mobman_pin.model.mecanum_ground.MecanumGroundModel`.
+        mu: The friction coefficient the controller may use (``traction_limit``).
+        min_load: ``N_min`` [N]: one number, or one per wheel and support.
+    """
+
+    name = "traction"
+    priority = Priority.TRACTION
+    #: Its rows are in the actuators' torques ``T`` (the stack composes the others with ``Sᵀ E``).
+    in_actuators = True
+
+    def __init__(self, ground: MecanumGroundModel, mu: float, min_load: float | np.ndarray) -> None:
+        self.ground = ground
+        self.mu = float(mu)
+        nw, n = ground.n_wheels, ground.n_out
+        self.min_load = np.broadcast_to(np.asarray(min_load, dtype=float), (n - nw,)).copy()
+        E = np.zeros((2 * nw + n - nw, n))  # rows on f = [λ_1…λ_nw, N_1…N_nw, N_s…]
+        k = np.arange(nw)
+        E[2 * k, k], E[2 * k + 1, k] = 1.0, -1.0
+        E[2 * k, nw + k] = E[2 * k + 1, nw + k] = -self.mu * ground.roller_sines
+        E[2 * nw :, nw:] = -np.eye(n - nw)
+        self._E = E
+        self._d = np.concatenate([np.zeros(2 * nw), -self.min_load])
+
+    def rows(self, step) -> tuple[np.ndarray, np.ndarray]:
+        """``(C, d)`` with ``C T ≤ d`` at the step's state."""
+        f0, G = self.ground.affine(step.q, step.dz, step.M, step.CG, step.Minv)
+        return self._E @ G, self._d - self._E @ f0
+
+
+def traction_constraint(robot, mu: float, min_load_share: float):
+    """The floor's limits of ``robot`` with friction ``mu`` and the lift-off margin ``N_min`` =
+    ``min_load_share`` × the robot's weight / its number of supports (wheels and casters)."""
+    if robot.holonomic:
+        ground = MecanumGroundModel(robot)
+        n_supports = ground.n_wheels + len(ground.supports)
+        return MecanumTractionConstraint(ground, mu, min_load_share * ground.mass * 9.81 / n_supports)
+    ground = GroundModel(robot)
+    n_supports = 2 + len(ground.supports)
+    return TractionConstraint(ground, mu, min_load_share * ground.mass * 9.81 / n_supports)
