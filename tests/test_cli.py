@@ -146,6 +146,31 @@ def test_info(capsys):
     assert "h=4" in out and "r = 0.0508 m" in out and "b = 0.182 m" in out
 
 
+def test_info_and_simulate_a_mecanum_base(tmp_path, capsys):
+    assert main(["info", "--robot", "tiago_pro"]) == 0
+    out = capsys.readouterr().out
+    assert "v_x, v_y, omega, arm_right_1_joint" in out and "wheel_front_left_joint +45°" in out
+    folder = tmp_path / "pro"
+    code = main(
+        [
+            "simulate",
+            "--robot",
+            "tiago_pro",
+            "--duration",
+            "0.05",
+            "--limits",
+            "qp",
+            "--out",
+            str(folder),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    r = SimulationResult.load(folder / "result.npz")
+    assert r.tau.shape == (51, 11) and r.scenario.trajectory.platform_heading == 0.0  # tiago_pro_scenario's
+    assert (folder / "torques.png").exists() and (folder / "limits.png").exists()
+
+
 @pytest.mark.slow  # every run of the reproduction with its figures (~40 s)
 def test_reproduce_short(tmp_path, capsys):
     """The main job, shortened: every run, the claims table and the figures."""
