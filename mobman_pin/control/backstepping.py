@@ -37,7 +37,7 @@ from ..settings import Positive, Settings, setting
 from ..validation import qualified_name
 from .trajectory import PlatformReference
 
-__all__ = ["BacksteppingController", "BacksteppingGains", "PlatformCommand", "wrap_angle"]
+__all__ = ["BacksteppingController", "BacksteppingGains", "GainParameters", "PlatformCommand", "wrap_angle"]
 
 
 def wrap_angle(a: float) -> float:
@@ -91,7 +91,27 @@ class PlatformCommand(NamedTuple):
     w_c: float
 
 
-class BacksteppingController:
+class GainParameters:
+    """The fast engine's parameter protocol of a part whose numbers are its ``gains`` (a frozen
+    :class:`~mobman_pin.settings.Settings`): they are run-time parameters of the compiled step."""
+
+    gains: Settings
+
+    def parameters(self) -> dict[str, float]:
+        """The gains, by name: run-time parameters of the compiled step."""
+        return {f.name: getattr(self.gains, f.name) for f in fields(self.gains)}
+
+    def with_parameters(self, values: dict):
+        """A copy whose gains are ``values`` (e.g. CasADi symbols), without validation."""
+        new = copy.copy(self)
+        gains = copy.copy(self.gains)
+        for k, v in values.items():
+            object.__setattr__(gains, k, v)
+        new.gains = gains
+        return new
+
+
+class BacksteppingController(GainParameters):
     """The platform's tracking controller of eqs. 20-22 (the platform-controller protocol of
     :mod:`mobman_pin.control.parts`: ``command(pose, wheel_rates, ref) -> PlatformCommand``).
 
@@ -147,20 +167,6 @@ class BacksteppingController:
         return PlatformCommand(u, (e1, e2, e3), v_c, w_c)
 
     # ---- the fast engine's parameter protocol (docs/performance.md) ----------------------------
-    def parameters(self) -> dict[str, float]:
-        """The gains ``k1, k2, k3, K_pv, K_pw``: run-time parameters of the compiled step (the
-        wheel geometry is the robot's structure)."""
-        return {f.name: getattr(self.gains, f.name) for f in fields(self.gains)}
-
     def structure(self) -> tuple:
         """What the compiled step bakes in: the wheel geometry's map (the gains are parameters)."""
         return (qualified_name(self), self._vw, self._R)
-
-    def with_parameters(self, values: dict) -> BacksteppingController:
-        """A copy whose gains are ``values`` (e.g. CasADi symbols), without validation."""
-        new = copy.copy(self)
-        gains = copy.copy(self.gains)
-        for k, v in values.items():
-            object.__setattr__(gains, k, v)
-        new.gains = gains
-        return new

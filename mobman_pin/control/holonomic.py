@@ -16,15 +16,14 @@ The gains are this package's choices (:class:`HolonomicGains`).
 
 from __future__ import annotations
 
-import copy
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..ops import ops_of
 from ..settings import Positive, Settings, setting
 from ..validation import qualified_name
-from .backstepping import PlatformCommand, wrap_angle
+from .backstepping import GainParameters, PlatformCommand, wrap_angle
 from .trajectory import PlatformReference
 
 __all__ = ["HolonomicController", "HolonomicGains"]
@@ -47,7 +46,7 @@ class HolonomicGains(Settings):
     Kw: float = setting(10.0, "holonomic_Kw", Positive("1/s"), "angular-velocity loop gain (holonomic)")
 
 
-class HolonomicController:
+class HolonomicController(GainParameters):
     """The platform controller of a holonomic base (module docstring; the platform-controller
     protocol of :mod:`mobman_pin.control.parts`: ``command(pose, rates, ref) -> PlatformCommand``,
     with ``rates`` starting with the base's twist and ``u_wheels`` the twist's accelerations (3,)).
@@ -83,20 +82,7 @@ class HolonomicController:
 
     __call__ = command
 
-    # ---- the fast engine's parameter protocol (docs/performance.md) ----------------------------
-    def parameters(self) -> dict[str, float]:
-        """The gains: run-time parameters of a compiled step."""
-        return {f.name: getattr(self.gains, f.name) for f in fields(self.gains)}
-
+    # ---- the fast engine's parameter protocol (docs/performance.md): GainParameters -----------
     def structure(self) -> tuple:
         """What a compiled step bakes in: only the controller's kind (the gains are parameters)."""
         return (qualified_name(self),)
-
-    def with_parameters(self, values: dict) -> HolonomicController:
-        """A copy whose gains are ``values`` (e.g. CasADi symbols), without validation."""
-        new = copy.copy(self)
-        gains = copy.copy(self.gains)
-        for k, v in values.items():
-            object.__setattr__(gains, k, v)
-        new.gains = gains
-        return new

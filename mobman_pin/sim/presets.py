@@ -119,27 +119,15 @@ def tiago_scenario(
 TIAGO_PRO_HAND_START = (0.6, -0.3, 0.75)
 
 TIAGO_PRO_SCENARIO: dict[str, Any] = {
+    **TIAGO_SCENARIO,  # TIAGo's speeds, sweeps, fuzzy scalings, damping and observer
     "robot": "tiago_pro",
     "duration": 10.0,
-    "initial_pose": (0.0, 0.0, 0.0),
     "initial_arm": TIAGO_PRO_TABLE_ARM,
     "path_direction": math.pi / 2,
     "platform_heading": 0.0,
-    "platform_speed": 0.1,
-    "platform_y": 0.0,
     "ee_x0": TIAGO_PRO_HAND_START[0],
-    "ee_speed": 0.1,
     "ee_y0": TIAGO_PRO_HAND_START[1],
-    "ee_amplitude": 0.1,
-    "ee_omega": 2.0 * math.pi / 8.0,
     "ee_z0": TIAGO_PRO_HAND_START[2],
-    "ee_z_amplitude": 0.1,
-    "ee_z_omega": 2.0 * math.pi / 5.0,
-    "fuzzy_e_max": TIAGO_FUZZY_SCALING.e_max,
-    "fuzzy_de_max": TIAGO_FUZZY_SCALING.de_max,
-    "fuzzy_u_max": TIAGO_FUZZY_SCALING.u_max,
-    "arm_damping": 2.0,
-    "disturbance_observer": TIAGO_OBSERVER_BANDWIDTH,
 }
 """Every parameter of :func:`tiago_pro_scenario` that differs from the paper scenario's, by flat name."""
 

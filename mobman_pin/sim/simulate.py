@@ -175,6 +175,10 @@ def simulate(
         controller = build_controller(scenario, robot)
     controller.reset()
     ideal = plant is None and scenario.plant.kind is PlantKind.IDEAL
+    perturbed = scenario.plant.perturbed
+    # the whole loop as one function (the step, rolled), or command and plant with NumPy between
+    # them (a limiter, an observer, another plant, or a plant that is not the model)
+    rolled = ideal and exact and not perturbed and controller.limiter is None and controller.observer is None
     loaded = None
     if robot.holonomic and engine is Engine.FAST:
         engine = Engine.REFERENCE  # the fast engine's model is a differential drive's (docs/tiago_pro.md)
@@ -185,20 +189,14 @@ def simulate(
         )
     if engine is not Engine.REFERENCE:
         try:
-            loaded = load_program(
-                controller,
-                scenario.plant.substeps,
-                engine,
-                controller.limiter is not None or not ideal,
-            )
+            loaded = load_program(controller, scenario.plant.substeps, engine, not rolled)
         except UntraceableError as exc:
             if engine is not Engine.FAST:
                 raise
             fallback_warning(exc)
-    perturbed = scenario.plant.perturbed
     if loaded is not None:
         p = parameter_vector(loaded.program, controller, scenario.dt)
-        if ideal and exact and not perturbed and controller.limiter is None and controller.observer is None:
+        if rolled:
             return _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress)
         p_plant = p if exact else parameter_vector(loaded.program, controller, scenario.dt, plant_model)
         if ideal:

@@ -40,6 +40,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import weakref
 from pathlib import Path
 
 import casadi as ca
@@ -137,22 +138,50 @@ def find_compiler() -> list[str] | None:
     return None
 
 
+#: What the generated code is made from besides the functions (part of every library's key).
+CODEGEN = "cse"
+
+
+#: Each function's serialization's digest, by the function (serializing a large graph takes
+#: 0.1-0.4 s, and a first run asks for the key twice: is it cached, then compile it).
+_DIGESTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _digest(f: ca.Function) -> bytes:
+    try:
+        return _DIGESTS[f]
+    except (KeyError, TypeError):
+        d = hashlib.sha256(f.name().encode() + b"\0" + f.serialize().encode()).digest()
+        try:
+            _DIGESTS[f] = d
+        except TypeError:  # not weak-referenceable: not memoized
+            pass
+        return d
+
+
 def library_key(functions: list[ca.Function], compiler: list[str]) -> str:
     """The SHA-256 naming the library of ``functions`` built by ``compiler``."""
     h = hashlib.sha256()
     h.update(ca.__version__.encode())
-    h.update(" ".join([os.path.basename(compiler[0]), *compiler[1:], *CFLAGS]).encode())
+    h.update(" ".join([os.path.basename(compiler[0]), *compiler[1:], *CFLAGS, CODEGEN]).encode())
     for f in functions:
-        h.update(f.name().encode())
-        h.update(f.serialize().encode())
+        h.update(_digest(f))
     return h.hexdigest()[:32]
+
+
+def _optimized(f: ca.Function) -> ca.Function:
+    """``f`` with its common subexpressions eliminated (the same function, fewer nodes: the C the
+    code generator writes is smaller and faster; the VM's functions are built without it)."""
+    if not f.is_a("SXFunction"):
+        return f
+    return ca.Function(f.name(), f.sx_in(), f.call(f.sx_in()), {"cse": True})
 
 
 def _compile(functions: list[ca.Function], compiler: list[str], target: Path) -> None:
     with tempfile.TemporaryDirectory(prefix="mobman-cg-") as tmp:
         cg = ca.CodeGenerator("mobman_step.c", {"with_header": False})
         for f in functions:
-            cg.add(f)
+            cg.add(_optimized(f))
         cg.generate(tmp + os.sep)
         src = Path(tmp) / "mobman_step.c"
         partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")

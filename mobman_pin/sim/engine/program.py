@@ -18,7 +18,7 @@ with ``t = k·dt``, parameters ``p``):
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -91,8 +91,10 @@ class Layout:
         return out
 
 
-class Program(NamedTuple):
-    """The fast engine's functions for one controller structure.
+class Program:
+    """The fast engine's functions for one controller structure, each built the first time it is
+    asked for (a run needs ``step``, or ``command`` and ``plant``: the graph of the other is not
+    built, which halves the first run's trace).
 
     Attributes:
         step: ``x → (x⁺, row)`` (control and plant, no limiter).
@@ -103,20 +105,34 @@ class Program(NamedTuple):
             robot's root joint has a placement); ``step``'s row holds it too.
         params: The parameter layout (names and shapes).
         outputs: The layout of ``command``'s output.
-        row: The layout of ``step``'s row.
+        row: The layout of ``step``'s row (filled when ``step`` is built).
         nq, h, m: Sizes of ``q``, ``ż`` and the task.
     """
 
-    step: ca.Function
-    command: ca.Function
-    plant: ca.Function
-    ground: ca.Function | None
-    params: Layout
-    outputs: Layout
-    row: Layout
-    nq: int
-    h: int
-    m: int
+    #: The functions a program has, by name.
+    FUNCTIONS = ("step", "command", "plant", "ground")
+
+    def __init__(self, builders: dict, params: Layout, outputs: Layout, row: Layout, nq: int, h: int, m: int):
+        self._builders, self._built = builders, {}
+        self.params, self.outputs, self.row = params, outputs, row
+        self.nq, self.h, self.m = nq, h, m
+
+    def function(self, name: str) -> ca.Function | None:
+        """The function ``name`` (:data:`FUNCTIONS`), built now if it was not yet."""
+        if name not in self._built:
+            build = self._builders.get(name)
+            self._built[name] = None if build is None else build()
+        return self._built[name]
+
+    @property
+    def has_ground(self) -> bool:
+        """Whether the program has a ``ground`` function (without building it)."""
+        return self._builders.get("ground") is not None
+
+    step = property(lambda self: self.function("step"))
+    command = property(lambda self: self.function("command"))
+    plant = property(lambda self: self.function("plant"))
+    ground = property(lambda self: self.function("ground"))
 
 
 def _parameters(part: Any) -> dict[str, Any] | None:
@@ -259,25 +275,33 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
             qn, dzn = rk4_step(sym_robot, qn, dzn, tau, hstep, ddz0 if s == 0 else None)  # type: ignore[arg-type]
         return qn, dzn
 
-    qn, dzn = advance(li.tau, out.ddz)
     row = Layout()
-    row_items = {
-        "tau": li.tau,
-        "ee": out.ee,
-        "ee_error": out.ee_error,
-        "u_T": out.u_T,
-        "heading_error": out.platform_e[2],
-        "damping": out.damping,
-        "task_error": out.task_error,
-    }
     try:
-        row_items["floor_wrench"] = sym_robot.floor_wrench(q, dz, out.ddz)
+        sym_robot.floor_wrench(q, dz, out.ddz)
+        grounded = True
     except ModelError:
-        pass  # the ground forces are then computed from the recorded motion
-    opts = {"cse": True}
-    step = ca.Function(
-        "mobman_step", [x], [ca.densify(ca.vertcat(qn, dzn, k + 1.0, p)), _flat(row, row_items)], opts
-    )
+        grounded = False  # the ground forces are then computed from the recorded motion
+    # No common-subexpression elimination here: on these graphs it takes seconds per function
+    # (1.6 s for TIAGo's command, 55 669 → 50 490 nodes) and buys the VM ~10 %; the generated C
+    # gets it (compiler._optimized), where it runs in the background.
+    opts: dict = {}
+
+    def step() -> ca.Function:
+        qn, dzn = advance(li.tau, out.ddz)
+        row_items = {
+            "tau": li.tau,
+            "ee": out.ee,
+            "ee_error": out.ee_error,
+            "u_T": out.u_T,
+            "heading_error": out.platform_e[2],
+            "damping": out.damping,
+            "task_error": out.task_error,
+        }
+        if grounded:
+            row_items["floor_wrench"] = sym_robot.floor_wrench(q, dz, out.ddz)
+        state = ca.densify(ca.vertcat(qn, dzn, k + 1.0, p))
+        return ca.Function("mobman_step", [x], [state, _flat(row, row_items)], opts)
+
     outputs = Layout()
     cmd_items = {
         "tau": li.tau,
@@ -301,13 +325,22 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
     }
     command = ca.Function("mobman_command", [x], [_flat(outputs, cmd_items)], opts)
     tau_in, ddz_in = ca.SX.sym("tau", h), ca.SX.sym("ddz", h)
-    qp, dzp = advance(tau_in, ddz_in)
-    plant = ca.Function("mobman_plant", [x, tau_in, ddz_in], [ca.densify(ca.vertcat(qp, dzp))], opts)
-    ground = None
-    if "floor_wrench" in row_items:
+
+    def plant() -> ca.Function:
+        qp, dzp = advance(tau_in, ddz_in)
+        return ca.Function("mobman_plant", [x, tau_in, ddz_in], [ca.densify(ca.vertcat(qp, dzp))], opts)
+
+    def ground() -> ca.Function:
         W = sym_robot.floor_wrench(q, dz, sym_robot.constrained_acceleration(q, dz, tau_in))
-        ground = ca.Function("mobman_ground", [x, tau_in], [ca.densify(W)], opts)
-    return Program(step, command, plant, ground, params, outputs, row, nq, h, m)
+        return ca.Function("mobman_ground", [x, tau_in], [ca.densify(W)], opts)
+
+    builders = {
+        "step": step,
+        "command": lambda: command,
+        "plant": plant,
+        "ground": ground if grounded else None,
+    }
+    return Program(builders, params, outputs, row, nq, h, m)
 
 
 def _flat(layout: Layout, items: dict[str, Any]) -> Any:

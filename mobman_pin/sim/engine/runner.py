@@ -110,8 +110,9 @@ def load_program(
         controller: The assembled numeric controller (its parts are traced).
         substeps: RK4 steps per control period.
         engine: ``fast``, ``compiled`` or ``vm``.
-        limited: Whether the run needs ``command`` and ``plant`` (a limiter between them) rather
-            than ``step``: only those are compiled.
+        limited: Whether the run needs ``command`` and ``plant`` (NumPy between them: a limiter,
+            an observer, a perturbed or another plant) rather than ``step``: only those are built
+            and compiled.
         memo: Reuse a program traced before in this process for the same :func:`program_key`
             (``False``: trace again).
 
@@ -136,10 +137,10 @@ def load_program(
         if key is not None:
             _PROGRAMS[key] = program
     names = ("command", "plant") if limited else ("step",)
-    if limited and program.ground is not None:
+    if limited and program.has_ground:
         names += ("ground",)
-    fns = {"step": program.step, "command": program.command, "plant": program.plant, "ground": program.ground}
-    vm = Loaded(program, program.step, program.command, program.plant, program.ground, Engine.VM)
+    fns = {n: program.function(n) if n in names else None for n in Program.FUNCTIONS}
+    vm = Loaded(program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.VM)
     if compiler is None:
         return vm
     lkey = (id(program), names)
