@@ -91,9 +91,8 @@ def test_twenty_second_runs_are_unchanged():
 @pytest.mark.quick
 def test_a_run_is_bit_for_bit_repeatable():
     """On one machine the same run gives the same bits (no hidden state, no threading race)."""
-    scenario = next(
-        r.scenario for r in default_runs(0.3, ground=False, tiago=False, tiago_pro=False) if r.label.startswith("torque")
-    )
+    runs = default_runs(0.3, ground=False, tiago=False, tiago_pro=False)
+    scenario = next(r.scenario for r in runs if r.label.startswith("torque"))
     a, b = (simulate(scenario, engine="reference") for _ in range(2))
     for name in ("q", "dz", "tau", "ee_error"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name

@@ -246,10 +246,44 @@ def test_mujocos_loads_at_rest_are_the_equal_spring_loads(pro):
     assert len(plant.spec.tyres) == 4 * sc.plant.rollers
 
 
+# ---------------------------------------------------------------------------- the fast engine
+def test_the_fast_engines_model_of_a_mecanum_base(pro):
+    """The symbolic robot (RNEA through Sᵀ, the wheels' rates from the twist) against Pinocchio."""
+    import casadi as ca
+
+    from mobman_pin.model.symbolic import SymbolicRobot
+
+    sym = SymbolicRobot(pro)
+    q, dz, T = ca.SX.sym("q", pro.nq), ca.SX.sym("dz", pro.h), ca.SX.sym("T", pro.n_act)
+    ct = sym.control_terms(q, dz, 3)
+    f = ca.Function(
+        "f",
+        [q, dz, T],
+        [ct.M, ct.CG, ct.J, ct.Jdot_dz, sym.qdot(q, dz), sym.constrained_acceleration(q, dz, T)],
+    )
+    rng = np.random.default_rng(6)
+    for _ in range(3):
+        qn, dzn = _random_state(pro, rng)
+        Tn = rng.normal(size=pro.n_act)
+        got = [np.array(v).squeeze() for v in f(qn, dzn, Tn)]
+        want = [*pro.control_terms(qn, dzn, 3)[:4], pro.qdot(qn, dzn), pro.forward_dynamics(qn, dzn, Tn)]
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10 * max(1.0, np.abs(b).max()))
+
+
+@pytest.mark.parametrize("limits", [None, "qp"])
+def test_the_vm_runs_tiago_pro_as_the_reference(limits):
+    sc = mp.tiago_pro_scenario(duration=0.5, limits=limits, traction_limit=0.1 if limits else None)
+    ref = mp.simulate(sc, engine="reference", progress=False)
+    vm = mp.simulate(sc, engine="vm", progress=False)
+    assert vm.engine == "vm"
+    np.testing.assert_allclose(vm.q, ref.q, atol=1e-11)
+    np.testing.assert_allclose(vm.tau, ref.tau, atol=1e-9)
+
+
 # ---------------------------------------------------------------------------- runs
 def test_a_second_sideways(pro):
     r = mp.simulate(mp.tiago_pro_scenario(duration=1.0, limits="qp"), progress=False)
-    assert r.engine == "reference"  # the fast engine's model is a differential drive's
     assert r.tau.shape == (1001, 11) and r.dz.shape == (1001, 10)
     assert 0.09 < r.q[-1, 1] < 0.11 and abs(r.q[-1, 0]) < 0.005 and np.abs(r.q[:, 2]).max() < 0.01
     assert np.linalg.norm(r.ee_error[-100:], axis=1).max() < 1e-3
@@ -274,8 +308,6 @@ def test_traction_limits_hold_on_mecanum_wheels(pro):
 def test_misuse_is_refused(pro):
     with pytest.raises(ConfigError, match="cannot drive sideways"):
         mp.build_controller(mp.tiago_scenario(platform_heading=1.0, duration=0.01))
-    with pytest.raises(ConfigError, match="models differential drives only"):
-        mp.simulate(mp.tiago_pro_scenario(duration=0.01), engine="vm", progress=False)
     with pytest.raises(ConfigError, match="tau_limits must be one number or 11"):
         mp.simulate(mp.tiago_pro_scenario(duration=0.01, tau_limits=(1.0,) * 10), progress=False)
 

@@ -41,11 +41,11 @@ _GRAVITY = 9.81
 
 
 def dynamic_parameters(robot: MobileManipulator) -> np.ndarray:
-    """The body inertias of ``robot.model`` as one vector (10·(njoints − 1) + h,): per body
+    """The body inertias of ``robot.model`` as one vector (10·(njoints − 1) + n_act,): per body
     Pinocchio's ``[m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` about the joint
-    frame, then the armature of each of the h joints of ``ż`` (``model.armature``)."""
+    frame, then the armature of each actuated joint (wheels, arm: ``model.armature``)."""
     m = robot.model
-    names = (robot.right_wheel, robot.left_wheel, *robot.arm_joints)
+    names = robot.actuator_names
     armature = [m.armature[m.joints[m.getJointId(n)].idx_v] for n in names]
     return np.concatenate([*(m.inertias[j].toDynamicParameters() for j in range(1, m.njoints)), armature])
 
@@ -56,14 +56,12 @@ class _Joint(NamedTuple):
     p0: np.ndarray
     kind: str  # "planar", "revolute" or "prismatic"
     axis: np.ndarray  # unit axis (revolute: angular, prismatic: linear); unused for planar
-    coord: int  # index in z (−1 for the planar root)
+    coord: int  # index among the actuated joints, its angle q[3 + coord] (−1: none)
 
 
 def _joint_table(robot: MobileManipulator) -> list[_Joint]:
     m = robot.model
-    z_of = {
-        m.getJointId(n): k for k, n in enumerate((robot.right_wheel, robot.left_wheel, *robot.arm_joints))
-    }
+    z_of = {m.getJointId(n): k for k, n in enumerate(robot.actuator_names)}
     joints = [_Joint(-1, np.eye(3), np.zeros(3), "universe", np.zeros(3), -1)]
     for j in range(1, m.njoints):
         jm = m.joints[j]
@@ -110,6 +108,7 @@ def structure_key(robot: MobileManipulator) -> tuple:
         float(g.half_track),
         tuple(np.round(g.body_twist_map(), 15).ravel()),
         robot.h,
+        *((tuple(np.round(robot.S_pin, 15).ravel()), robot.n_act) if robot.holonomic else ()),
     )
 
 
@@ -175,13 +174,10 @@ class SymbolicRobot:
     """
 
     def __init__(self, robot: MobileManipulator, inertia: Any = None, *, outline: bool = False) -> None:
-        if robot.holonomic:
-            raise ModelError(
-                f"the fast engine models differential drives only; {robot.name!r} has mecanum wheels"
-            )
         self.robot = robot
         self.outline = bool(outline)
-        self.h, self.nq, self.n_arm = robot.h, robot.nq, robot.n_arm
+        self.h, self.nq, self.n_arm, self.n_act = robot.h, robot.nq, robot.n_arm, robot.n_act
+        self.holonomic, self.n_wheels = robot.holonomic, robot.n_wheels
         self.geometry = robot.geometry
         self.name = robot.name
         self.inertia = dynamic_parameters(robot) if inertia is None else inertia
@@ -191,6 +187,10 @@ class SymbolicRobot:
         self._ee_joint = f.parentJoint
         self._ee_R, self._ee_p = f.placement.rotation.copy(), f.placement.translation.copy()
         self._B = robot.geometry.body_twist_map()
+        #: a holonomic base: the wheel rates' map W (n_w, 3), Sᵀ E and its pseudo-inverse
+        self._W = robot.geometry.wheel_rate_map() if robot.holonomic else None
+        self._A = ca.DM(robot.actuation) if robot.holonomic else None
+        self._Ainv = ca.DM(np.linalg.pinv(robot.actuation)) if robot.holonomic else None
         self._cache: dict = {}
         self._accel: ca.Function | None = None
 
@@ -215,16 +215,28 @@ class SymbolicRobot:
             self._cache[key] = (out, q)
         return self._cache[key][0]
 
+    def _rate(self, coord: int, z):
+        """The rate of the actuated joint ``coord`` for the rates ``z``: ``z``'s own entry on a
+        differential drive; a mecanum wheel's ``W_k z[:3]``, an arm joint's ``z[3 + k]``."""
+        if not self.holonomic:
+            return z[coord]
+        nw = self.n_wheels
+        if coord < nw:
+            W = self._W[coord]
+            return W[0] * z[0] + W[1] * z[1] + W[2] * z[2]
+        return z[3 + coord - nw]
+
     def _joint_rate(self, j: _Joint, z):
-        """The joint's velocity ``(v, ω)`` in its own frame for the rates ``z`` (planar: ``B z[:2]``)."""
+        """The joint's velocity ``(v, ω)`` in its own frame for the rates ``z`` (planar: ``B z[:2]``,
+        or the twist ``z[:3]`` of a holonomic base)."""
         if j.kind == "planar":
-            t = self._B @ z[:2]
+            t = z[:3] if self.holonomic else self._B @ z[:2]
             return ca.vertcat(t[0], t[1], 0.0), ca.vertcat(0.0, 0.0, t[2])
         if j.coord < 0:
             return ca.SX.zeros(3), ca.SX.zeros(3)
         if j.kind == "revolute":
-            return ca.SX.zeros(3), ca.DM(j.axis) * z[j.coord]
-        return ca.DM(j.axis) * z[j.coord], ca.SX.zeros(3)
+            return ca.SX.zeros(3), ca.DM(j.axis) * self._rate(j.coord, z)
+        return ca.DM(j.axis) * self._rate(j.coord, z), ca.SX.zeros(3)
 
     def _rnea(self, q, dz, ddz, gravity: bool, root: bool = False):
         """``S_pinᵀ rnea(q, S_pin ż, S_pin z̈)`` (h,), with or without gravity; with ``root``, the
@@ -253,7 +265,7 @@ class SymbolicRobot:
             fv, nv = _inertia_mul(body, v, w)
             # f = I a + v ×* (I v), with v ×* (f, n) = (ω × f, ω × n + v × f)
             frc[i] = [fa + ca.cross(w, fv), na + ca.cross(w, nv) + ca.cross(v, fv)]
-        tau = [ca.SX(0.0)] * self.h
+        tau = [ca.SX(0.0)] * self.n_act  # the actuated joints' torques (the wheels', the arm's)
         planar = ca.SX.zeros(3)
         for i in range(n - 1, 0, -1):
             j = joints[i]
@@ -269,11 +281,15 @@ class SymbolicRobot:
                 fp, np_ = _force_act(R, p, f, nn)
                 frc[j.parent][0] = frc[j.parent][0] + fp
                 frc[j.parent][1] = frc[j.parent][1] + np_
-        wheels = self._B.T @ planar
-        tau[0], tau[1] = tau[0] + wheels[0], tau[1] + wheels[1]
         armature = pi[10 * (n - 1) :]  # the rotors' inertia: on their own joint only (Pinocchio's)
         if isinstance(armature, np.ndarray):
             armature = ca.DM(armature)
+        if self.holonomic:  # Sᵀ of the joints' forces: the planar twist's and Wᵀ the wheels'
+            rates = ca.vertcat(*[self._rate(k, ddz) for k in range(self.n_act)])
+            joint = ca.vertcat(*tau) + armature * rates
+            return ca.vertcat(planar, ca.SX.zeros(self.n_arm)) + self._A @ joint
+        wheels = self._B.T @ planar
+        tau[0], tau[1] = tau[0] + wheels[0], tau[1] + wheels[1]
         return ca.vertcat(*tau) + armature * ddz
 
     def _ee_pose(self, q):
@@ -292,16 +308,26 @@ class SymbolicRobot:
         return R @ ca.DM(self._ee_R), p + R @ ca.DM(self._ee_p)
 
     # ---- the fast-path methods of MobileManipulator --------------------------------------------
-    @staticmethod
-    def allocate(tau):
-        """A differential drive's torques are its generalized forces: ``tau`` itself."""
-        return tau
+    def allocate(self, tau):
+        """The actuators' least-norm torques of the generalized force ``tau`` (a differential
+        drive's torques are its generalized forces: ``tau`` itself)."""
+        return tau if self._Ainv is None else self._Ainv @ tau
 
-    generalized_force = allocate
+    def generalized_force(self, torques):
+        """``Sᵀ E T`` of the actuators' torques (``T`` itself on a differential drive)."""
+        return torques if self._A is None else self._A @ torques
 
     def S(self, q):
-        """``S(q)`` of eq. 3 (5 + n, h)."""
+        """``S(q)`` of eq. 3 (nq, h)."""
         c, s = ca.cos(q[2]), ca.sin(q[2])
+        if self.holonomic:
+            top = ca.vertcat(ca.horzcat(c, -s, 0.0), ca.horzcat(s, c, 0.0), ca.horzcat(0.0, 0.0, 1.0))
+            nb, nw = 3, self.n_wheels
+            return ca.vertcat(
+                ca.horzcat(top, ca.SX.zeros(3, self.n_arm)),
+                ca.horzcat(ca.DM(self._W), ca.SX.zeros(nw, self.n_arm)),
+                ca.horzcat(ca.SX.zeros(self.n_arm, nb), ca.SX.eye(self.n_arm)),
+            )
         B = self._B
         top = ca.vertcat(
             ca.horzcat(c * B[0, 0] - s * B[1, 0], c * B[0, 1] - s * B[1, 1]),
@@ -312,7 +338,11 @@ class SymbolicRobot:
         return ca.vertcat(top, ca.SX.eye(self.h))
 
     def qdot(self, q, dz):
-        """``q̇ = S(q) ż`` (5 + n,)."""
+        """``q̇ = S(q) ż`` (nq,)."""
+        if self.holonomic:
+            c, s = ca.cos(q[2]), ca.sin(q[2])
+            wheels = [self._rate(k, dz) for k in range(self.n_wheels)]
+            return ca.vertcat(c * dz[0] - s * dz[1], s * dz[0] + c * dz[1], dz[2], *wheels, dz[3:])
         B = self._B
         wr, wl = dz[0], dz[1]
         vx, vy = B[0, 0] * wr + B[0, 1] * wl, B[1, 0] * wr + B[1, 1] * wl
@@ -347,7 +377,7 @@ class SymbolicRobot:
         return self._rnea(q, dz, ddz, True, root=True)
 
     def constrained_acceleration(self, q, dz, tau):
-        """``z̈ = M⁻¹ (τ − C − G)`` (h,): the constrained dynamics reduced onto ``ż``.
+        """``z̈ = M⁻¹ (Sᵀ E T − C − G)`` (h,): the constrained dynamics reduced onto ``ż``.
 
         With ``outline``, a call of one CasADi function ``(q, ż, τ, inertias) → z̈`` kept out of
         line (``never_inline``): the plant's RK4 stages and the ground forces share one copy of
@@ -356,13 +386,16 @@ class SymbolicRobot:
         """
         if not self.outline:
             M, CG = self.mass_and_bias(q, dz)
-            return ca.solve(M, tau - CG)
+            return ca.solve(M, self.generalized_force(tau) - CG)
         if self._accel is None:
-            qs, dzs, ts = ca.SX.sym("q", self.nq), ca.SX.sym("dz", self.h), ca.SX.sym("tau", self.h)
+            qs, dzs, ts = ca.SX.sym("q", self.nq), ca.SX.sym("dz", self.h), ca.SX.sym("tau", self.n_act)
             pi = ca.SX.sym("inertia", dynamic_parameters(self.robot).size)
             M, CG = SymbolicRobot(self.robot, pi).mass_and_bias(qs, dzs)
             self._accel = ca.Function(
-                "mobman_accel", [qs, dzs, ts, pi], [ca.solve(M, ts - CG)], {"never_inline": True, "cse": True}
+                "mobman_accel",
+                [qs, dzs, ts, pi],
+                [ca.solve(M, self.generalized_force(ts) - CG)],
+                {"never_inline": True, "cse": True},
             )
         return self._accel(q, dz, tau, self.inertia)
 

@@ -142,8 +142,7 @@ def tiago_pro_scenario(weighting: Weighting | str = "inertia", **overrides: Any)
     The platform controller is the holonomic one (:class:`~mobman_pin.control.holonomic.
     HolonomicController`); the torque limits are the URDF's (6 N·m on each wheel, 43 … 26 N·m on
     the arm); the fuzzy scalings, the arm's damping and the disturbance observer are TIAGo's
-    (:func:`tiago_scenario`). All choices of this package. The run uses the reference engine (the
-    fast engine's model is a differential drive's).
+    (:func:`tiago_scenario`). All choices of this package.
 
     Args:
         weighting: The weighting of eq. 13.

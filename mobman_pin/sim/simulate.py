@@ -180,13 +180,6 @@ def simulate(
     # them (a limiter, an observer, another plant, or a plant that is not the model)
     rolled = ideal and exact and not perturbed and controller.limiter is None and controller.observer is None
     loaded = None
-    if robot.holonomic and engine is Engine.FAST:
-        engine = Engine.REFERENCE  # the fast engine's model is a differential drive's (docs/tiago_pro.md)
-    elif robot.holonomic and engine is not Engine.REFERENCE:
-        raise ConfigError(
-            f"engine={engine.value!r} models differential drives only; {robot.name!r} has mecanum "
-            "wheels: use engine='reference' (or 'fast', which runs it)"
-        )
     if engine is not Engine.REFERENCE:
         try:
             loaded = load_program(controller, scenario.plant.substeps, engine, not rolled)
@@ -293,7 +286,7 @@ def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> Sim
     """The run without a limiter on the ideal plant: the whole loop in compiled calls."""
     n = scenario.n_steps + 1
     t_arr = scenario.dt * np.arange(n)
-    rec = _Recorder(n, robot.nq, robot.h, loaded.program.row.slots["ee"][1][0])
+    rec = _Recorder(n, robot.nq, robot.h, loaded.program.row.slots["ee"][1][0], robot.n_act)
     rec.engine = loaded.backend.value
     if "floor_wrench" in loaded.program.row.slots:
         rec.floor_wrench = np.empty((n, 6))

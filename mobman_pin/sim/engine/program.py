@@ -264,7 +264,8 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
     x = ca.vertcat(q, dz, k, p)
     c = sym.command(k * dt, q, dz)
     li = c.limiter_input
-    out = sym.output(c, li.tau, False)
+    torques = sym_robot.allocate(li.tau)  # the actuators' (the law's own on a differential drive)
+    out = sym.output(c, torques, False)
     for name, part in traced.items():
         _refuse_state(name, part, before[name])
 
@@ -287,9 +288,9 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
     opts: dict = {}
 
     def step() -> ca.Function:
-        qn, dzn = advance(li.tau, out.ddz)
+        qn, dzn = advance(torques, out.ddz)
         row_items = {
-            "tau": li.tau,
+            "tau": torques,
             "ee": out.ee,
             "ee_error": out.ee_error,
             "u_T": out.u_T,
@@ -324,7 +325,7 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
         "damping": c.damping,
     }
     command = ca.Function("mobman_command", [x], [_flat(outputs, cmd_items)], opts)
-    tau_in, ddz_in = ca.SX.sym("tau", h), ca.SX.sym("ddz", h)
+    tau_in, ddz_in = ca.SX.sym("tau", robot.n_act), ca.SX.sym("ddz", h)
 
     def plant() -> ca.Function:
         qp, dzp = advance(tau_in, ddz_in)

@@ -206,7 +206,7 @@ def roll(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: A
         r.run()
         X, rows = r.X.T, r.rows.T  # (nx, c) and (nrow, c) views of the column-major outputs
         before = np.column_stack([x[: nq + h], X[: nq + h, : c - 1]])
-        tau = rows[lay["tau"][0] : lay["tau"][0] + h]
+        tau = rows[lay["tau"][0] : lay["tau"][0] + lay["tau"][1][0]]
         after = X[: nq + h]
         bad = _first_bad(tau, after if i + c < n else after[:, : c - 1])
         good = c if bad is None else bad[0] + (bad[1] == "state")  # rows whose state and torque are finite
@@ -341,7 +341,7 @@ class FastController:
             (e[0], e[1], e[2]),
             self._out[self._damping],
         )
-        tau, active = apply_limiter(self.limiter, li)
+        tau, active = apply_limiter(self.limiter, li, self.robot)
         out = self._controller.output(c, tau, active)
         self._controller.remember(out)
         return out
@@ -362,7 +362,7 @@ class FastPlant:
         self._nq, self._h = prog.nq, prog.h
         self._dt = float(prog.params.unpack(p)["dt"])
         self._x = np.concatenate([np.zeros(prog.nq + prog.h + 1), p])
-        self._tau, self._ddz = np.zeros(prog.h), np.zeros(prog.h)
+        self._tau, self._ddz = np.zeros(robot.n_act), np.zeros(prog.h)
         self._next = np.zeros(prog.nq + prog.h)
         self._buf, self._run = loaded.plant.buffer()
         for i, a in enumerate((self._x, self._tau, self._ddz)):
@@ -376,7 +376,7 @@ class FastPlant:
     def step(self, tau: np.ndarray, dt: float) -> None:
         q, dz = self.state()
         M, CG = self.robot.mass_and_bias(q, dz)
-        self.step_predicted(tau, dt, np.linalg.solve(M, tau - CG))
+        self.step_predicted(tau, dt, np.linalg.solve(M, self.robot.generalized_force(tau) - CG))
 
     def step_predicted(self, tau: np.ndarray, dt: float, ddz: np.ndarray) -> None:
         if dt != self._dt:
