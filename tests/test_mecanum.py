@@ -305,6 +305,22 @@ def test_traction_limits_hold_on_mecanum_wheels(pro):
     assert np.all(np.asarray(r.diagnostics["limit_relaxed"]) == 0)
 
 
+def test_joint_friction_turns_with_the_wheels(pro):
+    """The plant's joint friction acts on each wheel at its own rate ``W v`` (not on the twist)."""
+    from mobman_pin.sim.perturbations import PerturbedPlant
+    from mobman_pin.sim.plant import IdealPlant
+
+    sc = mp.tiago_pro_scenario(plant_viscous_friction=0.5)
+    plant = PerturbedPlant(IdealPlant(pro), sc.plant, pro.joint_rate_map)
+    dz = np.zeros(pro.h)
+    dz[1] = 0.1  # sideways at 0.1 m/s
+    f = plant.friction(dz)
+    np.testing.assert_allclose(f[:4], -0.5 * pro.geometry.wheel_rate_map() @ dz[:3], rtol=1e-12)
+    assert np.all(f[4:] == 0.0) and abs(f[0]) > 0.5
+    r = mp.simulate(mp.tiago_pro_scenario(duration=0.2, plant_viscous_friction=0.5), progress=False)
+    assert np.isfinite(r.q).all()
+
+
 def test_misuse_is_refused(pro):
     with pytest.raises(ConfigError, match="cannot drive sideways"):
         mp.build_controller(mp.tiago_scenario(platform_heading=1.0, duration=0.01))

@@ -34,10 +34,13 @@ class PerturbedPlant:
     Args:
         plant: The plant (any :class:`~mobman_pin.sim.plant.Plant`).
         config: The scenario's plant settings (friction, noise, delay, seed).
+        rate_map: The actuated joints' rates from ``ż`` (n_act, h), where the friction acts (a
+            holonomic base's wheels turn at ``W`` times its twist); ``None``: ``ż`` itself.
     """
 
-    def __init__(self, plant: Plant, config: PlantConfig) -> None:
+    def __init__(self, plant: Plant, config: PlantConfig, rate_map: np.ndarray | None = None) -> None:
         self.plant = plant
+        self.rate_map = rate_map
         self.viscous, self.coulomb = config.viscous_friction, config.coulomb_friction
         self.noise_q, self.noise_dz = config.noise_q, config.noise_dz
         self.delay, self.seed = config.delay, config.noise_seed
@@ -54,8 +57,9 @@ class PerturbedPlant:
         self._measure()
 
     def friction(self, dz: np.ndarray) -> np.ndarray:
-        """``τ_f`` (h,) [N·m] at the joint rates ``dz``."""
-        return -self.viscous * dz - self.coulomb * dz / np.maximum(np.abs(dz), STICTION_BAND)
+        """``τ_f`` (n_act,) [N·m] on each actuated joint at the rates ``dz`` (h,)."""
+        v = dz if self.rate_map is None else self.rate_map @ dz
+        return -self.viscous * v - self.coulomb * v / np.maximum(np.abs(v), STICTION_BAND)
 
     def step(self, tau: np.ndarray, dt: float) -> None:
         if self.viscous or self.coulomb:

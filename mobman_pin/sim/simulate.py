@@ -196,7 +196,7 @@ def simulate(
             plant = FastPlant(plant_model, loaded, p_plant)
         controller = FastController(controller, loaded, p)  # type: ignore[assignment]
     plant = make_plant(scenario, plant_model) if plant is None else plant
-    plant = _check_plant(PerturbedPlant(plant, scenario.plant) if perturbed else plant)
+    plant = _check_plant(PerturbedPlant(plant, scenario.plant, robot.joint_rate_map) if perturbed else plant)
     plant.reset(q, dz)
     _plant_state(plant, robot)
     diagnose = getattr(plant, "diagnostics", None)
