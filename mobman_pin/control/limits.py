@@ -102,7 +102,7 @@ __all__ = [
 #: curvature of the metric along the generalized forces: small, so that it hardly bends a
 #: generalized force the limits allow, not so small that the QPs' Hessians become ill-conditioned
 #: (1e-6 left TIAGo Pro's wheels at their limits with internal forces, and a joint 1e-4 rad past
-#: its range: the solver's error on a Hessian of condition 1e13).
+#: its range: the solver's error on a Hessian of condition 1e11).
 INTERNAL_FORCE_WEIGHT = 1e-4
 
 
