@@ -171,7 +171,7 @@ def test_the_qp_moves_load_between_wheels_within_the_box(pro):
     lim = pro.tau_limits.copy()
     lim[:4] = np.abs(T0[:4]).max() * 2.0
     lim[0] = 0.5 * abs(T0[0])
-    limiter = mp.control.limits.QPLimiter(lim, actuation=pro.actuation)
+    limiter = mp.control.limits.QPLimiter(lim, actuation=pro.over_actuation)
     T, active = limiter.limit(step)
     assert active and np.all(np.abs(T) <= lim + 1e-12)
     # bent by the internal forces' weight only (INTERNAL_FORCE_WEIGHT): 9e-6 relative measured

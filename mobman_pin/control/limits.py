@@ -74,6 +74,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from ..errors import ConfigError, InfeasibleError
+from ..model.mecanum import OverActuation
 from ..validation import parse_enum
 from .constraint_stack import Stacked, relax, stack
 from .redundancy import Weighting, as_weighting, weight_matrix
@@ -230,8 +231,8 @@ class ScaleLimiter:
         tau_limits: ``τ^lim`` (h,) [N·m].
         fallback: When ``C + G`` alone is not admissible: :class:`Fallback` (or its name).
         joint_names: Names of the joints, for error messages.
-        allocation: ``(Sᵀ E)⁺`` (n_act, h) of an over-actuated base: the law's generalized forces
-            are scaled in their least-norm allocation (``None``: ``T = τ``).
+        actuation: An over-actuated base's :class:`~mobman_pin.model.mecanum.OverActuation`: the
+            law's generalized forces are scaled in their least-norm allocation (``None``: ``T = τ``).
     """
 
     def __init__(
@@ -239,9 +240,9 @@ class ScaleLimiter:
         tau_limits: np.ndarray,
         fallback: Fallback | str = Fallback.RAISE,
         joint_names: tuple[str, ...] | None = None,
-        allocation: np.ndarray | None = None,
+        actuation: OverActuation | None = None,
     ) -> None:
-        self.allocation = None if allocation is None else np.asarray(allocation, dtype=float)
+        self.allocation = None if actuation is None else actuation.allocation
         self.lim = np.asarray(tau_limits, dtype=float)
         self._nlim = -self.lim
         self.fallback = parse_enum(Fallback, fallback, "limits_fallback")
@@ -305,8 +306,9 @@ class QPLimiter:
         joint_names: Names of the joints, for error messages.
         traction: The floor's limits (:class:`TractionConstraint`), or ``None``.
         limits: The other limits of the stack (joint ranges, velocities, self-collision).
-        actuation: ``Sᵀ E`` (h, n_act) of an over-actuated base (module docstring): the QPs are
-            then in the actuators' torques ``T``, ``τ = Sᵀ E T`` (``None``: ``T = τ``).
+        actuation: An over-actuated base's :class:`~mobman_pin.model.mecanum.OverActuation`
+            (module docstring): the QPs are then in the actuators' torques ``T``, ``τ = Sᵀ E T``
+            (``None``: ``T = τ``).
     """
 
     def __init__(
@@ -318,22 +320,18 @@ class QPLimiter:
         joint_names: tuple[str, ...] | None = None,
         traction: TractionConstraint | None = None,
         limits: tuple = (),
-        actuation: np.ndarray | None = None,
+        actuation: OverActuation | None = None,
     ) -> None:
         self.lim = np.asarray(tau_limits, dtype=float)
         self._nlim = -self.lim
         self.weighting = as_weighting(weighting)
         self.solver = parse_enum(QPSolver, solver, "qp_solver")
         self.fallback = parse_enum(Fallback, fallback, "limits_fallback")
-        self.actuation = None if actuation is None else np.asarray(actuation, dtype=float)
-        allocation = None if actuation is None else np.linalg.pinv(self.actuation)
-        self._allocation = allocation
-        # the projector onto the internal forces (the torques that give no generalized force)
-        self._internal = None if actuation is None else np.eye(self.lim.size) - allocation @ self.actuation
+        self.actuation = actuation
         #: The generalized forces' bounds ``|Sᵀ E| T^lim`` (h,), the weighting's limits.
-        self.generalized_limits = self.lim if actuation is None else np.abs(self.actuation) @ self.lim
+        self.generalized_limits = self.lim if actuation is None else actuation.limits(self.lim)
         closed_form = Fallback.RAISE if self.fallback is Fallback.RAISE else Fallback.CLIP
-        self._scale = ScaleLimiter(self.lim, closed_form, joint_names, allocation)
+        self._scale = ScaleLimiter(self.lim, closed_form, joint_names, actuation)
         self._scale.advice = "larger tau_limits, or limits_fallback='clip'"
         self._qps: dict = {}
         self._eye = np.eye(self.lim.size)
@@ -362,9 +360,10 @@ class QPLimiter:
     def limit(self, step: LimiterInput) -> LimitResult:
         """An admissible torque; the law's own torque when it already is admissible."""
         tau_law = step.tau
-        lim, A = self.lim, self.actuation
+        lim, oa = self.lim, self.actuation
+        A = None if oa is None else oa.matrix
         rows = stack(self.limits, step, A) if self.limits else None
-        T_law = tau_law if A is None else self._allocation @ tau_law
+        T_law = tau_law if oa is None else oa.allocation @ tau_law
         if _admissible(T_law, lim) and (rows is None or bool((rows.G @ T_law <= rows.h).all())):
             self._record(rows, rows.h if rows is not None else None, T_law, 0)
             return LimitResult(T_law, False)
@@ -382,7 +381,7 @@ class QPLimiter:
             JMi, Pf = JMi @ A, A.T @ Pf
             P = A.T @ P @ A  # singular along the internal forces: weigh them by δ
             delta = INTERNAL_FORCE_WEIGHT * float(np.linalg.eigvalsh(P)[A.shape[1] - A.shape[0]])
-            P = P + delta * self._internal
+            P = P + delta * oa.internal
         H1 = JMi.T @ JMi
         eps = 1e-9 * np.trace(H1) / h
         H1, f1 = H1 + eps * P, JMi.T @ b + eps * Pf
@@ -529,14 +528,15 @@ def make_limiter(
     joint_names: tuple[str, ...] | None = None,
     traction: TractionConstraint | None = None,
     limits: tuple = (),
-    actuation: np.ndarray | None = None,
+    actuation: OverActuation | None = None,
 ) -> ScaleLimiter | QPLimiter | None:
     """The limiter of a mechanism (``None`` for none: the paper's unbounded torques).
 
     Args:
         fallback: ``None``: the mechanism's default (:func:`default_fallback`).
         limits: The constraint stack beyond the torque box and traction (``qp`` only).
-        actuation: ``Sᵀ E`` (h, n_act) of an over-actuated base (``None``: ``T = τ``).
+        actuation: An over-actuated base's :class:`~mobman_pin.model.mecanum.OverActuation`
+            (``None``: ``T = τ``).
 
     Raises:
         ConfigError: For traction limits or a constraint stack with another mechanism than ``qp``.
@@ -550,8 +550,7 @@ def make_limiter(
         return None
     fallback = default_fallback(mech) if fallback is None else fallback
     if mech is LimitMechanism.SCALE:
-        allocation = None if actuation is None else np.linalg.pinv(actuation)
-        return ScaleLimiter(tau_limits, fallback, joint_names, allocation)
+        return ScaleLimiter(tau_limits, fallback, joint_names, actuation)
     return QPLimiter(
         tau_limits, weighting, qp_solver, fallback, joint_names, traction, tuple(limits), actuation
     )

@@ -29,12 +29,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
+from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import ModelError
 
-__all__ = ["MecanumGeometry", "MecanumWheel", "WheelKind"]
+__all__ = ["MecanumGeometry", "MecanumWheel", "OverActuation", "WheelKind"]
 
 
 class WheelKind(str, Enum):
@@ -42,6 +43,34 @@ class WheelKind(str, Enum):
 
     STANDARD = "standard"  #: rolls, no side slip (a differential drive's wheels)
     MECANUM = "mecanum"  #: only the velocity along the roller axis is constrained (90°: omni)
+
+
+class OverActuation(NamedTuple):
+    """How the actuators' torques ``T`` (n_act,) of an over-actuated base act on ``ż``:
+    ``τ = Sᵀ E T``, and what follows from that map (built once, :meth:`of`).
+
+    Attributes:
+        matrix: ``Sᵀ E`` (h, n_act).
+        allocation: Its pseudo-inverse (n_act, h): the least-norm torques of a generalized force.
+        internal: ``I − (Sᵀ E)⁺ Sᵀ E`` (n_act, n_act): the projector onto the internal forces (the
+            torques that give no generalized force: the wheels pushing against each other).
+    """
+
+    matrix: np.ndarray
+    allocation: np.ndarray
+    internal: np.ndarray
+
+    @classmethod
+    def of(cls, matrix: np.ndarray) -> OverActuation:
+        """The maps of ``Sᵀ E`` (h, n_act)."""
+        matrix = np.asarray(matrix, dtype=float)
+        allocation = np.linalg.pinv(matrix)
+        return cls(matrix, allocation, np.eye(matrix.shape[1]) - allocation @ matrix)
+
+    def limits(self, torque_limits: np.ndarray) -> np.ndarray:
+        """The bounds (h,) of the generalized forces the torque box ``|T| ≤ torque_limits``
+        reaches on each entry of ``ż`` alone, ``|Sᵀ E| torque_limits``."""
+        return np.abs(self.matrix) @ torque_limits
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike
 from ..errors import InputError, ModelError
 from ..validation import as_vector
 from .constraints import DiffDriveGeometry, wheel_geometry_from_model
-from .mecanum import MecanumGeometry, mecanum_geometry_from_model
+from .mecanum import MecanumGeometry, OverActuation, mecanum_geometry_from_model
 from .source import RobotSource
 from .terms import TASK_DIMS, ControlTerms, Dynamics, DynamicsRates, UnconstrainedDynamics
 from .urdf import load_urdf_model
@@ -242,9 +242,9 @@ class MobileManipulator:
         A_pin[:, self._pv : self._pv + 3] = A_small[:, :3]
         A_pin[:, self._iv_act[:nw]] = A_small[:, 3:]
         self._A_pin = A_pin
-        # ``Sᵀ E`` (h, n_act): the torques' generalized force on ż (the identity on a differential drive)
-        self._actuation = S_pin[self._iv_act].T.copy()
-        self._allocation = None if not self.holonomic else np.linalg.pinv(self._actuation)
+        #: How the actuators' torques act on ż on an over-actuated base (``None`` on a
+        #: differential drive, where ``Sᵀ E = I``).
+        self.over_actuation = OverActuation.of(S_pin[self._iv_act].T) if self.holonomic else None
         self._tau_pin = np.zeros(m.nv)
         self._g0 = np.zeros(A_pin.shape[0])
         self._data = m.createData()
@@ -450,23 +450,24 @@ class MobileManipulator:
     def actuation(self) -> np.ndarray:
         """``Sᵀ E`` (h, n_act): the generalized force on ``ż`` of the actuators' torques ``T``
         (the identity on a differential drive; ``[Wᵀ 0; 0 I]`` on a holonomic base)."""
-        return self._actuation.copy()
+        oa = self.over_actuation
+        return np.eye(self.h) if oa is None else oa.matrix.copy()
 
     def allocate(self, tau: np.ndarray) -> np.ndarray:
         """The actuator torques (n_act,) of least norm that give the generalized force ``tau``
         (h,) [N·m]: ``tau`` itself on a differential drive, ``(Sᵀ E)⁺ τ`` on a holonomic base.
         (Under limits the limiter chooses among them instead.)"""
-        return tau if self._allocation is None else self._allocation @ tau
+        return tau if self.over_actuation is None else self.over_actuation.allocation @ tau
 
     def generalized_limits(self, limits: np.ndarray) -> np.ndarray:
         """The bounds (h,) of the generalized forces the actuators' torque box ``|T| ≤ limits``
         (n_act,) [N·m] reaches on each entry of ``ż`` alone, ``|Sᵀ E| limits`` (the box itself on
         a differential drive): what a weighting of eq. 13 scales each entry by."""
-        return limits if self._allocation is None else np.abs(self._actuation) @ limits
+        return limits if self.over_actuation is None else self.over_actuation.limits(limits)
 
     def generalized_force(self, torques: np.ndarray) -> np.ndarray:
         """``τ = Sᵀ E T`` (h,) of the actuator torques ``T`` (n_act,) [N·m]."""
-        return torques if self._allocation is None else self._actuation @ torques
+        return torques if self.over_actuation is None else self.over_actuation.matrix @ torques
 
     @property
     def tau_limits(self) -> np.ndarray:
@@ -511,7 +512,7 @@ class MobileManipulator:
     def joint_rate_map(self) -> np.ndarray | None:
         """The actuated joints' rates from ``ż``, (n_act, h); ``None`` where it is the identity
         (a differential drive: ``ż`` holds them)."""
-        return None if self._allocation is None else self._S_pin[self._iv_act].copy()
+        return None if self.over_actuation is None else self._S_pin[self._iv_act].copy()
 
     @property
     def q_index(self) -> np.ndarray:

@@ -189,8 +189,9 @@ class SymbolicRobot:
         self._B = robot.geometry.body_twist_map()
         #: a holonomic base: the wheel rates' map W (n_w, 3), Sᵀ E and its pseudo-inverse
         self._W = robot.geometry.wheel_rate_map() if robot.holonomic else None
-        self._A = ca.DM(robot.actuation) if robot.holonomic else None
-        self._Ainv = ca.DM(np.linalg.pinv(robot.actuation)) if robot.holonomic else None
+        oa = robot.over_actuation
+        self._A = None if oa is None else ca.DM(oa.matrix)
+        self._Ainv = None if oa is None else ca.DM(oa.allocation)
         self._cache: dict = {}
         self._accel: ca.Function | None = None
 

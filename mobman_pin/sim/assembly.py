@@ -283,7 +283,7 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
             joint_names=robot.actuator_names,
             traction=traction_constraint(scenario, robot),
             limits=constraint_stack(scenario, robot),
-            actuation=robot.actuation if robot.holonomic else None,
+            actuation=robot.over_actuation,
         ),
         "observer": lambda: (
             None if c.disturbance_observer is None else DisturbanceObserver(c.disturbance_observer)

@@ -155,7 +155,7 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
     geoms_of: dict[int, list[str]] = {}
     inner: dict[int, list[str]] = {}  # bodies inside a joint's body (a mecanum wheel's rollers)
     if robot.holonomic:
-        tyres, tyre_wheel = _rollers(robot, axes, o.rollers, ground_friction, solref, inner)
+        tyres, tyre_wheel = _rollers(robot, planar, axes, o.rollers, ground_friction, solref, inner)
         wheels: dict[int, str] = {}
     else:
         wheels = {m.getJointId(robot.right_wheel): "right", m.getJointId(robot.left_wheel): "left"}
@@ -269,13 +269,12 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
     )
 
 
-def _rollers(robot, axes, n: int, friction: float, solref: str, inner: dict) -> tuple[list, list]:
+def _rollers(robot, root: int, axes, n: int, friction: float, solref: str, inner: dict) -> tuple[list, list]:
     """The rollers of each mecanum wheel (module docstring) as bodies in ``inner``; the names of
     their geoms and the wheel of each."""
     m = robot.model
     data = m.createData()
     pin.forwardKinematics(m, data, pin.neutral(m))
-    root = next(j for j in range(1, m.njoints) if m.joints[j].shortname() == "JointModelPlanar")
     tyres, owner = [], []
     for k, (name, wheel) in enumerate(zip(robot.wheel_joints, robot.geometry.wheels, strict=True)):
         j = m.getJointId(name)

@@ -148,15 +148,10 @@ _DIGESTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _digest(f: ca.Function) -> bytes:
-    try:
-        return _DIGESTS[f]
-    except (KeyError, TypeError):
-        d = hashlib.sha256(f.name().encode() + b"\0" + f.serialize().encode()).digest()
-        try:
-            _DIGESTS[f] = d
-        except TypeError:  # not weak-referenceable: not memoized
-            pass
-        return d
+    d = _DIGESTS.get(f)
+    if d is None:
+        d = _DIGESTS[f] = hashlib.sha256(f.name().encode() + b"\0" + f.serialize().encode()).digest()
+    return d
 
 
 def library_key(functions: list[ca.Function], compiler: list[str]) -> str:
