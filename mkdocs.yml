@@ -95,6 +95,8 @@ nav:
       - mobman_pin.studies.executors: api/studies_executors.md
       - mobman_pin.studies.metrics: api/studies_metrics.md
       - mobman_pin.studies.reproduce: api/studies_reproduce.md
+      - mobman_pin.studies.runs: api/studies_runs.md
+      - mobman_pin.studies.claims: api/studies_claims.md
       - mobman_pin.viz.figures: api/viz_figures.md
       - mobman_pin.viz.html: api/viz_html.md
       - mobman_pin.viz.scene: api/viz_scene.md

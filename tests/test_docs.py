@@ -68,6 +68,8 @@ API_MODULES = (
     "mobman_pin.viz.scene",
     "mobman_pin.viz.page",
     "mobman_pin.studies.reproduce",
+    "mobman_pin.studies.runs",
+    "mobman_pin.studies.claims",
     "mobman_pin.studies.sweeps",
     "mobman_pin.studies.builtin",
 )
