@@ -132,6 +132,14 @@ def test_geometry_errors_are_one_line():
     omni = [MecanumWheel(x, y, 0.07, math.pi / 2) for x, y in [(0.2, 0.2), (0.2, -0.2), (-0.2, 0.2)]]
     with pytest.raises(ModelError, match="rank < 3"):
         MecanumGeometry(tuple(omni))  # omni wheels all along x: nothing pushes sideways
+    model = mp.load_robot("tiago_pro").model
+    with pytest.raises(ModelError, match=r"give either right_wheel and left_wheel .* or mecanum_wheels"):
+        mp.MobileManipulator(
+            model,
+            right_wheel="wheel_front_right_joint",
+            mecanum_wheels={"wheel_front_left_joint": 0.7},
+            ee_frame="arm_right_tool_link",
+        )
 
 
 # ---------------------------------------------------------------------------- TIAGo Pro

@@ -54,7 +54,7 @@ def plot_limits(result: SimulationResult, path: str | os.PathLike, title: str = 
         if np.isfinite(robot.velocity_limits[k]):
             ax.plot(t, ratio[:, k], lw=1.0, label=names[k])
     ax.axhline(1.0, color="tab:red", ls="--", lw=0.9, label="URDF limit")
-    ax.set_ylabel(r"$|\dot z_k| / v_k^{\lim}$")
+    ax.set_ylabel(r"$|\dot\theta_k| / v_k^{\lim}$")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     if has_distance:
         ax = axes[2]
