@@ -142,10 +142,8 @@ class MobileManipulator:
         self._planar_id = roots[0]
 
         names = list(m.names)[1:]
-        differential = right_wheel is not None and left_wheel is not None
-        if (mecanum_wheels is None) != differential or (
-            mecanum_wheels is not None and (right_wheel or left_wheel)
-        ):
+        differential = mecanum_wheels is None  # then both wheels are named, else neither
+        if (right_wheel is not None, left_wheel is not None) != (differential, differential):
             raise ModelError(
                 "give either right_wheel and left_wheel (a differential drive) or mecanum_wheels "
                 f"(a holonomic base), got right_wheel={right_wheel!r}, left_wheel={left_wheel!r}, "
