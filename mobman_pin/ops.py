@@ -87,6 +87,18 @@ NUMERIC = SimpleNamespace(
     exp3=pin.exp3,
     log3=pin.log3,
     singular_values=lambda W: np.linalg.svd(W, compute_uv=False),
+    const=lambda a: a,
+    take=lambda v, idx: v[idx],
+    diag=np.diag,
+    vabs=np.abs,
+    vsqrt=np.sqrt,
+    maximum=np.maximum,
+    minimum=np.minimum,
+    where=np.where,
+    vstack=np.vstack,
+    row_norms=lambda A: np.linalg.norm(A, axis=1),
+    div_rows=lambda A, d: A / d[:, None],
+    scale_cols=lambda A, d: A * d[None, :],
 )
 """Numeric operations (Python floats, NumPy arrays)."""
 
@@ -212,6 +224,18 @@ SYMBOLIC = SimpleNamespace(
     exp3=_sx_exp3,
     log3=_sx_log3,
     singular_values=_sx_singular_values,
+    const=lambda a: _casadi().DM(np.asarray(a, dtype=float)),
+    take=lambda v, idx: v[[int(i) for i in idx], :],
+    diag=_lazy("diag"),
+    vabs=_lazy("fabs"),
+    vsqrt=_lazy("sqrt"),
+    maximum=_lazy("fmax"),
+    minimum=_lazy("fmin"),
+    where=_lazy("if_else"),
+    vstack=lambda parts: _casadi().vertcat(*parts),
+    row_norms=lambda A: _casadi().sqrt(_casadi().sum2(A * A)),
+    div_rows=lambda A, d: A / _casadi().repmat(d, 1, A.shape[1]),
+    scale_cols=lambda A, d: A * _casadi().repmat(_casadi().DM(np.asarray(d, dtype=float)).T, A.shape[0], 1),
 )
 """Symbolic operations (CasADi ``SX``)."""
 

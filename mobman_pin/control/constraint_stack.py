@@ -32,6 +32,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from ..errors import ConfigError
+from ..ops import ops_of
 
 __all__ = [
     "MIN_STOP_ACCELERATION",
@@ -118,28 +119,31 @@ def viable_acceleration_bounds(
         a_stop: The deceleration each joint can count on (k,), > 0.
         dt: The control period [s].
     """
-    hi = _upper_bound(q, v, q_max, a_stop, dt)
-    lo = -_upper_bound(-q, -v, -q_min, a_stop, dt)
+    o = ops_of(q, v, a_stop)
+    q_min, q_max = o.const(q_min), o.const(q_max)
+    hi = _upper_bound(o, q, v, q_max, a_stop, dt)
+    lo = -_upper_bound(o, -q, -v, -q_min, a_stop, dt)
     return lo, hi
 
 
-def _upper_bound(q, v, q_max, a_stop, dt):
+def _upper_bound(o, q, v, q_max, a_stop, dt):
     a_pos = 2.0 * (q_max - q - dt * v) / dt**2
     qa = dt * dt
     qb = dt * (2.0 * v + a_stop * dt)
     qc = v * v - 2.0 * a_stop * (q_max - q - dt * v)
     disc = qb * qb - 4.0 * qa * qc
-    root = (-qb + np.sqrt(np.maximum(disc, 0.0))) / (2.0 * qa)
-    a_viab = np.where(disc >= 0.0, root, -a_stop)
-    return np.minimum(a_pos, a_viab)
+    root = (-qb + o.vsqrt(o.maximum(disc, 0.0))) / (2.0 * qa)
+    a_viab = o.where(disc >= 0.0, root, -a_stop)
+    return o.minimum(a_pos, a_viab)
 
 
 def _joint_rows(step, idx: np.ndarray, lo: np.ndarray, hi: np.ndarray, rate_map=None) -> Rows:
     """Rows for ``lo ≤ z̈_idx ≤ hi`` with ``z̈ = M⁻¹ (τ − C − G)`` (or ``lo ≤ (V z̈)_idx ≤ hi`` with
     the joints' rate map ``V``)."""
-    Mi = step.Minv[idx] if rate_map is None else rate_map[idx] @ step.Minv
+    o = ops_of(step.Minv)
+    Mi = o.take(step.Minv, idx) if rate_map is None else o.const(rate_map[idx]) @ step.Minv
     bias = Mi @ step.CG
-    return Rows(np.vstack([Mi, -Mi]), np.concatenate([hi + bias, -(lo + bias)]))
+    return Rows(o.vstack([Mi, -Mi]), o.concat([hi + bias, -(lo + bias)]))
 
 
 class JointPositionLimit:
@@ -184,16 +188,17 @@ class JointPositionLimit:
 
     def stopping_accelerations(self, step) -> np.ndarray:
         """``STOP_SHARE · (τ^lim − |C + G|) / M_kk`` per joint, at least :data:`MIN_STOP_ACCELERATION`."""
-        k = self.idx
-        spare = np.maximum(self.tau_limits - np.abs(step.CG[k]), 0.0)
-        return np.maximum(STOP_SHARE * spare / np.diag(step.M)[k], MIN_STOP_ACCELERATION)
+        k, o = self.idx, ops_of(step.M)
+        spare = o.maximum(o.const(self.tau_limits) - o.vabs(o.take(step.CG, k)), 0.0)
+        return o.maximum(STOP_SHARE * spare / o.take(o.diag(step.M), k), MIN_STOP_ACCELERATION)
 
     def rows(self, step) -> Rows:
         if self.idx.size == 0:
-            return Rows(np.zeros((0, step.tau.size)), np.zeros(0))
+            return Rows(np.zeros((0, step.tau.shape[0])), np.zeros(0))
+        o = ops_of(step.M)
         lo, hi = viable_acceleration_bounds(
-            step.q[self._qi],
-            step.dz[self.idx],
+            o.take(step.q, self._qi),
+            o.take(step.dz, self.idx),
             self.lower,
             self.upper,
             self.stopping_accelerations(step),
@@ -224,9 +229,11 @@ class JointVelocityLimit:
 
     def rows(self, step) -> Rows:
         if self.idx.size == 0:
-            return Rows(np.zeros((0, step.tau.size)), np.zeros(0))
-        v = step.dz[self.idx] if self.rate_map is None else self.rate_map[self.idx] @ step.dz
-        lo, hi = (-self.vmax - v) / self.dt, (self.vmax - v) / self.dt
+            return Rows(np.zeros((0, step.tau.shape[0])), np.zeros(0))
+        o = ops_of(step.dz)
+        v = o.take(step.dz, self.idx) if self.rate_map is None else o.const(self.rate_map[self.idx]) @ step.dz
+        vmax = o.const(self.vmax)
+        lo, hi = (-vmax - v) / self.dt, (vmax - v) / self.dt
         return _joint_rows(step, self.idx, lo, hi, self.rate_map)
 
 
@@ -254,20 +261,22 @@ def stack(limits, step, actuation: np.ndarray | None = None) -> Stacked:
     Gs, hs, ps, os_ = [], [], [], []
     for i, limit in enumerate(limits):
         G, h = limit.rows(step)
-        if len(h) == 0:
+        if h.shape[0] == 0:
             continue
+        o = ops_of(G)
         if actuation is not None and not getattr(limit, "in_actuators", False):
-            G = G @ actuation
-        norm = np.linalg.norm(G, axis=1)
-        norm = np.where(norm > 0.0, norm, 1.0)
-        Gs.append(G / norm[:, None])
+            G = G @ o.const(actuation)
+        norm = o.row_norms(G)
+        norm = o.where(norm > 0.0, norm, 1.0)
+        Gs.append(o.div_rows(G, norm))
         hs.append(h / norm)
-        ps.append(np.full(len(h), int(limit.priority)))
-        os_.append(np.full(len(h), i))
+        ps.append(np.full(h.shape[0], int(limit.priority)))
+        os_.append(np.full(h.shape[0], i))
     if not Gs:
-        n = step.tau.size if actuation is None else actuation.shape[1]
+        n = step.tau.shape[0] if actuation is None else actuation.shape[1]
         return Stacked(np.zeros((0, n)), np.zeros(0), np.zeros(0, dtype=int), np.zeros(0, dtype=int))
-    return Stacked(np.vstack(Gs), np.concatenate(hs), np.concatenate(ps), np.concatenate(os_))
+    o = ops_of(*Gs)
+    return Stacked(o.vstack(Gs), o.concat(hs), np.concatenate(ps), np.concatenate(os_))
 
 
 def relax(rows: Stacked, solve_slack) -> tuple[np.ndarray, int]:

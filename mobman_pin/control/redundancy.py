@@ -213,11 +213,12 @@ def weight_inverse_of(
 def weight_matrix(weighting: Weighting | str, M: np.ndarray, tau_limits: np.ndarray) -> np.ndarray:
     """``Q`` itself (for reports, tests and the QP limits): ``I``, ``M``, ``M L⁻²`` or ``M L⁻² M``."""
     w = as_weighting(weighting)
+    o = ops_of(M)
     if w is Weighting.IDENTITY:
-        return NUMERIC.eye(M.shape[0])
+        return o.eye(M.shape[0])
     if w is Weighting.INERTIA:
         return M
-    ML = M * (1.0 / limits_squared(tau_limits))[None, :]
+    ML = o.scale_cols(M, 1.0 / limits_squared(tau_limits))
     return ML if w is Weighting.PAPER else ML @ M
 
 

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..model.ground import GroundModel
 from ..model.mecanum_ground import MecanumGroundModel
+from ..ops import ops_of
 from .constraint_stack import Priority
 
 __all__ = ["MecanumTractionConstraint", "TractionConstraint", "traction_constraint"]
@@ -59,7 +60,9 @@ class TractionConstraint:
     def rows(self, step) -> tuple[np.ndarray, np.ndarray]:
         """``(C, d)`` with ``C τ ≤ d`` at the step's state."""
         f0, G = self.ground.affine(step.q, step.dz, step.M, step.CG, step.Minv)
-        return self._E @ G, self._d - self._E @ f0
+        o = ops_of(G)
+        E = o.const(self._E)
+        return E @ G, o.const(self._d) - E @ f0
 
 
 class MecanumTractionConstraint:

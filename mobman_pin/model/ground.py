@@ -210,6 +210,11 @@ class GroundModel(FloorWrench):
         #: Number of outputs of :meth:`affine`: ``[F_R, F_L, F_y, N_R, N_L, N_s1 … N_sk]``.
         self.n_out = 5 + len(self.supports)
 
+    @property
+    def split_matrix(self) -> np.ndarray:
+        """The linear map (n_out, 6) from the floor wrench to ``[F_R, F_L, F_y, N_R, N_L, N_s…]``."""
+        return self._split(np.eye(6))
+
     def _split(self, W: np.ndarray) -> np.ndarray:
         """``[F_R, F_L, F_y, N_R, N_L, N_s…]`` of wrenches ``W`` (6,) or (6, n): linear."""
         Fx, Fy, Fz, Mx, My, Mz = W

@@ -25,7 +25,8 @@ from .engine import (
     parameter_vector,
     roll,
 )
-from .engine.runner import fallback_warning, floor_wrenches
+from .engine.limited import not_compiled_because
+from .engine.runner import fallback_warning, floor_wrenches, roll_limited
 from .perturbations import PerturbedPlant
 from .plant import IdealPlant, Plant
 from .result import SimulationResult
@@ -178,11 +179,16 @@ def simulate(
     perturbed = scenario.plant.perturbed
     # the whole loop as one function (the step, rolled), or command and plant with NumPy between
     # them (a limiter, an observer, another plant, or a plant that is not the model)
-    rolled = ideal and exact and not perturbed and controller.limiter is None and controller.observer is None
+    alone = ideal and exact and not perturbed and controller.observer is None  # nothing else between
+    rolled = alone and controller.limiter is None
+    # the limiter compiled into the loop too (engine.limited): the qp mechanism with traced limits
+    in_loop = alone and controller.limiter is not None and not_compiled_because(controller.limiter, robot) is None
     loaded = None
     if engine is not Engine.REFERENCE:
         try:
-            loaded = load_program(controller, scenario.plant.substeps, engine, not rolled)
+            loaded = load_program(
+                controller, scenario.plant.substeps, engine, not rolled, compile_limiter=in_loop
+            )
         except UntraceableError as exc:
             if engine is not Engine.FAST:
                 raise
@@ -191,6 +197,8 @@ def simulate(
         p = parameter_vector(loaded.program, controller, scenario.dt)
         if rolled:
             return _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress)
+        if loaded.roll is not None:
+            return _limited_rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress)
         p_plant = p if exact else parameter_vector(loaded.program, controller, scenario.dt, plant_model)
         if ideal:
             plant = FastPlant(plant_model, loaded, p_plant)
@@ -300,6 +308,54 @@ def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> Sim
     finally:
         bar.close()
     wall = time.perf_counter() - start
+    return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
+
+
+def _limited_rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> SimulationResult:
+    """The run with a compiled limiter on the ideal plant (:mod:`~mobman_pin.sim.engine.limited`):
+    the loop in compiled calls, a step it defers in Python (the numeric limiter)."""
+    n = scenario.n_steps + 1
+    dt = scenario.dt
+    t_arr = dt * np.arange(n)
+    rec = _Recorder(n, robot.nq, robot.h, controller.task_dim, robot.n_act)
+    rec.engine = loaded.backend.value
+    fast, plant = FastController(controller, loaded, p), FastPlant(robot, loaded, p)
+    limits_said = getattr(controller.limiter, "diagnostics", None)
+    nq, h = robot.nq, robot.h
+
+    def python_step(i: int, x: np.ndarray) -> np.ndarray:
+        qi, dzi = x[:nq], x[nq : nq + h]
+        out = fast.step(float(t_arr[i]), qi, dzi)
+        rec.record(i, qi, dzi, out)
+        if callable(limits_said):
+            said = limits_said()
+            for key in ("limit_relaxed", "limit_rows_active"):
+                rec.diagnostics[key].append(np.asarray(said[key], dtype=float))
+        if i == n - 1:
+            return x
+        plant.reset(qi, dzi)
+        plant.step_predicted(out.tau, dt, out.ddz)
+        qn, dzn = plant.state()
+        if not math.isfinite(float(qn.sum() + dzn.sum())):
+            raise SimulationError(
+                f"the state became non-finite at t = {t_arr[i] + dt:.4f} s (step {i + 1} of {n - 1}); "
+                "try a smaller dt or lower gains"
+            )
+        return np.concatenate([qn, dzn, [i + 1.0], x[nq + h + 1 :]])
+
+    bar = Progress(n, scenario.label, "step", enabled=progress)
+    start = time.perf_counter()
+    try:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            roll_limited(loaded, np.concatenate([q, dz, [0.0], p]), n, dt, rec, bar.update, python_step)
+    except SimulationError as err:
+        _attach_partial(err, scenario, robot, controller.reference, rec, lim, start)
+        raise
+    finally:
+        bar.close()
+    wall = time.perf_counter() - start
+    if loaded.ground is not None:
+        rec.floor_wrench = floor_wrenches(loaded, rec.q, rec.dz, rec.tau, p)
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
 
 

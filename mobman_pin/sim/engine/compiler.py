@@ -154,13 +154,16 @@ def _digest(f: ca.Function) -> bytes:
     return d
 
 
-def library_key(functions: list[ca.Function], compiler: list[str]) -> str:
-    """The SHA-256 naming the library of ``functions`` built by ``compiler``."""
+def library_key(functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()) -> str:
+    """The SHA-256 naming the library of ``functions`` (and the C ``sources`` compiled with them)
+    built by ``compiler``."""
     h = hashlib.sha256()
     h.update(ca.__version__.encode())
     h.update(" ".join([os.path.basename(compiler[0]), *compiler[1:], *CFLAGS, CODEGEN]).encode())
     for f in functions:
         h.update(_digest(f))
+    for src in sources:
+        h.update(b"\0source\0" + Path(src).read_bytes())
     return h.hexdigest()[:32]
 
 
@@ -172,7 +175,7 @@ def _optimized(f: ca.Function) -> ca.Function:
     return ca.Function(f.name(), f.sx_in(), f.call(f.sx_in()), {"cse": True})
 
 
-def _compile(functions: list[ca.Function], compiler: list[str], target: Path) -> None:
+def _compile(functions: list[ca.Function], compiler: list[str], target: Path, sources: tuple = ()) -> None:
     with tempfile.TemporaryDirectory(prefix="mobman-cg-") as tmp:
         cg = ca.CodeGenerator("mobman_step.c", {"with_header": False})
         for f in functions:
@@ -180,7 +183,7 @@ def _compile(functions: list[ca.Function], compiler: list[str], target: Path) ->
         cg.generate(tmp + os.sep)
         src = Path(tmp) / "mobman_step.c"
         partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-        cmd = [*compiler, *CFLAGS, str(src), "-o", str(partial), "-lm"]
+        cmd = [*compiler, *CFLAGS, str(src), *map(str, sources), "-o", str(partial), "-lm"]
         try:
             run = subprocess.run(cmd, capture_output=True, text=True, check=False)
             if run.returncode != 0:
@@ -202,9 +205,10 @@ def _compile(functions: list[ca.Function], compiler: list[str], target: Path) ->
 
 
 def compiled_functions(
-    functions: list[ca.Function], compiler: list[str]
+    functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()
 ) -> tuple[list[ca.Function], Path, bool]:
-    """The ``functions`` as compiled C, from the cache or compiled now.
+    """The ``functions`` as compiled C (with the C ``sources`` beside them in the library), from
+    the cache or compiled now.
 
     Returns:
         The loaded functions (same names and signatures), the library's path, and whether it was
@@ -215,7 +219,7 @@ def compiled_functions(
         CompileError: If the compiler fails.
     """
     folder = cache_dir()
-    key = library_key(functions, compiler)
+    key = library_key(functions, compiler, sources)
     lib = folder / f"step-{key}.so"
     built = False
     if not _trusted(lib):
@@ -223,20 +227,20 @@ def compiled_functions(
             fcntl.flock(lock, fcntl.LOCK_EX)  # one process compiles; the others wait for it
             try:
                 if not _trusted(lib):  # missing, or not what was compiled: compile it (again)
-                    _compile(functions, compiler, lib)
+                    _compile(functions, compiler, lib, sources)
                     built = True
             finally:
                 fcntl.flock(lock, fcntl.LOCK_UN)
     return [ca.external(f.name(), str(lib)) for f in functions], lib, built
 
 
-def is_cached(functions: list[ca.Function], compiler: list[str]) -> bool:
+def is_cached(functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()) -> bool:
     """Whether the library of ``functions`` is in the cache, whole and trusted (nothing to compile).
 
     Raises:
         UntrustedCacheError: If the cache or the library is not private.
     """
-    return _trusted(cache_dir() / f"step-{library_key(functions, compiler)}.so")
+    return _trusted(cache_dir() / f"step-{library_key(functions, compiler, sources)}.so")
 
 
 class BackgroundCompile(threading.Thread):
@@ -246,16 +250,16 @@ class BackgroundCompile(threading.Thread):
         error: The :class:`CompileError` (or other exception) it ended with, or ``None``.
     """
 
-    def __init__(self, blobs: list[str], compiler: list[str], key: str) -> None:
+    def __init__(self, blobs: list[str], compiler: list[str], key: str, sources: tuple = ()) -> None:
         super().__init__(name=f"mobman-compile-{key[:12]}", daemon=False)
-        self._blobs, self._compiler = blobs, compiler
+        self._blobs, self._compiler, self._sources = blobs, compiler, sources
         self.error: BaseException | None = None
         #: Whether its error has been told (:func:`failed_compiles`).
         self.reported = False
 
     def run(self) -> None:
         try:
-            compiled_functions([ca.Function.deserialize(b) for b in self._blobs], self._compiler)
+            compiled_functions([ca.Function.deserialize(b) for b in self._blobs], self._compiler, self._sources)
         except BaseException as exc:  # kept for the next run to report
             self.error = exc
 
@@ -264,14 +268,18 @@ _BACKGROUND: dict[str, BackgroundCompile] = {}
 _BACKGROUND_LOCK = threading.Lock()
 
 
-def compile_in_background(functions: list[ca.Function], compiler: list[str]) -> BackgroundCompile:
-    """Start compiling ``functions`` into the cache in a thread, once per library and process;
-    the thread already started for it if there is one (running, or ended: see its ``error``)."""
-    key = library_key(functions, compiler)
+def compile_in_background(
+    functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()
+) -> BackgroundCompile:
+    """Start compiling ``functions`` (and ``sources``) into the cache in a thread, once per library
+    and process; the thread already started for it if there is one (running, or ended: see its
+    ``error``)."""
+    key = library_key(functions, compiler, sources)
     with _BACKGROUND_LOCK:
         job = _BACKGROUND.get(key)
         if job is None or (not job.is_alive() and job.error is None):  # none yet, or its library gone
-            job = _BACKGROUND[key] = BackgroundCompile([f.serialize() for f in functions], compiler, key)
+            blobs = [f.serialize() for f in functions]
+            job = _BACKGROUND[key] = BackgroundCompile(blobs, compiler, key, tuple(sources))
             job.start()
     return job
 

@@ -113,7 +113,7 @@ class Program:
     FUNCTIONS = ("step", "command", "plant", "ground")
 
     def __init__(self, builders: dict, params: Layout, outputs: Layout, row: Layout, nq: int, h: int, m: int):
-        self._builders, self._built = builders, {}
+        self._builders, self._built, self._limited = builders, {}, {}
         self.params, self.outputs, self.row = params, outputs, row
         self.nq, self.h, self.m = nq, h, m
 
@@ -123,6 +123,16 @@ class Program:
             build = self._builders.get(name)
             self._built[name] = None if build is None else build()
         return self._built[name]
+
+    def limited(self, limiter: Any) -> Any:
+        """The traced ``mobman_limited`` of a compilable ``limiter`` (:mod:`~mobman_pin.sim.engine.
+        limited`), built once per :func:`~mobman_pin.sim.engine.limited.limiter_key`."""
+        from .limited import limiter_key
+
+        key = limiter_key(limiter)
+        if key not in self._limited:
+            self._limited[key] = self._builders["limited"](limiter)
+        return self._limited[key]
 
     @property
     def has_ground(self) -> bool:
@@ -335,7 +345,13 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
         W = sym_robot.floor_wrench(q, dz, sym_robot.constrained_acceleration(q, dz, tau_in))
         return ca.Function("mobman_ground", [x, tau_in], [ca.densify(W)], opts)
 
+    def limited(limiter: Any) -> Any:
+        from .limited import trace_limited
+
+        return trace_limited(limiter, x, li, c, sym_robot, _flat)
+
     builders = {
+        "limited": limited,
         "step": step,
         "command": lambda: command,
         "plant": plant,

@@ -19,6 +19,7 @@ from ...errors import ConfigError, MobmanWarning, SimulationError
 from ...model.robot import MobileManipulator
 from ...model.symbolic import structure_key
 from ...validation import parse_enum
+from .limited import SOURCES, LimitedRoll, RollStatus
 from .compiler import CompileError, compile_in_background, compiled_functions, find_compiler, is_cached
 from .program import TRACED_PARTS, Program, UntraceableError, build_program
 
@@ -71,7 +72,8 @@ class EngineFallbackWarning(MobmanWarning):
 
 
 class Loaded(NamedTuple):
-    """A program ready to run: its functions on one backend, and that backend's name."""
+    """A program ready to run: its functions on one backend, that backend's name, and the
+    compiled limited loop (:class:`~mobman_pin.sim.engine.limited.LimitedRoll`) if the run has one."""
 
     program: Program
     step: ca.Function
@@ -79,6 +81,7 @@ class Loaded(NamedTuple):
     plant: ca.Function
     ground: ca.Function | None
     backend: Engine
+    roll: LimitedRoll | None = None
 
 
 _PROGRAMS: dict[Any, Program] = {}
@@ -102,7 +105,12 @@ def program_key(controller: Controller, substeps: int) -> tuple | None:
 
 
 def load_program(
-    controller: Controller, substeps: int, engine: Engine, limited: bool, memo: bool = True
+    controller: Controller,
+    substeps: int,
+    engine: Engine,
+    limited: bool,
+    memo: bool = True,
+    compile_limiter: bool = False,
 ) -> Loaded:
     """The program of ``controller`` on the backend ``engine`` asks for (compiled if it can).
 
@@ -115,6 +123,10 @@ def load_program(
             and compiled.
         memo: Reuse a program traced before in this process for the same :func:`program_key`
             (``False``: trace again).
+        compile_limiter: Compile the controller's limiter into the loop (the run is on the
+            ideal plant with nothing else between command and plant, and
+            :func:`~mobman_pin.sim.engine.limited.not_compiled_because` says it can): the
+            library then also holds ``mobman_limited`` and the C loop, :attr:`Loaded.roll`.
 
     Raises:
         UntraceableError: If a part cannot be traced.
@@ -143,18 +155,23 @@ def load_program(
     vm = Loaded(program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.VM)
     if compiler is None:
         return vm
-    lkey = (id(program), names)
+    wanted = [fns[n] for n in names]
+    traced, sources = None, ()
+    if limited and compile_limiter:
+        traced, sources = program.limited(controller.limiter), SOURCES
+        wanted.append(traced.function)
+    lkey = (id(program), names, None if traced is None else id(traced))
     hit = _LOADED.get(lkey)
     if hit is None or hit[0] is not program:
-        wanted = [fns[n] for n in names]
         try:
-            if engine is Engine.FAST and not is_cached(wanted, compiler):
-                job = compile_in_background(wanted, compiler)  # for the next run: this one on the VM
+            if engine is Engine.FAST and not is_cached(wanted, compiler, sources):
+                job = compile_in_background(wanted, compiler, sources)  # for the next run: this one on the VM
                 if job.error is None:
                     return vm
                 job.reported = True
                 raise job.error if isinstance(job.error, CompileError) else CompileError(str(job.error))
-            hit = _LOADED[lkey] = (program, tuple(compiled_functions(wanted, compiler)[0]))
+            loaded, path, _ = compiled_functions(wanted, compiler, sources)
+            hit = _LOADED[lkey] = (program, tuple(loaded[: len(names)]), path)
         except CompileError as exc:
             if engine is not Engine.FAST:
                 raise
@@ -163,7 +180,17 @@ def load_program(
             )
             return vm
     fns.update(zip(names, hit[1], strict=True))
-    return Loaded(program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.COMPILED)
+    roll = None
+    if traced is not None:
+        roll = LimitedRoll(hit[2], traced, controller.limiter, program.nq, program.h, _state_size(program))
+    return Loaded(
+        program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.COMPILED, roll
+    )
+
+
+def _state_size(program: Program) -> int:
+    """The size of ``x = [q, ż, k, p]``."""
+    return program.nq + program.h + 1 + program.params.size
 
 
 def fallback_warning(exc: UntraceableError) -> None:
@@ -388,3 +415,52 @@ class FastPlant:
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         nq, h = self._nq, self._h
         return self._x[:nq].copy(), self._x[nq : nq + h].copy()
+
+
+def roll_limited(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: Any, python_step: Any) -> None:
+    """Run ``n`` control steps of the compiled limited loop (:attr:`Loaded.roll`) from ``x0 =
+    [q, ż, 0, p]``, :data:`CHUNK` steps per call, filling ``record`` (``record.n`` counts the
+    rows filled) and calling ``tick(steps)``. A step the loop defers is run by
+    ``python_step(i, x)`` (the Python limiter between the compiled command and plant), which
+    records it and returns the state after it.
+
+    Raises:
+        SimulationError: If the torque or the state becomes non-finite (with its time); the rows
+            before it are recorded.
+    """
+    r = loaded.roll
+    cols = r.columns()
+    nq = loaded.program.nq
+    x = np.array(x0, dtype=float)
+    i = 0
+    relaxed = record.diagnostics.setdefault("limit_relaxed", [])
+    active = record.diagnostics.setdefault("limit_rows_active", [])
+    while i < n:
+        c = min(CHUNK, n - i)
+        rows, status, clipped = r.run(x, c, plant_last=i + c < n)
+        k = len(rows)
+        s = slice(i, i + k)
+        record.q[s], record.dz[s] = rows[:, :nq], rows[:, nq : r.nqh]
+        record.tau[s], record.tau_unlimited[s] = rows[:, cols["T"]], rows[:, cols["T_law"]]
+        record.limit_active[s] = rows[:, cols["active"].start] != 0.0
+        record.task_error[s] = rows[:, cols["task_error"].start]
+        for name in ("ee", "ee_error", "u_T"):
+            getattr(record, name)[s] = rows[:, cols[name]]
+        record.heading_error[s] = rows[:, cols["heading_error"].start]
+        record.damping[s] = rows[:, cols["damping"].start]
+        relaxed.extend(rows[:, cols["relaxed"].start].copy())
+        active.extend(rows[:, cols["rows_active"]].copy())
+        r.limiter.traction_fallbacks += clipped
+        record.n = i = i + k
+        tick(k)
+        if status is RollStatus.DEFER:
+            x = python_step(i, x)
+            record.n = i = i + 1
+            tick(1)
+        elif status is RollStatus.BAD_TORQUE:
+            raise SimulationError(f"the controller's torque became non-finite at t = {i * dt:.4f} s")
+        elif status is RollStatus.BAD_STATE:
+            raise SimulationError(
+                f"the state became non-finite at t = {i * dt:.4f} s (step {i} of {n - 1}); "
+                "try a smaller dt or lower gains"
+            )

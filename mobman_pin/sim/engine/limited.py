@@ -1,0 +1,298 @@
+"""The limited step compiled: the ``qp`` mechanism and its constraint stack inside the generated C.
+
+A run whose limiter is a :class:`~mobman_pin.control.limits.QPLimiter` (solver ``quadprog``)
+with limits that can be traced — joint ranges, joint velocities and a differential drive's
+traction — runs as one C loop over the control steps (``csrc/limited.c``):
+
+1. ``mobman_limited(x)``, traced from the very parts the reference runs: the law's torque, the
+   QPs' metric ``P`` (before its positive-definite floor), ``J M⁻¹`` and the task's right-hand
+   side, and the stack's normalized rows ``G T ≤ h`` (:func:`~mobman_pin.control.
+   constraint_stack.stack`, whose limits' ``rows`` work on CasADi expressions);
+2. :meth:`QPLimiter.limit <mobman_pin.control.limits.QPLimiter.limit>` in C, step for step: the
+   admissibility test, level 1, the relaxation by priority (``relax``) or the fallback ``clip``,
+   level 2; the QPs solved by a dense Goldfarb-Idnani dual active set (``csrc/qp.c``, the method
+   quadprog implements: both are exact, and agree to 1e-10 relative on random QPs, see
+   tests/test_limited.py);
+3. ``mobman_plant(x, T, z̈)``, the ideal plant.
+
+What the Python limiter does off that path — a QP that fails, limits that cannot hold under the
+fallback ``raise``, a slack it cannot compute — ends the C loop at that step: the runner does
+the step with the Python limiter (so it raises, or falls back, exactly as the reference) and
+goes on in C. Self-collision (coal's GJK between hulls) and a mecanum base's traction are not
+traced: a run with them keeps the Python limiter between the compiled command and plant.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from enum import Enum
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import casadi as ca
+import numpy as np
+
+from ...control.constraint_stack import JointPositionLimit, JointVelocityLimit, stack
+from ...control.limits import INTERNAL_FORCE_WEIGHT, Fallback, QPLimiter, QPSolver
+from ...control.redundancy import weight_matrix
+from ...control.traction import TractionConstraint
+from ...errors import MobmanError
+from ...model.ground import GroundModel
+from ...model.mecanum import OverActuation
+
+__all__ = ["SOURCES", "LimitedRoll", "RollStatus", "limiter_key", "not_compiled_because", "trace_limited"]
+
+#: The C sources compiled with the generated functions (their text is part of the library's key).
+SOURCES: tuple[Path, ...] = tuple(Path(__file__).with_name("csrc") / f for f in ("qp.c", "limited.c"))
+
+_FALLBACK_CODE = {Fallback.RELAX: 0, Fallback.RAISE: 1, Fallback.CLIP: 2}
+
+
+class RollStatus(int, Enum):
+    """Why the C loop returned (``csrc/limited.c``)."""
+
+    DONE = 0  #: every step asked for
+    DEFER = 1  #: the next step is the Python limiter's
+    BAD_TORQUE = 2  #: the next step's torque is not finite
+    BAD_STATE = 3  #: the state after the last recorded step is not finite
+
+
+def not_compiled_because(limiter: Any, robot: Any) -> str | None:
+    """Why ``limiter`` cannot run inside the compiled loop (``None``: it can)."""
+    if not isinstance(limiter, QPLimiter):
+        return f"the limiter is a {type(limiter).__name__}, not the qp mechanism"
+    if limiter.solver is not QPSolver.QUADPROG:
+        return f"qp_solver={limiter.solver.value!r} (the compiled loop solves quadprog's QPs)"
+    for limit in limiter.limits:
+        if isinstance(limit, (JointPositionLimit, JointVelocityLimit)):
+            continue
+        if isinstance(limit, TractionConstraint) and isinstance(limit.ground, GroundModel):
+            continue
+        return f"the {getattr(limit, 'name', type(limit).__name__)} limit is not traced"
+    return None
+
+
+def _constants(obj: Any) -> tuple:
+    """The numbers an object bakes into a traced graph: its array, number and enum attributes."""
+    out = []
+    for k, v in sorted(vars(obj).items()):
+        if isinstance(v, np.ndarray):
+            out.append((k, v.shape, v.tobytes()))
+        elif v is None or isinstance(v, (bool, int, float, str, Enum)):
+            out.append((k, v))
+        elif isinstance(v, tuple) and all(isinstance(x, (int, float, str)) for x in v):
+            out.append((k, v))
+    return (type(obj).__qualname__, tuple(out))
+
+
+def limiter_key(limiter: QPLimiter) -> tuple:
+    """What the traced ``mobman_limited`` of ``limiter`` depends on besides the program: the
+    weighting, the generalized limits and each limit's constants."""
+    return (
+        limiter.weighting,
+        limiter.generalized_limits.tobytes(),
+        tuple(_constants(limit) for limit in limiter.limits),
+        *(_constants(limit.ground)[1] for limit in limiter.limits if isinstance(limit, TractionConstraint)),
+    )
+
+
+class _TracedFloor:
+    """A :class:`~mobman_pin.model.ground.GroundModel`'s ``affine`` on the symbolic robot: the floor
+    wrench's affine form from the traced Newton-Euler pass, split into the same outputs."""
+
+    def __init__(self, ground: GroundModel, sym_robot: Any) -> None:
+        self._split = ca.DM(ground.split_matrix)
+        self._robot = sym_robot
+
+    def affine(self, q, dz, M, CG, Minv):
+        a = ca.SX.sym("ddz", dz.shape[0])
+        W = self._robot.floor_wrench(q, dz, a)
+        Wa = ca.jacobian(W, a)  # W is affine in z̈
+        W0 = ca.substitute(W, a, ca.DM.zeros(a.shape[0]))
+        return self._split @ (W0 - Wa @ (Minv @ CG)), self._split @ (Wa @ Minv)
+
+
+def _traced_limit(limit: Any, sym_robot: Any) -> Any:
+    if not isinstance(limit, TractionConstraint):
+        return limit
+    twin = object.__new__(type(limit))
+    twin.__dict__.update(vars(limit))
+    twin.ground = _TracedFloor(limit.ground, sym_robot)
+    return twin
+
+
+class Traced(NamedTuple):
+    """The traced ``mobman_limited`` and what the loop needs to read its output."""
+
+    function: ca.Function
+    slots: dict[str, tuple[int, tuple[int, ...]]]
+    size: int
+    priority: np.ndarray
+    owner: np.ndarray
+    extras: tuple[tuple[str, int], ...]
+
+
+def trace_limited(limiter: QPLimiter, x: Any, li: Any, command: Any, sym_robot: Any, flat: Any) -> Traced:
+    """``mobman_limited(x)`` from the traced step's limiter input ``li`` and command."""
+    from .program import Layout
+
+    oa = limiter.actuation
+    A = None if oa is None else oa.matrix
+    T_law = li.tau if oa is None else ca.DM(oa.allocation) @ li.tau
+    Q = weight_matrix(limiter.weighting, li.M, limiter.generalized_limits)
+    P = li.Minv.T @ (0.5 * (Q + Q.T)) @ li.Minv
+    h = li.M.shape[0]
+    P = P * (h / ca.trace(P))
+    JMi = li.J @ li.Minv
+    b = command.u_T - li.Jdot_dz + JMi @ li.CG
+    limits = tuple(_traced_limit(limit, sym_robot) for limit in limiter.limits)
+    rows = stack(limits, li, A)
+    extras = {
+        "ee": command.ee,
+        "ee_error": command.ee_error,
+        "u_T": command.u_T,
+        "heading_error": command.platform_e[2],
+        "damping": command.damping,
+    }
+    items = {
+        "T_law": T_law,
+        "P": P,
+        "tau": li.tau,
+        "JMi": JMi,
+        "b": b,
+        "G": rows.G,
+        "hb": rows.h,
+        "Minv": li.Minv,
+        "CG": li.CG,
+        "J": li.J,
+        "Jdot_dz": li.Jdot_dz,
+        "u_T": command.u_T,
+        **{f"extra.{k}": v for k, v in extras.items()},
+    }
+    layout = Layout()
+    out = flat(layout, items)
+    fn = ca.Function("mobman_limited", [x], [out])
+    sizes = tuple((k, int(ca.SX(v).numel())) for k, v in extras.items())
+    return Traced(fn, dict(layout.slots), layout.size, rows.priority, rows.owner, sizes)
+
+
+class _Spec(ctypes.Structure):
+    """``Spec`` of csrc/limited.c (the same fields, in order)."""
+
+    _fields_ = [
+        *((name, ctypes.c_int) for name in ("nx", "nqh", "n", "h", "m", "k", "nlim", "fallback")),
+        ("priority", ctypes.POINTER(ctypes.c_int)),
+        ("owner", ctypes.POINTER(ctypes.c_int)),
+        ("lim", ctypes.POINTER(ctypes.c_double)),
+        ("A", ctypes.POINTER(ctypes.c_double)),
+        ("internal", ctypes.POINTER(ctypes.c_double)),
+        ("internal_weight", ctypes.c_double),
+        *(
+            (name, ctypes.c_int)
+            for name in (
+                "o_Tlaw", "o_P", "o_tau", "o_JMi", "o_b", "o_G", "o_hb", "o_Minv", "o_CG", "o_J",
+                "o_Jdz", "o_uT", "o_extra", "n_extra", "n_out", "n_row",
+            )
+        ),  # fmt: skip
+    ]
+
+
+def _pointer(a: np.ndarray | None, kind: Any) -> Any:
+    return None if a is None else a.ctypes.data_as(ctypes.POINTER(kind))
+
+
+class LimitedRoll:
+    """The compiled loop of one program and limiter: :meth:`run` fills a record of the steps.
+
+    Record row: ``[q ż | T | T_law | active, task_error, relaxed | limit rows active (nlim) | extras]``.
+
+    Args:
+        library: The compiled library (its ``mobman_limited_roll``).
+        traced: The traced ``mobman_limited``.
+        limiter: The numeric limiter (its box, fallback, actuation).
+        nq, h: Sizes of ``q`` and ``ż``.
+        nx: Size of ``x = [q, ż, k, p]``.
+    """
+
+    def __init__(self, library: Path, traced: Traced, limiter: QPLimiter, nq: int, h: int, nx: int) -> None:
+        self._lib = ctypes.CDLL(str(library))
+        fn = self._lib.mobman_limited_roll
+        fn.restype = ctypes.c_int
+        fn.argtypes = [
+            ctypes.POINTER(_Spec),
+            ctypes.POINTER(ctypes.c_double),
+            ctypes.c_int,
+            ctypes.c_int,
+            ctypes.POINTER(ctypes.c_double),
+            ctypes.POINTER(ctypes.c_int),
+            ctypes.POINTER(ctypes.c_int),
+        ]
+        self._fn = fn
+        #: The numeric limiter (its counters take the loop's).
+        self.limiter = limiter
+        oa: OverActuation | None = limiter.actuation
+        n = limiter.lim.size
+        s = traced.slots
+        m = s["b"][1][0] if s["b"][1] else 1
+        self.n, self.nqh, self.nlim = n, nq + h, len(limiter.limits)
+        self.extras = traced.extras
+        n_extra = sum(k for _, k in traced.extras)
+        self.n_row = self.nqh + 2 * n + 3 + self.nlim + n_extra
+        # the arrays the Spec points to, kept alive with it
+        self._keep = {
+            "priority": np.ascontiguousarray(traced.priority, dtype=np.int32),
+            "owner": np.ascontiguousarray(traced.owner, dtype=np.int32),
+            "lim": np.ascontiguousarray(limiter.lim, dtype=float),
+            "A": None if oa is None else np.asfortranarray(oa.matrix, dtype=float),
+            "internal": None if oa is None else np.asfortranarray(oa.internal, dtype=float),
+        }
+        k = self._keep
+
+        self.spec = _Spec(
+            nx, self.nqh, n, h, m, len(traced.priority), self.nlim, _FALLBACK_CODE[limiter.fallback],
+            _pointer(k["priority"], ctypes.c_int), _pointer(k["owner"], ctypes.c_int),
+            _pointer(k["lim"], ctypes.c_double), _pointer(k["A"], ctypes.c_double),
+            _pointer(k["internal"], ctypes.c_double), INTERNAL_FORCE_WEIGHT,
+            s["T_law"][0], s["P"][0], s["tau"][0], s["JMi"][0], s["b"][0], s["G"][0], s["hb"][0],
+            s["Minv"][0], s["CG"][0], s["J"][0], s["Jdot_dz"][0], s["u_T"][0], s["extra.ee"][0],
+            n_extra, traced.size, self.n_row,
+        )  # fmt: skip
+        self._status = ctypes.c_int(0)
+        self._clipped = ctypes.c_int(0)
+
+    def run(self, x: np.ndarray, steps: int, plant_last: bool) -> tuple[np.ndarray, RollStatus, int]:
+        """Up to ``steps`` steps from ``x`` (updated in place to the state reached).
+
+        Returns:
+            The record (recorded steps × row), why it stopped, and the steps whose stack the
+            fallback ``clip`` dropped.
+        """
+        if not (x.flags.c_contiguous and x.dtype == float):
+            raise MobmanError("the state of the compiled loop must be a contiguous float array")
+        record = np.empty((steps, self.n_row))
+        self._clipped.value = 0
+        done = self._fn(
+            ctypes.byref(self.spec),
+            _pointer(x, ctypes.c_double),
+            int(steps),
+            int(bool(plant_last)),
+            _pointer(record, ctypes.c_double),
+            ctypes.byref(self._status),
+            ctypes.byref(self._clipped),
+        )
+        return record[:done], RollStatus(self._status.value), self._clipped.value
+
+    def columns(self) -> dict[str, slice]:
+        """The record's columns by name."""
+        n, c = self.n, self.nqh
+        out = {"state": slice(0, c), "T": slice(c, c + n), "T_law": slice(c + n, c + 2 * n)}
+        c += 2 * n
+        out.update(active=slice(c, c + 1), task_error=slice(c + 1, c + 2), relaxed=slice(c + 2, c + 3))
+        c += 3
+        out["rows_active"] = slice(c, c + self.nlim)
+        c += self.nlim
+        for name, size in self.extras:
+            out[name] = slice(c, c + size)
+            c += size
+        return out
+
