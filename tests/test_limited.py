@@ -1,0 +1,220 @@
+"""The limited step compiled (mobman_pin/sim/engine/limited.py): the C QP against quadprog, and
+whole runs of the compiled loop against the reference engine (the Python QPLimiter on
+Pinocchio), through every path of the limiter: the torque box, the stack's rows, their
+relaxation by priority, the fallbacks ``clip`` and ``raise``, a step deferred to Python, an
+over-actuated base."""
+
+from __future__ import annotations
+
+import ctypes
+import subprocess
+
+import numpy as np
+import pytest
+import quadprog
+
+import mobman_pin as mp
+from mobman_pin.errors import InfeasibleError, SimulationError
+from mobman_pin.sim.engine import find_compiler
+from mobman_pin.sim.engine import limited as L
+
+COMPILER = find_compiler()
+pytestmark = pytest.mark.skipif(COMPILER is None, reason="no C compiler")
+_D, _I = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+
+
+@pytest.fixture(scope="module")
+def c_qp(tmp_path_factory):
+    """``solve(H, f, C, b, meq) → (status, x)``: csrc/qp.c compiled alone, in quadprog's convention
+    (``Cᵀ x ≥ b``, the first ``meq`` columns equalities)."""
+    lib_path = tmp_path_factory.mktemp("qp") / "qp.so"
+    src = L.SOURCES[0]
+    subprocess.run([*COMPILER, "-O1", "-fPIC", "-shared", str(src), "-o", str(lib_path), "-lm"], check=True)
+    lib = ctypes.CDLL(str(lib_path))
+    lib.mm_qp.argtypes = [ctypes.c_int, _D, _D, ctypes.c_int, ctypes.c_int, _D, _D, _D, _D, _I]
+    lib.mm_qp_work.restype = lib.mm_qp_iwork.restype = ctypes.c_long
+
+    def solve(H, f, C, b, meq):
+        n, nc = C.shape
+        arrays = [np.asfortranarray(a, dtype=float) for a in (H, f, C, b)]
+        x = np.zeros(n)
+        w = np.zeros(lib.mm_qp_work(n, nc))
+        iw = np.zeros(lib.mm_qp_iwork(n, nc), dtype=np.int32)
+        H_, f_, C_, b_ = (a.ctypes.data_as(_D) for a in arrays)
+        st = lib.mm_qp(n, H_, f_, nc, meq, C_, b_, x.ctypes.data_as(_D), w.ctypes.data_as(_D), iw.ctypes.data_as(_I))
+        return st, x
+
+    return solve
+
+
+def _random_qp(rng, n, m, k):
+    """A feasible QP of the limiter's shape: equalities, a box, and unit rows."""
+    A = rng.normal(size=(n, n))
+    H = A @ A.T + rng.uniform(1e-3, 1.0) * np.eye(n)
+    f = 10.0 * rng.normal(size=n)
+    lim = rng.uniform(0.5, 3.0, n)
+    x0 = rng.uniform(-0.3, 0.3, n) * lim
+    Aeq = rng.normal(size=(m, n))
+    G = rng.normal(size=(k, n))
+    G /= np.linalg.norm(G, axis=1)[:, None]
+    h = np.maximum(rng.normal(size=k), G @ x0 + 0.01)
+    eye = np.eye(n)
+    return H, f, np.hstack([Aeq.T, eye, -eye, -G.T]), np.concatenate([Aeq @ x0, -lim, -lim, -h]), m
+
+
+def test_the_c_qp_is_quadprogs_solution(c_qp):
+    """3000 random strictly convex QPs (2-11 variables, equalities, the box, up to 9 rows, most
+    with active constraints): the same minimizer as quadprog to 1e-9 relative."""
+    rng = np.random.default_rng(7)
+    worst, active = 0.0, 0
+    for _ in range(3000):
+        n = int(rng.integers(2, 12))
+        H, f, C, b, meq = _random_qp(rng, n, int(rng.integers(0, n)), int(rng.integers(0, 10)))
+        want = quadprog.solve_qp(H, f, C, b, meq)[0]
+        status, x = c_qp(H, f, C, b, meq)
+        assert status == 0
+        worst = max(worst, np.abs(x - want).max() / (1.0 + np.abs(want).max()))
+        active += bool(np.any(C[:, meq:].T @ want - b[meq:] < 1e-9))
+    assert worst < 1e-9, worst
+    assert active > 2000  # the constraints matter in most of them
+
+
+def test_the_c_qp_says_infeasible_and_dependent(c_qp):
+    n = 3
+    H, f = np.eye(n), np.ones(n)
+    e = np.eye(n)
+    # x₀ ≥ 1 and −x₀ ≥ 0: no solution
+    assert c_qp(H, f, np.column_stack([e[0], -e[0]]), np.array([1.0, 0.0]), 0)[0] == 1
+    # the same equality twice: a dependent set, reported as a failure (the Python step decides)
+    assert c_qp(H, f, np.column_stack([e[0], e[0]]), np.array([1.0, 1.0]), 2)[0] == 2
+    # unconstrained: H⁻¹ f
+    status, x = c_qp(2.0 * H, f, np.zeros((n, 0)), np.zeros(0), 0)
+    assert status == 0 and np.allclose(x, 0.5, rtol=0, atol=1e-15)
+
+
+def _agree(scenario, dq=1e-9, dtau=1e-8, de=1e-8):
+    got = mp.simulate(scenario, engine="compiled")
+    ref = mp.simulate(scenario, engine="reference")
+    assert got.engine == "compiled"
+    np.testing.assert_allclose(got.q, ref.q, rtol=0, atol=dq)
+    np.testing.assert_allclose(got.tau, ref.tau, rtol=0, atol=dtau * max(1.0, np.abs(ref.tau).max()))
+    np.testing.assert_array_equal(got.limit_active, ref.limit_active)
+    for key in ("limit_relaxed", "limit_rows_active"):
+        np.testing.assert_array_equal(got.diagnostics[key], ref.diagnostics[key])
+    np.testing.assert_allclose(got.task_error, ref.task_error, rtol=0, atol=de)
+    return got, ref
+
+
+def _counting(monkeypatch):
+    """Count the compiled loop's calls and its deferred steps."""
+    seen = {"calls": 0, "deferred": 0}
+    run = L.LimitedRoll.run
+
+    def counted(self, x, steps, plant_last):
+        out = run(self, x, steps, plant_last)
+        seen["calls"] += 1
+        seen["deferred"] += out[1] is L.RollStatus.DEFER
+        return out
+
+    monkeypatch.setattr(L.LimitedRoll, "run", counted)
+    return seen
+
+
+@pytest.mark.parametrize("weighting", mp.WEIGHTINGS)
+def test_the_compiled_loop_is_the_reference_qp(weighting, monkeypatch):
+    seen = _counting(monkeypatch)
+    got, _ = _agree(mp.paper_scenario(weighting, limits="qp", tau_limits=8.0, duration=2.0))
+    assert seen["calls"] >= 1 and seen["deferred"] == 0
+    assert got.limit_active.sum() > 20  # the box binds
+
+
+def test_the_compiled_loop_holds_traction_as_the_reference():
+    got, _ = _agree(mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, duration=2.0))
+    assert got.diagnostics["limit_rows_active"][:, 1].any()  # the traction rows bind
+
+
+def test_the_compiled_loop_relaxes_by_priority_as_the_reference():
+    """TIAGo's out-of-reach target without self-collision and observer: the ranges and the
+    velocities bind, and the stack is relaxed at some steps. Bang-bang torques amplify rounding:
+    1e-7 rad (the Python limiter on the compiled command is 1.9e-8 from the reference here)."""
+    sc = mp.tiago_scenario(
+        "inertia", limits="qp", duration=1.5, ee_amplitude=2.0, self_collision=False, disturbance_observer=None
+    )
+    got, _ = _agree(sc, dq=1e-7, dtau=1e-6, de=1e-5)
+    assert got.limit_active.sum() > 500
+    assert got.diagnostics["limit_rows_active"].any()
+
+
+def test_the_fallback_clip_is_counted_as_the_reference():
+    sc = mp.paper_scenario(
+        "inertia", limits="qp", traction_limit=0.02, limits_fallback="clip", duration=1.0
+    )
+    c = mp.build_controller(sc)
+    mp.simulate(sc, controller=c, engine="compiled")
+    r = mp.build_controller(sc)
+    mp.simulate(sc, controller=r, engine="reference")
+    assert c.limiter.traction_fallbacks == r.limiter.traction_fallbacks > 0
+    _agree(sc)
+
+
+def test_the_fallback_raise_defers_to_python_and_raises_as_the_reference(monkeypatch):
+    seen = _counting(monkeypatch)
+    sc = mp.paper_scenario(
+        "inertia", limits="qp", traction_limit=0.02, limits_fallback="raise", duration=1.0
+    )
+    with pytest.raises(InfeasibleError) as ref:
+        mp.simulate(sc, engine="reference")
+    with pytest.raises(InfeasibleError) as got:
+        mp.simulate(sc, engine="compiled")
+    assert str(got.value) == str(ref.value)
+    assert seen["deferred"] == 1
+
+
+def test_a_deferred_step_runs_the_python_limiter_and_the_loop_goes_on(monkeypatch):
+    """Every 300th step deferred (as the loop does when a QP fails): the run is the reference's."""
+    run = L.LimitedRoll.run
+
+    def every_300(self, x, steps, plant_last):
+        cut = min(steps, 300)
+        rows, status, clipped = run(self, x, cut, plant_last or cut < steps)
+        return rows, (L.RollStatus.DEFER if status is L.RollStatus.DONE and cut < steps else status), clipped
+
+    monkeypatch.setattr(L.LimitedRoll, "run", every_300)
+    _agree(mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, duration=2.0))
+
+
+def test_an_over_actuated_base_in_the_compiled_loop():
+    """TIAGo Pro (mecanum, the QPs in the actuators' torques), 1 s with ranges and velocities."""
+    sc = mp.tiago_pro_scenario("inertia", limits="qp", duration=1.0)
+    assert L.not_compiled_because(mp.build_controller(sc).limiter, None) is None
+    _agree(sc)
+
+
+def test_what_is_not_traced_keeps_the_python_limiter():
+    tiago = mp.tiago_scenario("inertia", limits="qp", duration=0.01)
+    assert "self-collision" in L.not_compiled_because(mp.build_controller(tiago).limiter, None)
+    scale = mp.paper_scenario("inertia", limits="scale", duration=0.01)
+    assert "ScaleLimiter" in L.not_compiled_because(mp.build_controller(scale).limiter, None)
+    prox = mp.paper_scenario("inertia", limits="qp", qp_solver="proxsuite", duration=0.01)
+    assert "proxsuite" in L.not_compiled_because(mp.build_controller(prox).limiter, None)
+    r = mp.simulate(scale, engine="compiled")
+    assert r.engine == "compiled"  # the command and the plant are, with the limiter in Python
+
+
+def test_the_limiter_key_is_its_structure():
+    """A different limit constant traces a new ``mobman_limited``; a gain of the law does not."""
+    a = mp.build_controller(mp.paper_scenario("inertia", limits="qp", traction_limit=0.5))
+    b = mp.build_controller(mp.paper_scenario("inertia", limits="qp", traction_limit=0.4))
+    c = mp.build_controller(mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, k1=7.0))
+    assert L.limiter_key(a.limiter) != L.limiter_key(b.limiter)
+    assert L.limiter_key(a.limiter) == L.limiter_key(c.limiter)
+
+
+def test_a_diverging_compiled_loop_names_the_time():
+    sc = mp.paper_scenario("inertia", limits="qp", tau_limits=1e6, velocity_limits=False, duration=3.0, dt=0.1)
+    with pytest.raises(SimulationError, match=r"non-finite at t = \d+\.\d+ s") as err:
+        mp.simulate(sc, engine="compiled")
+    with pytest.raises(SimulationError) as ref:
+        mp.simulate(sc, engine="reference")
+    assert str(err.value) == str(ref.value)
+    assert err.value.result.t[-1] == ref.value.result.t[-1] < 3.0  # the rows before it are kept
