@@ -105,13 +105,28 @@ def _agree(scenario, dq=1e-9, dtau=1e-8, de=1e-8):
     return got, ref
 
 
+@pytest.mark.slow  # TIAGo's library compiles in ~30 s
+def test_the_disturbance_observer_in_the_compiled_loop():
+    """TIAGo's own scenario (its observer on), without self-collision: the observer's state is
+    carried by the loop; its estimate, the torques and the motion are the reference's."""
+    sc = mp.tiago_scenario("inertia", limits="qp", duration=1.0, self_collision=False)
+    c = mp.build_controller(sc)
+    got = mp.simulate(sc, controller=c, engine="compiled")
+    ref = mp.simulate(sc, engine="reference")
+    np.testing.assert_allclose(got.q, ref.q, rtol=0, atol=1e-9)
+    d, d_ref = got.diagnostics["disturbance"], ref.diagnostics["disturbance"]
+    assert np.abs(d_ref).max() > 1e-7  # the estimate moves (the model's own residual)
+    np.testing.assert_allclose(d, d_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(c.observer_state.d, d_ref[-1], rtol=0, atol=1e-12)  # handed back
+
+
 def _counting(monkeypatch):
     """Count the compiled loop's calls and its deferred steps."""
     seen = {"calls": 0, "deferred": 0}
     run = L.LimitedRoll.run
 
-    def counted(self, x, steps, plant_last):
-        out = run(self, x, steps, plant_last)
+    def counted(self, x, obs, steps, plant_last):
+        out = run(self, x, obs, steps, plant_last)
         seen["calls"] += 1
         seen["deferred"] += out[1] is L.RollStatus.DEFER
         return out
@@ -120,7 +135,9 @@ def _counting(monkeypatch):
     return seen
 
 
-@pytest.mark.parametrize("weighting", mp.WEIGHTINGS)
+@pytest.mark.parametrize(
+    "weighting", [w if w == "inertia" else pytest.param(w, marks=pytest.mark.slow) for w in mp.WEIGHTINGS]
+)
 def test_the_compiled_loop_is_the_reference_qp(weighting, monkeypatch):
     seen = _counting(monkeypatch)
     got, _ = _agree(mp.paper_scenario(weighting, limits="qp", tau_limits=8.0, duration=2.0))
@@ -133,6 +150,7 @@ def test_the_compiled_loop_holds_traction_as_the_reference():
     assert got.diagnostics["limit_rows_active"][:, 1].any()  # the traction rows bind
 
 
+@pytest.mark.slow  # TIAGo's library compiles in ~30 s
 def test_the_compiled_loop_relaxes_by_priority_as_the_reference():
     """TIAGo's out-of-reach target without self-collision and observer: the ranges and the
     velocities bind, and the stack is relaxed at some steps. Bang-bang torques amplify rounding:
@@ -170,19 +188,32 @@ def test_the_fallback_raise_defers_to_python_and_raises_as_the_reference(monkeyp
     assert seen["deferred"] == 1
 
 
-def test_a_deferred_step_runs_the_python_limiter_and_the_loop_goes_on(monkeypatch):
-    """Every 300th step deferred (as the loop does when a QP fails): the run is the reference's."""
+def _defer_every_300(monkeypatch):
     run = L.LimitedRoll.run
 
-    def every_300(self, x, steps, plant_last):
+    def every_300(self, x, obs, steps, plant_last):
         cut = min(steps, 300)
-        rows, status, clipped = run(self, x, cut, plant_last or cut < steps)
+        rows, status, clipped = run(self, x, obs, cut, plant_last or cut < steps)
         return rows, (L.RollStatus.DEFER if status is L.RollStatus.DONE and cut < steps else status), clipped
 
     monkeypatch.setattr(L.LimitedRoll, "run", every_300)
+
+
+def test_a_deferred_step_runs_the_python_limiter_and_the_loop_goes_on(monkeypatch):
+    """Every 300th step deferred (as the loop does when a QP fails): the run is the reference's."""
+    _defer_every_300(monkeypatch)
     _agree(mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, duration=2.0))
 
 
+@pytest.mark.slow
+def test_a_deferred_step_hands_the_observer_state_to_python_and_back(monkeypatch):
+    _defer_every_300(monkeypatch)
+    sc = mp.tiago_scenario("inertia", limits="qp", duration=1.0, self_collision=False)
+    got, ref = _agree(sc)
+    np.testing.assert_allclose(got.diagnostics["disturbance"], ref.diagnostics["disturbance"], rtol=0, atol=1e-12)
+
+
+@pytest.mark.slow  # TIAGo Pro's library compiles in ~30 s
 def test_an_over_actuated_base_in_the_compiled_loop():
     """TIAGo Pro (mecanum, the QPs in the actuators' torques), 1 s with ranges and velocities."""
     sc = mp.tiago_pro_scenario("inertia", limits="qp", duration=1.0)

@@ -33,11 +33,11 @@ runs in NumPy between the law and the limiter, on every engine.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 
+from ..ops import ops_of
 from ..validation import positive
 from .limits import LimiterInput
 
@@ -85,12 +85,18 @@ class DisturbanceObserver:
             return state
         d = state.d
         if state.tau is not None:
-            dt = step.t - state.t
-            M, CG = 0.5 * (state.M + step.M), 0.5 * (state.CG + step.CG)
-            observed = M @ ((step.dz - state.dz) / dt) - state.tau + CG
-            d = d + -math.expm1(-self.bandwidth * dt) * (observed - d)
+            d = self.estimate(state, step)
         dz = np.array(step.dz, dtype=float)
         return ObserverState(d, float(step.t), dz, np.array(step.M), np.array(step.CG))
+
+    def estimate(self, state: ObserverState, step: LimiterInput):
+        """``d̂_k`` from the last measurement's state (with its torque) and this one's (numeric or
+        symbolic: the fast engine's compiled loop carries the state)."""
+        o = ops_of(step.M)
+        dt = step.t - state.t
+        M, CG = 0.5 * (state.M + step.M), 0.5 * (state.CG + step.CG)
+        observed = M @ ((step.dz - state.dz) / dt) - state.tau + CG
+        return state.d + -o.expm1(-self.bandwidth * dt) * (observed - state.d)
 
     @staticmethod
     def compensate(step: LimiterInput, d: np.ndarray) -> LimiterInput:

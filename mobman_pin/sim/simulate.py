@@ -25,7 +25,7 @@ from .engine import (
     parameter_vector,
     roll,
 )
-from .engine.limited import not_compiled_because
+from .engine.limited import not_compiled_because, observer_state, observer_vector
 from .engine.runner import fallback_warning, floor_wrenches, roll_limited
 from .perturbations import PerturbedPlant
 from .plant import IdealPlant, Plant
@@ -179,10 +179,15 @@ def simulate(
     perturbed = scenario.plant.perturbed
     # the whole loop as one function (the step, rolled), or command and plant with NumPy between
     # them (a limiter, an observer, another plant, or a plant that is not the model)
-    alone = ideal and exact and not perturbed and controller.observer is None  # nothing else between
-    rolled = alone and controller.limiter is None
-    # the limiter compiled into the loop too (engine.limited): the qp mechanism with traced limits
-    in_loop = alone and controller.limiter is not None and not_compiled_because(controller.limiter, robot) is None
+    alone = ideal and exact and not perturbed  # nothing but the controller and its model
+    rolled = alone and controller.limiter is None and controller.observer is None
+    # the limiter (and the observer) compiled into the loop too (engine.limited): the qp
+    # mechanism with traced limits
+    in_loop = (
+        alone
+        and controller.limiter is not None
+        and not_compiled_because(controller.limiter, robot, controller.observer) is None
+    )
     loaded = None
     if engine is not Engine.REFERENCE:
         try:
@@ -322,38 +327,51 @@ def _limited_rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress
     fast, plant = FastController(controller, loaded, p), FastPlant(robot, loaded, p)
     limits_said = getattr(controller.limiter, "diagnostics", None)
     nq, h = robot.nq, robot.h
+    observer = controller.observer
+    obs0 = np.zeros(0) if observer is None else observer_vector(controller.observer_state, h, dt)
 
-    def python_step(i: int, x: np.ndarray) -> np.ndarray:
+    def python_step(i: int, x: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         qi, dzi = x[:nq], x[nq : nq + h]
+        if observer is not None:
+            controller.observer_state = observer_state(obs, h)
         out = fast.step(float(t_arr[i]), qi, dzi)
         rec.record(i, qi, dzi, out)
         if callable(limits_said):
             said = limits_said()
             for key in ("limit_relaxed", "limit_rows_active"):
                 rec.diagnostics[key].append(np.asarray(said[key], dtype=float))
+        if observer is not None:
+            rec.diagnostics["disturbance"].append(controller.observer_state.d)
+            obs = observer_vector(controller.observer_state, h, dt)
         if i == n - 1:
-            return x
+            return x, obs
         plant.reset(qi, dzi)
-        plant.step_predicted(out.tau, dt, out.ddz)
+        if observer is None:
+            plant.step_predicted(out.tau, dt, out.ddz)
+        else:  # the plant's own z̈ (the prediction holds the estimate)
+            plant.step(out.tau, dt)
         qn, dzn = plant.state()
         if not math.isfinite(float(qn.sum() + dzn.sum())):
             raise SimulationError(
                 f"the state became non-finite at t = {t_arr[i] + dt:.4f} s (step {i + 1} of {n - 1}); "
                 "try a smaller dt or lower gains"
             )
-        return np.concatenate([qn, dzn, [i + 1.0], x[nq + h + 1 :]])
+        return np.concatenate([qn, dzn, [i + 1.0], x[nq + h + 1 :]]), obs
 
     bar = Progress(n, scenario.label, "step", enabled=progress)
     start = time.perf_counter()
     try:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            roll_limited(loaded, np.concatenate([q, dz, [0.0], p]), n, dt, rec, bar.update, python_step)
+            x0 = np.concatenate([q, dz, [0.0], p])
+            obs = roll_limited(loaded, x0, obs0, n, dt, rec, bar.update, python_step)
     except SimulationError as err:
         _attach_partial(err, scenario, robot, controller.reference, rec, lim, start)
         raise
     finally:
         bar.close()
     wall = time.perf_counter() - start
+    if observer is not None:
+        controller.observer_state = observer_state(obs, h)
     if loaded.ground is not None:
         rec.floor_wrench = floor_wrenches(loaded, rec.q, rec.dz, rec.tau, p)
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)

@@ -33,6 +33,7 @@ import casadi as ca
 import numpy as np
 
 from ...control.constraint_stack import JointPositionLimit, JointVelocityLimit, stack
+from ...control.observer import DisturbanceObserver, ObserverState
 from ...control.limits import INTERNAL_FORCE_WEIGHT, Fallback, QPLimiter, QPSolver
 from ...control.redundancy import weight_matrix
 from ...control.traction import TractionConstraint
@@ -57,8 +58,10 @@ class RollStatus(int, Enum):
     BAD_STATE = 3  #: the state after the last recorded step is not finite
 
 
-def not_compiled_because(limiter: Any, robot: Any) -> str | None:
-    """Why ``limiter`` cannot run inside the compiled loop (``None``: it can)."""
+def not_compiled_because(limiter: Any, robot: Any, observer: Any = None) -> str | None:
+    """Why ``limiter`` (and ``observer``) cannot run inside the compiled loop (``None``: they can)."""
+    if observer is not None and type(observer) is not DisturbanceObserver:
+        return f"the observer is a {type(observer).__name__}"
     if not isinstance(limiter, QPLimiter):
         return f"the limiter is a {type(limiter).__name__}, not the qp mechanism"
     if limiter.solver is not QPSolver.QUADPROG:
@@ -130,18 +133,56 @@ class Traced(NamedTuple):
     priority: np.ndarray
     owner: np.ndarray
     extras: tuple[tuple[str, int], ...]
+    n_obs: int
 
 
-def trace_limited(limiter: QPLimiter, x: Any, li: Any, command: Any, sym_robot: Any, flat: Any) -> Traced:
-    """``mobman_limited(x)`` from the traced step's limiter input ``li`` and command."""
+def observer_vector(state: ObserverState, h: int, dt: float) -> np.ndarray:
+    """The compiled loop's observer state ``[d̂, ż, M, C + G, τ, has τ, t]`` of ``state`` (before
+    the first measurement: its time ``−dt``, so that the unused estimate stays finite)."""
+    if state.t is None:
+        return np.concatenate([state.d, np.zeros(h + h * h + 2 * h), [0.0, -dt]])
+    tau = np.zeros(h) if state.tau is None else state.tau
+    has = 0.0 if state.tau is None else 1.0
+    return np.concatenate([state.d, state.dz, state.M.ravel(order="F"), state.CG, tau, [has, state.t]])
+
+
+def observer_state(s: np.ndarray, h: int) -> ObserverState:
+    """The :class:`~mobman_pin.control.observer.ObserverState` of the loop's vector ``s``."""
+    d, dz, M = s[:h], s[h : 2 * h], s[2 * h : 2 * h + h * h].reshape(h, h, order="F")
+    CG, tau = s[2 * h + h * h : 3 * h + h * h], s[3 * h + h * h : 4 * h + h * h]
+    return ObserverState(d.copy(), float(s[-1]), dz.copy(), M.copy(), CG.copy(), tau.copy() if s[-2] else None)
+
+
+def _observe(observer: DisturbanceObserver, li: Any, s: Any) -> tuple[Any, Any, Any]:
+    """The observer's update on the traced step (its state ``s`` an input of the loop's function):
+    the compensated limiter input, the estimate and the next state (its torque the loop's)."""
+    h = li.M.shape[0]
+    d, dz, M = s[:h], s[h : 2 * h], ca.reshape(s[2 * h : 2 * h + h * h], h, h)
+    CG, tau = s[2 * h + h * h : 3 * h + h * h], s[3 * h + h * h : 4 * h + h * h]
+    state = ObserverState(d, s[-1], dz, M, CG, tau)
+    d_new = ca.if_else(s[-2] > 0.5, observer.estimate(state, li), d)
+    nxt = ca.vertcat(d_new, li.dz, ca.vec(li.M), li.CG, ca.SX.zeros(h), 1.0, li.t)
+    return observer.compensate(li, d_new), d_new, nxt
+
+
+def trace_limited(
+    limiter: QPLimiter, x: Any, li: Any, command: Any, sym_robot: Any, flat: Any, observer: Any = None
+) -> Traced:
+    """``mobman_limited(x, s)`` from the traced step's limiter input ``li`` (before any
+    compensation) and command; ``s`` is the observer's state (empty without one)."""
     from .program import Layout
 
+    h = li.M.shape[0]
+    n_obs = 0 if observer is None else 4 * h + h * h + 2
+    s = ca.SX.sym("observer", n_obs)
+    CG_plant = li.CG
+    if observer is not None:
+        li, d_new, s_next = _observe(observer, li, s)
     oa = limiter.actuation
     A = None if oa is None else oa.matrix
     T_law = li.tau if oa is None else ca.DM(oa.allocation) @ li.tau
     Q = weight_matrix(limiter.weighting, li.M, limiter.generalized_limits)
     P = li.Minv.T @ (0.5 * (Q + Q.T)) @ li.Minv
-    h = li.M.shape[0]
     P = P * (h / ca.trace(P))
     JMi = li.J @ li.Minv
     b = command.u_T - li.Jdot_dz + JMi @ li.CG
@@ -154,6 +195,8 @@ def trace_limited(limiter: QPLimiter, x: Any, li: Any, command: Any, sym_robot: 
         "heading_error": command.platform_e[2],
         "damping": command.damping,
     }
+    if observer is not None:
+        extras["disturbance"] = d_new
     items = {
         "T_law": T_law,
         "P": P,
@@ -164,16 +207,18 @@ def trace_limited(limiter: QPLimiter, x: Any, li: Any, command: Any, sym_robot: 
         "hb": rows.h,
         "Minv": li.Minv,
         "CG": li.CG,
+        "CG_plant": CG_plant,
         "J": li.J,
         "Jdot_dz": li.Jdot_dz,
         "u_T": command.u_T,
         **{f"extra.{k}": v for k, v in extras.items()},
+        "observer_next": s_next if observer is not None else ca.SX.zeros(0, 1),
     }
     layout = Layout()
     out = flat(layout, items)
-    fn = ca.Function("mobman_limited", [x], [out])
+    fn = ca.Function("mobman_limited", [x, s], [out])
     sizes = tuple((k, int(ca.SX(v).numel())) for k, v in extras.items())
-    return Traced(fn, dict(layout.slots), layout.size, rows.priority, rows.owner, sizes)
+    return Traced(fn, dict(layout.slots), layout.size, rows.priority, rows.owner, sizes, n_obs)
 
 
 class _Spec(ctypes.Structure):
@@ -191,7 +236,7 @@ class _Spec(ctypes.Structure):
             (name, ctypes.c_int)
             for name in (
                 "o_Tlaw", "o_P", "o_tau", "o_JMi", "o_b", "o_G", "o_hb", "o_Minv", "o_CG", "o_J",
-                "o_Jdz", "o_uT", "o_extra", "n_extra", "n_out", "n_row",
+                "o_Jdz", "o_uT", "o_extra", "n_extra", "n_out", "n_row", "n_obs", "o_obs", "o_CGp",
             )
         ),  # fmt: skip
     ]
@@ -220,6 +265,7 @@ class LimitedRoll:
         fn.restype = ctypes.c_int
         fn.argtypes = [
             ctypes.POINTER(_Spec),
+            ctypes.POINTER(ctypes.c_double),
             ctypes.POINTER(ctypes.c_double),
             ctypes.c_int,
             ctypes.c_int,
@@ -255,25 +301,30 @@ class LimitedRoll:
             _pointer(k["internal"], ctypes.c_double), INTERNAL_FORCE_WEIGHT,
             s["T_law"][0], s["P"][0], s["tau"][0], s["JMi"][0], s["b"][0], s["G"][0], s["hb"][0],
             s["Minv"][0], s["CG"][0], s["J"][0], s["Jdot_dz"][0], s["u_T"][0], s["extra.ee"][0],
-            n_extra, traced.size, self.n_row,
+            n_extra, traced.size, self.n_row, traced.n_obs, s["observer_next"][0], s["CG_plant"][0],
         )  # fmt: skip
         self._status = ctypes.c_int(0)
         self._clipped = ctypes.c_int(0)
 
-    def run(self, x: np.ndarray, steps: int, plant_last: bool) -> tuple[np.ndarray, RollStatus, int]:
-        """Up to ``steps`` steps from ``x`` (updated in place to the state reached).
+    def run(
+        self, x: np.ndarray, obs: np.ndarray, steps: int, plant_last: bool
+    ) -> tuple[np.ndarray, RollStatus, int]:
+        """Up to ``steps`` steps from ``x`` and the observer's state ``obs`` (both updated in place
+        to the state reached).
 
         Returns:
             The record (recorded steps × row), why it stopped, and the steps whose stack the
             fallback ``clip`` dropped.
         """
-        if not (x.flags.c_contiguous and x.dtype == float):
-            raise MobmanError("the state of the compiled loop must be a contiguous float array")
+        for a in (x, obs):
+            if not (a.flags.c_contiguous and a.dtype == float):
+                raise MobmanError("the state of the compiled loop must be a contiguous float array")
         record = np.empty((steps, self.n_row))
         self._clipped.value = 0
         done = self._fn(
             ctypes.byref(self.spec),
             _pointer(x, ctypes.c_double),
+            _pointer(obs, ctypes.c_double),
             int(steps),
             int(bool(plant_last)),
             _pointer(record, ctypes.c_double),

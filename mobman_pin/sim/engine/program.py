@@ -124,14 +124,15 @@ class Program:
             self._built[name] = None if build is None else build()
         return self._built[name]
 
-    def limited(self, limiter: Any) -> Any:
-        """The traced ``mobman_limited`` of a compilable ``limiter`` (:mod:`~mobman_pin.sim.engine.
-        limited`), built once per :func:`~mobman_pin.sim.engine.limited.limiter_key`."""
+    def limited(self, limiter: Any, observer: Any = None) -> Any:
+        """The traced ``mobman_limited`` of a compilable ``limiter`` and ``observer``
+        (:mod:`~mobman_pin.sim.engine.limited`), built once per
+        :func:`~mobman_pin.sim.engine.limited.limiter_key` and observer bandwidth."""
         from .limited import limiter_key
 
-        key = limiter_key(limiter)
+        key = (limiter_key(limiter), None if observer is None else observer.bandwidth)
         if key not in self._limited:
-            self._limited[key] = self._builders["limited"](limiter)
+            self._limited[key] = self._builders["limited"](limiter, observer)
         return self._limited[key]
 
     @property
@@ -345,10 +346,10 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
         W = sym_robot.floor_wrench(q, dz, sym_robot.constrained_acceleration(q, dz, tau_in))
         return ca.Function("mobman_ground", [x, tau_in], [ca.densify(W)], opts)
 
-    def limited(limiter: Any) -> Any:
+    def limited(limiter: Any, observer: Any) -> Any:
         from .limited import trace_limited
 
-        return trace_limited(limiter, x, li, c, sym_robot, _flat)
+        return trace_limited(limiter, x, li, c, sym_robot, _flat, observer)
 
     builders = {
         "limited": limited,

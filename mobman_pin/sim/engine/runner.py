@@ -158,7 +158,7 @@ def load_program(
     wanted = [fns[n] for n in names]
     traced, sources = None, ()
     if limited and compile_limiter:
-        traced, sources = program.limited(controller.limiter), SOURCES
+        traced, sources = program.limited(controller.limiter, controller.observer), SOURCES
         wanted.append(traced.function)
     lkey = (id(program), names, None if traced is None else id(traced))
     hit = _LOADED.get(lkey)
@@ -417,12 +417,15 @@ class FastPlant:
         return self._x[:nq].copy(), self._x[nq : nq + h].copy()
 
 
-def roll_limited(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: Any, python_step: Any) -> None:
+def roll_limited(
+    loaded: Loaded, x0: np.ndarray, obs0: np.ndarray, n: int, dt: float, record: Any, tick: Any, python_step: Any
+) -> np.ndarray:
     """Run ``n`` control steps of the compiled limited loop (:attr:`Loaded.roll`) from ``x0 =
-    [q, ż, 0, p]``, :data:`CHUNK` steps per call, filling ``record`` (``record.n`` counts the
-    rows filled) and calling ``tick(steps)``. A step the loop defers is run by
-    ``python_step(i, x)`` (the Python limiter between the compiled command and plant), which
-    records it and returns the state after it.
+    [q, ż, 0, p]`` and the observer's state ``obs0`` (empty without one), :data:`CHUNK` steps per
+    call, filling ``record`` (``record.n`` counts the rows filled) and calling ``tick(steps)``. A
+    step the loop defers is run by ``python_step(i, x, obs)`` (the Python limiter between the
+    compiled command and plant), which records it and returns the state and observer state
+    after it. Returns the observer's last state.
 
     Raises:
         SimulationError: If the torque or the state becomes non-finite (with its time); the rows
@@ -432,12 +435,13 @@ def roll_limited(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any,
     cols = r.columns()
     nq = loaded.program.nq
     x = np.array(x0, dtype=float)
+    obs = np.ascontiguousarray(obs0, dtype=float).copy()
     i = 0
     relaxed = record.diagnostics.setdefault("limit_relaxed", [])
     active = record.diagnostics.setdefault("limit_rows_active", [])
     while i < n:
         c = min(CHUNK, n - i)
-        rows, status, clipped = r.run(x, c, plant_last=i + c < n)
+        rows, status, clipped = r.run(x, obs, c, plant_last=i + c < n)
         k = len(rows)
         s = slice(i, i + k)
         record.q[s], record.dz[s] = rows[:, :nq], rows[:, nq : r.nqh]
@@ -450,11 +454,13 @@ def roll_limited(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any,
         record.damping[s] = rows[:, cols["damping"].start]
         relaxed.extend(rows[:, cols["relaxed"].start].copy())
         active.extend(rows[:, cols["rows_active"]].copy())
+        if "disturbance" in cols:
+            record.diagnostics.setdefault("disturbance", []).extend(rows[:, cols["disturbance"]].copy())
         r.limiter.traction_fallbacks += clipped
         record.n = i = i + k
         tick(k)
         if status is RollStatus.DEFER:
-            x = python_step(i, x)
+            x, obs = python_step(i, x, obs)
             record.n = i = i + 1
             tick(1)
         elif status is RollStatus.BAD_TORQUE:
@@ -464,3 +470,4 @@ def roll_limited(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any,
                 f"the state became non-finite at t = {i * dt:.4f} s (step {i} of {n - 1}); "
                 "try a smaller dt or lower gains"
             )
+    return obs

@@ -42,6 +42,8 @@ typedef struct {
     /* offsets of the slots of mobman_limited's output */
     int o_Tlaw, o_P, o_tau, o_JMi, o_b, o_G, o_hb, o_Minv, o_CG, o_J, o_Jdz, o_uT, o_extra, n_extra, n_out;
     int n_row; /* the record: [q ż | T | T_law | active, task_error, relaxed | rows active (nlim) | extra] */
+    int n_obs, o_obs; /* the observer's state [d, ż, M, C + G, τ, has τ, t] (0: none), its next value */
+    int o_CGp;        /* the plant's C + G (the model's, without the observer's estimate) */
 } Spec;
 
 typedef struct {
@@ -342,8 +344,8 @@ static void work_free(Work *W)
  * the last one. Returns the steps recorded; *status says why it stopped (DONE, DEFER: the next
  * step is Python's, BAD_TORQUE: the next step's torque is not finite, BAD_STATE: the state after
  * the last recorded step is not finite); *clipped counts the steps whose stack was dropped. */
-int mobman_limited_roll(const Spec *s, double *x, int steps, int plant_last, double *record, int *status,
-                        int *clipped)
+int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int plant_last, double *record,
+                        int *status, int *clipped)
 {
     casadi_int a1, r1, i1, w1, a2, r2, i2, w2;
     mobman_limited_work(&a1, &r1, &i1, &w1);
@@ -353,8 +355,8 @@ int mobman_limited_roll(const Spec *s, double *x, int steps, int plant_last, dou
     casadi_real **res = calloc(nr + 1, sizeof(*res));
     casadi_int *iw = calloc(ni + 1, sizeof(*iw));
     casadi_real *cw = calloc(nw + 1, sizeof(*cw));
-    double *d = calloc(s->n_out + 1, sizeof(double)), *ddz = calloc(s->h + 1, sizeof(double));
-    double *xn = calloc(s->nqh + 1, sizeof(double));
+    double *d = calloc(s->n_out + 1, sizeof(double)), *ddz = calloc(2 * s->h + 1, sizeof(double));
+    double *ddzp = ddz + s->h, *xn = calloc(s->nqh + s->h + 1, sizeof(double));
     Work *W = work_new(s);
     int done = 0;
     *status = DONE;
@@ -365,7 +367,7 @@ int mobman_limited_roll(const Spec *s, double *x, int steps, int plant_last, dou
     int n = s->n, h = s->h, m = s->m, nqh = s->nqh;
     for (; done < steps; done++) {
         double *row = record + (long)done * s->n_row, *T = row + nqh, *Tlaw = T + n, *flags = Tlaw + n;
-        arg[0] = x, res[0] = d;
+        arg[0] = x, arg[1] = obs, res[0] = d;
         mobman_limited(arg, res, iw, cw, 0);
         int relaxed = 0;
         int r = limit(s, W, d, T, &relaxed, flags + 3, clipped);
@@ -381,9 +383,11 @@ int mobman_limited_roll(const Spec *s, double *x, int steps, int plant_last, dou
         }
         memcpy(row, x, sizeof(double) * nqh);
         memcpy(Tlaw, d + s->o_Tlaw, sizeof(double) * n);
-        /* z̈ = M⁻¹ (A T − C − G), and the task error it leaves, ‖J z̈ + J̇ż − u_T‖ */
-        const double *Minv = d + s->o_Minv, *CG = d + s->o_CG, *J = d + s->o_J;
-        double *gen = xn; /* scratch */
+        /* z̈ = M⁻¹ (A T − C − G), and the task error it leaves, ‖J z̈ + J̇ż − u_T‖ (C + G compensated
+         * by the observer's estimate: the controller's prediction); the plant's first stage has
+         * the model's own C + G */
+        const double *Minv = d + s->o_Minv, *CG = d + s->o_CG, *CGp = d + s->o_CGp, *J = d + s->o_J;
+        double *gen = xn, *genp = xn + h; /* scratch */
         for (int i = 0; i < h; i++) {
             double v = 0.0;
             if (s->A)
@@ -391,11 +395,13 @@ int mobman_limited_roll(const Spec *s, double *x, int steps, int plant_last, dou
             else
                 v = T[i];
             gen[i] = v - CG[i];
+            genp[i] = v - CGp[i];
+            if (s->n_obs) obs[3 * h + h * h + i] = v; /* the torque applied until the next measurement */
         }
         for (int i = 0; i < h; i++) {
-            double v = 0.0;
-            for (int j = 0; j < h; j++) v += Minv[i + j * h] * gen[j];
-            ddz[i] = v;
+            double v = 0.0, vp = 0.0;
+            for (int j = 0; j < h; j++) v += Minv[i + j * h] * gen[j], vp += Minv[i + j * h] * genp[j];
+            ddz[i] = v, ddzp[i] = vp;
         }
         double e2 = 0.0;
         for (int i = 0; i < m; i++) {
@@ -404,12 +410,17 @@ int mobman_limited_roll(const Spec *s, double *x, int steps, int plant_last, dou
             e2 += v * v;
         }
         flags[0] = r, flags[1] = sqrt(e2), flags[2] = relaxed;
+        if (s->n_obs) { /* the observer's next state, with the torque just applied */
+            const double *nxt = d + s->o_obs;
+            for (int j = 0; j < s->n_obs; j++)
+                if (j < 3 * h + h * h || j >= 4 * h + h * h) obs[j] = nxt[j];
+        }
         memcpy(flags + 3 + s->nlim, d + s->o_extra, sizeof(double) * s->n_extra);
         if (done == steps - 1 && !plant_last) {
             done++;
             break;
         }
-        arg[0] = x, arg[1] = T, arg[2] = ddz, res[0] = xn;
+        arg[0] = x, arg[1] = T, arg[2] = ddzp, res[0] = xn;
         mobman_plant(arg, res, iw, cw, 0);
         for (int j = 0; j < nqh; j++) finite &= isfinite(xn[j]) != 0;
         memcpy(x, xn, sizeof(double) * nqh);
