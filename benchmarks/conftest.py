@@ -57,6 +57,28 @@ TARGETS = [
         10.0,
         ">=",
     ),
+    # the limited step compiled (issue 20): per step against the floor
+    (
+        "paper qp + traction, compiled loop / floor",
+        "test_limited_loop_steps[paper qp traction]",
+        "test_floor_steps",
+        0.1,
+        "<=",
+    ),
+    (
+        "TIAGo qp, every limit (self-collision in Python) / floor",
+        "test_tiago_every_limit_run_1s",
+        "test_floor_steps",
+        0.3,
+        "<=",
+    ),
+    (
+        "TIAGo qp, ranges + velocities + observer, compiled loop / floor",
+        "test_limited_loop_steps[tiago qp no self-collision]",
+        "test_floor_steps",
+        0.3,
+        "<=",
+    ),
     (
         "30-run study sweep: reference / fast",
         "test_study_sweep_30_runs[reference]",

@@ -12,6 +12,7 @@ import pytest
 
 import mobman_pin as mp
 from mobman_pin.sim.engine import Engine, find_compiler, load_program, parameter_vector, roll
+from mobman_pin.sim.engine.limited import observer_vector
 from mobman_pin.studies import local_executor, sweep
 from mobman_pin.studies.builtin import study_named
 
@@ -55,6 +56,48 @@ def test_floor_steps(benchmark, paper_robot):
             f()
 
     benchmark.pedantic(many, rounds=5, iterations=1, warmup_rounds=1)
+
+
+#: Limited scenarios, by name.
+LIMITED = {
+    "paper qp traction": lambda d: mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, duration=d),
+    # the ranges, the velocities and the observer: the compiled loop
+    "tiago qp no self-collision": lambda d: mp.tiago_scenario(
+        "inertia", limits="qp", self_collision=False, duration=d
+    ),
+}
+
+
+@pytest.mark.benchmark(group="engine-limited")
+@pytest.mark.parametrize("config", list(LIMITED))
+def test_limited_loop_steps(benchmark, config):
+    """STEPS steps of the compiled limited loop (command, the qp mechanism's QPs under the stack,
+    RK4; the observer where the scenario has one) from the scenario's start, recorded in one call."""
+    if "compiled" not in ENGINES:
+        pytest.skip("no C compiler")
+    sc = LIMITED[config](1.0)
+    ctrl = mp.build_controller(sc)
+    loaded = load_program(ctrl, 1, Engine.COMPILED, True, compile_limiter=True)
+    q, dz = mp.initial_state(sc)
+    x0 = np.concatenate([q, dz, [0.0], parameter_vector(loaded.program, ctrl, sc.dt)])
+    h = ctrl.robot.h
+    obs0 = np.zeros(0) if ctrl.observer is None else observer_vector(ctrl.observer.initial_state(h), h, sc.dt)
+
+    def run():
+        return loaded.roll.run(x0.copy(), obs0.copy(), STEPS, True)
+
+    rows, status, _ = benchmark.pedantic(run, rounds=7, iterations=1, warmup_rounds=1)
+    assert status.name == "DONE" and len(rows) == STEPS
+
+
+@pytest.mark.benchmark(group="engine-limited")
+def test_tiago_every_limit_run_1s(benchmark):
+    """TIAGo under every limit of the stack, 1 s (1001 steps) on the compiled engine: self-collision
+    (coal's GJK between hulls) keeps the limiter a Python call between the compiled command and plant."""
+    sc = mp.tiago_scenario("inertia", limits="qp", duration=1.0)
+    mp.simulate(sc, engine="compiled")  # compiled once (cached), outside the rounds
+    result = benchmark.pedantic(mp.simulate, args=(sc,), kwargs={"engine": "compiled"}, rounds=3, iterations=1)
+    assert result.t.size == STEPS + 1
 
 
 @pytest.mark.benchmark(group="engine-run")
