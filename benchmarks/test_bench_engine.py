@@ -96,7 +96,9 @@ def test_tiago_every_limit_run_1s(benchmark):
     (coal's GJK between hulls) keeps the limiter a Python call between the compiled command and plant."""
     sc = mp.tiago_scenario("inertia", limits="qp", duration=1.0)
     mp.simulate(sc, engine="compiled")  # compiled once (cached), outside the rounds
-    result = benchmark.pedantic(mp.simulate, args=(sc,), kwargs={"engine": "compiled"}, rounds=3, iterations=1)
+    result = benchmark.pedantic(
+        mp.simulate, args=(sc,), kwargs={"engine": "compiled"}, rounds=3, iterations=1
+    )
     assert result.t.size == STEPS + 1
 
 

@@ -15,8 +15,7 @@ import quadprog
 
 import mobman_pin as mp
 from mobman_pin.errors import InfeasibleError, SimulationError
-from mobman_pin.sim.engine import find_compiler
-from mobman_pin.sim.engine import limited as L
+from mobman_pin.sim.engine import find_compiler, limited
 
 COMPILER = find_compiler()
 pytestmark = pytest.mark.skipif(COMPILER is None, reason="no C compiler")
@@ -28,7 +27,7 @@ def c_qp(tmp_path_factory):
     """``solve(H, f, C, b, meq) → (status, x)``: csrc/qp.c compiled alone, in quadprog's convention
     (``Cᵀ x ≥ b``, the first ``meq`` columns equalities)."""
     lib_path = tmp_path_factory.mktemp("qp") / "qp.so"
-    src = L.SOURCES[0]
+    src = limited.SOURCES[0]
     subprocess.run([*COMPILER, "-O1", "-fPIC", "-shared", str(src), "-o", str(lib_path), "-lm"], check=True)
     lib = ctypes.CDLL(str(lib_path))
     lib.mm_qp.argtypes = [ctypes.c_int, _D, _D, ctypes.c_int, ctypes.c_int, _D, _D, _D, _D, _I]
@@ -41,7 +40,9 @@ def c_qp(tmp_path_factory):
         w = np.zeros(lib.mm_qp_work(n, nc))
         iw = np.zeros(lib.mm_qp_iwork(n, nc), dtype=np.int32)
         H_, f_, C_, b_ = (a.ctypes.data_as(_D) for a in arrays)
-        st = lib.mm_qp(n, H_, f_, nc, meq, C_, b_, x.ctypes.data_as(_D), w.ctypes.data_as(_D), iw.ctypes.data_as(_I))
+        st = lib.mm_qp(
+            n, H_, f_, nc, meq, C_, b_, x.ctypes.data_as(_D), w.ctypes.data_as(_D), iw.ctypes.data_as(_I)
+        )
         return st, x
 
     return solve
@@ -123,15 +124,15 @@ def test_the_disturbance_observer_in_the_compiled_loop():
 def _counting(monkeypatch):
     """Count the compiled loop's calls and its deferred steps."""
     seen = {"calls": 0, "deferred": 0}
-    run = L.LimitedRoll.run
+    run = limited.LimitedRoll.run
 
     def counted(self, x, obs, steps, plant_last):
         out = run(self, x, obs, steps, plant_last)
         seen["calls"] += 1
-        seen["deferred"] += out[1] is L.RollStatus.DEFER
+        seen["deferred"] += out[1] is limited.RollStatus.DEFER
         return out
 
-    monkeypatch.setattr(L.LimitedRoll, "run", counted)
+    monkeypatch.setattr(limited.LimitedRoll, "run", counted)
     return seen
 
 
@@ -156,7 +157,12 @@ def test_the_compiled_loop_relaxes_by_priority_as_the_reference():
     velocities bind, and the stack is relaxed at some steps. Bang-bang torques amplify rounding:
     1e-7 rad (the Python limiter on the compiled command is 1.9e-8 from the reference here)."""
     sc = mp.tiago_scenario(
-        "inertia", limits="qp", duration=1.5, ee_amplitude=2.0, self_collision=False, disturbance_observer=None
+        "inertia",
+        limits="qp",
+        duration=1.5,
+        ee_amplitude=2.0,
+        self_collision=False,
+        disturbance_observer=None,
     )
     got, _ = _agree(sc, dq=1e-7, dtau=1e-6, de=1e-5)
     assert got.limit_active.sum() > 500
@@ -164,9 +170,7 @@ def test_the_compiled_loop_relaxes_by_priority_as_the_reference():
 
 
 def test_the_fallback_clip_is_counted_as_the_reference():
-    sc = mp.paper_scenario(
-        "inertia", limits="qp", traction_limit=0.02, limits_fallback="clip", duration=1.0
-    )
+    sc = mp.paper_scenario("inertia", limits="qp", traction_limit=0.02, limits_fallback="clip", duration=1.0)
     c = mp.build_controller(sc)
     mp.simulate(sc, controller=c, engine="compiled")
     r = mp.build_controller(sc)
@@ -177,9 +181,7 @@ def test_the_fallback_clip_is_counted_as_the_reference():
 
 def test_the_fallback_raise_defers_to_python_and_raises_as_the_reference(monkeypatch):
     seen = _counting(monkeypatch)
-    sc = mp.paper_scenario(
-        "inertia", limits="qp", traction_limit=0.02, limits_fallback="raise", duration=1.0
-    )
+    sc = mp.paper_scenario("inertia", limits="qp", traction_limit=0.02, limits_fallback="raise", duration=1.0)
     with pytest.raises(InfeasibleError) as ref:
         mp.simulate(sc, engine="reference")
     with pytest.raises(InfeasibleError) as got:
@@ -189,14 +191,18 @@ def test_the_fallback_raise_defers_to_python_and_raises_as_the_reference(monkeyp
 
 
 def _defer_every_300(monkeypatch):
-    run = L.LimitedRoll.run
+    run = limited.LimitedRoll.run
 
     def every_300(self, x, obs, steps, plant_last):
         cut = min(steps, 300)
         rows, status, clipped = run(self, x, obs, cut, plant_last or cut < steps)
-        return rows, (L.RollStatus.DEFER if status is L.RollStatus.DONE and cut < steps else status), clipped
+        return (
+            rows,
+            (limited.RollStatus.DEFER if status is limited.RollStatus.DONE and cut < steps else status),
+            clipped,
+        )
 
-    monkeypatch.setattr(L.LimitedRoll, "run", every_300)
+    monkeypatch.setattr(limited.LimitedRoll, "run", every_300)
 
 
 def test_a_deferred_step_runs_the_python_limiter_and_the_loop_goes_on(monkeypatch):
@@ -210,24 +216,26 @@ def test_a_deferred_step_hands_the_observer_state_to_python_and_back(monkeypatch
     _defer_every_300(monkeypatch)
     sc = mp.tiago_scenario("inertia", limits="qp", duration=1.0, self_collision=False)
     got, ref = _agree(sc)
-    np.testing.assert_allclose(got.diagnostics["disturbance"], ref.diagnostics["disturbance"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        got.diagnostics["disturbance"], ref.diagnostics["disturbance"], rtol=0, atol=1e-12
+    )
 
 
 @pytest.mark.slow  # TIAGo Pro's library compiles in ~30 s
 def test_an_over_actuated_base_in_the_compiled_loop():
     """TIAGo Pro (mecanum, the QPs in the actuators' torques), 1 s with ranges and velocities."""
     sc = mp.tiago_pro_scenario("inertia", limits="qp", duration=1.0)
-    assert L.not_compiled_because(mp.build_controller(sc).limiter, None) is None
+    assert limited.not_compiled_because(mp.build_controller(sc).limiter, None) is None
     _agree(sc)
 
 
 def test_what_is_not_traced_keeps_the_python_limiter():
     tiago = mp.tiago_scenario("inertia", limits="qp", duration=0.01)
-    assert "self-collision" in L.not_compiled_because(mp.build_controller(tiago).limiter, None)
+    assert "self-collision" in limited.not_compiled_because(mp.build_controller(tiago).limiter, None)
     scale = mp.paper_scenario("inertia", limits="scale", duration=0.01)
-    assert "ScaleLimiter" in L.not_compiled_because(mp.build_controller(scale).limiter, None)
+    assert "ScaleLimiter" in limited.not_compiled_because(mp.build_controller(scale).limiter, None)
     prox = mp.paper_scenario("inertia", limits="qp", qp_solver="proxsuite", duration=0.01)
-    assert "proxsuite" in L.not_compiled_because(mp.build_controller(prox).limiter, None)
+    assert "proxsuite" in limited.not_compiled_because(mp.build_controller(prox).limiter, None)
     r = mp.simulate(scale, engine="compiled")
     assert r.engine == "compiled"  # the command and the plant are, with the limiter in Python
 
@@ -237,12 +245,14 @@ def test_the_limiter_key_is_its_structure():
     a = mp.build_controller(mp.paper_scenario("inertia", limits="qp", traction_limit=0.5))
     b = mp.build_controller(mp.paper_scenario("inertia", limits="qp", traction_limit=0.4))
     c = mp.build_controller(mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, k1=7.0))
-    assert L.limiter_key(a.limiter) != L.limiter_key(b.limiter)
-    assert L.limiter_key(a.limiter) == L.limiter_key(c.limiter)
+    assert limited.limiter_key(a.limiter) != limited.limiter_key(b.limiter)
+    assert limited.limiter_key(a.limiter) == limited.limiter_key(c.limiter)
 
 
 def test_a_diverging_compiled_loop_names_the_time():
-    sc = mp.paper_scenario("inertia", limits="qp", tau_limits=1e6, velocity_limits=False, duration=3.0, dt=0.1)
+    sc = mp.paper_scenario(
+        "inertia", limits="qp", tau_limits=1e6, velocity_limits=False, duration=3.0, dt=0.1
+    )
     with pytest.raises(SimulationError, match=r"non-finite at t = \d+\.\d+ s") as err:
         mp.simulate(sc, engine="compiled")
     with pytest.raises(SimulationError) as ref:

@@ -44,7 +44,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import InputError
-from ..ops import NUMERIC, ops_of
+from ..ops import ops_of
 from ..validation import parse_enum
 
 __all__ = [

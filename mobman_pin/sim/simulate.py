@@ -141,7 +141,10 @@ def simulate(
             without a compiler), ``"compiled"``, ``"vm"``, or ``"reference"`` (Pinocchio and
             NumPy, the oracle). A part the fast engine cannot trace makes ``"fast"`` fall back to
             the reference with an :class:`~mobman_pin.sim.engine.EngineFallbackWarning` naming it
-            (``"compiled"`` and ``"vm"`` raise instead). The limiter always runs in Python, between
+            (``"compiled"`` and ``"vm"`` raise instead). On the ideal plant with the controller's
+            model, compiled, the ``qp`` mechanism with its joint ranges, velocities and traction,
+            and the disturbance observer, run inside the compiled loop
+            (:mod:`~mobman_pin.sim.engine.limited`); any other limiter is a Python call between
             the compiled command and the compiled plant.
 
     Returns:

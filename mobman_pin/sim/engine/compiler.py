@@ -259,7 +259,9 @@ class BackgroundCompile(threading.Thread):
 
     def run(self) -> None:
         try:
-            compiled_functions([ca.Function.deserialize(b) for b in self._blobs], self._compiler, self._sources)
+            compiled_functions(
+                [ca.Function.deserialize(b) for b in self._blobs], self._compiler, self._sources
+            )
         except BaseException as exc:  # kept for the next run to report
             self.error = exc
 

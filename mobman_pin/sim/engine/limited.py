@@ -33,8 +33,8 @@ import casadi as ca
 import numpy as np
 
 from ...control.constraint_stack import JointPositionLimit, JointVelocityLimit, stack
-from ...control.observer import DisturbanceObserver, ObserverState
 from ...control.limits import INTERNAL_FORCE_WEIGHT, Fallback, QPLimiter, QPSolver
+from ...control.observer import DisturbanceObserver, ObserverState
 from ...control.redundancy import weight_matrix
 from ...control.traction import TractionConstraint
 from ...errors import MobmanError
@@ -150,7 +150,9 @@ def observer_state(s: np.ndarray, h: int) -> ObserverState:
     """The :class:`~mobman_pin.control.observer.ObserverState` of the loop's vector ``s``."""
     d, dz, M = s[:h], s[h : 2 * h], s[2 * h : 2 * h + h * h].reshape(h, h, order="F")
     CG, tau = s[2 * h + h * h : 3 * h + h * h], s[3 * h + h * h : 4 * h + h * h]
-    return ObserverState(d.copy(), float(s[-1]), dz.copy(), M.copy(), CG.copy(), tau.copy() if s[-2] else None)
+    return ObserverState(
+        d.copy(), float(s[-1]), dz.copy(), M.copy(), CG.copy(), tau.copy() if s[-2] else None
+    )
 
 
 def _observe(observer: DisturbanceObserver, li: Any, s: Any) -> tuple[Any, Any, Any]:
@@ -221,24 +223,26 @@ def trace_limited(
     return Traced(fn, dict(layout.slots), layout.size, rows.priority, rows.owner, sizes, n_obs)
 
 
+#: The integer fields of ``Spec`` before its pointers, and its offsets and sizes after them.
+_SIZES = ("nx", "nqh", "n", "h", "m", "k", "nlim", "fallback")
+_OFFSETS = (
+    "o_Tlaw", "o_P", "o_tau", "o_JMi", "o_b", "o_G", "o_hb", "o_Minv", "o_CG", "o_J", "o_Jdz", "o_uT",
+    "o_extra", "n_extra", "n_out", "n_row", "n_obs", "o_obs", "o_CGp",
+)  # fmt: skip
+
+
 class _Spec(ctypes.Structure):
     """``Spec`` of csrc/limited.c (the same fields, in order)."""
 
     _fields_ = [
-        *((name, ctypes.c_int) for name in ("nx", "nqh", "n", "h", "m", "k", "nlim", "fallback")),
+        *((name, ctypes.c_int) for name in _SIZES),
         ("priority", ctypes.POINTER(ctypes.c_int)),
         ("owner", ctypes.POINTER(ctypes.c_int)),
         ("lim", ctypes.POINTER(ctypes.c_double)),
         ("A", ctypes.POINTER(ctypes.c_double)),
         ("internal", ctypes.POINTER(ctypes.c_double)),
         ("internal_weight", ctypes.c_double),
-        *(
-            (name, ctypes.c_int)
-            for name in (
-                "o_Tlaw", "o_P", "o_tau", "o_JMi", "o_b", "o_G", "o_hb", "o_Minv", "o_CG", "o_J",
-                "o_Jdz", "o_uT", "o_extra", "n_extra", "n_out", "n_row", "n_obs", "o_obs", "o_CGp",
-            )
-        ),  # fmt: skip
+        *((name, ctypes.c_int) for name in _OFFSETS),
     ]
 
 
@@ -346,4 +350,3 @@ class LimitedRoll:
             out[name] = slice(c, c + size)
             c += size
         return out
-

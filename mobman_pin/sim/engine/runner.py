@@ -19,8 +19,8 @@ from ...errors import ConfigError, MobmanWarning, SimulationError
 from ...model.robot import MobileManipulator
 from ...model.symbolic import structure_key
 from ...validation import parse_enum
-from .limited import SOURCES, LimitedRoll, RollStatus
 from .compiler import CompileError, compile_in_background, compiled_functions, find_compiler, is_cached
+from .limited import SOURCES, LimitedRoll, RollStatus
 from .program import TRACED_PARTS, Program, UntraceableError, build_program
 
 __all__ = [
@@ -183,9 +183,7 @@ def load_program(
     roll = None
     if traced is not None:
         roll = LimitedRoll(hit[2], traced, controller.limiter, program.nq, program.h, _state_size(program))
-    return Loaded(
-        program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.COMPILED, roll
-    )
+    return Loaded(program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.COMPILED, roll)
 
 
 def _state_size(program: Program) -> int:
@@ -418,7 +416,14 @@ class FastPlant:
 
 
 def roll_limited(
-    loaded: Loaded, x0: np.ndarray, obs0: np.ndarray, n: int, dt: float, record: Any, tick: Any, python_step: Any
+    loaded: Loaded,
+    x0: np.ndarray,
+    obs0: np.ndarray,
+    n: int,
+    dt: float,
+    record: Any,
+    tick: Any,
+    python_step: Any,
 ) -> np.ndarray:
     """Run ``n`` control steps of the compiled limited loop (:attr:`Loaded.roll`) from ``x0 =
     [q, ż, 0, p]`` and the observer's state ``obs0`` (empty without one), :data:`CHUNK` steps per
