@@ -159,6 +159,11 @@ class SelfCollisionLimit:
         #: in the broad phase's reach, a lower bound from the bounding spheres beyond it).
         self.last_min_distance = np.inf
 
+    def hull_vertices(self) -> list[np.ndarray]:
+        """Each body's convex hull's vertices (k, 3) in its joint's frame (the hull coal holds;
+        fewer than the body's points: 26 of 1702 for TIAGo's wrist and hand)."""
+        return [np.asarray(_points(go.geometry), dtype=float) for go in self.geometry.geometryObjects]
+
     def distances(self, q: np.ndarray) -> np.ndarray:
         """The distance of every pair at ``q`` (no broad phase) [m]."""
         m, d = self._model, self._data

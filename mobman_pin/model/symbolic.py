@@ -293,6 +293,37 @@ class SymbolicRobot:
         tau[0], tau[1] = tau[0] + wheels[0], tau[1] + wheels[1]
         return ca.vertcat(*tau) + armature * ddz
 
+    def joint_motions(self, q, dz, joints) -> dict:
+        """Each Pinocchio joint of ``joints``: its world pose and its spatial velocity and
+        acceleration at ``z̈ = 0`` (no gravity) in world axes at its origin, ``(R, p, v, ω, a, α)``
+        — Pinocchio's ``oMi`` and ``v``, ``a`` of ``forwardKinematics(q, S_pin ż, 0)``, rotated
+        to the world."""
+        wanted = set(int(j) for j in joints)
+        place = self._placements(q)
+        zero = ca.SX.zeros(self.h)
+        n = len(self._joints)
+        world: list = [(ca.SX.eye(3), ca.SX.zeros(3))] + [None] * (n - 1)
+        vel = [(ca.SX.zeros(3), ca.SX.zeros(3))] * n
+        acc = [(ca.SX.zeros(3), ca.SX.zeros(3))] * n
+        out = {}
+        for i in range(1, n):
+            j = self._joints[i]
+            R, p = place[i]
+            Rp, pp = world[j.parent]
+            world[i] = (Rp @ R, pp + Rp @ p)
+            vJ, wJ = self._joint_rate(j, dz)
+            aJ, bJ = self._joint_rate(j, zero)
+            v, w = _motion_inv(R, p, *vel[j.parent])
+            v, w = v + vJ, w + wJ
+            a, b = _motion_inv(R, p, *acc[j.parent])
+            cv, cw = _cross_motion(v, w, vJ, wJ)
+            vel[i], acc[i] = (v, w), (a + aJ + cv, b + bJ + cw)
+            if i in wanted:
+                Rw, pw = world[i]
+                (a, b) = acc[i]
+                out[i] = (Rw, pw, Rw @ v, Rw @ w, Rw @ a, Rw @ b)
+        return out
+
     def _ee_pose(self, q):
         joints = self._joints
         chain = []

@@ -341,8 +341,8 @@ def _limited_rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress
         rec.record(i, qi, dzi, out)
         if callable(limits_said):
             said = limits_said()
-            for key in ("limit_relaxed", "limit_rows_active"):
-                rec.diagnostics[key].append(np.asarray(said[key], dtype=float))
+            for key, value in said.items():
+                rec.diagnostics[key].append(np.asarray(value, dtype=float))
         if observer is not None:
             rec.diagnostics["disturbance"].append(controller.observer_state.d)
             obs = observer_vector(controller.observer_state, h, dt)

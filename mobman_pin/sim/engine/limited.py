@@ -36,6 +36,7 @@ from ...control.constraint_stack import JointPositionLimit, JointVelocityLimit, 
 from ...control.limits import INTERNAL_FORCE_WEIGHT, Fallback, QPLimiter, QPSolver
 from ...control.observer import DisturbanceObserver, ObserverState
 from ...control.redundancy import weight_matrix
+from ...control.self_collision import ACTIVATION_DISTANCE, BARRIER_TIME, SelfCollisionLimit
 from ...control.traction import TractionConstraint
 from ...errors import MobmanError
 from ...model.ground import GroundModel
@@ -44,7 +45,9 @@ from ...model.mecanum import OverActuation
 __all__ = ["SOURCES", "LimitedRoll", "RollStatus", "limiter_key", "not_compiled_because", "trace_limited"]
 
 #: The C sources compiled with the generated functions (their text is part of the library's key).
-SOURCES: tuple[Path, ...] = tuple(Path(__file__).with_name("csrc") / f for f in ("qp.c", "limited.c"))
+SOURCES: tuple[Path, ...] = tuple(
+    Path(__file__).with_name("csrc") / f for f in ("qp.c", "collision.c", "limited.c")
+)
 
 _FALLBACK_CODE = {Fallback.RELAX: 0, Fallback.RAISE: 1, Fallback.CLIP: 2}
 
@@ -70,6 +73,8 @@ def not_compiled_because(limiter: Any, robot: Any, observer: Any = None) -> str 
         if isinstance(limit, (JointPositionLimit, JointVelocityLimit)):
             continue
         if isinstance(limit, TractionConstraint) and isinstance(limit.ground, GroundModel):
+            continue
+        if isinstance(limit, SelfCollisionLimit):
             continue
         return f"the {getattr(limit, 'name', type(limit).__name__)} limit is not traced"
     return None
@@ -115,7 +120,20 @@ class _TracedFloor:
         return self._split @ (W0 - Wa @ (Minv @ CG)), self._split @ (Wa @ Minv)
 
 
+class _InTheLoop:
+    """A limit whose rows the C loop computes (self-collision): no traced rows, its place kept."""
+
+    def __init__(self, limit: Any) -> None:
+        self.name, self.priority = limit.name, limit.priority
+
+    @staticmethod
+    def rows(step) -> tuple:
+        return np.zeros((0, step.tau.shape[0])), np.zeros(0)
+
+
 def _traced_limit(limit: Any, sym_robot: Any) -> Any:
+    if isinstance(limit, SelfCollisionLimit):
+        return _InTheLoop(limit)
     if not isinstance(limit, TractionConstraint):
         return limit
     twin = object.__new__(type(limit))
@@ -134,6 +152,7 @@ class Traced(NamedTuple):
     owner: np.ndarray
     extras: tuple[tuple[str, int], ...]
     n_obs: int
+    joints: tuple[int, ...]  #: self-collision's joints, in the order of the output's slots
 
 
 def observer_vector(state: ObserverState, h: int, dt: float) -> np.ndarray:
@@ -190,6 +209,17 @@ def trace_limited(
     b = command.u_T - li.Jdot_dz + JMi @ li.CG
     limits = tuple(_traced_limit(limit, sym_robot) for limit in limiter.limits)
     rows = stack(limits, li, A)
+    collision = _self_collision(limiter)
+    joints = () if collision is None else tuple(sorted({int(b.joint) for b in collision.bodies}))
+    slots = ca.SX.zeros(0, 1)
+    if joints:  # each joint's pose, motion and Jacobian (csrc/collision.c's slot layout)
+        motions = sym_robot.joint_motions(li.q, li.dz, joints)
+        parts = []
+        for j in joints:
+            R, p, v, w, a, al = motions[j]
+            J = ca.jacobian(ca.vertcat(v, w), li.dz)
+            parts.append(ca.vertcat(ca.vec(R), p, v, w, a, al, ca.vec(J)))
+        slots = ca.vertcat(*parts)
     extras = {
         "ee": command.ee,
         "ee_error": command.ee_error,
@@ -215,12 +245,17 @@ def trace_limited(
         "u_T": command.u_T,
         **{f"extra.{k}": v for k, v in extras.items()},
         "observer_next": s_next if observer is not None else ca.SX.zeros(0, 1),
+        "slots": slots,
     }
     layout = Layout()
     out = flat(layout, items)
     fn = ca.Function("mobman_limited", [x, s], [out])
     sizes = tuple((k, int(ca.SX(v).numel())) for k, v in extras.items())
-    return Traced(fn, dict(layout.slots), layout.size, rows.priority, rows.owner, sizes, n_obs)
+    return Traced(fn, dict(layout.slots), layout.size, rows.priority, rows.owner, sizes, n_obs, joints)
+
+
+def _self_collision(limiter: QPLimiter) -> SelfCollisionLimit | None:
+    return next((lim for lim in limiter.limits if isinstance(lim, SelfCollisionLimit)), None)
 
 
 #: The integer fields of ``Spec`` before its pointers, and its offsets and sizes after them.
@@ -229,6 +264,23 @@ _OFFSETS = (
     "o_Tlaw", "o_P", "o_tau", "o_JMi", "o_b", "o_G", "o_hb", "o_Minv", "o_CG", "o_J", "o_Jdz", "o_uT",
     "o_extra", "n_extra", "n_out", "n_row", "n_obs", "o_obs", "o_CGp",
 )  # fmt: skip
+_INT_P, _DOUBLE_P = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
+
+
+class _Collision(ctypes.Structure):
+    """``Collision`` of csrc/collision.c (the same fields, in order)."""
+
+    _fields_ = [
+        ("n_bodies", ctypes.c_int),
+        ("n_pairs", ctypes.c_int),
+        *((name, _INT_P) for name in ("slot", "npts", "offset")),
+        *((name, _DOUBLE_P) for name in ("points", "centre", "radius")),
+        ("pair_a", _INT_P),
+        ("pair_b", _INT_P),
+        ("dmin", _DOUBLE_P),
+        ("activation", ctypes.c_double),
+        ("alpha", ctypes.c_double),
+    ]
 
 
 class _Spec(ctypes.Structure):
@@ -243,6 +295,8 @@ class _Spec(ctypes.Structure):
         ("internal", ctypes.POINTER(ctypes.c_double)),
         ("internal_weight", ctypes.c_double),
         *((name, ctypes.c_int) for name in _OFFSETS),
+        ("collision", ctypes.POINTER(_Collision)),
+        *((name, ctypes.c_int) for name in ("o_slots", "n_pairs", "collision_owner", "collision_priority")),
     ]
 
 
@@ -287,7 +341,9 @@ class LimitedRoll:
         self.n, self.nqh, self.nlim = n, nq + h, len(limiter.limits)
         self.extras = traced.extras
         n_extra = sum(k for _, k in traced.extras)
-        self.n_row = self.nqh + 2 * n + 3 + self.nlim + n_extra
+        collision = _self_collision(limiter)
+        self.has_collision = collision is not None
+        self.n_row = self.nqh + 2 * n + 3 + self.nlim + n_extra + self.has_collision
         # the arrays the Spec points to, kept alive with it
         self._keep = {
             "priority": np.ascontiguousarray(traced.priority, dtype=np.int32),
@@ -307,8 +363,38 @@ class LimitedRoll:
             s["Minv"][0], s["CG"][0], s["J"][0], s["Jdot_dz"][0], s["u_T"][0], s["extra.ee"][0],
             n_extra, traced.size, self.n_row, traced.n_obs, s["observer_next"][0], s["CG_plant"][0],
         )  # fmt: skip
+        if collision is not None:
+            self._collision = self._collision_struct(collision, traced.joints)
+            self.spec.collision = ctypes.pointer(self._collision)
+            self.spec.o_slots = s["slots"][0]
+            self.spec.n_pairs = len(collision.pairs)
+            self.spec.collision_owner = limiter.limits.index(collision)
+            self.spec.collision_priority = int(collision.priority)
         self._status = ctypes.c_int(0)
         self._clipped = ctypes.c_int(0)
+
+    def _collision_struct(self, limit: SelfCollisionLimit, joints: tuple[int, ...]) -> _Collision:
+        bodies, hulls = limit.bodies, limit.hull_vertices()
+        npts = np.array([len(v) for v in hulls], dtype=np.int32)
+        arrays = {
+            "slot": np.array([joints.index(int(b.joint)) for b in bodies], dtype=np.int32),
+            "npts": npts,
+            "offset": np.concatenate([[0], np.cumsum(npts)[:-1]]).astype(np.int32),
+            "points": np.ascontiguousarray(np.vstack(hulls), dtype=float),
+            "centre": np.ascontiguousarray(limit._centre, dtype=float),
+            "radius": np.ascontiguousarray(limit._radius, dtype=float),
+            "pair_a": np.ascontiguousarray(limit._pa, dtype=np.int32),
+            "pair_b": np.ascontiguousarray(limit._pb, dtype=np.int32),
+            "dmin": np.ascontiguousarray(limit._dmin, dtype=float),
+        }
+        self._keep["collision"] = arrays
+        ptr = {
+            k: _pointer(v, ctypes.c_int if v.dtype == np.int32 else ctypes.c_double)
+            for k, v in arrays.items()
+        }
+        return _Collision(
+            len(bodies), len(limit.pairs), **ptr, activation=ACTIVATION_DISTANCE, alpha=1.0 / BARRIER_TIME
+        )
 
     def run(
         self, x: np.ndarray, obs: np.ndarray, steps: int, plant_last: bool
@@ -349,4 +435,6 @@ class LimitedRoll:
         for name, size in self.extras:
             out[name] = slice(c, c + size)
             c += size
+        if self.has_collision:
+            out["min_self_distance"] = slice(c, c + 1)
         return out

@@ -459,6 +459,10 @@ def roll_limited(
         record.damping[s] = rows[:, cols["damping"].start]
         relaxed.extend(rows[:, cols["relaxed"].start].copy())
         active.extend(rows[:, cols["rows_active"]].copy())
+        if "min_self_distance" in cols:
+            record.diagnostics.setdefault("min_self_distance", []).extend(
+                rows[:, cols["min_self_distance"].start].copy()
+            )
         if "disturbance" in cols:
             record.diagnostics.setdefault("disturbance", []).extend(rows[:, cols["disturbance"]].copy())
         r.limiter.traction_fallbacks += clipped

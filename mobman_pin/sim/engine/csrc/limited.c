@@ -29,6 +29,11 @@ int mobman_limited_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_i
 int mobman_plant(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 int mobman_plant_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 
+typedef struct Collision Collision; /* collision.c */
+int mm_collision_rows(const Collision *c, const double *slots, int h, const double *dz, const double *Minv,
+                      const double *CG, const double *A, int n, double *G, int ld, int row0, double *g,
+                      double *min_distance, double *scratch);
+
 enum { RELAX = 0, RAISE = 1, CLIP = 2 };
 enum { DONE = 0, DEFER = 1, BAD_TORQUE = 2, BAD_STATE = 3 };
 
@@ -44,13 +49,24 @@ typedef struct {
     int n_row; /* the record: [q ż | T | T_law | active, task_error, relaxed | rows active (nlim) | extra] */
     int n_obs, o_obs; /* the observer's state [d, ż, M, C + G, τ, has τ, t] (0: none), its next value */
     int o_CGp;        /* the plant's C + G (the model's, without the observer's estimate) */
+    const Collision *collision; /* self-collision's bodies and pairs, or NULL */
+    int o_slots, n_pairs, collision_owner, collision_priority; /* its joints' data in the output; its rows */
 } Spec;
+
+/* The stack's rows at one step: G (k × n, leading dimension ld), their bounds, priorities, limits. */
+typedef struct {
+    int k, ld;
+    const double *G, *h;
+    const int *priority, *owner;
+} Rows;
 
 typedef struct {
     double *w; /* mm_qp's */
     int *iw;
     double *H, *f, *N, *b, *x;          /* the QP being built (level 1, 2 or a slack QP) */
     double *H1, *f1, *P, *Pf, *JMi, *tau1, *bounds, *loose, *tmp, *tmp2, *eig;
+    double *G_all, *h_all, *scratch; /* the rows with self-collision's (k + n_pairs) */
+    int *priority_all, *owner_all;
 } Work;
 
 /* Eigenvalues of a symmetric n × n S, ascending (cyclic Jacobi; a copy is rotated). */
@@ -109,13 +125,13 @@ static void positive_definite(int n, double *P, Work *W)
 }
 
 /* Whether T is in the box and G T ≤ bounds (rows with a finite bound). */
-static int admissible(const Spec *s, const double *T, const double *G, const double *bounds)
+static int admissible(const Spec *s, const double *T, const Rows *R, const double *bounds)
 {
     for (int j = 0; j < s->n; j++)
         if (!(fabs(T[j]) <= s->lim[j])) return 0;
-    for (int i = 0; i < s->k; i++) {
+    for (int i = 0; i < R->k; i++) {
         double g = 0.0;
-        for (int j = 0; j < s->n; j++) g += G[i + j * s->k] * T[j];
+        for (int j = 0; j < s->n; j++) g += R->G[i + (long)j * R->ld] * T[j];
         if (!(g <= bounds[i])) return 0;
     }
     return 1;
@@ -123,7 +139,7 @@ static int admissible(const Spec *s, const double *T, const double *G, const dou
 
 /* Append the box and the rows i with use(i) and a finite bound to the constraints in normal form
  * (N_iᵀ x ≥ b_i) after the first nc; returns the new count. nv: variables (≥ n). */
-static int add_box_and_rows(const Spec *s, Work *W, int nv, int nc, const double *G, const double *bounds,
+static int add_box_and_rows(const Spec *s, Work *W, int nv, int nc, const Rows *R, const double *bounds,
                             const int *use, const double *slack_col)
 {
     int n = s->n;
@@ -134,12 +150,12 @@ static int add_box_and_rows(const Spec *s, Work *W, int nv, int nc, const double
             col[j] = sign;
             W->b[nc] = -s->lim[j];
         }
-    for (int i = 0; i < s->k; i++) {
+    for (int i = 0; i < R->k; i++) {
         if (use && !use[i]) continue;
         if (!isfinite(bounds[i])) continue;
         double *col = W->N + (long)nc * nv;
         memset(col, 0, sizeof(double) * nv);
-        for (int j = 0; j < n; j++) col[j] = -G[i + j * s->k];
+        for (int j = 0; j < n; j++) col[j] = -R->G[i + (long)j * R->ld];
         if (slack_col && slack_col[i] >= 0) col[n + (int)slack_col[i]] = 1.0;
         W->b[nc++] = -bounds[i];
     }
@@ -147,31 +163,32 @@ static int add_box_and_rows(const Spec *s, Work *W, int nv, int nc, const double
 }
 
 /* relax(): bounds the torques can meet, the lowest priorities relaxed first. 0, or -1 (defer). */
-static int relax(const Spec *s, Work *W, const double *G, const double *h, double *out, int *relaxed)
+static int relax(const Spec *s, Work *W, const Rows *R, double *out, int *relaxed)
 {
-    int n = s->n, k = s->k;
-    memcpy(out, h, sizeof(double) * k);
+    int n = s->n, k = R->k;
+    const int *priority = R->priority;
+    memcpy(out, R->h, sizeof(double) * k);
     *relaxed = 0;
     int done = 0; /* priorities are small positive ints: walk them in order */
     for (int p = 1; done < k; p++) {
         int ks = 0;
-        for (int i = 0; i < k; i++) ks += s->priority[i] == p;
+        for (int i = 0; i < k; i++) ks += priority[i] == p;
         if (!ks) continue;
         done += ks;
         int nv = n + ks;
         int *use = W->iw; /* hard rows: a higher priority */
         double *col = W->tmp2; /* each soft row's slack variable, or -1 */
         for (int i = 0, j = 0; i < k; i++) {
-            use[i] = s->priority[i] <= p;
-            col[i] = s->priority[i] == p ? j++ : -1;
+            use[i] = priority[i] <= p;
+            col[i] = priority[i] == p ? j++ : -1;
         }
         memset(W->H, 0, sizeof(double) * nv * nv);
         for (int j = 0; j < nv; j++) W->H[j + (long)j * nv] = j < n ? 1e-9 : 1.0;
         memset(W->f, 0, sizeof(double) * nv);
-        int nc = add_box_and_rows(s, W, nv, 0, G, out, use, col);
+        int nc = add_box_and_rows(s, W, nv, 0, R, out, use, col);
         if (mm_qp(nv, W->H, W->f, nc, 0, W->N, W->b, W->x, W->w, W->iw + k) != 0) return -1;
         for (int i = 0; i < k; i++) {
-            if (s->priority[i] != p) continue;
+            if (priority[i] != p) continue;
             double sl = W->x[n + (int)col[i]];
             if (sl > 1e-9) {
                 if (!*relaxed) *relaxed = p;
@@ -182,13 +199,13 @@ static int relax(const Spec *s, Work *W, const double *G, const double *h, doubl
     return 0;
 }
 
-static void record_active(const Spec *s, const double *G, const double *bounds, const double *T, double *active)
+static void record_active(const Spec *s, const Rows *R, const double *bounds, const double *T, double *active)
 {
     for (int l = 0; l < s->nlim; l++) active[l] = 0.0;
-    for (int i = 0; i < s->k; i++) {
+    for (int i = 0; i < R->k; i++) {
         double g = 0.0;
-        for (int j = 0; j < s->n; j++) g += G[i + j * s->k] * T[j];
-        if (g >= bounds[i] - 1e-9 * (1.0 + fabs(bounds[i]))) active[s->owner[i]] = 1.0;
+        for (int j = 0; j < s->n; j++) g += R->G[i + (long)j * R->ld] * T[j];
+        if (g >= bounds[i] - 1e-9 * (1.0 + fabs(bounds[i]))) active[R->owner[i]] = 1.0;
     }
 }
 
@@ -249,15 +266,16 @@ static void metric(const Spec *s, Work *W, const double *d)
 
 /* QPLimiter.limit on one step's data d: 0 (the law's torque, admissible), 1 (limited), or -1
  * (defer the step to Python). T, the highest relaxed priority, the limits with an active row. */
-static int limit(const Spec *s, Work *W, const double *d, double *T, int *relaxed, double *active, int *clipped)
+static int limit(const Spec *s, Work *W, const double *d, const Rows *R, double *T, int *relaxed, double *active,
+                 int *clipped)
 {
-    int n = s->n, h = s->h, m = s->m, k = s->k;
-    const double *G = d + s->o_G, *hb = d + s->o_hb, *Tlaw = d + s->o_Tlaw;
+    int n = s->n, h = s->h, m = s->m, k = R->k;
+    const double *hb = R->h, *Tlaw = d + s->o_Tlaw;
     double *bounds = W->bounds;
     *relaxed = 0;
-    if (admissible(s, Tlaw, G, hb)) {
+    if (admissible(s, Tlaw, R, hb)) {
         memcpy(T, Tlaw, sizeof(double) * n);
-        record_active(s, G, hb, T, active);
+        record_active(s, R, hb, T, active);
         return 0;
     }
     metric(s, W, d);
@@ -278,16 +296,16 @@ static int limit(const Spec *s, Work *W, const double *d, double *T, int *relaxe
         W->f1[j] = v + eps * W->Pf[j];
     }
     memcpy(bounds, hb, sizeof(double) * k);
-    int nc = add_box_and_rows(s, W, n, 0, G, bounds, NULL, NULL);
+    int nc = add_box_and_rows(s, W, n, 0, R, bounds, NULL, NULL);
     if (mm_qp(n, W->H1, W->f1, nc, 0, W->N, W->b, W->tau1, W->w, W->iw) != 0) {
         if (k == 0 || s->fallback == RAISE) return -1;
         if (s->fallback == RELAX) {
-            if (relax(s, W, G, hb, bounds, relaxed)) return -1;
+            if (relax(s, W, R, bounds, relaxed)) return -1;
         } else {
             ++*clipped;
             for (int i = 0; i < k; i++) bounds[i] = INFINITY;
         }
-        nc = add_box_and_rows(s, W, n, 0, G, bounds, NULL, NULL);
+        nc = add_box_and_rows(s, W, n, 0, R, bounds, NULL, NULL);
         if (mm_qp(n, W->H1, W->f1, nc, 0, W->N, W->b, W->tau1, W->w, W->iw) != 0) return -1;
     }
     clip(s, W->tau1);
@@ -302,35 +320,60 @@ static int limit(const Spec *s, Work *W, const double *d, double *T, int *relaxe
         W->b[i] = v;
     }
     for (int i = 0; i < k; i++) W->loose[i] = bounds[i] + 1e-7 * (1.0 + fabs(bounds[i]));
-    nc = add_box_and_rows(s, W, n, neq, G, W->loose, NULL, NULL);
+    nc = add_box_and_rows(s, W, n, neq, R, W->loose, NULL, NULL);
     if (mm_qp(n, P, W->Pf, nc, neq, W->N, W->b, T, W->w, W->iw) != 0) return -1;
     clip(s, T);
-    record_active(s, G, bounds, T, active);
+    record_active(s, R, bounds, T, active);
     return 1;
 }
 
 /* The loop's workspace (one block, freed by the caller). */
 static Work *work_new(const Spec *s)
 {
-    int n = s->n, h = s->h, k = s->k, m = s->m;
+    int n = s->n, h = s->h, k = s->k + s->n_pairs, m = s->m;
     int g = n > h ? n : h, nv = n + k, nc = m + 2 * n + k;
     long sizes[] = {(long)nv * nv, nv, (long)nv * nc, nc, nv, (long)n * n, n, (long)g * g, g,
-                    (long)m * g, n, k, k, (long)g * g + k, (long)g * g + k, g, mm_qp_work(nv, nc)};
+                    (long)m * g, n, k, k, (long)g * g + k, (long)g * g + k, g, mm_qp_work(nv, nc),
+                    (long)k * n, k, 4L * h};
     int count = sizeof sizes / sizeof sizes[0];
     long total = 0;
     for (int i = 0; i < count; i++) total += sizes[i];
     Work *W = calloc(1, sizeof(Work));
     double *mem = calloc(total + 1, sizeof(double));
-    int *imem = calloc(mm_qp_iwork(nv, nc) + k + 1, sizeof(int));
+    int *imem = calloc(mm_qp_iwork(nv, nc) + 3 * k + 1, sizeof(int));
     if (!W || !mem || !imem) {
         free(W), free(mem), free(imem);
         return NULL;
     }
     double **slots[] = {&W->H, &W->f, &W->N, &W->b, &W->x, &W->H1, &W->f1, &W->P, &W->Pf,
-                        &W->JMi, &W->tau1, &W->bounds, &W->loose, &W->tmp, &W->tmp2, &W->eig, &W->w};
+                        &W->JMi, &W->tau1, &W->bounds, &W->loose, &W->tmp, &W->tmp2, &W->eig, &W->w,
+                        &W->G_all, &W->h_all, &W->scratch};
     for (int i = 0; i < count; i++) *slots[i] = mem, mem += sizes[i];
     W->iw = imem;
+    W->priority_all = imem + mm_qp_iwork(nv, nc) + k;
+    W->owner_all = W->priority_all + k;
+    for (int i = 0; i < k; i++) {
+        W->priority_all[i] = i < s->k ? s->priority[i] : s->collision_priority;
+        W->owner_all[i] = i < s->k ? s->owner[i] : s->collision_owner;
+    }
     return W;
+}
+
+/* The step's rows: the traced stack's, and self-collision's near pairs after them. 0, or -1
+ * (a pair overlaps: the step is Python's). */
+static int step_rows(const Spec *s, Work *W, const double *d, const double *dz, Rows *R, double *min_distance)
+{
+    *R = (Rows){s->k, s->k, d + s->o_G, d + s->o_hb, s->priority, s->owner};
+    if (!s->collision) return 0;
+    int k = s->k, ld = s->k + s->n_pairs;
+    for (int j = 0; j < s->n; j++)
+        for (int i = 0; i < k; i++) W->G_all[i + (long)j * ld] = R->G[i + (long)j * k];
+    memcpy(W->h_all, R->h, sizeof(double) * k);
+    int kc = mm_collision_rows(s->collision, d + s->o_slots, s->h, dz, d + s->o_Minv, d + s->o_CG, s->A, s->n,
+                               W->G_all, ld, k, W->h_all, min_distance, W->scratch);
+    if (kc < 0) return -1;
+    *R = (Rows){k + kc, ld, W->G_all, W->h_all, W->priority_all, W->owner_all};
+    return 0;
 }
 
 static void work_free(Work *W)
@@ -369,8 +412,10 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
         double *row = record + (long)done * s->n_row, *T = row + nqh, *Tlaw = T + n, *flags = Tlaw + n;
         arg[0] = x, arg[1] = obs, res[0] = d;
         mobman_limited(arg, res, iw, cw, 0);
-        int relaxed = 0;
-        int r = limit(s, W, d, T, &relaxed, flags + 3, clipped);
+        int relaxed = 0, r = -1;
+        Rows R;
+        double min_distance = INFINITY;
+        if (!step_rows(s, W, d, x + (nqh - h), &R, &min_distance)) r = limit(s, W, d, &R, T, &relaxed, flags + 3, clipped);
         if (r < 0) {
             *status = DEFER;
             break;
@@ -416,6 +461,7 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
                 if (j < 3 * h + h * h || j >= 4 * h + h * h) obs[j] = nxt[j];
         }
         memcpy(flags + 3 + s->nlim, d + s->o_extra, sizeof(double) * s->n_extra);
+        if (s->collision) flags[3 + s->nlim + s->n_extra] = min_distance;
         if (done == steps - 1 && !plant_last) {
             done++;
             break;

@@ -1,0 +1,240 @@
+/* Self-collision rows inside the compiled loop: SelfCollisionLimit.rows
+ * (mobman_pin/control/self_collision.py) on the joints' poses and motions the traced function gives.
+ *
+ * The broad phase is the limit's own (bounding spheres within ACTIVATION_DISTANCE beyond d_min);
+ * the narrow phase is GJK (Gilbert, Johnson, Keerthi 1988) between the convex hulls' vertex sets,
+ * its simplex reduced by the smallest-norm face whose closest point has positive barycentric
+ * coordinates (exact for simplices of up to four points), run to 1e-12 relative: coal's GJK
+ * between the same hulls, to its tolerance. Overlapping hulls (no separation to keep) return -1:
+ * the step is the Python limiter's.
+ */
+#include <math.h>
+#include <string.h>
+
+typedef struct Collision {
+    int n_bodies, n_pairs;
+    const int *slot, *npts, *offset; /* each body's joint slot, vertex count and first vertex */
+    const double *points;            /* vertices in their joint's frame, xyz */
+    const double *centre, *radius;   /* bounding spheres, in the joint's frame */
+    const int *pair_a, *pair_b;
+    const double *dmin;
+    double activation, alpha;
+} Collision; /* mirrored by limited.py's ctypes Structure (same order) */
+
+/* One joint slot of the traced data: R (3 × 3, column-major), o, v, ω, a, α (world axes), then
+ * J (6 × h, column-major: linear rows, angular rows) with ż. */
+#define SLOT_SIZE(h) (24 + 6 * (h))
+
+static double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+static void cross3(const double *a, const double *b, double *c)
+{
+    c[0] = a[1] * b[2] - a[2] * b[1];
+    c[1] = a[2] * b[0] - a[0] * b[2];
+    c[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static void to_world(const double *slot, const double *x, double *out)
+{
+    const double *R = slot, *o = slot + 9;
+    for (int i = 0; i < 3; i++) out[i] = o[i] + R[i] * x[0] + R[i + 3] * x[1] + R[i + 6] * x[2];
+}
+
+typedef struct {
+    const double *slot, *pts;
+    int n;
+} Hull;
+
+static void support(const Hull *H, const double *d, double *out)
+{
+    const double *R = H->slot;
+    double dl[3] = {R[0] * d[0] + R[1] * d[1] + R[2] * d[2], R[3] * d[0] + R[4] * d[1] + R[5] * d[2],
+                    R[6] * d[0] + R[7] * d[1] + R[8] * d[2]}; /* Rᵀ d */
+    int best = 0;
+    double top = -INFINITY;
+    for (int i = 0; i < H->n; i++) {
+        double s = dot3(H->pts + 3 * i, dl);
+        if (s > top) top = s, best = i;
+    }
+    to_world(H->slot, H->pts + 3 * best, out);
+}
+
+/* The point of the simplex W (m ≤ 4 points) closest to the origin: its barycentric weights lam
+ * over the points kept (W, A, B compacted to them); returns their count. */
+static int closest(double W[4][3], double A[4][3], double B[4][3], int m, double *lam)
+{
+    double best = INFINITY, best_lam[4] = {0};
+    int best_mask = 1;
+    for (int mask = 1; mask < (1 << m); mask++) {
+        int idx[4] = {0, 0, 0, 0}, k = 0;
+        for (int i = 0; i < m; i++)
+            if (mask & (1 << i)) idx[k++] = i;
+        double D[3][3], g[3], mu[3] = {0, 0, 0};
+        const double *w0 = W[idx[0]];
+        for (int i = 1; i < k; i++)
+            for (int c = 0; c < 3; c++) D[i - 1][c] = W[idx[i]][c] - w0[c];
+        int q = k - 1, ok = 1;
+        if (q > 0) { /* (Dᵀ D) μ = −Dᵀ w0, by Gaussian elimination with partial pivoting */
+            double S[3][4];
+            for (int i = 0; i < q; i++) {
+                for (int j = 0; j < q; j++) S[i][j] = dot3(D[i], D[j]);
+                S[i][q] = -dot3(D[i], w0);
+                g[i] = S[i][i];
+            }
+            for (int c = 0; c < q && ok; c++) {
+                int piv = c;
+                for (int r = c + 1; r < q; r++)
+                    if (fabs(S[r][c]) > fabs(S[piv][c])) piv = r;
+                if (!(fabs(S[piv][c]) > 1e-13 * g[c])) ok = 0;
+                for (int j = 0; j <= q && ok; j++) {
+                    double t = S[c][j];
+                    S[c][j] = S[piv][j], S[piv][j] = t;
+                }
+                for (int r = 0; r < q && ok; r++)
+                    if (r != c) {
+                        double f = S[r][c] / S[c][c];
+                        for (int j = c; j <= q; j++) S[r][j] -= f * S[c][j];
+                    }
+            }
+            if (!ok) continue;
+            for (int i = 0; i < q; i++) mu[i] = S[i][q] / S[i][i];
+        }
+        double l0 = 1.0;
+        for (int i = 0; i < q; i++) {
+            if (!(mu[i] > 0.0)) ok = 0;
+            l0 -= mu[i];
+        }
+        if (!ok || !(l0 > 0.0)) continue;
+        double x[3];
+        for (int c = 0; c < 3; c++) {
+            x[c] = w0[c];
+            for (int i = 0; i < q; i++) x[c] += mu[i] * D[i][c];
+        }
+        double nx = dot3(x, x);
+        if (nx < best) {
+            best = nx, best_mask = mask;
+            best_lam[0] = l0;
+            for (int i = 0; i < q; i++) best_lam[i + 1] = mu[i];
+        }
+    }
+    int k = 0;
+    for (int i = 0; i < m; i++)
+        if (best_mask & (1 << i)) {
+            memmove(W[k], W[i], sizeof W[0]), memmove(A[k], A[i], sizeof A[0]), memmove(B[k], B[i], sizeof B[0]);
+            lam[k] = best_lam[k];
+            k++;
+        }
+    return k;
+}
+
+/* The distance between hulls a and b, and their closest points; 0, or -1 if they overlap. */
+static int gjk(const Hull *a, const Hull *b, double *dist, double *pa, double *pb)
+{
+    double W[4][3], A[4][3], B[4][3], lam[4] = {1, 0, 0, 0}, v[3];
+    to_world(a->slot, a->pts, A[0]);
+    to_world(b->slot, b->pts, B[0]);
+    for (int c = 0; c < 3; c++) W[0][c] = v[c] = A[0][c] - B[0][c];
+    int m = 1;
+    for (int iter = 0; iter < 100; iter++) {
+        double nv[3] = {-v[0], -v[1], -v[2]}, sa[3], sb[3], w[3];
+        support(a, nv, sa);
+        support(b, v, sb);
+        for (int c = 0; c < 3; c++) w[c] = sa[c] - sb[c];
+        double vv = dot3(v, v);
+        if (vv <= 1e-24) return -1;
+        if (vv - dot3(v, w) <= 1e-12 * vv) break;
+        int seen = 0;
+        for (int i = 0; i < m; i++)
+            seen |= fabs(W[i][0] - w[0]) + fabs(W[i][1] - w[1]) + fabs(W[i][2] - w[2]) == 0.0;
+        if (seen) break;
+        memcpy(W[m], w, sizeof w), memcpy(A[m], sa, sizeof sa), memcpy(B[m], sb, sizeof sb);
+        m = closest(W, A, B, m + 1, lam);
+        if (m == 4) return -1;
+        for (int c = 0; c < 3; c++) {
+            v[c] = 0.0;
+            for (int i = 0; i < m; i++) v[c] += lam[i] * W[i][c];
+        }
+    }
+    for (int c = 0; c < 3; c++) {
+        pa[c] = pb[c] = 0.0;
+        for (int i = 0; i < m; i++) pa[c] += lam[i] * A[i][c], pb[c] += lam[i] * B[i][c];
+    }
+    *dist = sqrt(dot3(v, v));
+    return 0;
+}
+
+/* nᵀ J_p (h) and nᵀ a_p of a point p moving with a joint slot (SelfCollisionLimit._points_motion). */
+static void point_motion(const double *slot, int h, const double *p, const double *n, double *nJ, double *na)
+{
+    const double *o = slot + 9, *v = slot + 12, *w = slot + 15, *a = slot + 18, *al = slot + 21, *J = slot + 24;
+    double r[3] = {p[0] - o[0], p[1] - o[1], p[2] - o[2]}, nr[3], t[3], u[3], acc[3];
+    cross3(n, r, nr);
+    for (int j = 0; j < h; j++) {
+        const double *col = J + 6 * j;
+        nJ[j] = dot3(n, col) - dot3(nr, col + 3);
+    }
+    cross3(w, r, t); /* a + α × r + ω × (v + ω × r) */
+    for (int c = 0; c < 3; c++) t[c] += v[c];
+    cross3(w, t, u);
+    cross3(al, r, acc);
+    for (int c = 0; c < 3; c++) acc[c] += a[c] + u[c];
+    *na = dot3(n, acc);
+}
+
+/* The near pairs' rows G T ≤ g (normalized, in the QP's variables: composed with A (h × n) if
+ * given), written from row `row0` of G (leading dimension ld); the count written, or -1 (a pair
+ * overlaps). *min_distance: the smallest distance (the spheres' gap beyond the broad phase). */
+int mm_collision_rows(const Collision *c, const double *slots, int h, const double *dz, const double *Minv,
+                      const double *CG, const double *A, int n, double *G, int ld, int row0, double *g,
+                      double *min_distance, double *scratch)
+{
+    int k = 0;
+    double lowest = INFINITY;
+    double *nJa = scratch, *nJb = nJa + h, *Jd = nJb + h, *row = Jd + h;
+    for (int pi = 0; pi < c->n_pairs; pi++) {
+        int ia = c->pair_a[pi], ib = c->pair_b[pi];
+        const double *sa = slots + (long)SLOT_SIZE(h) * c->slot[ia], *sb = slots + (long)SLOT_SIZE(h) * c->slot[ib];
+        double ca[3], cb[3];
+        to_world(sa, c->centre + 3 * ia, ca);
+        to_world(sb, c->centre + 3 * ib, cb);
+        double dc[3] = {ca[0] - cb[0], ca[1] - cb[1], ca[2] - cb[2]};
+        double gap = sqrt(dot3(dc, dc)) - c->radius[ia] - c->radius[ib];
+        if (!(gap < c->dmin[pi] + c->activation)) {
+            if (gap < lowest) lowest = gap;
+            continue;
+        }
+        Hull ha = {sa, c->points + 3 * c->offset[ia], c->npts[ia]}, hb = {sb, c->points + 3 * c->offset[ib], c->npts[ib]};
+        double dist, pa[3], pb[3];
+        if (gjk(&ha, &hb, &dist, pa, pb) || !(dist > 0.0)) return -1;
+        if (dist < lowest) lowest = dist;
+        double nrm[3] = {(pb[0] - pa[0]) / dist, (pb[1] - pa[1]) / dist, (pb[2] - pa[2]) / dist}, aa, ab;
+        point_motion(sa, h, pa, nrm, nJa, &aa);
+        point_motion(sb, h, pb, nrm, nJb, &ab);
+        double rate = 0.0, bias = 0.0;
+        for (int j = 0; j < h; j++) Jd[j] = nJb[j] - nJa[j], rate += Jd[j] * dz[j];
+        for (int j = 0; j < h; j++) { /* Jd M⁻¹ */
+            double s = 0.0;
+            for (int l = 0; l < h; l++) s += Jd[l] * Minv[l + j * h];
+            row[j] = s;
+            bias += s * CG[j];
+        }
+        double al = c->alpha;
+        double hh = (ab - aa) - bias + 2.0 * al * rate + al * al * (dist - c->dmin[pi]);
+        double *out = G + row0 + k, norm2 = 0.0; /* the row −Jd M⁻¹ (A) */
+        for (int j = 0; j < n; j++) {
+            double s = 0.0;
+            if (A)
+                for (int l = 0; l < h; l++) s -= row[l] * A[l + j * h];
+            else
+                s = -row[j];
+            out[(long)j * ld] = s;
+            norm2 += s * s;
+        }
+        double norm = norm2 > 0.0 ? sqrt(norm2) : 1.0;
+        for (int j = 0; j < n; j++) out[(long)j * ld] /= norm;
+        g[row0 + k] = hh / norm;
+        k++;
+    }
+    *min_distance = lowest;
+    return k;
+}
