@@ -66,8 +66,15 @@ TARGETS = [
         "<=",
     ),
     (
-        "TIAGo qp, every limit (self-collision in Python) / floor",
-        "test_tiago_every_limit_run_1s",
+        "TIAGo qp, every limit + observer, compiled loop / floor",
+        "test_limited_loop_steps[tiago qp every limit]",
+        "test_floor_steps",
+        0.3,
+        "<=",
+    ),
+    (
+        "TIAGo qp, every limit, hand inside the torso, compiled loop / floor",
+        "test_limited_loop_steps[tiago qp inside the torso]",
         "test_floor_steps",
         0.3,
         "<=",

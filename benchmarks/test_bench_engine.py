@@ -61,9 +61,15 @@ def test_floor_steps(benchmark, paper_robot):
 #: Limited scenarios, by name.
 LIMITED = {
     "paper qp traction": lambda d: mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, duration=d),
-    # the ranges, the velocities and the observer: the compiled loop
+    # the ranges, the velocities and the observer
     "tiago qp no self-collision": lambda d: mp.tiago_scenario(
         "inertia", limits="qp", self_collision=False, duration=d
+    ),
+    # every limit of the stack (self-collision: GJK between hulls) and the observer
+    "tiago qp every limit": lambda d: mp.tiago_scenario("inertia", limits="qp", duration=d),
+    # the same, the hand asked inside the torso: self-collision's rows bind
+    "tiago qp inside the torso": lambda d: mp.tiago_scenario(
+        "inertia", limits="qp", ee_x0=0.05, ee_y0=0.0, duration=d
     ),
 }
 
@@ -88,18 +94,6 @@ def test_limited_loop_steps(benchmark, config):
 
     rows, status, _ = benchmark.pedantic(run, rounds=7, iterations=1, warmup_rounds=1)
     assert status.name == "DONE" and len(rows) == STEPS
-
-
-@pytest.mark.benchmark(group="engine-limited")
-def test_tiago_every_limit_run_1s(benchmark):
-    """TIAGo under every limit of the stack, 1 s (1001 steps) on the compiled engine: self-collision
-    (coal's GJK between hulls) keeps the limiter a Python call between the compiled command and plant."""
-    sc = mp.tiago_scenario("inertia", limits="qp", duration=1.0)
-    mp.simulate(sc, engine="compiled")  # compiled once (cached), outside the rounds
-    result = benchmark.pedantic(
-        mp.simulate, args=(sc,), kwargs={"engine": "compiled"}, rounds=3, iterations=1
-    )
-    assert result.t.size == STEPS + 1
 
 
 @pytest.mark.benchmark(group="engine-run")

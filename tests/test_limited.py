@@ -229,9 +229,28 @@ def test_an_over_actuated_base_in_the_compiled_loop():
     _agree(sc)
 
 
+@pytest.mark.slow  # TIAGo's library compiles in ~30 s
+def test_self_collision_in_the_compiled_loop(monkeypatch):
+    """TIAGo's hand asked inside its torso, every limit and the observer on, 2 s: the C loop's
+    broad phase and GJK between the hulls (csrc/collision.c) against coal's GJK and the Python
+    rows — the same motion to 1e-9 rad, the same smallest distance to 1e-9 m, self-collision's
+    rows at their bound at the same steps, and no step deferred."""
+    seen = _counting(monkeypatch)
+    sc = mp.tiago_scenario("inertia", limits="qp", duration=2.0, ee_x0=0.05, ee_y0=0.0)
+    limits = [lim.name for lim in mp.build_controller(sc).limiter.limits]
+    got, ref = _agree(sc, de=1e-6)
+    assert seen["deferred"] == 0
+    k = limits.index("self-collision")
+    assert ref.diagnostics["limit_rows_active"][:, k].sum() > 100  # its rows bind
+    np.testing.assert_allclose(
+        got.diagnostics["min_self_distance"], ref.diagnostics["min_self_distance"], rtol=0, atol=1e-9
+    )
+    assert np.nanmin(got.self_distance) > 0.0
+
+
 def test_what_is_not_traced_keeps_the_python_limiter():
-    tiago = mp.tiago_scenario("inertia", limits="qp", duration=0.01)
-    assert "self-collision" in limited.not_compiled_because(mp.build_controller(tiago).limiter, None)
+    pro = mp.tiago_pro_scenario("inertia", limits="qp", traction_limit=0.1, duration=0.01)
+    assert "traction" in limited.not_compiled_because(mp.build_controller(pro).limiter, None)
     scale = mp.paper_scenario("inertia", limits="scale", duration=0.01)
     assert "ScaleLimiter" in limited.not_compiled_because(mp.build_controller(scale).limiter, None)
     prox = mp.paper_scenario("inertia", limits="qp", qp_solver="proxsuite", duration=0.01)

@@ -37,6 +37,7 @@ from .constraint_stack import Priority, Rows
 
 __all__ = [
     "ACTIVATION_DISTANCE",
+    "GJK_TOLERANCE",
     "BARRIER_TIME",
     "Body",
     "CollisionPair",
@@ -47,6 +48,10 @@ __all__ = [
 
 #: Time constant of the distance barrier [s].
 BARRIER_TIME = 0.05
+#: coal's GJK tolerance for the pairs' distances (its default, 1e-6, moves the witness points by
+#: a micrometre: TIAGo's arm near its torso then ends 2e-5 rad from the compiled loop's GJK in 3 s;
+#: at 1e-12 the two agree to 2e-15 rad).
+GJK_TOLERANCE = 1e-12
 #: Pairs farther apart than this (bounding spheres, beyond ``d_min``) give no row [m].
 ACTIVATION_DISTANCE = 0.08
 _BODY_PREFIXES = ("base_link", "torso", "head")
@@ -143,6 +148,8 @@ class SelfCollisionLimit:
             gm.addCollisionPair(pin.CollisionPair(a, b))
         self.geometry = gm
         self._gdata = pin.GeometryData(gm)
+        for request in self._gdata.distanceRequests:
+            request.gjk_tolerance = GJK_TOLERANCE
         self._model = robot.model
         self._data = robot.model.createData()
         self._S = robot.S_pin

@@ -64,6 +64,9 @@ __all__ = [
 #: Flags of the compilation (``-O1``: on these straight-line graphs ``-O2``/``-O3`` take several
 #: times longer to compile for a few per cent of speed; docs/performance.md).
 CFLAGS: tuple[str, ...] = ("-O1", "-fPIC", "-shared", "-fno-math-errno")
+#: Flags of the hand-written C compiled with the generated code (the compiled loop's QP, GJK):
+#: loops, where ``-O2`` pays, in a fraction of a second.
+SOURCE_CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-fno-math-errno")
 
 
 class CompileError(MobmanError):
@@ -159,7 +162,9 @@ def library_key(functions: list[ca.Function], compiler: list[str], sources: tupl
     built by ``compiler``."""
     h = hashlib.sha256()
     h.update(ca.__version__.encode())
-    h.update(" ".join([os.path.basename(compiler[0]), *compiler[1:], *CFLAGS, CODEGEN]).encode())
+    h.update(
+        " ".join([os.path.basename(compiler[0]), *compiler[1:], *CFLAGS, *SOURCE_CFLAGS, CODEGEN]).encode()
+    )
     for f in functions:
         h.update(_digest(f))
     for src in sources:
@@ -175,6 +180,15 @@ def _optimized(f: ca.Function) -> ca.Function:
     return ca.Function(f.name(), f.sx_in(), f.call(f.sx_in()), {"cse": True})
 
 
+def _run(cmd: list[str], compiler: list[str]) -> None:
+    """Run a compiler command; CompileError with its first lines if it fails."""
+    run = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if run.returncode != 0:
+        said = (run.stderr.strip() or run.stdout.strip()).splitlines()[:5]
+        first = "; ".join(said) if said else f"it exited with status {run.returncode} and said nothing"
+        raise CompileError(f"the C compiler failed on the generated step ({compiler[0]}): {first}")
+
+
 def _compile(functions: list[ca.Function], compiler: list[str], target: Path, sources: tuple = ()) -> None:
     with tempfile.TemporaryDirectory(prefix="mobman-cg-") as tmp:
         cg = ca.CodeGenerator("mobman_step.c", {"with_header": False})
@@ -183,15 +197,14 @@ def _compile(functions: list[ca.Function], compiler: list[str], target: Path, so
         cg.generate(tmp + os.sep)
         src = Path(tmp) / "mobman_step.c"
         partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-        cmd = [*compiler, *CFLAGS, str(src), *map(str, sources), "-o", str(partial), "-lm"]
+        objects = []
+        for k, source in enumerate(sources):  # the hand-written C: small, compiled optimized
+            obj = Path(tmp) / f"source{k}.o"
+            _run([*compiler, *SOURCE_CFLAGS, "-c", str(source), "-o", str(obj)], compiler)
+            objects.append(str(obj))
+        cmd = [*compiler, *CFLAGS, str(src), *objects, "-o", str(partial), "-lm"]
         try:
-            run = subprocess.run(cmd, capture_output=True, text=True, check=False)
-            if run.returncode != 0:
-                said = (run.stderr.strip() or run.stdout.strip()).splitlines()[:5]
-                first = (
-                    "; ".join(said) if said else f"it exited with status {run.returncode} and said nothing"
-                )
-                raise CompileError(f"the C compiler failed on the generated step ({cmd[0]}): {first}")
+            _run(cmd, compiler)
             os.chmod(partial, 0o700)
             record = target.with_suffix(".sha256")
             partial_record = record.with_name(f".{record.name}.{os.getpid()}.tmp")

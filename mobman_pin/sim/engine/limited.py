@@ -280,6 +280,7 @@ class _Collision(ctypes.Structure):
         ("dmin", _DOUBLE_P),
         ("activation", ctypes.c_double),
         ("alpha", ctypes.c_double),
+        ("warm", _INT_P),
     ]
 
 
@@ -386,6 +387,7 @@ class LimitedRoll:
             "pair_a": np.ascontiguousarray(limit._pa, dtype=np.int32),
             "pair_b": np.ascontiguousarray(limit._pb, dtype=np.int32),
             "dmin": np.ascontiguousarray(limit._dmin, dtype=float),
+            "warm": np.zeros(2 * len(limit.pairs), dtype=np.int32),
         }
         self._keep["collision"] = arrays
         ptr = {

@@ -19,6 +19,7 @@ typedef struct Collision {
     const int *pair_a, *pair_b;
     const double *dmin;
     double activation, alpha;
+    int *warm; /* (2 n_pairs) each pair's last closest vertices, GJK's next start (a warm start) */
 } Collision; /* mirrored by limited.py's ctypes Structure (same order) */
 
 /* One joint slot of the traced data: R (3 × 3, column-major), o, v, ω, a, α (world axes), then
@@ -45,7 +46,7 @@ typedef struct {
     int n;
 } Hull;
 
-static void support(const Hull *H, const double *d, double *out)
+static int support(const Hull *H, const double *d, double *out)
 {
     const double *R = H->slot;
     double dl[3] = {R[0] * d[0] + R[1] * d[1] + R[2] * d[2], R[3] * d[0] + R[4] * d[1] + R[5] * d[2],
@@ -57,11 +58,12 @@ static void support(const Hull *H, const double *d, double *out)
         if (s > top) top = s, best = i;
     }
     to_world(H->slot, H->pts + 3 * best, out);
+    return best;
 }
 
 /* The point of the simplex W (m ≤ 4 points) closest to the origin: its barycentric weights lam
  * over the points kept (W, A, B compacted to them); returns their count. */
-static int closest(double W[4][3], double A[4][3], double B[4][3], int m, double *lam)
+static int closest(double W[4][3], double A[4][3], double B[4][3], int *I, int m, double *lam)
 {
     double best = INFINITY, best_lam[4] = {0};
     int best_mask = 1;
@@ -121,24 +123,26 @@ static int closest(double W[4][3], double A[4][3], double B[4][3], int m, double
     for (int i = 0; i < m; i++)
         if (best_mask & (1 << i)) {
             memmove(W[k], W[i], sizeof W[0]), memmove(A[k], A[i], sizeof A[0]), memmove(B[k], B[i], sizeof B[0]);
+            I[2 * k] = I[2 * i], I[2 * k + 1] = I[2 * i + 1];
             lam[k] = best_lam[k];
             k++;
         }
     return k;
 }
 
-/* The distance between hulls a and b, and their closest points; 0, or -1 if they overlap. */
-static int gjk(const Hull *a, const Hull *b, double *dist, double *pa, double *pb)
+/* The distance between hulls a and b, and their closest points, from the vertices warm[0], warm[1]
+ * (updated to the closest ones); 0, or -1 if they overlap. */
+static int gjk(const Hull *a, const Hull *b, double *dist, double *pa, double *pb, int *warm)
 {
     double W[4][3], A[4][3], B[4][3], lam[4] = {1, 0, 0, 0}, v[3];
-    to_world(a->slot, a->pts, A[0]);
-    to_world(b->slot, b->pts, B[0]);
+    int I[8] = {warm[0], warm[1]};
+    to_world(a->slot, a->pts + 3 * warm[0], A[0]);
+    to_world(b->slot, b->pts + 3 * warm[1], B[0]);
     for (int c = 0; c < 3; c++) W[0][c] = v[c] = A[0][c] - B[0][c];
     int m = 1;
     for (int iter = 0; iter < 100; iter++) {
         double nv[3] = {-v[0], -v[1], -v[2]}, sa[3], sb[3], w[3];
-        support(a, nv, sa);
-        support(b, v, sb);
+        int ia = support(a, nv, sa), ib = support(b, v, sb);
         for (int c = 0; c < 3; c++) w[c] = sa[c] - sb[c];
         double vv = dot3(v, v);
         if (vv <= 1e-24) return -1;
@@ -148,7 +152,8 @@ static int gjk(const Hull *a, const Hull *b, double *dist, double *pa, double *p
             seen |= fabs(W[i][0] - w[0]) + fabs(W[i][1] - w[1]) + fabs(W[i][2] - w[2]) == 0.0;
         if (seen) break;
         memcpy(W[m], w, sizeof w), memcpy(A[m], sa, sizeof sa), memcpy(B[m], sb, sizeof sb);
-        m = closest(W, A, B, m + 1, lam);
+        I[2 * m] = ia, I[2 * m + 1] = ib;
+        m = closest(W, A, B, I, m + 1, lam);
         if (m == 4) return -1;
         for (int c = 0; c < 3; c++) {
             v[c] = 0.0;
@@ -159,6 +164,10 @@ static int gjk(const Hull *a, const Hull *b, double *dist, double *pa, double *p
         pa[c] = pb[c] = 0.0;
         for (int i = 0; i < m; i++) pa[c] += lam[i] * A[i][c], pb[c] += lam[i] * B[i][c];
     }
+    int top = 0;
+    for (int i = 1; i < m; i++)
+        if (lam[i] > lam[top]) top = i;
+    warm[0] = I[2 * top], warm[1] = I[2 * top + 1];
     *dist = sqrt(dot3(v, v));
     return 0;
 }
@@ -205,7 +214,7 @@ int mm_collision_rows(const Collision *c, const double *slots, int h, const doub
         }
         Hull ha = {sa, c->points + 3 * c->offset[ia], c->npts[ia]}, hb = {sb, c->points + 3 * c->offset[ib], c->npts[ib]};
         double dist, pa[3], pb[3];
-        if (gjk(&ha, &hb, &dist, pa, pb) || !(dist > 0.0)) return -1;
+        if (gjk(&ha, &hb, &dist, pa, pb, c->warm + 2 * pi) || !(dist > 0.0)) return -1;
         if (dist < lowest) lowest = dist;
         double nrm[3] = {(pb[0] - pa[0]) / dist, (pb[1] - pa[1]) / dist, (pb[2] - pa[2]) / dist}, aa, ab;
         point_motion(sa, h, pa, nrm, nJa, &aa);
