@@ -166,6 +166,16 @@ class SelfCollisionLimit:
         #: in the broad phase's reach, a lower bound from the bounding spheres beyond it).
         self.last_min_distance = np.inf
 
+    @property
+    def spheres(self) -> tuple[np.ndarray, np.ndarray]:
+        """The broad phase's bounding spheres: centres (n_bodies, 3) in their joints' frames, radii."""
+        return self._centre, self._radius
+
+    @property
+    def pair_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pairs as arrays: arm body, other body (indices into :attr:`bodies`), ``d_min`` [m]."""
+        return self._pa, self._pb, self._dmin
+
     def hull_vertices(self) -> list[np.ndarray]:
         """Each body's convex hull's vertices (k, 3) in its joint's frame (the hull coal holds;
         fewer than the body's points: 26 of 1702 for TIAGo's wrist and hand)."""

@@ -1,25 +1,36 @@
-"""The limited step compiled: the ``qp`` mechanism and its constraint stack inside the generated C.
+"""The limited step compiled: the ``qp`` mechanism, its whole constraint stack and the
+disturbance observer inside the generated C.
 
-A run whose limiter is a :class:`~mobman_pin.control.limits.QPLimiter` (solver ``quadprog``)
-with limits that can be traced — joint ranges, joint velocities and a differential drive's
-traction — runs as one C loop over the control steps (``csrc/limited.c``):
+A run on the ideal plant (the controller's own model) whose limiter is a
+:class:`~mobman_pin.control.limits.QPLimiter` (solver ``quadprog``) with the joint ranges, the
+joint velocities, self-collision and a differential drive's traction, with or without a
+:class:`~mobman_pin.control.observer.DisturbanceObserver`, runs as one C loop over the control
+steps (``csrc/limited.c``):
 
-1. ``mobman_limited(x)``, traced from the very parts the reference runs: the law's torque, the
-   QPs' metric ``P`` (before its positive-definite floor), ``J M⁻¹`` and the task's right-hand
-   side, and the stack's normalized rows ``G T ≤ h`` (:func:`~mobman_pin.control.
-   constraint_stack.stack`, whose limits' ``rows`` work on CasADi expressions);
-2. :meth:`QPLimiter.limit <mobman_pin.control.limits.QPLimiter.limit>` in C, step for step: the
+1. ``mobman_limited(x, s)``, traced from the very parts the reference runs: the law's torque,
+   the QPs' metric ``P`` (before its positive-definite floor), ``J M⁻¹`` and the task's
+   right-hand side, the stack's normalized rows ``G T ≤ h`` (:func:`~mobman_pin.control.
+   constraint_stack.stack`, whose limits' ``rows`` work on CasADi expressions), and for
+   self-collision each of its joints' pose, motion and Jacobian
+   (:meth:`~mobman_pin.model.symbolic.SymbolicRobot.joint_motions`). With an observer, its state
+   ``s`` is an input and a part of the output: the loop carries it (:func:`observer_vector`);
+2. self-collision's rows (``csrc/collision.c``): the limit's broad phase, GJK between the same
+   convex hulls coal holds (to 1e-12, as :data:`~mobman_pin.control.self_collision.GJK_TOLERANCE`
+   asks of coal), and :meth:`SelfCollisionLimit.rows <mobman_pin.control.self_collision.
+   SelfCollisionLimit.rows>`'s barrier rows;
+3. :meth:`QPLimiter.limit <mobman_pin.control.limits.QPLimiter.limit>` in C, step for step: the
    admissibility test, level 1, the relaxation by priority (``relax``) or the fallback ``clip``,
    level 2; the QPs solved by a dense Goldfarb-Idnani dual active set (``csrc/qp.c``, the method
    quadprog implements: both are exact, and agree to 1e-10 relative on random QPs, see
    tests/test_limited.py);
-3. ``mobman_plant(x, T, z̈)``, the ideal plant.
+4. ``mobman_plant(x, T, z̈)``, the ideal plant.
 
 What the Python limiter does off that path — a QP that fails, limits that cannot hold under the
-fallback ``raise``, a slack it cannot compute — ends the C loop at that step: the runner does
-the step with the Python limiter (so it raises, or falls back, exactly as the reference) and
-goes on in C. Self-collision (coal's GJK between hulls) and a mecanum base's traction are not
-traced: a run with them keeps the Python limiter between the compiled command and plant.
+fallback ``raise``, a slack it cannot compute, hulls that overlap — ends the C loop at that
+step: the runner does the step with the Python limiter (so it raises, or falls back, exactly as
+the reference) and goes on in C. A mecanum base's traction (rows from its unreduced dynamics),
+``scale``, ``proxsuite``, a perturbed plant or a plant that is not the model keep the Python
+limiter between the compiled command and plant.
 """
 
 from __future__ import annotations
@@ -376,17 +387,18 @@ class LimitedRoll:
 
     def _collision_struct(self, limit: SelfCollisionLimit, joints: tuple[int, ...]) -> _Collision:
         bodies, hulls = limit.bodies, limit.hull_vertices()
+        (centre, radius), (pa, pb, dmin) = limit.spheres, limit.pair_table
         npts = np.array([len(v) for v in hulls], dtype=np.int32)
         arrays = {
             "slot": np.array([joints.index(int(b.joint)) for b in bodies], dtype=np.int32),
             "npts": npts,
             "offset": np.concatenate([[0], np.cumsum(npts)[:-1]]).astype(np.int32),
             "points": np.ascontiguousarray(np.vstack(hulls), dtype=float),
-            "centre": np.ascontiguousarray(limit._centre, dtype=float),
-            "radius": np.ascontiguousarray(limit._radius, dtype=float),
-            "pair_a": np.ascontiguousarray(limit._pa, dtype=np.int32),
-            "pair_b": np.ascontiguousarray(limit._pb, dtype=np.int32),
-            "dmin": np.ascontiguousarray(limit._dmin, dtype=float),
+            "centre": np.ascontiguousarray(centre, dtype=float),
+            "radius": np.ascontiguousarray(radius, dtype=float),
+            "pair_a": np.ascontiguousarray(pa, dtype=np.int32),
+            "pair_b": np.ascontiguousarray(pb, dtype=np.int32),
+            "dmin": np.ascontiguousarray(dmin, dtype=float),
             "warm": np.zeros(2 * len(limit.pairs), dtype=np.int32),
         }
         self._keep["collision"] = arrays
