@@ -37,8 +37,8 @@ from .constraint_stack import Priority, Rows
 
 __all__ = [
     "ACTIVATION_DISTANCE",
-    "GJK_TOLERANCE",
     "BARRIER_TIME",
+    "GJK_TOLERANCE",
     "Body",
     "CollisionPair",
     "SelfCollisionLimit",
