@@ -121,6 +121,31 @@ def test_the_disturbance_observer_in_the_compiled_loop():
     np.testing.assert_allclose(c.observer_state.d, d_ref[-1], rtol=0, atol=1e-12)  # handed back
 
 
+def test_a_plant_that_is_not_the_model_in_the_compiled_loop(monkeypatch):
+    """A 2 kg payload the controller does not know: the loop's plant steps with its own inertias
+    and its own first stage (``mobman_plant_own``)."""
+    seen = _counting(monkeypatch)
+    got, _ = _agree(
+        mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, plant_payload=2.0, duration=2.0)
+    )
+    assert seen["calls"] >= 1 and seen["deferred"] == 0
+    exact = mp.simulate(
+        mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, duration=2.0), engine="compiled"
+    )
+    assert np.abs(got.q - exact.q).max() > 1e-3  # the payload moves the robot
+
+
+@pytest.mark.slow  # TIAGo's library compiles in ~30 s
+def test_the_observer_estimates_an_unknown_payload_in_the_compiled_loop():
+    """Issue 19's case: 1 kg in TIAGo's hand, unknown to the model, the observer on: its estimate
+    (N·m, not the exact model's µN·m) and the motion are the reference's."""
+    sc = mp.tiago_scenario("inertia", limits="qp", plant_payload=1.0, duration=1.0)
+    got, ref = _agree(sc)
+    d = ref.diagnostics["disturbance"]
+    assert np.abs(d).max() > 1.0
+    np.testing.assert_allclose(got.diagnostics["disturbance"], d, rtol=0, atol=1e-9)
+
+
 def _counting(monkeypatch):
     """Count the compiled loop's calls and its deferred steps."""
     seen = {"calls": 0, "deferred": 0}

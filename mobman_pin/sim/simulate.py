@@ -182,8 +182,8 @@ def simulate(
     perturbed = scenario.plant.perturbed
     # the whole loop as one function (the step, rolled), or command and plant with NumPy between
     # them (a limiter, an observer, another plant, or a plant that is not the model)
-    alone = ideal and exact and not perturbed  # nothing but the controller and its model
-    rolled = alone and controller.limiter is None and controller.observer is None
+    alone = ideal and not perturbed  # nothing but the controller and an ideal plant
+    rolled = alone and exact and controller.limiter is None and controller.observer is None
     # the limiter (and the observer) compiled into the loop too (engine.limited): the qp
     # mechanism with traced limits
     in_loop = (
@@ -195,7 +195,12 @@ def simulate(
     if engine is not Engine.REFERENCE:
         try:
             loaded = load_program(
-                controller, scenario.plant.substeps, engine, not rolled, compile_limiter=in_loop
+                controller,
+                scenario.plant.substeps,
+                engine,
+                not rolled,
+                compile_limiter=in_loop,
+                plant_own=in_loop and not exact,
             )
         except UntraceableError as exc:
             if engine is not Engine.FAST:
@@ -205,9 +210,12 @@ def simulate(
         p = parameter_vector(loaded.program, controller, scenario.dt)
         if rolled:
             return _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress)
-        if loaded.roll is not None:
-            return _limited_rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress)
         p_plant = p if exact else parameter_vector(loaded.program, controller, scenario.dt, plant_model)
+        if loaded.roll is not None:
+            if not exact:
+                loaded.roll.set_plant(p_plant)
+            plants = (plant_model, p_plant, exact)
+            return _limited_rolled(scenario, robot, controller, loaded, p, plants, q, dz, lim, progress)
         if ideal:
             plant = FastPlant(plant_model, loaded, p_plant)
         controller = FastController(controller, loaded, p)  # type: ignore[assignment]
@@ -319,15 +327,17 @@ def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> Sim
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
 
 
-def _limited_rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> SimulationResult:
+def _limited_rolled(scenario, robot, controller, loaded, p, plants, q, dz, lim, progress) -> SimulationResult:
     """The run with a compiled limiter on the ideal plant (:mod:`~mobman_pin.sim.engine.limited`):
-    the loop in compiled calls, a step it defers in Python (the numeric limiter)."""
+    the loop in compiled calls, a step it defers in Python (the numeric limiter). ``plants``:
+    the plant's model, its parameter vector, and whether it is the controller's model."""
+    plant_model, p_plant, exact = plants
     n = scenario.n_steps + 1
     dt = scenario.dt
     t_arr = dt * np.arange(n)
     rec = _Recorder(n, robot.nq, robot.h, controller.task_dim, robot.n_act)
     rec.engine = loaded.backend.value
-    fast, plant = FastController(controller, loaded, p), FastPlant(robot, loaded, p)
+    fast, plant = FastController(controller, loaded, p), FastPlant(plant_model, loaded, p_plant)
     limits_said = getattr(controller.limiter, "diagnostics", None)
     nq, h = robot.nq, robot.h
     observer = controller.observer
@@ -349,9 +359,9 @@ def _limited_rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress
         if i == n - 1:
             return x, obs
         plant.reset(qi, dzi)
-        if observer is None:
+        if observer is None and exact:
             plant.step_predicted(out.tau, dt, out.ddz)
-        else:  # the plant's own z̈ (the prediction holds the estimate)
+        else:  # the plant's own z̈ (the prediction holds the estimate, or another model)
             plant.step(out.tau, dt)
         qn, dzn = plant.state()
         if not math.isfinite(float(qn.sum() + dzn.sum())):
@@ -376,7 +386,7 @@ def _limited_rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress
     if observer is not None:
         controller.observer_state = observer_state(obs, h)
     if loaded.ground is not None:
-        rec.floor_wrench = floor_wrenches(loaded, rec.q, rec.dz, rec.tau, p)
+        rec.floor_wrench = floor_wrenches(loaded, rec.q, rec.dz, rec.tau, p_plant)
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
 
 

@@ -309,6 +309,8 @@ class _Spec(ctypes.Structure):
         *((name, ctypes.c_int) for name in _OFFSETS),
         ("collision", ctypes.POINTER(_Collision)),
         *((name, ctypes.c_int) for name in ("o_slots", "n_pairs", "collision_owner", "collision_priority")),
+        ("p_plant", ctypes.POINTER(ctypes.c_double)),
+        ("n_p", ctypes.c_int),
     ]
 
 
@@ -329,7 +331,15 @@ class LimitedRoll:
         nx: Size of ``x = [q, ż, k, p]``.
     """
 
-    def __init__(self, library: Path, traced: Traced, limiter: QPLimiter, nq: int, h: int, nx: int) -> None:
+    def __init__(
+        self,
+        library: Path,
+        traced: Traced,
+        limiter: QPLimiter,
+        nq: int,
+        h: int,
+        nx: int,
+    ) -> None:
         self._lib = ctypes.CDLL(str(library))
         fn = self._lib.mobman_limited_roll
         fn.restype = ctypes.c_int
@@ -384,6 +394,13 @@ class LimitedRoll:
             self.spec.collision_priority = int(collision.priority)
         self._status = ctypes.c_int(0)
         self._clipped = ctypes.c_int(0)
+
+    def set_plant(self, p_plant: np.ndarray) -> None:
+        """Step a plant that is not the controller's model: its parameter vector (its inertias);
+        the library must hold ``mobman_plant_own`` (``load_program(..., plant_own=True)``)."""
+        self._keep["p_plant"] = np.ascontiguousarray(p_plant, dtype=float)
+        self.spec.p_plant = _pointer(self._keep["p_plant"], ctypes.c_double)
+        self.spec.n_p = self._keep["p_plant"].size
 
     def _collision_struct(self, limit: SelfCollisionLimit, joints: tuple[int, ...]) -> _Collision:
         bodies, hulls = limit.bodies, limit.hull_vertices()

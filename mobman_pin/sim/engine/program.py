@@ -100,6 +100,8 @@ class Program:
         step: ``x → (x⁺, row)`` (control and plant, no limiter).
         command: ``x → c`` (the law's torque and the limiter's terms, :attr:`outputs` layout).
         plant: ``(x, τ, z̈₀) → x⁺``.
+        plant_own: ``(x, τ, ·) → x⁺`` with its first stage its own (a plant that is not the
+            controller's model: ``x`` holds the plant's parameters; the third input is unused).
         ground: ``(x, τ) → W``, the floor's wrench (6,) the ideal model needs under ``τ``
             (:meth:`~mobman_pin.model.symbolic.SymbolicRobot.floor_wrench`), or ``None`` (the
             robot's root joint has a placement); ``step``'s row holds it too.
@@ -110,7 +112,7 @@ class Program:
     """
 
     #: The functions a program has, by name.
-    FUNCTIONS = ("step", "command", "plant", "ground")
+    FUNCTIONS = ("step", "command", "plant", "plant_own", "ground")
 
     def __init__(self, builders: dict, params: Layout, outputs: Layout, row: Layout, nq: int, h: int, m: int):
         self._builders, self._built, self._limited = builders, {}, {}
@@ -342,6 +344,10 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
         qp, dzp = advance(tau_in, ddz_in)
         return ca.Function("mobman_plant", [x, tau_in, ddz_in], [ca.densify(ca.vertcat(qp, dzp))], opts)
 
+    def plant_own() -> ca.Function:  # the plant's first stage its own (a plant that is not the model)
+        qp, dzp = advance(tau_in, None)
+        return ca.Function("mobman_plant_own", [x, tau_in, ddz_in], [ca.densify(ca.vertcat(qp, dzp))], opts)
+
     def ground() -> ca.Function:
         W = sym_robot.floor_wrench(q, dz, sym_robot.constrained_acceleration(q, dz, tau_in))
         return ca.Function("mobman_ground", [x, tau_in], [ca.densify(W)], opts)
@@ -356,6 +362,7 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
         "step": step,
         "command": lambda: command,
         "plant": plant,
+        "plant_own": plant_own,
         "ground": ground if grounded else None,
     }
     return Program(builders, params, outputs, row, nq, h, m)

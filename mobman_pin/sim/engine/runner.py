@@ -111,6 +111,7 @@ def load_program(
     limited: bool,
     memo: bool = True,
     compile_limiter: bool = False,
+    plant_own: bool = False,
 ) -> Loaded:
     """The program of ``controller`` on the backend ``engine`` asks for (compiled if it can).
 
@@ -127,6 +128,9 @@ def load_program(
             ideal plant with nothing else between command and plant, and
             :func:`~mobman_pin.sim.engine.limited.not_compiled_because` says it can): the
             library then also holds ``mobman_limited`` and the C loop, :attr:`Loaded.roll`.
+        plant_own: With ``compile_limiter``: the plant is not the controller's model (the library
+            then holds the plant with its own first stage; give the loop the plant's parameters,
+            :meth:`~mobman_pin.sim.engine.limited.LimitedRoll.set_plant`).
 
     Raises:
         UntraceableError: If a part cannot be traced.
@@ -160,7 +164,9 @@ def load_program(
     if limited and compile_limiter:
         traced, sources = program.limited(controller.limiter, controller.observer), SOURCES
         wanted.append(traced.function)
-    lkey = (id(program), names, None if traced is None else id(traced))
+        if plant_own:
+            wanted.append(program.function("plant_own"))
+    lkey = (id(program), names, None if traced is None else id(traced), plant_own)
     hit = _LOADED.get(lkey)
     if hit is None or hit[0] is not program:
         try:

@@ -28,6 +28,11 @@ int mobman_limited(const casadi_real **arg, casadi_real **res, casadi_int *iw, c
 int mobman_limited_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mobman_plant(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 int mobman_plant_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+/* the plant with its own first stage (a plant that is not the controller's model), if compiled in */
+__attribute__((weak)) int mobman_plant_own(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w,
+                                           int mem);
+__attribute__((weak)) int mobman_plant_own_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw,
+                                                casadi_int *sz_w);
 
 typedef struct Collision Collision; /* collision.c */
 int mm_collision_rows(const Collision *c, const double *slots, int h, const double *dz, const double *Minv,
@@ -51,6 +56,8 @@ typedef struct {
     int o_CGp;        /* the plant's C + G (the model's, without the observer's estimate) */
     const Collision *collision; /* self-collision's bodies and pairs, or NULL */
     int o_slots, n_pairs, collision_owner, collision_priority; /* its joints' data in the output; its rows */
+    const double *p_plant; /* the plant's parameters (its own inertias: mobman_plant_own), or NULL */
+    int n_p;
 } Spec;
 
 /* The stack's rows at one step: G (k × n, leading dimension ld), their bounds, priorities, limits. */
@@ -391,8 +398,13 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
                         int *status, int *clipped)
 {
     casadi_int a1, r1, i1, w1, a2, r2, i2, w2;
+    int own = s->p_plant != NULL;
+    if (own && !mobman_plant_own) {
+        *status = DEFER;
+        return 0;
+    }
     mobman_limited_work(&a1, &r1, &i1, &w1);
-    mobman_plant_work(&a2, &r2, &i2, &w2);
+    (own ? mobman_plant_own_work : mobman_plant_work)(&a2, &r2, &i2, &w2);
     long na = a1 > a2 ? a1 : a2, nr = r1 > r2 ? r1 : r2, ni = i1 > i2 ? i1 : i2, nw = w1 > w2 ? w1 : w2;
     const casadi_real **arg = calloc(na + 1, sizeof(*arg));
     casadi_real **res = calloc(nr + 1, sizeof(*res));
@@ -400,10 +412,12 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
     casadi_real *cw = calloc(nw + 1, sizeof(*cw));
     double *d = calloc(s->n_out + 1, sizeof(double)), *ddz = calloc(2 * s->h + 1, sizeof(double));
     double *ddzp = ddz + s->h, *xn = calloc(s->nqh + s->h + 1, sizeof(double));
+    double *xp = own ? calloc(s->nqh + 1 + s->n_p, sizeof(double)) : x; /* [q, ż, k, p_plant] */
+    if (own && xp) memcpy(xp + s->nqh + 1, s->p_plant, sizeof(double) * s->n_p);
     Work *W = work_new(s);
     int done = 0;
     *status = DONE;
-    if (!arg || !res || !iw || !cw || !d || !ddz || !xn || !W) {
+    if (!arg || !res || !iw || !cw || !d || !ddz || !xn || !xp || !W) {
         *status = DEFER;
         goto out;
     }
@@ -466,8 +480,9 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
             done++;
             break;
         }
-        arg[0] = x, arg[1] = T, arg[2] = ddzp, res[0] = xn;
-        mobman_plant(arg, res, iw, cw, 0);
+        if (own) memcpy(xp, x, sizeof(double) * (s->nqh + 1));
+        arg[0] = xp, arg[1] = T, arg[2] = ddzp, res[0] = xn;
+        (own ? mobman_plant_own : mobman_plant)(arg, res, iw, cw, 0);
         for (int j = 0; j < nqh; j++) finite &= isfinite(xn[j]) != 0;
         memcpy(x, xn, sizeof(double) * nqh);
         x[nqh] += 1.0; /* the step index k */
@@ -478,6 +493,7 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
         }
     }
 out:
+    if (own) free(xp);
     free(arg), free(res), free(iw), free(cw), free(d), free(ddz), free(xn);
     work_free(W);
     return done;
