@@ -100,7 +100,8 @@ def _agree(scenario, dq=1e-9, dtau=1e-8, de=1e-8):
     np.testing.assert_allclose(got.q, ref.q, rtol=0, atol=dq)
     np.testing.assert_allclose(got.tau, ref.tau, rtol=0, atol=dtau * max(1.0, np.abs(ref.tau).max()))
     np.testing.assert_array_equal(got.limit_active, ref.limit_active)
-    for key in ("limit_relaxed", "limit_rows_active"):
+    assert set(got.diagnostics) == set(ref.diagnostics)
+    for key in {"limit_relaxed", "limit_rows_active"} & set(ref.diagnostics):
         np.testing.assert_array_equal(got.diagnostics[key], ref.diagnostics[key])
     np.testing.assert_allclose(got.task_error, ref.task_error, rtol=0, atol=de)
     return got, ref
@@ -169,6 +170,26 @@ def test_the_compiled_loop_is_the_reference_qp(weighting, monkeypatch):
     got, _ = _agree(mp.paper_scenario(weighting, limits="qp", tau_limits=8.0, duration=2.0))
     assert seen["calls"] >= 1 and seen["deferred"] == 0
     assert got.limit_active.sum() > 20  # the box binds
+
+
+@pytest.mark.parametrize("payload", [None, 3.0])
+def test_the_scale_mechanism_in_the_compiled_loop(payload, monkeypatch):
+    seen = _counting(monkeypatch)
+    sc = mp.paper_scenario("torque", limits="scale", tau_limits=8.0, plant_payload=payload, duration=2.0)
+    got, _ = _agree(sc)
+    assert seen["calls"] >= 1 and seen["deferred"] == 0 and got.limit_active.sum() > 20
+
+
+@pytest.mark.slow  # TIAGo (gravity on the arm) compiles in ~30 s
+def test_the_scale_mechanisms_raise_is_the_reference(monkeypatch):
+    """Gravity beyond TIAGo's arm limits: the loop defers the step, whose Python limiter raises."""
+    seen = _counting(monkeypatch)
+    sc = mp.tiago_scenario("inertia", limits="scale", tau_limits=1.0, self_collision=False, duration=0.2)
+    with pytest.raises(InfeasibleError) as ref:
+        mp.simulate(sc, engine="reference")
+    with pytest.raises(InfeasibleError) as got:
+        mp.simulate(sc, engine="compiled")
+    assert str(got.value) == str(ref.value) and seen["deferred"] == 1
 
 
 def test_the_compiled_loop_holds_traction_as_the_reference():
@@ -276,11 +297,9 @@ def test_self_collision_in_the_compiled_loop(monkeypatch):
 def test_what_is_not_traced_keeps_the_python_limiter():
     pro = mp.tiago_pro_scenario("inertia", limits="qp", traction_limit=0.1, duration=0.01)
     assert "traction" in limited.not_compiled_because(mp.build_controller(pro).limiter, None)
-    scale = mp.paper_scenario("inertia", limits="scale", duration=0.01)
-    assert "ScaleLimiter" in limited.not_compiled_because(mp.build_controller(scale).limiter, None)
     prox = mp.paper_scenario("inertia", limits="qp", qp_solver="proxsuite", duration=0.01)
     assert "proxsuite" in limited.not_compiled_because(mp.build_controller(prox).limiter, None)
-    r = mp.simulate(scale, engine="compiled")
+    r = mp.simulate(prox, engine="compiled")
     assert r.engine == "compiled"  # the command and the plant are, with the limiter in Python
 
 

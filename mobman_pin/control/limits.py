@@ -242,6 +242,8 @@ class ScaleLimiter:
         joint_names: tuple[str, ...] | None = None,
         actuation: OverActuation | None = None,
     ) -> None:
+        #: The over-actuated base's maps, or ``None``.
+        self.actuation = actuation
         self.allocation = None if actuation is None else actuation.allocation
         self.lim = np.asarray(tau_limits, dtype=float)
         self._nlim = -self.lim

@@ -44,7 +44,7 @@ import casadi as ca
 import numpy as np
 
 from ...control.constraint_stack import JointPositionLimit, JointVelocityLimit, stack
-from ...control.limits import INTERNAL_FORCE_WEIGHT, Fallback, QPLimiter, QPSolver
+from ...control.limits import INTERNAL_FORCE_WEIGHT, Fallback, QPLimiter, QPSolver, ScaleLimiter
 from ...control.observer import DisturbanceObserver, ObserverState
 from ...control.redundancy import weight_matrix
 from ...control.self_collision import ACTIVATION_DISTANCE, BARRIER_TIME, SelfCollisionLimit
@@ -76,8 +76,10 @@ def not_compiled_because(limiter: Any, robot: Any, observer: Any = None) -> str 
     """Why ``limiter`` (and ``observer``) cannot run inside the compiled loop (``None``: they can)."""
     if observer is not None and type(observer) is not DisturbanceObserver:
         return f"the observer is a {type(observer).__name__}"
+    if type(limiter) is ScaleLimiter:
+        return None
     if not isinstance(limiter, QPLimiter):
-        return f"the limiter is a {type(limiter).__name__}, not the qp mechanism"
+        return f"the limiter is a {type(limiter).__name__}, not the qp or the scale mechanism"
     if limiter.solver is not QPSolver.QUADPROG:
         return f"qp_solver={limiter.solver.value!r} (the compiled loop solves quadprog's QPs)"
     for limit in limiter.limits:
@@ -104,9 +106,11 @@ def _constants(obj: Any) -> tuple:
     return (type(obj).__qualname__, tuple(out))
 
 
-def limiter_key(limiter: QPLimiter) -> tuple:
+def limiter_key(limiter: QPLimiter | ScaleLimiter) -> tuple:
     """What the traced ``mobman_limited`` of ``limiter`` depends on besides the program: the
-    weighting, the generalized limits and each limit's constants."""
+    weighting, the generalized limits and each limit's constants (``scale``: its allocation)."""
+    if isinstance(limiter, ScaleLimiter):
+        return ("scale", None if limiter.allocation is None else limiter.allocation.tobytes())
     return (
         limiter.weighting,
         limiter.generalized_limits.tobytes(),
@@ -197,8 +201,56 @@ def _observe(observer: DisturbanceObserver, li: Any, s: Any) -> tuple[Any, Any, 
     return observer.compensate(li, d_new), d_new, nxt
 
 
+def _qp_items(limiter: QPLimiter, li: Any, command: Any, sym_robot: Any) -> tuple[dict, Any, tuple]:
+    """The QPs' data (``P`` before its floor, ``J M⁻¹``, the task's right-hand side, the stack's
+    rows, self-collision's joints' slots), the stack and self-collision's joints."""
+    h = li.M.shape[0]
+    A = None if limiter.actuation is None else limiter.actuation.matrix
+    Q = weight_matrix(limiter.weighting, li.M, limiter.generalized_limits)
+    P = li.Minv.T @ (0.5 * (Q + Q.T)) @ li.Minv
+    JMi = li.J @ li.Minv
+    rows = stack(tuple(_traced_limit(limit, sym_robot) for limit in limiter.limits), li, A)
+    collision = _self_collision(limiter)
+    joints = () if collision is None else tuple(sorted({int(b.joint) for b in collision.bodies}))
+    slots = []
+    if joints:  # each joint's pose, motion and Jacobian (csrc/collision.c's slot layout)
+        motions = sym_robot.joint_motions(li.q, li.dz, joints)
+        for j in joints:
+            R, p, v, w, a, al = motions[j]
+            J = ca.jacobian(ca.vertcat(v, w), li.dz)
+            slots.append(ca.vertcat(ca.vec(R), p, v, w, a, al, ca.vec(J)))
+    items = {
+        "P": P * (h / ca.trace(P)),
+        "tau": li.tau,
+        "JMi": JMi,
+        "b": command.u_T - li.Jdot_dz + JMi @ li.CG,
+        "G": rows.G,
+        "hb": rows.h,
+        "slots": ca.vertcat(*slots) if slots else ca.SX.zeros(0, 1),
+    }
+    return items, rows, joints
+
+
+def _scale_items(limiter: ScaleLimiter, li: Any) -> dict:
+    """ScaleLimiter.scaled's allocated parts: ``C + G``, ``τ_ff``, ``τ_fb``, ``τ_N``."""
+    al = (lambda v: v) if limiter.allocation is None else (lambda v: ca.DM(limiter.allocation) @ v)
+    terms = li.terms
+    return {
+        "CG_a": al(li.CG),
+        "tau_ff": al(terms.b + terms.A_T @ li.ddx_d),
+        "tau_fb": al(terms.A_T @ li.feedback),
+        "tau_N": al(terms.A_N @ li.u_N),
+    }
+
+
 def trace_limited(
-    limiter: QPLimiter, x: Any, li: Any, command: Any, sym_robot: Any, flat: Any, observer: Any = None
+    limiter: QPLimiter | ScaleLimiter,
+    x: Any,
+    li: Any,
+    command: Any,
+    sym_robot: Any,
+    flat: Any,
+    observer: Any = None,
 ) -> Traced:
     """``mobman_limited(x, s)`` from the traced step's limiter input ``li`` (before any
     compensation) and command; ``s`` is the observer's state (empty without one)."""
@@ -210,27 +262,13 @@ def trace_limited(
     CG_plant = li.CG
     if observer is not None:
         li, d_new, s_next = _observe(observer, li, s)
-    oa = limiter.actuation
-    A = None if oa is None else oa.matrix
-    T_law = li.tau if oa is None else ca.DM(oa.allocation) @ li.tau
-    Q = weight_matrix(limiter.weighting, li.M, limiter.generalized_limits)
-    P = li.Minv.T @ (0.5 * (Q + Q.T)) @ li.Minv
-    P = P * (h / ca.trace(P))
-    JMi = li.J @ li.Minv
-    b = command.u_T - li.Jdot_dz + JMi @ li.CG
-    limits = tuple(_traced_limit(limit, sym_robot) for limit in limiter.limits)
-    rows = stack(limits, li, A)
-    collision = _self_collision(limiter)
-    joints = () if collision is None else tuple(sorted({int(b.joint) for b in collision.bodies}))
-    slots = ca.SX.zeros(0, 1)
-    if joints:  # each joint's pose, motion and Jacobian (csrc/collision.c's slot layout)
-        motions = sym_robot.joint_motions(li.q, li.dz, joints)
-        parts = []
-        for j in joints:
-            R, p, v, w, a, al = motions[j]
-            J = ca.jacobian(ca.vertcat(v, w), li.dz)
-            parts.append(ca.vertcat(ca.vec(R), p, v, w, a, al, ca.vec(J)))
-        slots = ca.vertcat(*parts)
+    T_law = sym_robot.allocate(li.tau)
+    if isinstance(limiter, QPLimiter):
+        own, rows, joints = _qp_items(limiter, li, command, sym_robot)
+        priority, owner = rows.priority, rows.owner
+    else:
+        own, joints = _scale_items(limiter, li), ()
+        priority, owner = np.zeros(0, dtype=int), np.zeros(0, dtype=int)
     extras = {
         "ee": command.ee,
         "ee_error": command.ee_error,
@@ -242,12 +280,7 @@ def trace_limited(
         extras["disturbance"] = d_new
     items = {
         "T_law": T_law,
-        "P": P,
-        "tau": li.tau,
-        "JMi": JMi,
-        "b": b,
-        "G": rows.G,
-        "hb": rows.h,
+        **own,
         "Minv": li.Minv,
         "CG": li.CG,
         "CG_plant": CG_plant,
@@ -256,13 +289,12 @@ def trace_limited(
         "u_T": command.u_T,
         **{f"extra.{k}": v for k, v in extras.items()},
         "observer_next": s_next if observer is not None else ca.SX.zeros(0, 1),
-        "slots": slots,
     }
     layout = Layout()
     out = flat(layout, items)
     fn = ca.Function("mobman_limited", [x, s], [out])
     sizes = tuple((k, int(ca.SX(v).numel())) for k, v in extras.items())
-    return Traced(fn, dict(layout.slots), layout.size, rows.priority, rows.owner, sizes, n_obs, joints)
+    return Traced(fn, dict(layout.slots), layout.size, priority, owner, sizes, n_obs, joints)
 
 
 def _self_collision(limiter: QPLimiter) -> SelfCollisionLimit | None:
@@ -274,6 +306,7 @@ _SIZES = ("nx", "nqh", "n", "h", "m", "k", "nlim", "fallback")
 _OFFSETS = (
     "o_Tlaw", "o_P", "o_tau", "o_JMi", "o_b", "o_G", "o_hb", "o_Minv", "o_CG", "o_J", "o_Jdz", "o_uT",
     "o_extra", "n_extra", "n_out", "n_row", "n_obs", "o_obs", "o_CGp",
+    "scale", "o_CGa", "o_ff", "o_fb", "o_N",
 )  # fmt: skip
 _INT_P, _DOUBLE_P = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
 
@@ -359,11 +392,14 @@ class LimitedRoll:
         oa: OverActuation | None = limiter.actuation
         n = limiter.lim.size
         s = traced.slots
-        m = s["b"][1][0] if s["b"][1] else 1
-        self.n, self.nqh, self.nlim = n, nq + h, len(limiter.limits)
+        m = s["u_T"][1][0]
+        #: Whether the mechanism is ``scale`` (else ``qp``, whose diagnostics the record holds).
+        self.scale = isinstance(limiter, ScaleLimiter)
+        limits = () if self.scale else limiter.limits
+        self.n, self.nqh, self.nlim = n, nq + h, len(limits)
         self.extras = traced.extras
         n_extra = sum(k for _, k in traced.extras)
-        collision = _self_collision(limiter)
+        collision = None if self.scale else _self_collision(limiter)
         self.has_collision = collision is not None
         self.n_row = self.nqh + 2 * n + 3 + self.nlim + n_extra + self.has_collision
         # the arrays the Spec points to, kept alive with it
@@ -376,21 +412,24 @@ class LimitedRoll:
         }
         k = self._keep
 
+        at = {name: s[name][0] if name in s else 0 for name in ("P", "tau", "JMi", "b", "G", "hb")}
+        at.update({name: s[name][0] if name in s else 0 for name in ("CG_a", "tau_ff", "tau_fb", "tau_N")})
         self.spec = _Spec(
             nx, self.nqh, n, h, m, len(traced.priority), self.nlim, _FALLBACK_CODE[limiter.fallback],
             _pointer(k["priority"], ctypes.c_int), _pointer(k["owner"], ctypes.c_int),
             _pointer(k["lim"], ctypes.c_double), _pointer(k["A"], ctypes.c_double),
             _pointer(k["internal"], ctypes.c_double), INTERNAL_FORCE_WEIGHT,
-            s["T_law"][0], s["P"][0], s["tau"][0], s["JMi"][0], s["b"][0], s["G"][0], s["hb"][0],
+            s["T_law"][0], at["P"], at["tau"], at["JMi"], at["b"], at["G"], at["hb"],
             s["Minv"][0], s["CG"][0], s["J"][0], s["Jdot_dz"][0], s["u_T"][0], s["extra.ee"][0],
             n_extra, traced.size, self.n_row, traced.n_obs, s["observer_next"][0], s["CG_plant"][0],
+            int(self.scale), at["CG_a"], at["tau_ff"], at["tau_fb"], at["tau_N"],
         )  # fmt: skip
         if collision is not None:
             self._collision = self._collision_struct(collision, traced.joints)
             self.spec.collision = ctypes.pointer(self._collision)
             self.spec.o_slots = s["slots"][0]
             self.spec.n_pairs = len(collision.pairs)
-            self.spec.collision_owner = limiter.limits.index(collision)
+            self.spec.collision_owner = limits.index(collision)
             self.spec.collision_priority = int(collision.priority)
         self._status = ctypes.c_int(0)
         self._clipped = ctypes.c_int(0)

@@ -448,8 +448,9 @@ def roll_limited(
     x = np.array(x0, dtype=float)
     obs = np.ascontiguousarray(obs0, dtype=float).copy()
     i = 0
-    relaxed = record.diagnostics.setdefault("limit_relaxed", [])
-    active = record.diagnostics.setdefault("limit_rows_active", [])
+    if not r.scale:
+        relaxed = record.diagnostics.setdefault("limit_relaxed", [])
+        active = record.diagnostics.setdefault("limit_rows_active", [])
     while i < n:
         c = min(CHUNK, n - i)
         rows, status, clipped = r.run(x, obs, c, plant_last=i + c < n)
@@ -463,15 +464,17 @@ def roll_limited(
             getattr(record, name)[s] = rows[:, cols[name]]
         record.heading_error[s] = rows[:, cols["heading_error"].start]
         record.damping[s] = rows[:, cols["damping"].start]
-        relaxed.extend(rows[:, cols["relaxed"].start].copy())
-        active.extend(rows[:, cols["rows_active"]].copy())
+        if not r.scale:  # the qp mechanism's diagnostics
+            relaxed.extend(rows[:, cols["relaxed"].start].copy())
+            active.extend(rows[:, cols["rows_active"]].copy())
         if "min_self_distance" in cols:
             record.diagnostics.setdefault("min_self_distance", []).extend(
                 rows[:, cols["min_self_distance"].start].copy()
             )
         if "disturbance" in cols:
             record.diagnostics.setdefault("disturbance", []).extend(rows[:, cols["disturbance"]].copy())
-        r.limiter.traction_fallbacks += clipped
+        if clipped:
+            r.limiter.traction_fallbacks += clipped
         record.n = i = i + k
         tick(k)
         if status is RollStatus.DEFER:

@@ -54,6 +54,7 @@ typedef struct {
     int n_row; /* the record: [q ż | T | T_law | active, task_error, relaxed | rows active (nlim) | extra] */
     int n_obs, o_obs; /* the observer's state [d, ż, M, C + G, τ, has τ, t] (0: none), its next value */
     int o_CGp;        /* the plant's C + G (the model's, without the observer's estimate) */
+    int scale, o_CGa, o_ff, o_fb, o_N; /* the mechanism scale (else qp) and its allocated parts */
     const Collision *collision; /* self-collision's bodies and pairs, or NULL */
     int o_slots, n_pairs, collision_owner, collision_priority; /* its joints' data in the output; its rows */
     const double *p_plant; /* the plant's parameters (its own inertias: mobman_plant_own), or NULL */
@@ -334,6 +335,59 @@ static int limit(const Spec *s, Work *W, const double *d, const Rows *R, double 
     return 1;
 }
 
+/* largest_admissible_scale: the largest s in [0, 1] with |a + s d| ≤ lim, given |a| ≤ lim. */
+static double largest_scale(int n, const double *a, const double *d, const double *lim)
+{
+    double s = 1.0;
+    for (int i = 0; i < n; i++) {
+        if (d[i] > 0.0) {
+            double t = (lim[i] - a[i]) / d[i];
+            s = t < s ? t : s;
+        } else if (d[i] < 0.0) {
+            double t = (-lim[i] - a[i]) / d[i];
+            s = t < s ? t : s;
+        }
+    }
+    return s > 0.0 ? s : 0.0;
+}
+
+static int in_box(const Spec *s, const double *T)
+{
+    for (int j = 0; j < s->n; j++)
+        if (!(fabs(T[j]) <= s->lim[j])) return 0;
+    return 1;
+}
+
+/* ScaleLimiter.limit: 0 (the law's torque), 1 (scaled), -1 (the bias forces alone are not
+ * admissible under "raise": the step is Python's, which raises). */
+static int scale_limit(const Spec *s, const double *d, double *T, double *tmp)
+{
+    int n = s->n;
+    const double *Tlaw = d + s->o_Tlaw, *CG = d + s->o_CGa, *ff = d + s->o_ff, *fb = d + s->o_fb, *N = d + s->o_N;
+    if (in_box(s, Tlaw)) {
+        memcpy(T, Tlaw, sizeof(double) * n);
+        return 0;
+    }
+    double *base = tmp, *dd = tmp + n;
+    for (int j = 0; j < n; j++) base[j] = ff[j] + fb[j];
+    const double *a, *dir;
+    if (in_box(s, base)) a = base, dir = N;
+    else if (in_box(s, ff)) a = ff, dir = fb;
+    else if (in_box(s, CG)) {
+        for (int j = 0; j < n; j++) dd[j] = ff[j] - CG[j];
+        a = CG, dir = dd;
+    } else if (s->fallback == CLIP) {
+        memcpy(T, CG, sizeof(double) * n);
+        clip(s, T);
+        return 1;
+    } else
+        return -1;
+    double k = largest_scale(n, a, dir, s->lim);
+    for (int j = 0; j < n; j++) T[j] = a[j] + k * dir[j];
+    clip(s, T);
+    return 1;
+}
+
 /* The loop's workspace (one block, freed by the caller). */
 static Work *work_new(const Spec *s)
 {
@@ -429,7 +483,10 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
         int relaxed = 0, r = -1;
         Rows R;
         double min_distance = INFINITY;
-        if (!step_rows(s, W, d, x + (nqh - h), &R, &min_distance)) r = limit(s, W, d, &R, T, &relaxed, flags + 3, clipped);
+        if (s->scale)
+            r = scale_limit(s, d, T, W->tmp);
+        else if (!step_rows(s, W, d, x + (nqh - h), &R, &min_distance))
+            r = limit(s, W, d, &R, T, &relaxed, flags + 3, clipped);
         if (r < 0) {
             *status = DEFER;
             break;
