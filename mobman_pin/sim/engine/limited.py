@@ -1,11 +1,12 @@
 """The limited step compiled: the ``qp`` mechanism, its whole constraint stack and the
 disturbance observer inside the generated C.
 
-A run on the ideal plant (the controller's own model) whose limiter is a
+A run on the ideal plant (the controller's model, or one with other inertias) whose limiter is a
 :class:`~mobman_pin.control.limits.QPLimiter` (solver ``quadprog``) with the joint ranges, the
-joint velocities, self-collision and a differential drive's traction, with or without a
+joint velocities, self-collision and a differential drive's traction, or a
+:class:`~mobman_pin.control.limits.ScaleLimiter`, with or without a
 :class:`~mobman_pin.control.observer.DisturbanceObserver`, runs as one C loop over the control
-steps (``csrc/limited.c``):
+steps (``csrc/limited.c``; ``scale``'s closed form in place of 2 and 3 below):
 
 1. ``mobman_limited(x, s)``, traced from the very parts the reference runs: the law's torque,
    the QPs' metric ``P`` (before its positive-definite floor), ``J M⁻¹`` and the task's
@@ -29,8 +30,8 @@ What the Python limiter does off that path — a QP that fails, limits that cann
 fallback ``raise``, a slack it cannot compute, hulls that overlap — ends the C loop at that
 step: the runner does the step with the Python limiter (so it raises, or falls back, exactly as
 the reference) and goes on in C. A mecanum base's traction (rows from its unreduced dynamics),
-``scale``, ``proxsuite``, a perturbed plant or a plant that is not the model keep the Python
-limiter between the compiled command and plant.
+``proxsuite``, a perturbed plant or MuJoCo keep the Python limiter between the compiled command
+and plant.
 """
 
 from __future__ import annotations
