@@ -12,6 +12,7 @@ import pytest
 
 import mobman_pin as mp
 from mobman_pin.sim.engine import Engine, find_compiler, load_program, parameter_vector, roll
+from mobman_pin.sim.engine.compiler import pending_compiles
 from mobman_pin.sim.engine.limited import observer_vector
 from mobman_pin.studies import local_executor, sweep
 from mobman_pin.studies.builtin import study_named
@@ -115,10 +116,13 @@ def test_study_sweep_30_runs(benchmark, engine):
     """The payload study (30 runs of 20 s) on 2 local workers, pool start included."""
     runs = study_named("payload").scenarios(None)
     assert len(runs) == 30
-    # Each structure (weighting × limiter) is compiled once and cached, outside the timed round:
-    # this is the steady state of a study (docs/performance.md gives the first compile apart).
-    for r in runs[:6]:
+    # Each structure (weighting × limiter × whether the plant is the model) is compiled once and
+    # cached, outside the timed round: this is the steady state of a study (docs/performance.md
+    # gives the first compile apart).
+    for r in runs:
         mp.simulate(r.replace(duration=0.01), engine=engine)
+    for job in pending_compiles():
+        job.join()
 
     def run():
         ex = local_executor(2)
