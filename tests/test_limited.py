@@ -172,7 +172,7 @@ def test_the_compiled_loop_is_the_reference_qp(weighting, monkeypatch):
     assert got.limit_active.sum() > 20  # the box binds
 
 
-@pytest.mark.parametrize("payload", [None, 3.0])
+@pytest.mark.parametrize("payload", [None, pytest.param(3.0, marks=pytest.mark.slow)])
 def test_the_scale_mechanism_in_the_compiled_loop(payload, monkeypatch):
     seen = _counting(monkeypatch)
     sc = mp.paper_scenario("torque", limits="scale", tau_limits=8.0, plant_payload=payload, duration=2.0)
@@ -215,6 +215,7 @@ def test_the_compiled_loop_relaxes_by_priority_as_the_reference():
     assert got.diagnostics["limit_rows_active"].any()
 
 
+@pytest.mark.slow  # a library of its own (~8 s)
 def test_the_fallback_clip_is_counted_as_the_reference():
     sc = mp.paper_scenario("inertia", limits="qp", traction_limit=0.02, limits_fallback="clip", duration=1.0)
     c = mp.build_controller(sc)
@@ -312,6 +313,7 @@ def test_the_limiter_key_is_its_structure():
     assert limited.limiter_key(a.limiter) == limited.limiter_key(c.limiter)
 
 
+@pytest.mark.slow  # a library of its own (~7 s)
 def test_a_diverging_compiled_loop_names_the_time():
     sc = mp.paper_scenario(
         "inertia", limits="qp", tau_limits=1e6, velocity_limits=False, duration=3.0, dt=0.1
