@@ -45,6 +45,19 @@ class SimulationError(MobmanError, RuntimeError):
 
     result = None
 
+    @classmethod
+    def non_finite_torque(cls, t: float) -> SimulationError:
+        """The controller's torque at ``t`` [s] is not finite."""
+        return cls(f"the controller's torque became non-finite at t = {t:.4f} s")
+
+    @classmethod
+    def non_finite_state(cls, t: float, step: int, steps: int) -> SimulationError:
+        """The state at ``t`` [s], after step ``step`` of ``steps``, is not finite."""
+        return cls(
+            f"the state became non-finite at t = {t:.4f} s (step {step} of {steps}); "
+            "try a smaller dt or lower gains"
+        )
+
 
 class InfeasibleError(SimulationError):
     """A torque-limited command has no admissible solution (limits below the bias forces)."""

@@ -3,6 +3,7 @@ hold, on any plant, recorded step by step."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 
@@ -255,7 +256,7 @@ def simulate(
                     ) from exc
                 tau = out.tau
                 if not math.isfinite(float(tau.sum())):
-                    raise SimulationError(f"the controller's torque became non-finite at t = {t:.4f} s")
+                    raise SimulationError.non_finite_torque(t)
                 if rec is None:
                     rec = _Recorder(n, robot.nq, robot.h, len(out.ee), robot.n_act)
                     rec.engine = Engine.REFERENCE.value if loaded is None else loaded.backend.value
@@ -276,10 +277,7 @@ def simulate(
                 if diagnose is not None:
                     rec.record_diagnostics(diagnose())
                 if not math.isfinite(float(q.sum() + dz.sum())):
-                    raise SimulationError(
-                        f"the state became non-finite at t = {t + dt:.4f} s (step {i + 1} of {n - 1}); "
-                        "try a smaller dt or lower gains"
-                    )
+                    raise SimulationError.non_finite_state(t + dt, i + 1, n - 1)
                 if i % 500 == 499:
                     bar.update(500)
             bar.update(n - bar.n)
@@ -314,17 +312,9 @@ def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> Sim
     rec.engine = loaded.backend.value
     if "floor_wrench" in loaded.program.row.slots:
         rec.floor_wrench = np.empty((n, 6))
-    bar = Progress(n, scenario.label, "step", enabled=progress)
-    start = time.perf_counter()
-    try:
-        roll(loaded, np.concatenate([q, dz, [0.0], p]), n, scenario.dt, rec, bar.update)
-    except SimulationError as err:
-        _attach_partial(err, scenario, robot, controller.reference, rec, lim, start)
-        raise
-    finally:
-        bar.close()
-    wall = time.perf_counter() - start
-    return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
+    with _recording(scenario, robot, controller.reference, rec, lim, progress) as run:
+        roll(loaded, np.concatenate([q, dz, [0.0], p]), n, scenario.dt, rec, run.bar.update)
+    return _result(scenario, robot, controller.reference, rec, t_arr, lim, run.wall)
 
 
 def _limited_rolled(scenario, robot, controller, loaded, p, plants, q, dz, lim, progress) -> SimulationResult:
@@ -365,29 +355,40 @@ def _limited_rolled(scenario, robot, controller, loaded, p, plants, q, dz, lim, 
             plant.step(out.tau, dt)
         qn, dzn = plant.state()
         if not math.isfinite(float(qn.sum() + dzn.sum())):
-            raise SimulationError(
-                f"the state became non-finite at t = {t_arr[i] + dt:.4f} s (step {i + 1} of {n - 1}); "
-                "try a smaller dt or lower gains"
-            )
+            raise SimulationError.non_finite_state(t_arr[i] + dt, i + 1, n - 1)
         return np.concatenate([qn, dzn, [i + 1.0], x[nq + h + 1 :]]), obs
 
-    bar = Progress(n, scenario.label, "step", enabled=progress)
-    start = time.perf_counter()
-    try:
+    with _recording(scenario, robot, controller.reference, rec, lim, progress) as run:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             x0 = np.concatenate([q, dz, [0.0], p])
-            obs = roll_limited(loaded, x0, obs0, n, dt, rec, bar.update, python_step)
-    except SimulationError as err:
-        _attach_partial(err, scenario, robot, controller.reference, rec, lim, start)
-        raise
-    finally:
-        bar.close()
-    wall = time.perf_counter() - start
+            obs = roll_limited(loaded, x0, obs0, n, dt, rec, run.bar.update, python_step)
     if observer is not None:
         controller.observer_state = observer_state(obs, h)
     if loaded.ground is not None:
         rec.floor_wrench = floor_wrenches(loaded, rec.q, rec.dz, rec.tau, p_plant)
-    return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
+    return _result(scenario, robot, controller.reference, rec, t_arr, lim, run.wall)
+
+
+class _Run:
+    """A recorded run in progress: its progress bar, and its wall time once it has ended."""
+
+    def __init__(self, bar: Progress) -> None:
+        self.bar, self.wall = bar, math.nan
+
+
+@contextlib.contextmanager
+def _recording(scenario, robot, reference, rec, lim, progress):
+    """A run's progress bar and wall time; a SimulationError gets the run up to its last step."""
+    run = _Run(Progress(rec.q.shape[0], scenario.label, "step", enabled=progress))
+    start = time.perf_counter()
+    try:
+        yield run
+    except SimulationError as err:
+        _attach_partial(err, scenario, robot, reference, rec, lim, start)
+        raise
+    finally:
+        run.bar.close()
+        run.wall = time.perf_counter() - start
 
 
 def _attach_partial(err: SimulationError, scenario, robot, reference, rec, lim, start: float) -> None:

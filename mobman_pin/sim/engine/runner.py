@@ -258,11 +258,8 @@ def roll(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: A
             j, what = bad
             t = (i + j) * dt
             if what == "tau":
-                raise SimulationError(f"the controller's torque became non-finite at t = {t:.4f} s")
-            raise SimulationError(
-                f"the state became non-finite at t = {t + dt:.4f} s (step {i + j + 1} of {n - 1}); "
-                "try a smaller dt or lower gains"
-            )
+                raise SimulationError.non_finite_torque(t)
+            raise SimulationError.non_finite_state(t + dt, i + j + 1, n - 1)
         x = X[:, c - 1].copy()
         i += c
         tick(c)
@@ -482,10 +479,7 @@ def roll_limited(
             record.n = i = i + 1
             tick(1)
         elif status is RollStatus.BAD_TORQUE:
-            raise SimulationError(f"the controller's torque became non-finite at t = {i * dt:.4f} s")
+            raise SimulationError.non_finite_torque(i * dt)
         elif status is RollStatus.BAD_STATE:
-            raise SimulationError(
-                f"the state became non-finite at t = {i * dt:.4f} s (step {i} of {n - 1}); "
-                "try a smaller dt or lower gains"
-            )
+            raise SimulationError.non_finite_state(i * dt, i, n - 1)
     return obs
