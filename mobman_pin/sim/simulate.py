@@ -26,8 +26,8 @@ from .engine import (
     parameter_vector,
     roll,
 )
-from .engine.limited import not_compiled_because, observer_state, observer_vector
-from .engine.runner import fallback_warning, floor_wrenches, roll_limited
+from .engine.limited import not_compiled_because, observer_state, observer_vector, roll_limited
+from .engine.runner import fallback_warning, floor_wrenches
 from .perturbations import PerturbedPlant
 from .plant import IdealPlant, Plant
 from .result import SimulationResult

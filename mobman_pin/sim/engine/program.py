@@ -130,7 +130,7 @@ class Program:
         """The traced ``mobman_limited`` of a compilable ``limiter`` and ``observer``
         (:mod:`~mobman_pin.sim.engine.limited`), built once per
         :func:`~mobman_pin.sim.engine.limited.limiter_key` and observer bandwidth."""
-        from .limited import limiter_key
+        from .trace_limits import limiter_key
 
         key = (limiter_key(limiter), None if observer is None else observer.bandwidth)
         if key not in self._limited:
@@ -353,7 +353,7 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
         return ca.Function("mobman_ground", [x, tau_in], [ca.densify(W)], opts)
 
     def limited(limiter: Any, observer: Any) -> Any:
-        from .limited import trace_limited
+        from .trace_limits import trace_limited
 
         return trace_limited(limiter, x, li, c, sym_robot, _flat, observer)
 

@@ -20,7 +20,7 @@ from ...model.robot import MobileManipulator
 from ...model.symbolic import structure_key
 from ...validation import parse_enum
 from .compiler import CompileError, compile_in_background, compiled_functions, find_compiler, is_cached
-from .limited import SOURCES, LimitedRoll, RollStatus
+from .limited import SOURCES, LimitedRoll
 from .program import TRACED_PARTS, Program, UntraceableError, build_program
 
 __all__ = [
@@ -416,70 +416,3 @@ class FastPlant:
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         nq, h = self._nq, self._h
         return self._x[:nq].copy(), self._x[nq : nq + h].copy()
-
-
-def roll_limited(
-    loaded: Loaded,
-    x0: np.ndarray,
-    obs0: np.ndarray,
-    n: int,
-    dt: float,
-    record: Any,
-    tick: Any,
-    python_step: Any,
-) -> np.ndarray:
-    """Run ``n`` control steps of the compiled limited loop (:attr:`Loaded.roll`) from ``x0 =
-    [q, ż, 0, p]`` and the observer's state ``obs0`` (empty without one), :data:`CHUNK` steps per
-    call, filling ``record`` (``record.n`` counts the rows filled) and calling ``tick(steps)``. A
-    step the loop defers is run by ``python_step(i, x, obs)`` (the Python limiter between the
-    compiled command and plant), which records it and returns the state and observer state
-    after it. Returns the observer's last state.
-
-    Raises:
-        SimulationError: If the torque or the state becomes non-finite (with its time); the rows
-            before it are recorded.
-    """
-    r = loaded.roll
-    cols = r.columns()
-    nq = loaded.program.nq
-    x = np.array(x0, dtype=float)
-    obs = np.ascontiguousarray(obs0, dtype=float).copy()
-    i = 0
-    if not r.scale:
-        relaxed = record.diagnostics.setdefault("limit_relaxed", [])
-        active = record.diagnostics.setdefault("limit_rows_active", [])
-    while i < n:
-        c = min(CHUNK, n - i)
-        rows, status, clipped = r.run(x, obs, c, plant_last=i + c < n)
-        k = len(rows)
-        s = slice(i, i + k)
-        record.q[s], record.dz[s] = rows[:, :nq], rows[:, nq : r.nqh]
-        record.tau[s], record.tau_unlimited[s] = rows[:, cols["T"]], rows[:, cols["T_law"]]
-        record.limit_active[s] = rows[:, cols["active"].start] != 0.0
-        record.task_error[s] = rows[:, cols["task_error"].start]
-        for name in ("ee", "ee_error", "u_T"):
-            getattr(record, name)[s] = rows[:, cols[name]]
-        record.heading_error[s] = rows[:, cols["heading_error"].start]
-        record.damping[s] = rows[:, cols["damping"].start]
-        if not r.scale:  # the qp mechanism's diagnostics
-            relaxed.extend(rows[:, cols["relaxed"].start].copy())
-            active.extend(rows[:, cols["rows_active"]].copy())
-        if "min_self_distance" in cols:
-            record.diagnostics.setdefault("min_self_distance", []).extend(
-                rows[:, cols["min_self_distance"].start].copy()
-            )
-        if "disturbance" in cols:
-            record.diagnostics.setdefault("disturbance", []).extend(rows[:, cols["disturbance"]].copy())
-        if clipped:
-            r.limiter.traction_fallbacks += clipped
-        record.n = i = i + k
-        tick(k)
-        if status is RollStatus.DEFER:
-            x, obs = python_step(i, x, obs)
-            record.n = i = i + 1
-            tick(1)
-        elif status is RollStatus.BAD_TORQUE:
-            raise SimulationError.non_finite_torque(i * dt)
-        elif status is RollStatus.BAD_STATE:
-            raise SimulationError.non_finite_state(i * dt, i, n - 1)
-    return obs
