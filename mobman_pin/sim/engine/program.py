@@ -11,7 +11,8 @@ with ``t = k·dt``, parameters ``p``):
 - ``step(x) → (x⁺, row)``: control, then ``substeps`` RK4 steps (no limiter): rolled over many
   steps by ``mapaccum`` in one call;
 - ``command(x) → c``: everything before the limiter (the law's torque and the limiter's terms),
-  for a limiter that stays a Python call;
+  for a limiter that stays a Python call (the limiters the compiled loop takes are traced apart,
+  :meth:`Program.limited`, :mod:`~mobman_pin.sim.engine.trace_limits`);
 - ``plant(x, τ, z̈₀) → x⁺``: the ideal plant under given torques.
 """
 
@@ -30,7 +31,8 @@ from ..plant import rk4_step
 
 __all__ = ["TRACED_PARTS", "Layout", "Program", "UntraceableError", "build_program", "parameter_vector"]
 
-#: The parts traced into the symbolic step (the limiter stays numeric: a Python call).
+#: The parts traced into the symbolic step (the limiter is traced apart, when it can be:
+#: :mod:`~mobman_pin.sim.engine.trace_limits`).
 TRACED_PARTS: tuple[str, ...] = ("reference", "task_controller", "platform_controller", "law")
 
 
