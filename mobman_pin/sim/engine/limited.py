@@ -157,7 +157,8 @@ class LimitedRoll:
         library: The compiled library (its ``mobman_limited_roll``).
         traced: The traced ``mobman_limited``.
         limiter: The numeric limiter (its box, fallback, actuation).
-        nq, h: Sizes of ``q`` and ``ż``.
+        nq: Size of ``q``.
+        h: Size of ``ż``.
         nx: Size of ``x = [q, ż, k, p]``.
     """
 
