@@ -48,7 +48,14 @@ from ...control.observer import ObserverState
 from ...control.self_collision import ACTIVATION_DISTANCE, BARRIER_TIME, SelfCollisionLimit
 from ...errors import MobmanError, SimulationError
 from ...model.mecanum import OverActuation
-from .trace_limits import Traced, limiter_key, not_compiled_because, self_collision_of, trace_limited
+from .trace_limits import (
+    Traced,
+    limiter_key,
+    not_compiled_because,
+    observer_layout,
+    self_collision_of,
+    trace_limited,
+)
 
 __all__ = [
     "SOURCES",
@@ -80,22 +87,24 @@ class RollStatus(int, Enum):
 
 
 def observer_vector(state: ObserverState, h: int, dt: float) -> np.ndarray:
-    """The compiled loop's observer state ``[d̂, ż, M, C + G, τ, has τ, t]`` of ``state`` (before
-    the first measurement: its time ``−dt``, so that the unused estimate stays finite)."""
-    if state.t is None:
-        return np.concatenate([state.d, np.zeros(h + h * h + 2 * h), [0.0, -dt]])
-    tau = np.zeros(h) if state.tau is None else state.tau
-    has = 0.0 if state.tau is None else 1.0
-    return np.concatenate([state.d, state.dz, state.M.ravel(order="F"), state.CG, tau, [has, state.t]])
+    """The compiled loop's observer state (:func:`~mobman_pin.sim.engine.trace_limits.
+    observer_layout`) of ``state`` (before the first measurement: its time ``−dt``, so that the
+    unused estimate stays finite)."""
+    lay = observer_layout(h)
+    s = np.zeros(lay["t"].stop)
+    s[lay["d"]], s[lay["t"]] = state.d, -dt if state.t is None else state.t
+    if state.t is not None:
+        s[lay["dz"]], s[lay["M"]], s[lay["CG"]] = state.dz, state.M.ravel(order="F"), state.CG
+    if state.tau is not None:
+        s[lay["tau"]], s[lay["has_tau"]] = state.tau, 1.0
+    return s
 
 
 def observer_state(s: np.ndarray, h: int) -> ObserverState:
     """The :class:`~mobman_pin.control.observer.ObserverState` of the loop's vector ``s``."""
-    d, dz, M = s[:h], s[h : 2 * h], s[2 * h : 2 * h + h * h].reshape(h, h, order="F")
-    CG, tau = s[2 * h + h * h : 3 * h + h * h], s[3 * h + h * h : 4 * h + h * h]
-    return ObserverState(
-        d.copy(), float(s[-1]), dz.copy(), M.copy(), CG.copy(), tau.copy() if s[-2] else None
-    )
+    f = {name: s[sl].copy() for name, sl in observer_layout(h).items()}
+    M = f["M"].reshape(h, h, order="F")
+    return ObserverState(f["d"], float(f["t"][0]), f["dz"], M, f["CG"], f["tau"] if f["has_tau"][0] else None)
 
 
 #: The integer fields of ``Spec`` before its pointers, and its offsets and sizes after them.
@@ -103,7 +112,7 @@ _SIZES = ("nx", "nqh", "n", "h", "m", "k", "nlim", "fallback")
 _OFFSETS = (
     "o_Tlaw", "o_P", "o_tau", "o_JMi", "o_b", "o_G", "o_hb", "o_Minv", "o_CG", "o_J", "o_Jdz", "o_uT",
     "o_extra", "n_extra", "n_out", "n_row", "n_obs", "o_obs", "o_CGp",
-    "scale", "o_CGa", "o_ff", "o_fb", "o_N",
+    "scale", "o_CGa", "o_ff", "o_fb", "o_N", "o_obs_tau",
 )  # fmt: skip
 _INT_P, _DOUBLE_P = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
 
@@ -221,6 +230,7 @@ class LimitedRoll:
             s["Minv"][0], s["CG"][0], s["J"][0], s["Jdot_dz"][0], s["u_T"][0], s["extra.ee"][0],
             n_extra, traced.size, self.n_row, traced.n_obs, s["observer_next"][0], s["CG_plant"][0],
             int(self.scale), at["CG_a"], at["tau_ff"], at["tau_fb"], at["tau_N"],
+            observer_layout(h)["tau"].start,
         )  # fmt: skip
         if collision is not None:
             self._collision = self._collision_struct(collision, traced.joints)

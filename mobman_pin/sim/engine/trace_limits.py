@@ -21,7 +21,14 @@ from ...control.self_collision import SelfCollisionLimit
 from ...control.traction import TractionConstraint
 from ...model.ground import GroundModel
 
-__all__ = ["Traced", "limiter_key", "not_compiled_because", "self_collision_of", "trace_limited"]
+__all__ = [
+    "Traced",
+    "limiter_key",
+    "not_compiled_because",
+    "observer_layout",
+    "self_collision_of",
+    "trace_limited",
+]
 
 
 def not_compiled_because(limiter: Any, robot: Any, observer: Any = None) -> str | None:
@@ -122,14 +129,25 @@ class Traced(NamedTuple):
     joints: tuple[int, ...]  #: self-collision's joints, in the order of the output's slots
 
 
+def observer_layout(h: int) -> dict[str, slice]:
+    """The compiled loop's observer state vector ``[d̂, ż, M, C + G, τ, has τ, t]`` (``M``
+    column-major), by field: the one declaration of its layout (the loop's C reads ``τ``'s
+    offset from it)."""
+    sizes = {"d": h, "dz": h, "M": h * h, "CG": h, "tau": h, "has_tau": 1, "t": 1}
+    out, at = {}, 0
+    for name, size in sizes.items():
+        out[name] = slice(at, at + size)
+        at += size
+    return out
+
+
 def _observe(observer: DisturbanceObserver, li: Any, s: Any) -> tuple[Any, Any, Any]:
     """The observer's update on the traced step (its state ``s`` an input of the loop's function):
     the compensated limiter input, the estimate and the next state (its torque the loop's)."""
     h = li.M.shape[0]
-    d, dz, M = s[:h], s[h : 2 * h], ca.reshape(s[2 * h : 2 * h + h * h], h, h)
-    CG, tau = s[2 * h + h * h : 3 * h + h * h], s[3 * h + h * h : 4 * h + h * h]
-    state = ObserverState(d, s[-1], dz, M, CG, tau)
-    d_new = ca.if_else(s[-2] > 0.5, observer.estimate(state, li), d)
+    f = {name: s[sl] for name, sl in observer_layout(h).items()}
+    state = ObserverState(f["d"], f["t"], f["dz"], ca.reshape(f["M"], h, h), f["CG"], f["tau"])
+    d_new = ca.if_else(f["has_tau"] > 0.5, observer.estimate(state, li), f["d"])
     nxt = ca.vertcat(d_new, li.dz, ca.vec(li.M), li.CG, ca.SX.zeros(h), 1.0, li.t)
     return observer.compensate(li, d_new), d_new, nxt
 
@@ -190,7 +208,7 @@ def trace_limited(
     from .program import Layout
 
     h = li.M.shape[0]
-    n_obs = 0 if observer is None else 4 * h + h * h + 2
+    n_obs = 0 if observer is None else observer_layout(h)["t"].stop
     s = ca.SX.sym("observer", n_obs)
     CG_plant = li.CG
     if observer is not None:

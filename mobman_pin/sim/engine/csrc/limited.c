@@ -55,6 +55,7 @@ typedef struct {
     int n_obs, o_obs; /* the observer's state [d, ż, M, C + G, τ, has τ, t] (0: none), its next value */
     int o_CGp;        /* the plant's C + G (the model's, without the observer's estimate) */
     int scale, o_CGa, o_ff, o_fb, o_N; /* the mechanism scale (else qp) and its allocated parts */
+    int o_obs_tau;                     /* the torque's offset in the observer's state */
     const Collision *collision; /* self-collision's bodies and pairs, or NULL */
     int o_slots, n_pairs, collision_owner, collision_priority; /* its joints' data in the output; its rows */
     const double *p_plant; /* the plant's parameters (its own inertias: mobman_plant_own), or NULL */
@@ -512,7 +513,7 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
                 v = T[i];
             gen[i] = v - CG[i];
             genp[i] = v - CGp[i];
-            if (s->n_obs) obs[3 * h + h * h + i] = v; /* the torque applied until the next measurement */
+            if (s->n_obs) obs[s->o_obs_tau + i] = v; /* the torque applied until the next measurement */
         }
         for (int i = 0; i < h; i++) {
             double v = 0.0, vp = 0.0;
@@ -529,7 +530,7 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
         if (s->n_obs) { /* the observer's next state, with the torque just applied */
             const double *nxt = d + s->o_obs;
             for (int j = 0; j < s->n_obs; j++)
-                if (j < 3 * h + h * h || j >= 4 * h + h * h) obs[j] = nxt[j];
+                if (j < s->o_obs_tau || j >= s->o_obs_tau + h) obs[j] = nxt[j];
         }
         memcpy(flags + 3 + s->nlim, d + s->o_extra, sizeof(double) * s->n_extra);
         if (s->collision) flags[3 + s->nlim + s->n_extra] = min_distance;
