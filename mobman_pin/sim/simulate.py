@@ -340,11 +340,9 @@ def _limited_rolled(scenario, robot, controller, loaded, p, plants, q, dz, lim, 
         out = fast.step(float(t_arr[i]), qi, dzi)
         rec.record(i, qi, dzi, out)
         if callable(limits_said):
-            said = limits_said()
-            for key, value in said.items():
-                rec.diagnostics[key].append(np.asarray(value, dtype=float))
+            rec.record_diagnostics(limits_said())
         if observer is not None:
-            rec.diagnostics["disturbance"].append(controller.observer_state.d)
+            rec.record_diagnostics({"disturbance": controller.observer_state.d})
             obs = observer_vector(controller.observer_state, h, dt)
         if i == n - 1:
             return x, obs
