@@ -89,6 +89,7 @@ nav:
       - mobman_pin.sim.engine.trace_limits: api/sim_engine_trace_limits.md
       - mobman_pin.sim.simulate: api/sim_simulate.md
       - mobman_pin.sim.mujoco_plant: api/sim_mujoco_plant.md
+      - mobman_pin.sim.mujoco_loop: api/sim_mujoco_loop.md
       - mobman_pin.sim.mjcf: api/sim_mjcf.md
       - mobman_pin.sim.result: api/sim_result.md
       - mobman_pin.studies.sweeps: api/studies_sweeps.md

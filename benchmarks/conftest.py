@@ -87,6 +87,13 @@ TARGETS = [
         "<=",
     ),
     (
+        "MuJoCo plant, paper qp + traction, compiled loop / (bare mj_step loop + unlimited compiled step)",
+        "test_mujoco_loop_steps",
+        "test_mujoco_floor_steps",
+        3.0,
+        "<=",
+    ),
+    (
         "30-run study sweep: reference / fast",
         "test_study_sweep_30_runs[reference]",
         "test_study_sweep_30_runs[fast]",

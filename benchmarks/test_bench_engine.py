@@ -97,6 +97,65 @@ def test_limited_loop_steps(benchmark, config):
     assert status.name == "DONE" and len(rows) == STEPS
 
 
+#: The paper's robot on MuJoCo, qp with a traction limit.
+MUJOCO_QP = mp.paper_scenario("inertia", plant="mujoco", limits="qp", traction_limit=0.5, duration=1.0)
+
+
+@pytest.mark.benchmark(group="engine-mujoco")
+def test_mujoco_floor_steps(benchmark):
+    """The MuJoCo floor: STEPS control steps of a bare ``mj_step`` loop on the same MJCF (a Python
+    loop over MuJoCo's calls) plus STEPS unlimited compiled steps (the rolled loop)."""
+    if "compiled" not in ENGINES:
+        pytest.skip("no C compiler")
+    import mujoco
+
+    from mobman_pin.sim.mujoco_plant import MujocoPlant
+
+    sc = MUJOCO_QP
+    ctrl = mp.build_controller(sc.replace(limits="none", traction_limit=None))
+    loaded = load_program(ctrl, 1, Engine.COMPILED, False)
+    q, dz = mp.initial_state(sc)
+    x0 = np.concatenate([q, dz, [0.0], parameter_vector(loaded.program, ctrl, sc.dt)])
+    sink = _Sink(STEPS, ctrl.robot.nq, ctrl.robot.h, ctrl.task_dim)
+    plant = MujocoPlant(ctrl.robot, sc.plant)
+    plant.reset(q, dz)
+    substeps = round(sc.dt / plant.timestep)
+    m, d, step = plant.model, plant.data, mujoco.mj_step
+
+    def floor():
+        for _ in range(STEPS * substeps):
+            step(m, d)
+        roll(loaded, x0, STEPS, sc.dt, sink, lambda n: None)
+
+    benchmark.pedantic(floor, rounds=7, iterations=1, warmup_rounds=1)
+
+
+@pytest.mark.benchmark(group="engine-mujoco")
+def test_mujoco_loop_steps(benchmark):
+    """STEPS steps of the compiled limited loop on MuJoCo (command, the QPs under the stack with
+    the traction rows, ``mj_step`` and the plant's diagnostics in C) from the settled start."""
+    if "compiled" not in ENGINES:
+        pytest.skip("no C compiler")
+    from mobman_pin.sim.mujoco_loop import MujocoLoopPlant
+    from mobman_pin.sim.mujoco_plant import MujocoPlant
+
+    sc = MUJOCO_QP
+    ctrl = mp.build_controller(sc)
+    loaded = load_program(ctrl, 1, Engine.COMPILED, True, compile_limiter=True)
+    q, dz = mp.initial_state(sc)
+    p = parameter_vector(loaded.program, ctrl, sc.dt)
+
+    def setup():  # a settled plant at the start (outside the timing)
+        loop = MujocoLoopPlant(MujocoPlant(ctrl.robot, sc.plant), loaded, sc.dt, STEPS + 1)
+        return (loop, loop.start(q, dz, p)), {}
+
+    def run(loop, x):
+        return loaded.roll.run(x, np.zeros(0), STEPS, True)
+
+    rows, status, _ = benchmark.pedantic(run, setup=setup, rounds=7, iterations=1, warmup_rounds=1)
+    assert status.name == "DONE" and len(rows) == STEPS
+
+
 @pytest.mark.benchmark(group="engine-run")
 @pytest.mark.parametrize("engine", ["reference", *ENGINES])
 def test_paper_run_20s(benchmark, engine):

@@ -63,6 +63,7 @@ API_MODULES = (
     "mobman_pin.sim.result",
     "mobman_pin.sim.mjcf",
     "mobman_pin.sim.mujoco_plant",
+    "mobman_pin.sim.mujoco_loop",
     "mobman_pin.viz.figures",
     "mobman_pin.viz.html",
     "mobman_pin.viz.scene",

@@ -99,6 +99,7 @@ def test_no_private_name_crosses_modules():
             ):
                 bad.append(f"{f.relative_to(PACKAGE)}:{node.lineno} uses .{node.attr}")
     allowed = {"_replace", "_asdict", "_fields", "_exit", "_actions", "_choices_actions", "_get_help_string"}
+    allowed.add("_address")  # MuJoCo's own: the mjModel's and mjData's pointer, for the C step
     bad = [b for b in bad if b.rsplit(".", 1)[-1] not in allowed]
     assert not bad, "private names used across modules:\n" + "\n".join(bad)
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+from enum import Enum
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from ..errors import ConfigError, SimulationError
 from ..model.robot import MobileManipulator
 from .mjcf import MjcfModel, MjcfOptions, mjcf_of
 
-__all__ = ["MUJOCO_WARNINGS", "MujocoPlant"]
+__all__ = ["MUJOCO_WARNINGS", "Failure", "MujocoLayout", "MujocoPlant", "diverged"]
 
 #: MuJoCo's latest warnings in this process (its user warning handler; newest last).
 MUJOCO_WARNINGS: collections.deque[str] = collections.deque(maxlen=20)
@@ -58,6 +59,28 @@ def _said(since: int) -> str:
     """MuJoCo's warnings since the count ``since``, for an error message ('' if none)."""
     new = list(MUJOCO_WARNINGS)[since:] if since < len(MUJOCO_WARNINGS) else []
     return f" (MuJoCo: {new[-1]})" if new else ""
+
+
+@dataclasses.dataclass(frozen=True)
+class MujocoLayout:
+    """Where the plant's quantities are in MuJoCo's model (the compiled step reads them)."""
+
+    #: ``qpos`` and ``qvel`` index of the chassis' free joint, and its body's id.
+    root_q: int
+    root_v: int
+    root_body: int
+    #: Each joint's (wheels, then arm) ``qpos`` and ``qvel`` index, and its actuator's id.
+    qadr: np.ndarray
+    vadr: np.ndarray
+    act: np.ndarray
+    #: Whether ż's base entries are the chassis twist (a mecanum base), else the wheel rates.
+    holonomic: bool
+    #: The wheel of each tyre geom; the support geoms; the floor geom.
+    tyre_wheel: dict[int, int]
+    supports: tuple[int, ...]
+    floor: int
+    #: The arm–body geom pairs whose contacts are self-contacts.
+    self_pairs: tuple[tuple[int, int], ...]
 
 
 class MujocoPlant:
@@ -100,6 +123,20 @@ class MujocoPlant:
         self._dz = np.zeros(robot.h)
         self._force = np.zeros(6)
         self.time = 0.0
+
+    @property
+    def layout(self) -> MujocoLayout:
+        """Where the plant's quantities are in MuJoCo's model."""
+        return MujocoLayout(
+            self._root_q, self._root_v, self.model.body(self.spec.root).id, self._qadr, self._vadr,
+            self._act, self._holonomic, dict(self._tyre_wheel), tuple(self._supports), self._floor,
+            tuple(tuple(sorted(p)) for p in self._self_geoms),
+        )  # fmt: skip
+
+    @property
+    def yaw(self) -> float:
+        """The chassis' heading [rad], unwrapped since the reset."""
+        return self._yaw
 
     # ------------------------------------------------------------------ state
     def _read(self) -> None:
@@ -192,19 +229,14 @@ class MujocoPlant:
             before = d.time
             mujoco.mj_step(m, d)
             if not d.time > before:
-                raise SimulationError(
-                    f"MuJoCo diverged at t = {self.time + dt:.4f} s (it reset its state; "
-                    f"try a smaller mujoco_timestep or softer gains){_said(said)}"
-                )
+                raise diverged(Failure.RESET, self.time + dt, said=said)
         self.time += dt
         speed = float(np.abs(d.qvel).max())
         if not math.isfinite(speed) or speed > MAX_SPEED:
-            raise SimulationError(f"MuJoCo diverged at t = {self.time:.4f} s: a velocity reached {speed:.3g}")
+            raise diverged(Failure.TOO_FAST, self.time, speed)
         tilt = self.tilt()
         if tilt > MAX_TILT:
-            raise SimulationError(
-                f"the robot tipped over at t = {self.time:.4f} s (chassis tilt {math.degrees(tilt):.1f}°)"
-            )
+            raise diverged(Failure.TIPPED, self.time, tilt)
         self._read()
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -240,6 +272,18 @@ class MujocoPlant:
             elif other in self._supports:
                 supports[self._supports.index(other)] += f
         return tyres, supports
+
+    def diagnostics_layout(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """The names and shapes of :meth:`diagnostics`, in its order (the compiled step's row)."""
+        nw = self.robot.n_wheels
+        return (
+            ("ground_forces", (nw, 3)),
+            ("support_loads", (len(self._supports),)),
+            ("slip", (nw if self._holonomic else 3,)),
+            ("tilt", ()),
+            ("lift_off", (nw,)),
+            ("self_contacts", ()),
+        )
 
     def diagnostics(self) -> dict[str, np.ndarray | float]:
         """What the ideal model hides, at the current state.
@@ -290,6 +334,28 @@ class MujocoPlant:
         """How many of MuJoCo's contacts are the arm touching base, torso or head."""
         d = self.data
         return sum(frozenset((int(c.geom1), int(c.geom2))) in self._self_geoms for c in d.contact[: d.ncon])
+
+
+class Failure(int, Enum):
+    """How a MuJoCo step fails (:meth:`MujocoPlant.step`; the codes of ``csrc/mujoco_plant.c``)."""
+
+    RESET = 1  #: MuJoCo reset its state (its clock went back)
+    TOO_FAST = 2  #: a velocity is not finite or exceeds :data:`MAX_SPEED`
+    TIPPED = 3  #: the chassis tilts more than :data:`MAX_TILT`
+
+
+def diverged(failure: Failure, t: float, value: float = math.nan, said: int | None = None) -> SimulationError:
+    """The error of a failed step at ``t`` [s] (``value``: the speed, or the tilt [rad]; ``said``:
+    the count of MuJoCo's warnings before the step, for the reset's message)."""
+    if failure is Failure.RESET:
+        return SimulationError(
+            f"MuJoCo diverged at t = {t:.4f} s (it reset its state; try a smaller mujoco_timestep or "
+            f"softer gains){'' if said is None else _said(said)}"
+        )
+    if failure is Failure.TOO_FAST:
+        return SimulationError(f"MuJoCo diverged at t = {t:.4f} s: a velocity reached {value:.3g}")
+    tilt = math.degrees(value)
+    return SimulationError(f"the robot tipped over at t = {t:.4f} s (chassis tilt {tilt:.1f}°)")
 
 
 def _yaw(quat: np.ndarray) -> float:

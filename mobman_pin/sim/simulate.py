@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+import warnings
 
 import numpy as np
 
@@ -17,7 +18,9 @@ from ..validation import parse_enum, require_methods
 from .assembly import build_controller, initial_state, plant_robot, scenario_robot, torque_limits
 from .configs import PlantKind
 from .engine import (
+    CompileError,
     Engine,
+    EngineFallbackWarning,
     FastController,
     FastPlant,
     UntraceableError,
@@ -142,11 +145,12 @@ def simulate(
             without a compiler), ``"compiled"``, ``"vm"``, or ``"reference"`` (Pinocchio and
             NumPy, the oracle). A part the fast engine cannot trace makes ``"fast"`` fall back to
             the reference with an :class:`~mobman_pin.sim.engine.EngineFallbackWarning` naming it
-            (``"compiled"`` and ``"vm"`` raise instead). On the ideal plant with the controller's
-            model, compiled, the ``qp`` mechanism with its joint ranges, velocities and traction,
-            and the disturbance observer, run inside the compiled loop
+            (``"compiled"`` and ``"vm"`` raise instead). On the ideal plant (or MuJoCo's:
+            :mod:`~mobman_pin.sim.mujoco_loop`), compiled, the ``qp`` mechanism with its
+            joint ranges, velocities, self-collision and traction, ``scale``, and the
+            disturbance observer run inside the compiled loop
             (:mod:`~mobman_pin.sim.engine.limited`); any other limiter is a Python call between
-            the compiled command and the compiled plant.
+            the compiled command and the plant.
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -185,10 +189,12 @@ def simulate(
     # them (a limiter, an observer, another plant, or a plant that is not the model)
     alone = ideal and not perturbed  # nothing but the controller and an ideal plant
     rolled = alone and exact and controller.limiter is None and controller.observer is None
+    # MuJoCo's step in the compiled loop (mujoco_loop), in place of the ideal plant
+    on_mujoco = plant is None and scenario.plant.kind is PlantKind.MUJOCO and not perturbed
     # the limiter (and the observer) compiled into the loop too (engine.limited): the qp
     # mechanism with traced limits
     in_loop = (
-        alone
+        (alone or on_mujoco)
         and controller.limiter is not None
         and not_compiled_because(controller.limiter, robot, controller.observer) is None
     )
@@ -201,7 +207,7 @@ def simulate(
                 engine,
                 not rolled,
                 compile_limiter=in_loop,
-                plant_own=in_loop and not exact,
+                plant_own=in_loop and not exact and not on_mujoco,
             )
         except UntraceableError as exc:
             if engine is not Engine.FAST:
@@ -213,10 +219,14 @@ def simulate(
             return _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress)
         p_plant = p if exact else parameter_vector(loaded.program, controller, scenario.dt, plant_model)
         if loaded.roll is not None:
-            if not exact:
-                loaded.roll.set_plant(p_plant)
-            plants = (plant_model, p_plant, exact)
-            return _limited_rolled(scenario, robot, controller, loaded, p, plants, q, dz, lim, progress)
+            if on_mujoco:  # None: MuJoCo's C step did not compile (fast: warned, MuJoCo's Python loop)
+                loop_plant = _mujoco_loop_plant(scenario, plant_model, loaded, engine)
+            else:
+                observed = controller.observer is not None
+                loop_plant = _IdealLoopPlant(plant_model, loaded, p_plant, exact, observed)
+            if loop_plant is not None:
+                start = (loop_plant, q, dz, lim, progress)
+                return _limited_rolled(scenario, robot, controller, loaded, p, *start)
         if ideal:
             plant = FastPlant(plant_model, loaded, p_plant)
         controller = FastController(controller, loaded, p)  # type: ignore[assignment]
@@ -317,17 +327,64 @@ def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> Sim
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, run.wall)
 
 
-def _limited_rolled(scenario, robot, controller, loaded, p, plants, q, dz, lim, progress) -> SimulationResult:
-    """The run with a compiled limiter on the ideal plant (:mod:`~mobman_pin.sim.engine.limited`):
-    the loop in compiled calls, a step it defers in Python (the numeric limiter). ``plants``:
-    the plant's model, its parameter vector, and whether it is the controller's model."""
-    plant_model, p_plant, exact = plants
+class _IdealLoopPlant:
+    """The ideal plant of the compiled limited loop (its RK4 compiled in; a plant that is not the
+    controller's model: its own parameters), and a deferred step's in Python."""
+
+    def __init__(self, plant_model, loaded, p_plant, exact: bool, observed: bool) -> None:
+        self._plant, self._predicted = FastPlant(plant_model, loaded, p_plant), exact and not observed
+        self._loaded, self._p = loaded, p_plant
+        if not exact:
+            loaded.roll.set_plant(p_plant)
+        #: What the plant records besides the state (none).
+        self.diagnostics: dict = {}
+
+    def start(self, q, dz, p) -> np.ndarray:
+        return np.concatenate([q, dz, [0.0], p])
+
+    def advance(self, q, dz, out, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The state after a deferred step."""
+        self._plant.reset(q, dz)
+        if self._predicted:
+            self._plant.step_predicted(out.tau, dt, out.ddz)
+        else:  # the plant's own z̈ (the prediction holds the estimate, or another model)
+            self._plant.step(out.tau, dt)
+        return self._plant.state()
+
+    def error(self) -> SimulationError:  # pragma: no cover - the ideal plant has no failure of its own
+        raise AssertionError("the ideal plant does not fail")
+
+    def floor_wrench(self, rec) -> np.ndarray:
+        return floor_wrenches(self._loaded, rec.q, rec.dz, rec.tau, self._p)
+
+
+def _mujoco_loop_plant(scenario, plant_model, loaded, engine: Engine):
+    """MuJoCo's C step for the loop, or None if it cannot be compiled on ``engine="fast"``
+    (warned; the run keeps MuJoCo's Python loop)."""
+    from .mujoco_loop import MujocoLoopPlant, mujoco_library
+
+    try:
+        mujoco_library()
+    except CompileError as exc:
+        if engine is not Engine.FAST:
+            raise
+        warnings.warn(f"{exc}; MuJoCo runs in its Python loop", EngineFallbackWarning, stacklevel=3)
+        return None
+    return MujocoLoopPlant(make_plant(scenario, plant_model), loaded, scenario.dt, scenario.n_steps + 1)
+
+
+def _limited_rolled(
+    scenario, robot, controller, loaded, p, loop_plant, q, dz, lim, progress
+) -> SimulationResult:
+    """The run with a compiled limiter (:mod:`~mobman_pin.sim.engine.limited`) on the loop's
+    plant (the ideal one, or MuJoCo's in C): the loop in compiled calls, a step it defers in
+    Python (the numeric limiter)."""
     n = scenario.n_steps + 1
     dt = scenario.dt
     t_arr = dt * np.arange(n)
     rec = _Recorder(n, robot.nq, robot.h, controller.task_dim, robot.n_act)
     rec.engine = loaded.backend.value
-    fast, plant = FastController(controller, loaded, p), FastPlant(plant_model, loaded, p_plant)
+    fast = FastController(controller, loaded, p)
     limits_said = getattr(controller.limiter, "diagnostics", None)
     nq, h = robot.nq, robot.h
     observer = controller.observer
@@ -346,24 +403,24 @@ def _limited_rolled(scenario, robot, controller, loaded, p, plants, q, dz, lim, 
             obs = observer_vector(controller.observer_state, h, dt)
         if i == n - 1:
             return x, obs
-        plant.reset(qi, dzi)
-        if observer is None and exact:
-            plant.step_predicted(out.tau, dt, out.ddz)
-        else:  # the plant's own z̈ (the prediction holds the estimate, or another model)
-            plant.step(out.tau, dt)
-        qn, dzn = plant.state()
+        qn, dzn = loop_plant.advance(qi, dzi, out, dt)
         if not math.isfinite(float(qn.sum() + dzn.sum())):
             raise SimulationError.non_finite_state(t_arr[i] + dt, i + 1, n - 1)
         return np.concatenate([qn, dzn, [i + 1.0], x[nq + h + 1 :]]), obs
 
     with _recording(scenario, robot, controller.reference, rec, lim, progress) as run:
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            x0 = np.concatenate([q, dz, [0.0], p])
-            obs = roll_limited(loaded, x0, obs0, n, dt, rec, run.bar.update, python_step)
+        try:
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                x0 = loop_plant.start(q, dz, p)
+                obs = roll_limited(
+                    loaded, x0, obs0, n, dt, rec, run.bar.update, python_step, loop_plant.error
+                )
+        finally:  # (a failed run's partial result has them too)
+            rec.diagnostics.update(loop_plant.diagnostics)
     if observer is not None:
         controller.observer_state = observer_state(obs, h)
-    if loaded.ground is not None:
-        rec.floor_wrench = floor_wrenches(loaded, rec.q, rec.dz, rec.tau, p_plant)
+    if loaded.ground is not None and "ground_forces" not in rec.diagnostics:
+        rec.floor_wrench = loop_plant.floor_wrench(rec)
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, run.wall)
 
 
@@ -422,7 +479,7 @@ def _result(scenario, robot, reference, rec, t_arr, lim, wall) -> SimulationResu
         scenario=scenario,
         wall_time=wall,
         robot_source=robot.source,
-        diagnostics={k: np.stack(v) for k, v in rec.diagnostics.items()},
+        diagnostics={k: v if isinstance(v, np.ndarray) else np.stack(v) for k, v in rec.diagnostics.items()},
         floor_wrench=rec.floor_wrench,
         robot=robot,
         engine=rec.engine,

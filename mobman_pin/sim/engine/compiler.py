@@ -54,6 +54,7 @@ __all__ = [
     "cache_dir",
     "compile_in_background",
     "compiled_functions",
+    "compiled_source",
     "failed_compiles",
     "find_compiler",
     "is_cached",
@@ -196,25 +197,69 @@ def _compile(functions: list[ca.Function], compiler: list[str], target: Path, so
             cg.add(_optimized(f))
         cg.generate(tmp + os.sep)
         src = Path(tmp) / "mobman_step.c"
-        partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
         objects = []
         for k, source in enumerate(sources):  # the hand-written C: small, compiled optimized
             obj = Path(tmp) / f"source{k}.o"
             _run([*compiler, *SOURCE_CFLAGS, "-c", str(source), "-o", str(obj)], compiler)
             objects.append(str(obj))
-        cmd = [*compiler, *CFLAGS, str(src), *objects, "-o", str(partial), "-lm"]
+        cmd = [*compiler, *CFLAGS, str(src), *objects]
+        _install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler), target)
+
+
+def _install(build, target: Path) -> None:
+    """``build(path)`` writes a library at ``path``: put it in place as ``target``, private, its
+    SHA-256 recorded beside it; both renamed into place, so that no crash leaves half of either."""
+    partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    record = target.with_suffix(".sha256")
+    partial_record = record.with_name(f".{record.name}.{os.getpid()}.tmp")
+    try:
+        build(str(partial))
+        os.chmod(partial, 0o700)
+        partial_record.write_text(_sha256(partial), encoding="ascii")
+        os.chmod(partial_record, 0o600)
+        os.replace(partial, target)
+        os.replace(partial_record, record)
+    finally:
+        partial.unlink(missing_ok=True)
+        partial_record.unlink(missing_ok=True)
+
+
+def _cached(lib: Path, build) -> bool:
+    """Make sure the cache holds ``lib``, whole and trusted (``build(lib)`` if not, under the
+    library's file lock: one process compiles, the others wait for it). Whether this call built it."""
+    if _trusted(lib):
+        return False
+    with open(lib.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
         try:
-            _run(cmd, compiler)
-            os.chmod(partial, 0o700)
-            record = target.with_suffix(".sha256")
-            partial_record = record.with_name(f".{record.name}.{os.getpid()}.tmp")
-            partial_record.write_text(_sha256(partial), encoding="ascii")
-            os.chmod(partial_record, 0o600)
-            os.replace(partial, target)
-            os.replace(partial_record, record)
+            if _trusted(lib):  # another process compiled it meanwhile
+                return False
+            build(lib)  # missing, or not what was compiled: compile it (again)
+            return True
         finally:
-            partial.unlink(missing_ok=True)
-            target.with_name(f".{target.stem}.sha256.{os.getpid()}.tmp").unlink(missing_ok=True)
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def compiled_source(name: str, sources: tuple[Path, ...], flags: tuple[str, ...] = ()) -> Path:
+    """The shared library of the hand-written C ``sources`` (compiled with :data:`SOURCE_CFLAGS`
+    and ``flags``: include folders, libraries to link), from the cache or compiled now; named
+    ``<name>-<key>.so`` by a SHA-256 of the sources, the compiler and the flags.
+
+    Raises:
+        UntrustedCacheError: If the cache or the library is not private (module docstring).
+        CompileError: If there is no C compiler, or it fails.
+    """
+    compiler = find_compiler()
+    if compiler is None:
+        raise CompileError(f"{name} needs a C compiler and none was found (set CC, or install gcc)")
+    command = [os.path.basename(compiler[0]), *compiler[1:], *SOURCE_CFLAGS, *flags]
+    h = hashlib.sha256(" ".join(command).encode())
+    for src in sources:
+        h.update(b"\0source\0" + Path(src).read_bytes())
+    lib = cache_dir() / f"{name}-{h.hexdigest()[:32]}.so"
+    cmd = [*compiler, *SOURCE_CFLAGS, "-shared", *map(str, sources), *flags]
+    _cached(lib, lambda target: _install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler), target))
+    return lib
 
 
 def compiled_functions(
@@ -231,19 +276,9 @@ def compiled_functions(
         UntrustedCacheError: If the cache or the library is not private (module docstring).
         CompileError: If the compiler fails.
     """
-    folder = cache_dir()
     key = library_key(functions, compiler, sources)
-    lib = folder / f"step-{key}.so"
-    built = False
-    if not _trusted(lib):
-        with open(folder / f"step-{key}.lock", "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)  # one process compiles; the others wait for it
-            try:
-                if not _trusted(lib):  # missing, or not what was compiled: compile it (again)
-                    _compile(functions, compiler, lib, sources)
-                    built = True
-            finally:
-                fcntl.flock(lock, fcntl.LOCK_UN)
+    lib = cache_dir() / f"step-{key}.so"
+    built = _cached(lib, lambda target: _compile(functions, compiler, target, sources))
     return [ca.external(f.name(), str(lib)) for f in functions], lib, built
 
 

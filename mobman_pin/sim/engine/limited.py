@@ -24,14 +24,15 @@ steps (``csrc/limited.c``; ``scale``'s closed form in place of 2 and 3 below):
    level 2; the QPs solved by a dense Goldfarb-Idnani dual active set (``csrc/qp.c``, the method
    quadprog implements: both are exact, and agree to 1e-10 relative on random QPs, see
    tests/test_limited.py);
-4. ``mobman_plant(x, T, z̈)``, the ideal plant.
+4. ``mobman_plant(x, T, z̈)``, the ideal plant; or another plant's C step
+   (:meth:`LimitedRoll.set_plant_step`): MuJoCo's, :mod:`mobman_pin.sim.mujoco_loop`.
 
 What the Python limiter does off that path — a QP that fails, limits that cannot hold under the
 fallback ``raise``, a slack it cannot compute, hulls that overlap — ends the C loop at that
 step: the runner does the step with the Python limiter (so it raises, or falls back, exactly as
 the reference) and goes on in C. A mecanum base's traction (rows from its unreduced dynamics),
-``proxsuite``, a perturbed plant or MuJoCo keep the Python limiter between the compiled command
-and plant.
+``proxsuite`` or a perturbed plant keep the Python limiter between the compiled command and
+plant.
 """
 
 from __future__ import annotations
@@ -84,6 +85,7 @@ class RollStatus(int, Enum):
     DEFER = 1  #: the next step is the Python limiter's
     BAD_TORQUE = 2  #: the next step's torque is not finite
     BAD_STATE = 3  #: the state after the last recorded step is not finite
+    PLANT_FAILED = 4  #: the plant in place of the ideal one failed after the last recorded step
 
 
 def observer_vector(state: ObserverState, h: int, dt: float) -> np.ndarray:
@@ -150,6 +152,8 @@ class _Spec(ctypes.Structure):
         *((name, ctypes.c_int) for name in ("o_slots", "n_pairs", "collision_owner", "collision_priority")),
         ("p_plant", ctypes.POINTER(ctypes.c_double)),
         ("n_p", ctypes.c_int),
+        ("plant_step", ctypes.c_void_p),
+        ("plant_ctx", ctypes.c_void_p),
     ]
 
 
@@ -180,20 +184,8 @@ class LimitedRoll:
         h: int,
         nx: int,
     ) -> None:
-        self._lib = ctypes.CDLL(str(library))
-        fn = self._lib.mobman_limited_roll
-        fn.restype = ctypes.c_int
-        fn.argtypes = [
-            ctypes.POINTER(_Spec),
-            ctypes.POINTER(ctypes.c_double),
-            ctypes.POINTER(ctypes.c_double),
-            ctypes.c_int,
-            ctypes.c_int,
-            ctypes.POINTER(ctypes.c_double),
-            ctypes.POINTER(ctypes.c_int),
-            ctypes.POINTER(ctypes.c_int),
-        ]
-        self._fn = fn
+        self._library = library
+        self._fn = self._roll_function(ctypes.CDLL(str(library)))
         #: The numeric limiter (its counters take the loop's).
         self.limiter = limiter
         oa: OverActuation | None = limiter.actuation
@@ -241,6 +233,31 @@ class LimitedRoll:
             self.spec.collision_priority = int(collision.priority)
         self._status = ctypes.c_int(0)
         self._clipped = ctypes.c_int(0)
+
+    @staticmethod
+    def _roll_function(lib: ctypes.CDLL) -> Any:
+        fn = lib.mobman_limited_roll
+        fn.restype = ctypes.c_int
+        fn.argtypes = [
+            ctypes.POINTER(_Spec),
+            ctypes.POINTER(ctypes.c_double),
+            ctypes.POINTER(ctypes.c_double),
+            ctypes.c_int,
+            ctypes.c_int,
+            ctypes.POINTER(ctypes.c_double),
+            ctypes.POINTER(ctypes.c_int),
+            ctypes.POINTER(ctypes.c_int),
+        ]
+        return fn
+
+    def set_plant_step(self, address: int | None, context: int | None) -> None:
+        """Step another plant in place of the ideal one: a C function ``int step(void *context,
+        const double *T, double *x)`` that updates ``x``'s ``(q, ż)`` under the actuators'
+        torques and returns 0, or not 0 if it failed (:attr:`RollStatus.PLANT_FAILED`); ``None``:
+        the ideal plant again. The loop then holds Python's lock (the plant may call back into
+        Python: MuJoCo's warning handler)."""
+        self.spec.plant_step, self.spec.plant_ctx = address, context
+        self._fn = self._roll_function((ctypes.CDLL if address is None else ctypes.PyDLL)(str(self._library)))
 
     def set_plant(self, p_plant: np.ndarray) -> None:
         """Step a plant that is not the controller's model: its parameter vector (its inertias);
@@ -327,6 +344,7 @@ def roll_limited(
     record: Any,
     tick: Any,
     python_step: Any,
+    plant_error: Any = None,
 ) -> np.ndarray:
     """Run ``n`` control steps of the compiled limited loop (``loaded.roll``, a
     :class:`~mobman_pin.sim.engine.runner.Loaded`) from ``x0 = [q, ż, 0, p]`` and the observer's
@@ -337,8 +355,9 @@ def roll_limited(
     after it. Returns the observer's last state.
 
     Raises:
-        SimulationError: If the torque or the state becomes non-finite (with its time); the rows
-            before it are recorded.
+        SimulationError: If the torque or the state becomes non-finite (with its time), or
+            ``plant_error()`` if the loop's plant (:meth:`LimitedRoll.set_plant_step`) failed;
+            the rows before it are recorded.
     """
     from .runner import CHUNK  # (the runner imports this module)
 
@@ -385,4 +404,6 @@ def roll_limited(
             raise SimulationError.non_finite_torque(i * dt)
         elif status is RollStatus.BAD_STATE:
             raise SimulationError.non_finite_state(i * dt, i, n - 1)
+        elif status is RollStatus.PLANT_FAILED:
+            raise plant_error()
     return obs

@@ -40,7 +40,7 @@ int mm_collision_rows(const Collision *c, const double *slots, int h, const doub
                       double *min_distance, double *scratch);
 
 enum { RELAX = 0, RAISE = 1, CLIP = 2 };
-enum { DONE = 0, DEFER = 1, BAD_TORQUE = 2, BAD_STATE = 3 };
+enum { DONE = 0, DEFER = 1, BAD_TORQUE = 2, BAD_STATE = 3, PLANT_FAILED = 4 };
 
 /* What the loop needs to know; mirrored by limited.py's ctypes Structure (same order). */
 typedef struct {
@@ -60,6 +60,10 @@ typedef struct {
     int o_slots, n_pairs, collision_owner, collision_priority; /* its joints' data in the output; its rows */
     const double *p_plant; /* the plant's parameters (its own inertias: mobman_plant_own), or NULL */
     int n_p;
+    /* another plant in place of the ideal one (MuJoCo: mujoco_plant.c's mm_mujoco_step), or NULL:
+     * it steps x's (q, ż) under T and returns 0, or its failure (the loop then stops, PLANT_FAILED) */
+    int (*plant_step)(void *ctx, const double *T, double *x);
+    void *plant_ctx;
 } Spec;
 
 /* The stack's rows at one step: G (k × n, leading dimension ld), their bounds, priorities, limits. */
@@ -448,7 +452,8 @@ static void work_free(Work *W)
  * recorded as one row of `record` (steps × n_row, row-major); `plant_last`: step the plant after
  * the last one. Returns the steps recorded; *status says why it stopped (DONE, DEFER: the next
  * step is Python's, BAD_TORQUE: the next step's torque is not finite, BAD_STATE: the state after
- * the last recorded step is not finite); *clipped counts the steps whose stack was dropped. */
+ * the last recorded step is not finite, PLANT_FAILED: the plant_step after the last recorded
+ * step failed); *clipped counts the steps whose stack was dropped. */
 int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int plant_last, double *record,
                         int *status, int *clipped)
 {
@@ -538,9 +543,19 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
             done++;
             break;
         }
-        if (own) memcpy(xp, x, sizeof(double) * (s->nqh + 1));
-        arg[0] = xp, arg[1] = T, arg[2] = ddzp, res[0] = xn;
-        (own ? mobman_plant_own : mobman_plant)(arg, res, iw, cw, 0);
+        if (s->plant_step) {
+            if (s->plant_step(s->plant_ctx, T, x)) {
+                x[nqh] += 1.0;
+                *status = PLANT_FAILED;
+                done++;
+                break;
+            }
+            memcpy(xn, x, sizeof(double) * nqh);
+        } else {
+            if (own) memcpy(xp, x, sizeof(double) * (s->nqh + 1));
+            arg[0] = xp, arg[1] = T, arg[2] = ddzp, res[0] = xn;
+            (own ? mobman_plant_own : mobman_plant)(arg, res, iw, cw, 0);
+        }
         for (int j = 0; j < nqh; j++) finite &= isfinite(xn[j]) != 0;
         memcpy(x, xn, sizeof(double) * nqh);
         x[nqh] += 1.0; /* the step index k */
