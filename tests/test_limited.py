@@ -136,6 +136,18 @@ def test_a_plant_that_is_not_the_model_in_the_compiled_loop(monkeypatch):
     assert np.abs(got.q - exact.q).max() > 1e-3  # the payload moves the robot
 
 
+@pytest.mark.parametrize(
+    "fields", [{"plant_payload": 2.0}, {"disturbance_observer": 20.0}], ids=["payload", "observer"]
+)
+def test_no_limiter_in_the_compiled_loop(fields, monkeypatch):
+    """Without a limiter, a plant that is not the model or an observer still needs a loop with
+    something between command and plant: the C loop with the law's torque, the reference's run."""
+    seen = _counting(monkeypatch)
+    got, _ = _agree(mp.paper_scenario("inertia", duration=2.0, **fields))
+    assert seen["calls"] >= 1 and seen["deferred"] == 0 and not got.limit_active.any()
+    assert "limit_relaxed" not in got.diagnostics
+
+
 @pytest.mark.slow  # TIAGo's library compiles in ~30 s
 def test_the_observer_estimates_an_unknown_payload_in_the_compiled_loop():
     """Issue 19's case: 1 kg in TIAGo's hand, unknown to the model, the observer on: its estimate

@@ -140,6 +140,21 @@ def test_a_mujoco_run_in_the_compiled_loop_is_the_reference(monkeypatch):
     assert ref.diagnostics["limit_rows_active"].any()  # the traction rows bind
 
 
+def test_a_mujoco_run_without_a_limiter_in_the_compiled_loop(monkeypatch):
+    """No limiter (the law's torque, its wheels spinning on μ = 1), 2 s: the same C loop, no
+    Python step, the reference's run."""
+    sc = mp.paper_scenario("inertia", plant="mujoco", duration=2.0)
+    mp.simulate(sc.replace(duration=0.01), engine="compiled")
+    _no_python_plant(monkeypatch)
+    got = mp.simulate(sc, engine="compiled")
+    monkeypatch.undo()
+    ref = mp.simulate(sc, engine="reference")
+    assert not got.limit_active.any() and set(got.diagnostics) == set(ref.diagnostics)
+    np.testing.assert_allclose(got.q, ref.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.diagnostics["slip"], ref.diagnostics["slip"], rtol=0, atol=1e-9)
+    assert np.abs(ref.diagnostics["slip"]).max() > 0.1  # the wheels slip: a real contact run
+
+
 def test_a_deferred_step_on_mujoco_goes_through_the_same_c_step(monkeypatch):
     """Every 300th step deferred to the Python limiter: its MuJoCo step is the loop's C step, and
     the run is still the reference's."""

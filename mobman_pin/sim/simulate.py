@@ -147,10 +147,10 @@ def simulate(
             the reference with an :class:`~mobman_pin.sim.engine.EngineFallbackWarning` naming it
             (``"compiled"`` and ``"vm"`` raise instead). On the ideal plant (or MuJoCo's:
             :mod:`~mobman_pin.sim.mujoco_loop`), compiled, the ``qp`` mechanism with its
-            joint ranges, velocities, self-collision and traction, ``scale``, and the
-            disturbance observer run inside the compiled loop
-            (:mod:`~mobman_pin.sim.engine.limited`); any other limiter is a Python call between
-            the compiled command and the plant.
+            joint ranges, velocities, self-collision and traction, ``scale`` or no limiter,
+            and the disturbance observer run inside one compiled loop
+            (:mod:`~mobman_pin.sim.engine.limited`); any other limiter (or plant) is a Python
+            call between the compiled command and the plant.
 
     Returns:
         The recorded :class:`SimulationResult`.
@@ -191,11 +191,11 @@ def simulate(
     rolled = alone and exact and controller.limiter is None and controller.observer is None
     # MuJoCo's step in the compiled loop (mujoco_loop), in place of the ideal plant
     on_mujoco = plant is None and scenario.plant.kind is PlantKind.MUJOCO and not perturbed
-    # the limiter (and the observer) compiled into the loop too (engine.limited): the qp
-    # mechanism with traced limits
+    # else the limiter (qp with traced limits, scale, or none), the observer and the plant
+    # (the ideal one, one that is not the model, MuJoCo's) compiled into one loop (engine.limited)
     in_loop = (
         (alone or on_mujoco)
-        and controller.limiter is not None
+        and not rolled
         and not_compiled_because(controller.limiter, robot, controller.observer) is None
     )
     loaded = None

@@ -1,10 +1,10 @@
 """The limited step compiled: the ``qp`` mechanism, its whole constraint stack and the
 disturbance observer inside the generated C.
 
-A run on the ideal plant (the controller's model, or one with other inertias) whose limiter is a
-:class:`~mobman_pin.control.limits.QPLimiter` (solver ``quadprog``) with the joint ranges, the
-joint velocities, self-collision and a differential drive's traction, or a
-:class:`~mobman_pin.control.limits.ScaleLimiter`, with or without a
+A run on the ideal plant (the controller's model, or one with other inertias) or on MuJoCo whose
+limiter is a :class:`~mobman_pin.control.limits.QPLimiter` (solver ``quadprog``) with the joint
+ranges, the joint velocities, self-collision and a differential drive's traction, a
+:class:`~mobman_pin.control.limits.ScaleLimiter`, or none (:class:`Mechanism`), with or without a
 :class:`~mobman_pin.control.observer.DisturbanceObserver`, runs as one C loop over the control
 steps (``csrc/limited.c``; ``scale``'s closed form in place of 2 and 3 below):
 
@@ -61,6 +61,7 @@ from .trace_limits import (
 __all__ = [
     "SOURCES",
     "LimitedRoll",
+    "Mechanism",
     "RollStatus",
     "limiter_key",
     "not_compiled_because",
@@ -76,6 +77,20 @@ SOURCES: tuple[Path, ...] = tuple(
 )
 
 _FALLBACK_CODE = {Fallback.RELAX: 0, Fallback.RAISE: 1, Fallback.CLIP: 2}
+
+
+class Mechanism(int, Enum):
+    """What limits the torque in the C loop (``csrc/limited.c``)."""
+
+    QP = 0  #: :class:`~mobman_pin.control.limits.QPLimiter`
+    SCALE = 1  #: :class:`~mobman_pin.control.limits.ScaleLimiter`
+    NONE = 2  #: no limiter: the law's torque (an observer, or a plant in C, is why the loop runs)
+
+    @classmethod
+    def of(cls, limiter: Any) -> Mechanism:
+        if limiter is None:
+            return cls.NONE
+        return cls.SCALE if isinstance(limiter, ScaleLimiter) else cls.QP
 
 
 class RollStatus(int, Enum):
@@ -114,7 +129,7 @@ _SIZES = ("nx", "nqh", "n", "h", "m", "k", "nlim", "fallback")
 _OFFSETS = (
     "o_Tlaw", "o_P", "o_tau", "o_JMi", "o_b", "o_G", "o_hb", "o_Minv", "o_CG", "o_J", "o_Jdz", "o_uT",
     "o_extra", "n_extra", "n_out", "n_row", "n_obs", "o_obs", "o_CGp",
-    "scale", "o_CGa", "o_ff", "o_fb", "o_N", "o_obs_tau",
+    "mechanism", "o_CGa", "o_ff", "o_fb", "o_N", "o_obs_tau",
 )  # fmt: skip
 _INT_P, _DOUBLE_P = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
 
@@ -169,43 +184,45 @@ class LimitedRoll:
     Args:
         library: The compiled library (its ``mobman_limited_roll``).
         traced: The traced ``mobman_limited``.
-        limiter: The numeric limiter (its box, fallback, actuation).
+        limiter: The numeric limiter (its box, fallback, actuation), or ``None`` (the law's torque).
         nq: Size of ``q``.
         h: Size of ``ż``.
         nx: Size of ``x = [q, ż, k, p]``.
+        actuation: Without a limiter: the robot's over-actuation (``T → τ``), if it has one.
     """
 
     def __init__(
         self,
         library: Path,
         traced: Traced,
-        limiter: QPLimiter,
+        limiter: QPLimiter | ScaleLimiter | None,
         nq: int,
         h: int,
         nx: int,
+        actuation: OverActuation | None = None,
     ) -> None:
         self._library = library
         self._fn = self._roll_function(ctypes.CDLL(str(library)))
         #: The numeric limiter (its counters take the loop's).
         self.limiter = limiter
-        oa: OverActuation | None = limiter.actuation
-        n = limiter.lim.size
+        oa = actuation if limiter is None else limiter.actuation
         s = traced.slots
-        m = s["u_T"][1][0]
-        #: Whether the mechanism is ``scale`` (else ``qp``, whose diagnostics the record holds).
-        self.scale = isinstance(limiter, ScaleLimiter)
-        limits = () if self.scale else limiter.limits
+        n, m = s["T_law"][1][0], s["u_T"][1][0]
+        #: What limits the torque (``qp``'s diagnostics are in the record).
+        self.mechanism = Mechanism.of(limiter)
+        qp = self.mechanism is Mechanism.QP
+        limits = limiter.limits if qp else ()
         self.n, self.nqh, self.nlim = n, nq + h, len(limits)
         self.extras = traced.extras
         n_extra = sum(k for _, k in traced.extras)
-        collision = None if self.scale else self_collision_of(limiter)
+        collision = self_collision_of(limiter) if qp else None
         self.has_collision = collision is not None
         self.n_row = self.nqh + 2 * n + 3 + self.nlim + n_extra + self.has_collision
         # the arrays the Spec points to, kept alive with it
         self._keep = {
             "priority": np.ascontiguousarray(traced.priority, dtype=np.int32),
             "owner": np.ascontiguousarray(traced.owner, dtype=np.int32),
-            "lim": np.ascontiguousarray(limiter.lim, dtype=float),
+            "lim": np.full(n, np.inf) if limiter is None else np.ascontiguousarray(limiter.lim, dtype=float),
             "A": None if oa is None else np.asfortranarray(oa.matrix, dtype=float),
             "internal": None if oa is None else np.asfortranarray(oa.internal, dtype=float),
         }
@@ -214,14 +231,15 @@ class LimitedRoll:
         at = {name: s[name][0] if name in s else 0 for name in ("P", "tau", "JMi", "b", "G", "hb")}
         at.update({name: s[name][0] if name in s else 0 for name in ("CG_a", "tau_ff", "tau_fb", "tau_N")})
         self.spec = _Spec(
-            nx, self.nqh, n, h, m, len(traced.priority), self.nlim, _FALLBACK_CODE[limiter.fallback],
+            nx, self.nqh, n, h, m, len(traced.priority), self.nlim,
+            0 if limiter is None else _FALLBACK_CODE[limiter.fallback],
             _pointer(k["priority"], ctypes.c_int), _pointer(k["owner"], ctypes.c_int),
             _pointer(k["lim"], ctypes.c_double), _pointer(k["A"], ctypes.c_double),
             _pointer(k["internal"], ctypes.c_double), INTERNAL_FORCE_WEIGHT,
             s["T_law"][0], at["P"], at["tau"], at["JMi"], at["b"], at["G"], at["hb"],
             s["Minv"][0], s["CG"][0], s["J"][0], s["Jdot_dz"][0], s["u_T"][0], s["extra.ee"][0],
             n_extra, traced.size, self.n_row, traced.n_obs, s["observer_next"][0], s["CG_plant"][0],
-            int(self.scale), at["CG_a"], at["tau_ff"], at["tau_fb"], at["tau_N"],
+            self.mechanism.value, at["CG_a"], at["tau_ff"], at["tau_fb"], at["tau_N"],
             observer_layout(h)["tau"].start,
         )  # fmt: skip
         if collision is not None:
@@ -367,7 +385,8 @@ def roll_limited(
     x = np.array(x0, dtype=float)
     obs = np.ascontiguousarray(obs0, dtype=float).copy()
     i = 0
-    if not r.scale:
+    qp = r.mechanism is Mechanism.QP
+    if qp:
         relaxed = record.diagnostics.setdefault("limit_relaxed", [])
         active = record.diagnostics.setdefault("limit_rows_active", [])
     while i < n:
@@ -383,7 +402,7 @@ def roll_limited(
             getattr(record, name)[s] = rows[:, cols[name]]
         record.heading_error[s] = rows[:, cols["heading_error"].start]
         record.damping[s] = rows[:, cols["damping"].start]
-        if not r.scale:  # the qp mechanism's diagnostics
+        if qp:  # the qp mechanism's diagnostics
             relaxed.extend(rows[:, cols["relaxed"].start].copy())
             active.extend(rows[:, cols["rows_active"]].copy())
         if "min_self_distance" in cols:

@@ -188,7 +188,8 @@ def load_program(
     fns.update(zip(names, hit[1], strict=True))
     roll = None
     if traced is not None:
-        roll = LimitedRoll(hit[2], traced, controller.limiter, program.nq, program.h, _state_size(program))
+        sizes = (program.nq, program.h, _state_size(program))
+        roll = LimitedRoll(hit[2], traced, controller.limiter, *sizes, controller.robot.over_actuation)
     return Loaded(program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.COMPILED, roll)
 
 

@@ -32,10 +32,11 @@ __all__ = [
 
 
 def not_compiled_because(limiter: Any, robot: Any, observer: Any = None) -> str | None:
-    """Why ``limiter`` (and ``observer``) cannot run inside the compiled loop (``None``: they can)."""
+    """Why ``limiter`` (and ``observer``) cannot run inside the compiled loop (``None``: they can;
+    no limiter: the law's torque)."""
     if observer is not None and type(observer) is not DisturbanceObserver:
         return f"the observer is a {type(observer).__name__}"
-    if type(limiter) is ScaleLimiter:
+    if limiter is None or type(limiter) is ScaleLimiter:
         return None
     if not isinstance(limiter, QPLimiter):
         return f"the limiter is a {type(limiter).__name__}, not the qp or the scale mechanism"
@@ -65,9 +66,11 @@ def _constants(obj: Any) -> tuple:
     return (type(obj).__qualname__, tuple(out))
 
 
-def limiter_key(limiter: QPLimiter | ScaleLimiter) -> tuple:
+def limiter_key(limiter: QPLimiter | ScaleLimiter | None) -> tuple:
     """What the traced ``mobman_limited`` of ``limiter`` depends on besides the program: the
     weighting, the generalized limits and each limit's constants (``scale``: its allocation)."""
+    if limiter is None:
+        return ("none",)
     if isinstance(limiter, ScaleLimiter):
         return ("scale", None if limiter.allocation is None else limiter.allocation.tobytes())
     return (
@@ -195,7 +198,7 @@ def _scale_items(limiter: ScaleLimiter, li: Any) -> dict:
 
 
 def trace_limited(
-    limiter: QPLimiter | ScaleLimiter,
+    limiter: QPLimiter | ScaleLimiter | None,
     x: Any,
     li: Any,
     command: Any,
@@ -204,7 +207,8 @@ def trace_limited(
     observer: Any = None,
 ) -> Traced:
     """``mobman_limited(x, s)`` from the traced step's limiter input ``li`` (before any
-    compensation) and command; ``s`` is the observer's state (empty without one)."""
+    compensation) and command; ``s`` is the observer's state (empty without one). Without a
+    limiter: the law's torque and the loop's record only."""
     from .program import Layout
 
     h = li.M.shape[0]
@@ -217,8 +221,8 @@ def trace_limited(
     if isinstance(limiter, QPLimiter):
         own, rows, joints = _qp_items(limiter, li, command, sym_robot)
         priority, owner = rows.priority, rows.owner
-    else:
-        own, joints = _scale_items(limiter, li), ()
+    else:  # scale's parts, or nothing (no limiter)
+        own, joints = (_scale_items(limiter, li) if limiter is not None else {}), ()
         priority, owner = np.zeros(0, dtype=int), np.zeros(0, dtype=int)
     extras = {
         "ee": command.ee,

@@ -40,6 +40,7 @@ int mm_collision_rows(const Collision *c, const double *slots, int h, const doub
                       double *min_distance, double *scratch);
 
 enum { RELAX = 0, RAISE = 1, CLIP = 2 };
+enum { QP = 0, SCALE = 1, NO_LIMITER = 2 }; /* limited.py's Mechanism */
 enum { DONE = 0, DEFER = 1, BAD_TORQUE = 2, BAD_STATE = 3, PLANT_FAILED = 4 };
 
 /* What the loop needs to know; mirrored by limited.py's ctypes Structure (same order). */
@@ -54,7 +55,7 @@ typedef struct {
     int n_row; /* the record: [q ż | T | T_law | active, task_error, relaxed | rows active (nlim) | extra] */
     int n_obs, o_obs; /* the observer's state [d, ż, M, C + G, τ, has τ, t] (0: none), its next value */
     int o_CGp;        /* the plant's C + G (the model's, without the observer's estimate) */
-    int scale, o_CGa, o_ff, o_fb, o_N; /* the mechanism scale (else qp) and its allocated parts */
+    int mechanism, o_CGa, o_ff, o_fb, o_N; /* QP, SCALE (its allocated parts) or NO_LIMITER */
     int o_obs_tau;                     /* the torque's offset in the observer's state */
     const Collision *collision; /* self-collision's bodies and pairs, or NULL */
     int o_slots, n_pairs, collision_owner, collision_priority; /* its joints' data in the output; its rows */
@@ -489,7 +490,9 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
         int relaxed = 0, r = -1;
         Rows R;
         double min_distance = INFINITY;
-        if (s->scale)
+        if (s->mechanism == NO_LIMITER) /* the law's torque, allocated */
+            memcpy(T, d + s->o_Tlaw, sizeof(double) * s->n), r = 0;
+        else if (s->mechanism == SCALE)
             r = scale_limit(s, d, T, W->tmp);
         else if (!step_rows(s, W, d, x + (nqh - h), &R, &min_distance))
             r = limit(s, W, d, &R, T, &relaxed, flags + 3, clipped);
