@@ -87,6 +87,7 @@ nav:
       - mobman_pin.sim.engine.runner: api/sim_engine_runner.md
       - mobman_pin.sim.engine.limited: api/sim_engine_limited.md
       - mobman_pin.sim.engine.trace_limits: api/sim_engine_trace_limits.md
+      - mobman_pin.sim.record: api/sim_record.md
       - mobman_pin.sim.simulate: api/sim_simulate.md
       - mobman_pin.sim.mujoco_plant: api/sim_mujoco_plant.md
       - mobman_pin.sim.mujoco_loop: api/sim_mujoco_loop.md

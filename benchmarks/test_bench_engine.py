@@ -14,6 +14,7 @@ import mobman_pin as mp
 from mobman_pin.sim.engine import Engine, find_compiler, load_program, parameter_vector, roll
 from mobman_pin.sim.engine.compiler import pending_compiles
 from mobman_pin.sim.engine.limited import observer_vector
+from mobman_pin.sim.record import StepRecord
 from mobman_pin.studies import local_executor, sweep
 from mobman_pin.studies.builtin import study_named
 
@@ -21,14 +22,11 @@ STEPS = 1000
 ENGINES = ["vm", "compiled"] if find_compiler() else ["vm"]
 
 
-class _Sink:
-    """A recorder that keeps nothing (the benchmark times the steps only)."""
-
-    def __init__(self, n: int, nq: int, h: int, m: int) -> None:
-        self.q, self.dz, self.tau, self.tau_unlimited = (np.empty((n, k)) for k in (nq, h, h, h))
-        self.ee, self.ee_error, self.u_T = (np.empty((n, m)) for _ in range(3))
-        self.heading_error, self.damping, self.task_error = np.empty(n), np.empty(n), np.empty(n)
-        self.floor_wrench = np.empty((n, 6))
+def _sink(n: int, robot, m: int) -> StepRecord:
+    """The recorder ``simulate`` fills (with the floor's wrench), for one call of ``n`` steps."""
+    rec = StepRecord(n, {"nq": robot.nq, "h": robot.h, "n_act": robot.n_act, "m": m})
+    rec.floor_wrench = np.empty((n, 6))
+    return rec
 
 
 @pytest.mark.benchmark(group="engine-step")
@@ -41,7 +39,7 @@ def test_engine_steps(benchmark, engine, robot_name):
     loaded = load_program(ctrl, 1, Engine(engine), False)
     q, dz = mp.initial_state(sc)
     x0 = np.concatenate([q, dz, [0.0], parameter_vector(loaded.program, ctrl, sc.dt)])
-    sink = _Sink(STEPS, ctrl.robot.nq, ctrl.robot.h, ctrl.task_dim)
+    sink = _sink(STEPS, ctrl.robot, ctrl.task_dim)
     benchmark(roll, loaded, x0, STEPS, sc.dt, sink, lambda n: None)
 
 
@@ -116,7 +114,7 @@ def test_mujoco_floor_steps(benchmark):
     loaded = load_program(ctrl, 1, Engine.COMPILED, False)
     q, dz = mp.initial_state(sc)
     x0 = np.concatenate([q, dz, [0.0], parameter_vector(loaded.program, ctrl, sc.dt)])
-    sink = _Sink(STEPS, ctrl.robot.nq, ctrl.robot.h, ctrl.task_dim)
+    sink = _sink(STEPS, ctrl.robot, ctrl.task_dim)
     plant = MujocoPlant(ctrl.robot, sc.plant)
     plant.reset(q, dz)
     substeps = round(sc.dt / plant.timestep)

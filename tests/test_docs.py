@@ -59,6 +59,7 @@ API_MODULES = (
     "mobman_pin.sim.engine.program",
     "mobman_pin.sim.engine.compiler",
     "mobman_pin.sim.engine.runner",
+    "mobman_pin.sim.record",
     "mobman_pin.sim.simulate",
     "mobman_pin.sim.result",
     "mobman_pin.sim.mjcf",

@@ -20,6 +20,7 @@ from ..model.ground import GroundModel
 from ..model.robot import MobileManipulator
 from ..model.source import RobotSource
 from ..version import __version__
+from .record import STEP_SIGNALS
 from .scenario import Scenario
 
 __all__ = ["FORMAT_VERSION", "SELF_DISTANCE_STRIDE", "SimulationResult"]
@@ -32,24 +33,9 @@ SELF_DISTANCE_STRIDE = 20
 #: ``package_version`` and ``engine`` added. :meth:`SimulationResult.load` reads every version up to this one.
 FORMAT_VERSION = 2
 
-#: The recorded arrays, in the order of the .npz file.
-ARRAYS = (
-    "t",
-    "q",
-    "dz",
-    "tau",
-    "tau_unlimited",
-    "ee",
-    "ee_desired",
-    "ee_error",
-    "platform_error",
-    "heading_error",
-    "u_T",
-    "damping",
-    "limit_active",
-    "task_error",
-    "tau_limits",
-)
+#: The recorded arrays, in the order of the .npz file: the time, each step's signals
+#: (:data:`~mobman_pin.sim.record.STEP_SIGNALS`), and what is derived from them and the scenario.
+ARRAYS = ("t", *(s.name for s in STEP_SIGNALS), "ee_desired", "platform_error", "tau_limits")
 _DIAG = "diagnostics/"
 
 

@@ -33,6 +33,7 @@ from .engine.limited import not_compiled_because, observer_state, observer_vecto
 from .engine.runner import fallback_warning, floor_wrenches
 from .perturbations import PerturbedPlant
 from .plant import IdealPlant, Plant
+from .record import StepRecord
 from .result import SimulationResult
 from .scenario import Scenario
 
@@ -77,46 +78,6 @@ def _plant_state(plant: Plant, robot: MobileManipulator) -> tuple[np.ndarray, np
             f"({robot.h},) for {robot.name!r}; it returned {got}"
         )
     return q, dz
-
-
-class _Recorder:
-    """Preallocated arrays of a run, filled step by step."""
-
-    def __init__(self, n: int, nq: int, h: int, m: int, n_act: int | None = None) -> None:
-        n_act = h if n_act is None else n_act
-        self.q, self.dz = np.empty((n, nq)), np.empty((n, h))
-        self.tau, self.tau_unlimited = np.empty((n, n_act)), np.empty((n, n_act))
-        self.ee, self.ee_error, self.u_T = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
-        self.heading_error, self.damping, self.task_error = np.empty(n), np.empty(n), np.empty(n)
-        self.limit_active = np.zeros(n, dtype=bool)
-        #: Rows filled so far.
-        self.n = 0
-        #: The engine that ran the step: ``"reference"``, ``"vm"`` or ``"compiled"``.
-        self.engine = Engine.REFERENCE.value
-        self.diagnostics: dict[str, list] = {}
-        #: The floor's wrench (n, 6) when the fast engine computes it with the step, else None.
-        self.floor_wrench: np.ndarray | None = None
-
-    def record(self, i: int, q, dz, out) -> None:
-        self.q[i], self.dz[i] = q, dz
-        self.tau[i], self.tau_unlimited[i] = out.tau, out.tau_unlimited
-        self.ee[i], self.ee_error[i], self.u_T[i] = out.ee, out.ee_error, out.u_T
-        self.heading_error[i], self.damping[i] = out.platform_e[2], out.damping
-        self.limit_active[i], self.task_error[i] = out.limit_active, out.task_error
-        self.n = i + 1
-
-    def cut(self, k: int) -> _Recorder:
-        """The first ``k`` rows (a run that stopped early)."""
-        new = _Recorder.__new__(_Recorder)
-        for name, value in vars(self).items():
-            setattr(new, name, value[:k] if isinstance(value, np.ndarray) else value)
-        new.diagnostics = {name: v[:k] for name, v in self.diagnostics.items()}
-        new.n = k
-        return new
-
-    def record_diagnostics(self, values: dict) -> None:
-        for k, v in values.items():
-            self.diagnostics.setdefault(str(k), []).append(np.asarray(v, dtype=float))
 
 
 def simulate(
@@ -247,7 +208,7 @@ def simulate(
     n = scenario.n_steps + 1
     dt = scenario.dt
     t_arr = dt * np.arange(n)
-    rec: _Recorder | None = None
+    rec: StepRecord | None = None
     bar = Progress(n, scenario.label, "step", enabled=progress)
     start = time.perf_counter()
     # Divergence is detected below and reported with its time; numpy's overflow warnings on
@@ -268,7 +229,7 @@ def simulate(
                 if not math.isfinite(float(tau.sum())):
                     raise SimulationError.non_finite_torque(t)
                 if rec is None:
-                    rec = _Recorder(n, robot.nq, robot.h, len(out.ee), robot.n_act)
+                    rec = StepRecord(n, _sizes(robot, len(out.ee)))
                     rec.engine = Engine.REFERENCE.value if loaded is None else loaded.backend.value
                     if diagnose is not None:
                         rec.record_diagnostics(first_diag)
@@ -305,7 +266,7 @@ def simulate(
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
 
 
-def _true_task(rec: _Recorder, robot: MobileManipulator, controller, t_arr: np.ndarray) -> None:
+def _true_task(rec: StepRecord, robot: MobileManipulator, controller, t_arr: np.ndarray) -> None:
     """The hand's task coordinates and error of the true motion (the recorded state), where the
     controller saw a perturbed measurement of it."""
     c = getattr(controller, "numeric", controller)  # the fast engine's wraps the numeric one
@@ -318,7 +279,7 @@ def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> Sim
     """The run without a limiter on the ideal plant: the whole loop in compiled calls."""
     n = scenario.n_steps + 1
     t_arr = scenario.dt * np.arange(n)
-    rec = _Recorder(n, robot.nq, robot.h, loaded.program.row.slots["ee"][1][0], robot.n_act)
+    rec = StepRecord(n, _sizes(robot, loaded.program.m))
     rec.engine = loaded.backend.value
     if "floor_wrench" in loaded.program.row.slots:
         rec.floor_wrench = np.empty((n, 6))
@@ -382,7 +343,7 @@ def _limited_rolled(
     n = scenario.n_steps + 1
     dt = scenario.dt
     t_arr = dt * np.arange(n)
-    rec = _Recorder(n, robot.nq, robot.h, controller.task_dim, robot.n_act)
+    rec = StepRecord(n, _sizes(robot, controller.task_dim))
     rec.engine = loaded.backend.value
     fast = FastController(controller, loaded, p)
     limits_said = getattr(controller.limiter, "diagnostics", None)
@@ -459,22 +420,17 @@ def _attach_partial(err: SimulationError, scenario, robot, reference, rec, lim, 
     err.result = _result(short, robot, reference, cut, t, lim, time.perf_counter() - start)
 
 
+def _sizes(robot: MobileManipulator, m: int) -> dict[str, int]:
+    """The sizes of a run's signals (:data:`~mobman_pin.sim.record.STEP_SIGNALS`)."""
+    return {"nq": robot.nq, "h": robot.h, "n_act": robot.n_act, "m": m}
+
+
 def _result(scenario, robot, reference, rec, t_arr, lim, wall) -> SimulationResult:
     return SimulationResult(
         t=t_arr,
-        q=rec.q,
-        dz=rec.dz,
-        tau=rec.tau,
-        tau_unlimited=rec.tau_unlimited,
-        ee=rec.ee,
+        **rec.arrays(),
         ee_desired=np.asarray(reference.task(t_arr).x, dtype=float),
-        ee_error=rec.ee_error,
         platform_error=np.asarray(reference.platform_path(t_arr), dtype=float) - rec.q[:, :2],
-        heading_error=rec.heading_error,
-        u_T=rec.u_T,
-        damping=rec.damping,
-        limit_active=rec.limit_active,
-        task_error=rec.task_error,
         tau_limits=lim,
         scenario=scenario,
         wall_time=wall,

@@ -49,6 +49,7 @@ from ...control.observer import ObserverState
 from ...control.self_collision import ACTIVATION_DISTANCE, BARRIER_TIME, SelfCollisionLimit
 from ...errors import MobmanError, SimulationError
 from ...model.mecanum import OverActuation
+from ..record import STEP_SIGNALS
 from .trace_limits import (
     Traced,
     limiter_key,
@@ -179,7 +180,8 @@ def _pointer(a: np.ndarray | None, kind: Any) -> Any:
 class LimitedRoll:
     """The compiled loop of one program and limiter: :meth:`run` fills a record of the steps.
 
-    Record row: ``[q ż | T | T_law | active, task_error, relaxed | limit rows active (nlim) | extras]``.
+    Record row: ``[q ż | T | T_law | active, task_error, relaxed | limit rows active (nlim) | extras]``,
+    its columns named by the recorded signals (:meth:`columns`).
 
     Args:
         library: The compiled library (its ``mobman_limited_roll``).
@@ -212,7 +214,7 @@ class LimitedRoll:
         self.mechanism = Mechanism.of(limiter)
         qp = self.mechanism is Mechanism.QP
         limits = limiter.limits if qp else ()
-        self.n, self.nqh, self.nlim = n, nq + h, len(limits)
+        self.n, self.h, self.nqh, self.nlim = n, h, nq + h, len(limits)
         self.extras = traced.extras
         n_extra = sum(k for _, k in traced.extras)
         collision = self_collision_of(limiter) if qp else None
@@ -229,6 +231,7 @@ class LimitedRoll:
         k = self._keep
 
         at = {name: s[name][0] if name in s else 0 for name in ("P", "tau", "JMi", "b", "G", "hb")}
+        first_extra = s[f"extra.{traced.extras[0][0]}"][0]  # the extras are contiguous
         at.update({name: s[name][0] if name in s else 0 for name in ("CG_a", "tau_ff", "tau_fb", "tau_N")})
         self.spec = _Spec(
             nx, self.nqh, n, h, m, len(traced.priority), self.nlim,
@@ -237,7 +240,7 @@ class LimitedRoll:
             _pointer(k["lim"], ctypes.c_double), _pointer(k["A"], ctypes.c_double),
             _pointer(k["internal"], ctypes.c_double), INTERNAL_FORCE_WEIGHT,
             s["T_law"][0], at["P"], at["tau"], at["JMi"], at["b"], at["G"], at["hb"],
-            s["Minv"][0], s["CG"][0], s["J"][0], s["Jdot_dz"][0], s["u_T"][0], s["extra.ee"][0],
+            s["Minv"][0], s["CG"][0], s["J"][0], s["Jdot_dz"][0], s["u_T"][0], first_extra,
             n_extra, traced.size, self.n_row, traced.n_obs, s["observer_next"][0], s["CG_plant"][0],
             self.mechanism.value, at["CG_a"], at["tau_ff"], at["tau_fb"], at["tau_N"],
             observer_layout(h)["tau"].start,
@@ -337,11 +340,13 @@ class LimitedRoll:
         return record[:done], RollStatus(self._status.value), self._clipped.value
 
     def columns(self) -> dict[str, slice]:
-        """The record's columns by name."""
-        n, c = self.n, self.nqh
-        out = {"state": slice(0, c), "T": slice(c, c + n), "T_law": slice(c + n, c + 2 * n)}
+        """The record's columns by name: the recorded signals'
+        (:data:`~mobman_pin.sim.record.STEP_SIGNALS`), then the diagnostics'."""
+        n, c, nq = self.n, self.nqh, self.nqh - self.h
+        out = {"q": slice(0, nq), "dz": slice(nq, c), "tau": slice(c, c + n)}
+        out["tau_unlimited"] = slice(c + n, c + 2 * n)
         c += 2 * n
-        out.update(active=slice(c, c + 1), task_error=slice(c + 1, c + 2), relaxed=slice(c + 2, c + 3))
+        out.update(limit_active=slice(c, c + 1), task_error=slice(c + 1, c + 2), relaxed=slice(c + 2, c + 3))
         c += 3
         out["rows_active"] = slice(c, c + self.nlim)
         c += self.nlim
@@ -381,7 +386,6 @@ def roll_limited(
 
     r = loaded.roll
     cols = r.columns()
-    nq = loaded.program.nq
     x = np.array(x0, dtype=float)
     obs = np.ascontiguousarray(obs0, dtype=float).copy()
     i = 0
@@ -394,14 +398,9 @@ def roll_limited(
         rows, status, clipped = r.run(x, obs, c, plant_last=i + c < n)
         k = len(rows)
         s = slice(i, i + k)
-        record.q[s], record.dz[s] = rows[:, :nq], rows[:, nq : r.nqh]
-        record.tau[s], record.tau_unlimited[s] = rows[:, cols["T"]], rows[:, cols["T_law"]]
-        record.limit_active[s] = rows[:, cols["active"].start] != 0.0
-        record.task_error[s] = rows[:, cols["task_error"].start]
-        for name in ("ee", "ee_error", "u_T"):
-            getattr(record, name)[s] = rows[:, cols[name]]
-        record.heading_error[s] = rows[:, cols["heading_error"].start]
-        record.damping[s] = rows[:, cols["damping"].start]
+        values = {sig.name: rows[:, cols[sig.name]] for sig in STEP_SIGNALS}
+        values["limit_active"] = values["limit_active"] != 0.0
+        record.fill(s, values)
         if qp:  # the qp mechanism's diagnostics
             relaxed.extend(rows[:, cols["relaxed"].start].copy())
             active.extend(rows[:, cols["rows_active"]].copy())

@@ -25,11 +25,25 @@ import casadi as ca
 import numpy as np
 
 from ...control.controller import Controller
+from ...control.limits import LimiterInput
 from ...errors import MobmanError, ModelError
 from ...model.symbolic import SymbolicRobot, dynamic_parameters
 from ..plant import rk4_step
+from ..record import signals_of
 
-__all__ = ["TRACED_PARTS", "Layout", "Program", "UntraceableError", "build_program", "parameter_vector"]
+__all__ = [
+    "COMMAND_INPUT",
+    "TRACED_PARTS",
+    "Layout",
+    "Program",
+    "UntraceableError",
+    "build_program",
+    "parameter_vector",
+]
+
+#: The limiter's input the command computes, by :class:`~mobman_pin.control.limits.LimiterInput`'s
+#: field names (the time and the state are the loop's; the law's terms are its ``A_T, A_N, b``).
+COMMAND_INPUT: tuple[str, ...] = tuple(f for f in LimiterInput._fields if f not in ("t", "q", "dz", "terms"))
 
 #: The parts traced into the symbolic step (the limiter is traced apart, when it can be:
 #: :mod:`~mobman_pin.sim.engine.trace_limits`).
@@ -304,34 +318,17 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
 
     def step() -> ca.Function:
         qn, dzn = advance(torques, out.ddz)
-        row_items = {
-            "tau": torques,
-            "ee": out.ee,
-            "ee_error": out.ee_error,
-            "u_T": out.u_T,
-            "heading_error": out.platform_e[2],
-            "damping": out.damping,
-            "task_error": out.task_error,
-        }
+        # the step's recorded signals (tau_unlimited is tau, limit_active False: no limiter)
+        row_items = {k: v for k, v in signals_of(out).items() if k not in ("tau_unlimited", "limit_active")}
         if grounded:
             row_items["floor_wrench"] = sym_robot.floor_wrench(q, dz, out.ddz)
         state = ca.densify(ca.vertcat(qn, dzn, k + 1.0, p))
         return ca.Function("mobman_step", [x], [state, _flat(row, row_items)], opts)
 
     outputs = Layout()
-    cmd_items = {
-        "tau": li.tau,
-        "A_T": li.terms.A_T,
-        "A_N": li.terms.A_N,
-        "b": li.terms.b,
-        "ddx_d": li.ddx_d,
-        "feedback": li.feedback,
-        "u_N": li.u_N,
-        "M": li.M,
-        "Minv": li.Minv,
-        "CG": li.CG,
-        "J": li.J,
-        "Jdot_dz": li.Jdot_dz,
+    cmd_items = {  # the limiter's input by its fields' names, then the rest of the command
+        **{name: getattr(li, name) for name in COMMAND_INPUT},
+        **li.terms._asdict(),
         "u_T": c.u_T,
         "ee": c.ee,
         "ee_error": c.ee_error,

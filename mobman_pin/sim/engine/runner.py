@@ -21,7 +21,7 @@ from ...model.symbolic import structure_key
 from ...validation import parse_enum
 from .compiler import CompileError, compile_in_background, compiled_functions, find_compiler, is_cached
 from .limited import SOURCES, LimitedRoll
-from .program import TRACED_PARTS, Program, UntraceableError, build_program
+from .program import COMMAND_INPUT, TRACED_PARTS, Program, UntraceableError, build_program
 
 __all__ = [
     "CHUNK",
@@ -242,18 +242,13 @@ def roll(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: A
         after = X[: nq + h]
         bad = _first_bad(tau, after if i + c < n else after[:, : c - 1])
         good = c if bad is None else bad[0] + (bad[1] == "state")  # rows whose state and torque are finite
-        record.q[i : i + good] = before[:nq, :good].T
-        record.dz[i : i + good] = before[nq:, :good].T
-        record.tau[i : i + good] = tau[:, :good].T
-        record.tau_unlimited[i : i + good] = tau[:, :good].T
-        for name in ("ee", "ee_error", "u_T"):
-            off, shape = lay[name]
-            getattr(record, name)[i : i + good] = rows[off : off + shape[0], :good].T
-        for name in ("heading_error", "damping", "task_error"):
-            getattr(record, name)[i : i + good] = rows[lay[name][0], :good]
-        if record.floor_wrench is not None:
-            off = lay["floor_wrench"][0]
-            record.floor_wrench[i : i + good] = rows[off : off + 6, :good].T
+        values = {"q": before[:nq, :good].T, "dz": before[nq:, :good].T}
+        for name, (off, shape) in lay.items():  # the row's signals, by name (a limiter's: none)
+            values[name] = rows[off : off + math.prod(shape), :good].T
+        values["tau_unlimited"] = values["tau"]
+        if record.floor_wrench is None:
+            values.pop("floor_wrench", None)
+        record.fill(slice(i, i + good), values)
         record.n = i + good
         if bad is not None:
             j, what = bad
@@ -338,7 +333,7 @@ class FastController:
         self._buf.set_res(0, memoryview(self._out))
         # Views of the output buffer, made once: each call of the command refreshes them.
         self._views = self._layout.unpack(self._out)
-        self._terms = LawTerms(self._views["A_T"], self._views["A_N"], self._views["b"])
+        self._terms = LawTerms(**{name: self._views[name] for name in LawTerms._fields})
         self._damping = self._layout.slots["damping"][0]
 
     def reset(self) -> None:
@@ -356,10 +351,7 @@ class FastController:
         x[:nq], x[nq : nq + h], x[nq + h] = q, dz, round(t / self._dt)
         self._run()
         o, e = self._views, self._views["platform_e"]
-        li = LimiterInput(
-            t, q, dz, o["tau"], self._terms, o["ddx_d"], o["feedback"], o["u_N"], o["M"], o["Minv"], o["CG"],
-            o["J"], o["Jdot_dz"],
-        )  # fmt: skip
+        li = LimiterInput(t=t, q=q, dz=dz, terms=self._terms, **{name: o[name] for name in COMMAND_INPUT})
         li = self._controller.observe(li)
         c = Command(
             li,

@@ -20,6 +20,7 @@ from ...control.redundancy import weight_matrix
 from ...control.self_collision import SelfCollisionLimit
 from ...control.traction import TractionConstraint
 from ...model.ground import GroundModel
+from ..record import command_signals
 
 __all__ = [
     "Traced",
@@ -224,13 +225,7 @@ def trace_limited(
     else:  # scale's parts, or nothing (no limiter)
         own, joints = (_scale_items(limiter, li) if limiter is not None else {}), ()
         priority, owner = np.zeros(0, dtype=int), np.zeros(0, dtype=int)
-    extras = {
-        "ee": command.ee,
-        "ee_error": command.ee_error,
-        "u_T": command.u_T,
-        "heading_error": command.platform_e[2],
-        "damping": command.damping,
-    }
+    extras = command_signals(command)
     if observer is not None:
         extras["disturbance"] = d_new
     items = {
