@@ -17,6 +17,8 @@ import mobman_pin as mp
 from mobman_pin.errors import InfeasibleError, SimulationError
 from mobman_pin.sim.engine import find_compiler, limited
 
+from _helpers import compiled_agrees, count_loop_calls, defer_every_300
+
 COMPILER = find_compiler()
 pytestmark = pytest.mark.skipif(COMPILER is None, reason="no C compiler")
 _D, _I = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
@@ -93,18 +95,7 @@ def test_the_c_qp_says_infeasible_and_dependent(c_qp):
     assert status == 0 and np.allclose(x, 0.5, rtol=0, atol=1e-15)
 
 
-def _agree(scenario, dq=1e-9, dtau=1e-8, de=1e-8):
-    got = mp.simulate(scenario, engine="compiled")
-    ref = mp.simulate(scenario, engine="reference")
-    assert got.engine == "compiled"
-    np.testing.assert_allclose(got.q, ref.q, rtol=0, atol=dq)
-    np.testing.assert_allclose(got.tau, ref.tau, rtol=0, atol=dtau * max(1.0, np.abs(ref.tau).max()))
-    np.testing.assert_array_equal(got.limit_active, ref.limit_active)
-    assert set(got.diagnostics) == set(ref.diagnostics)
-    for key in {"limit_relaxed", "limit_rows_active"} & set(ref.diagnostics):
-        np.testing.assert_array_equal(got.diagnostics[key], ref.diagnostics[key])
-    np.testing.assert_allclose(got.task_error, ref.task_error, rtol=0, atol=de)
-    return got, ref
+_agree = compiled_agrees
 
 
 @pytest.mark.slow  # TIAGo's library compiles in ~30 s
@@ -125,7 +116,7 @@ def test_the_disturbance_observer_in_the_compiled_loop():
 def test_a_plant_that_is_not_the_model_in_the_compiled_loop(monkeypatch):
     """A 2 kg payload the controller does not know: the loop's plant steps with its own inertias
     and its own first stage (``mobman_plant_own``)."""
-    seen = _counting(monkeypatch)
+    seen = count_loop_calls(monkeypatch)
     got, _ = _agree(
         mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, plant_payload=2.0, duration=2.0)
     )
@@ -142,7 +133,7 @@ def test_a_plant_that_is_not_the_model_in_the_compiled_loop(monkeypatch):
 def test_no_limiter_in_the_compiled_loop(fields, monkeypatch):
     """Without a limiter, a plant that is not the model or an observer still needs a loop with
     something between command and plant: the C loop with the law's torque, the reference's run."""
-    seen = _counting(monkeypatch)
+    seen = count_loop_calls(monkeypatch)
     got, _ = _agree(mp.paper_scenario("inertia", duration=2.0, **fields))
     assert seen["calls"] >= 1 and seen["deferred"] == 0 and not got.limit_active.any()
     assert "limit_relaxed" not in got.diagnostics
@@ -159,26 +150,11 @@ def test_the_observer_estimates_an_unknown_payload_in_the_compiled_loop():
     np.testing.assert_allclose(got.diagnostics["disturbance"], d, rtol=0, atol=1e-9)
 
 
-def _counting(monkeypatch):
-    """Count the compiled loop's calls and its deferred steps."""
-    seen = {"calls": 0, "deferred": 0}
-    run = limited.LimitedRoll.run
-
-    def counted(self, x, obs, steps, plant_last):
-        out = run(self, x, obs, steps, plant_last)
-        seen["calls"] += 1
-        seen["deferred"] += out[1] is limited.RollStatus.DEFER
-        return out
-
-    monkeypatch.setattr(limited.LimitedRoll, "run", counted)
-    return seen
-
-
 @pytest.mark.parametrize(
     "weighting", [w if w == "inertia" else pytest.param(w, marks=pytest.mark.slow) for w in mp.WEIGHTINGS]
 )
 def test_the_compiled_loop_is_the_reference_qp(weighting, monkeypatch):
-    seen = _counting(monkeypatch)
+    seen = count_loop_calls(monkeypatch)
     got, _ = _agree(mp.paper_scenario(weighting, limits="qp", tau_limits=8.0, duration=2.0))
     assert seen["calls"] >= 1 and seen["deferred"] == 0
     assert got.limit_active.sum() > 20  # the box binds
@@ -186,7 +162,7 @@ def test_the_compiled_loop_is_the_reference_qp(weighting, monkeypatch):
 
 @pytest.mark.parametrize("payload", [None, pytest.param(3.0, marks=pytest.mark.slow)])
 def test_the_scale_mechanism_in_the_compiled_loop(payload, monkeypatch):
-    seen = _counting(monkeypatch)
+    seen = count_loop_calls(monkeypatch)
     sc = mp.paper_scenario("torque", limits="scale", tau_limits=8.0, plant_payload=payload, duration=2.0)
     got, _ = _agree(sc)
     assert seen["calls"] >= 1 and seen["deferred"] == 0 and got.limit_active.sum() > 20
@@ -195,7 +171,7 @@ def test_the_scale_mechanism_in_the_compiled_loop(payload, monkeypatch):
 @pytest.mark.slow  # TIAGo (gravity on the arm) compiles in ~30 s
 def test_the_scale_mechanisms_raise_is_the_reference(monkeypatch):
     """Gravity beyond TIAGo's arm limits: the loop defers the step, whose Python limiter raises."""
-    seen = _counting(monkeypatch)
+    seen = count_loop_calls(monkeypatch)
     sc = mp.tiago_scenario("inertia", limits="scale", tau_limits=1.0, self_collision=False, duration=0.2)
     with pytest.raises(InfeasibleError) as ref:
         mp.simulate(sc, engine="reference")
@@ -239,7 +215,7 @@ def test_the_fallback_clip_is_counted_as_the_reference():
 
 
 def test_the_fallback_raise_defers_to_python_and_raises_as_the_reference(monkeypatch):
-    seen = _counting(monkeypatch)
+    seen = count_loop_calls(monkeypatch)
     sc = mp.paper_scenario("inertia", limits="qp", traction_limit=0.02, limits_fallback="raise", duration=1.0)
     with pytest.raises(InfeasibleError) as ref:
         mp.simulate(sc, engine="reference")
@@ -249,30 +225,15 @@ def test_the_fallback_raise_defers_to_python_and_raises_as_the_reference(monkeyp
     assert seen["deferred"] == 1
 
 
-def _defer_every_300(monkeypatch):
-    run = limited.LimitedRoll.run
-
-    def every_300(self, x, obs, steps, plant_last):
-        cut = min(steps, 300)
-        rows, status, clipped = run(self, x, obs, cut, plant_last or cut < steps)
-        return (
-            rows,
-            (limited.RollStatus.DEFER if status is limited.RollStatus.DONE and cut < steps else status),
-            clipped,
-        )
-
-    monkeypatch.setattr(limited.LimitedRoll, "run", every_300)
-
-
 def test_a_deferred_step_runs_the_python_limiter_and_the_loop_goes_on(monkeypatch):
     """Every 300th step deferred (as the loop does when a QP fails): the run is the reference's."""
-    _defer_every_300(monkeypatch)
+    defer_every_300(monkeypatch)
     _agree(mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, duration=2.0))
 
 
 @pytest.mark.slow
 def test_a_deferred_step_hands_the_observer_state_to_python_and_back(monkeypatch):
-    _defer_every_300(monkeypatch)
+    defer_every_300(monkeypatch)
     sc = mp.tiago_scenario("inertia", limits="qp", duration=1.0, self_collision=False)
     got, ref = _agree(sc)
     np.testing.assert_allclose(
@@ -294,7 +255,7 @@ def test_self_collision_in_the_compiled_loop(monkeypatch):
     broad phase and GJK between the hulls (csrc/collision.c) against coal's GJK and the Python
     rows — the same motion to 1e-9 rad, the same smallest distance to 1e-9 m, self-collision's
     rows at their bound at the same steps, and no step deferred."""
-    seen = _counting(monkeypatch)
+    seen = count_loop_calls(monkeypatch)
     sc = mp.tiago_scenario("inertia", limits="qp", duration=2.0, ee_x0=0.05, ee_y0=0.0)
     limits = [lim.name for lim in mp.build_controller(sc).limiter.limits]
     got, ref = _agree(sc, de=1e-6)

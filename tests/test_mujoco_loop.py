@@ -12,7 +12,9 @@ import pytest
 
 import mobman_pin as mp
 from mobman_pin import SimulationError
-from mobman_pin.sim.engine import find_compiler, limited
+from mobman_pin.sim.engine import find_compiler
+
+from _helpers import compiled_agrees, count_loop_calls, defer_every_300
 
 mujoco = pytest.importorskip("mujoco")
 from mobman_pin.sim.mujoco_loop import CompiledMujocoStep  # noqa: E402
@@ -101,14 +103,9 @@ def _no_python_plant(monkeypatch):
 
 
 def _agree(scenario, dq=1e-9, dtau=1e-8, dforce=1e-6):
-    got = mp.simulate(scenario, engine="compiled")
-    ref = mp.simulate(scenario, engine="reference")
-    assert got.engine == "compiled"
-    np.testing.assert_allclose(got.q, ref.q, rtol=0, atol=dq)
-    np.testing.assert_allclose(got.tau, ref.tau, rtol=0, atol=dtau * max(1.0, np.abs(ref.tau).max()))
-    np.testing.assert_array_equal(got.limit_active, ref.limit_active)
-    assert set(got.diagnostics) == set(ref.diagnostics)
-    for key in ("limit_relaxed", "limit_rows_active", "lift_off", "self_contacts"):
+    """compiled_agrees, and MuJoCo's diagnostics the same."""
+    got, ref = compiled_agrees(scenario, dq, dtau, de=1e-6)
+    for key in ("lift_off", "self_contacts"):
         np.testing.assert_array_equal(got.diagnostics[key], ref.diagnostics[key], err_msg=key)
     for key in ("ground_forces", "support_loads"):
         np.testing.assert_allclose(got.diagnostics[key], ref.diagnostics[key], rtol=0, atol=dforce)
@@ -120,16 +117,7 @@ def test_a_mujoco_run_in_the_compiled_loop_is_the_reference(monkeypatch):
     """The paper's robot on MuJoCo, qp with a traction limit, 2 s: one C loop (the traced command,
     the QPs, mj_step, the diagnostics), no Python step, and the reference's run."""
     mp.simulate(PAPER.replace(duration=0.01), engine="compiled")  # (compiled before Python is refused)
-    seen = {"calls": 0, "deferred": 0}
-    run = limited.LimitedRoll.run
-
-    def counted(self, x, obs, steps, plant_last):
-        out = run(self, x, obs, steps, plant_last)
-        seen["calls"] += 1
-        seen["deferred"] += out[1] is limited.RollStatus.DEFER
-        return out
-
-    monkeypatch.setattr(limited.LimitedRoll, "run", counted)
+    seen = count_loop_calls(monkeypatch)
     _no_python_plant(monkeypatch)
     got = mp.simulate(PAPER, engine="compiled")
     monkeypatch.undo()
@@ -158,18 +146,11 @@ def test_a_mujoco_run_without_a_limiter_in_the_compiled_loop(monkeypatch):
 def test_a_deferred_step_on_mujoco_goes_through_the_same_c_step(monkeypatch):
     """Every 300th step deferred to the Python limiter: its MuJoCo step is the loop's C step, and
     the run is still the reference's."""
-    run = limited.LimitedRoll.run
-
-    def every_300(self, x, obs, steps, plant_last):
-        cut = min(steps, 300)
-        rows, status, clipped = run(self, x, obs, cut, plant_last or cut < steps)
-        done = status is limited.RollStatus.DONE and cut < steps
-        return rows, limited.RollStatus.DEFER if done else status, clipped
-
-    monkeypatch.setattr(limited.LimitedRoll, "run", every_300)
+    defer_every_300(monkeypatch)
     _agree(PAPER.replace(duration=1.0))
 
 
+@pytest.mark.slow  # a library of its own (~5 s)
 def test_a_mujoco_divergence_in_the_loop_is_the_references():
     """Torques of 10 kN·m: MuJoCo's velocities run away; the same error, at the same step, and
     the same partial result."""
