@@ -57,6 +57,7 @@ API_MODULES = (
     "mobman_pin.sim.assembly",
     "mobman_pin.sim.plant",
     "mobman_pin.sim.engine.program",
+    "mobman_pin.sim.engine.program_cache",
     "mobman_pin.sim.engine.compiler",
     "mobman_pin.sim.engine.runner",
     "mobman_pin.sim.record",

@@ -24,6 +24,10 @@ so nothing is shared with the run) while the run goes on CasADi's VM; the next r
 structure, in this process or another, loads the library. The thread is not a daemon: a process
 that ends first waits for it, so no compiler is left running and no library half written.
 
+**Programs too.** The traced programs whose functions these libraries hold are kept in the same
+folder and trusted the same way (:mod:`~mobman_pin.sim.engine.program_cache`): a new process
+loads a structure's program instead of tracing it again.
+
 Environment: ``MOBMAN_PIN_CACHE`` (the cache folder; default ``$XDG_CACHE_HOME/mobman_pin`` or
 ``~/.cache/mobman_pin``), ``CC`` (the compiler; default ``gcc``, then ``cc``).
 """
@@ -118,7 +122,7 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _trusted(lib: Path) -> bool:
+def trusted(lib: Path) -> bool:
     """Whether ``lib`` is the library this cache compiled: private, and its content's hash is the
     one recorded when it was compiled."""
     record = lib.with_suffix(".sha256")
@@ -146,16 +150,29 @@ def find_compiler() -> list[str] | None:
 CODEGEN = "cse"
 
 
-#: Each function's serialization's digest, by the function (serializing a large graph takes
-#: 0.1-0.4 s, and a first run asks for the key twice: is it cached, then compile it).
-_DIGESTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+#: Each function's serialization and its digest, by the function (serializing a large graph
+#: takes 0.1-0.8 s, and a first run needs it three times: is it cached, compile it, keep the
+#: program on disk).
+_SERIALIZED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def serialized(f: ca.Function) -> tuple[bytes, str]:
+    """``f``'s digest (the library key's part) and its serialization, computed once per function."""
+    got = _SERIALIZED.get(f)
+    if got is None:
+        blob = f.serialize()
+        got = _SERIALIZED[f] = (hashlib.sha256(f.name().encode() + b"\0" + blob.encode()).digest(), blob)
+    return got
+
+
+def remember_serialized(f: ca.Function, digest: bytes, blob: str) -> None:
+    """Record that ``f`` was deserialized from ``blob`` of ``digest`` (a program loaded from disk:
+    its library key without serializing it again)."""
+    _SERIALIZED[f] = (digest, blob)
 
 
 def _digest(f: ca.Function) -> bytes:
-    d = _DIGESTS.get(f)
-    if d is None:
-        d = _DIGESTS[f] = hashlib.sha256(f.name().encode() + b"\0" + f.serialize().encode()).digest()
-    return d
+    return serialized(f)[0]
 
 
 def library_key(functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()) -> str:
@@ -203,10 +220,10 @@ def _compile(functions: list[ca.Function], compiler: list[str], target: Path, so
             _run([*compiler, *SOURCE_CFLAGS, "-c", str(source), "-o", str(obj)], compiler)
             objects.append(str(obj))
         cmd = [*compiler, *CFLAGS, str(src), *objects]
-        _install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler), target)
+        install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler), target)
 
 
-def _install(build, target: Path) -> None:
+def install(build, target: Path) -> None:
     """``build(path)`` writes a library at ``path``: put it in place as ``target``, private, its
     SHA-256 recorded beside it; both renamed into place, so that no crash leaves half of either."""
     partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
@@ -227,12 +244,12 @@ def _install(build, target: Path) -> None:
 def _cached(lib: Path, build) -> bool:
     """Make sure the cache holds ``lib``, whole and trusted (``build(lib)`` if not, under the
     library's file lock: one process compiles, the others wait for it). Whether this call built it."""
-    if _trusted(lib):
+    if trusted(lib):
         return False
     with open(lib.with_suffix(".lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
-            if _trusted(lib):  # another process compiled it meanwhile
+            if trusted(lib):  # another process compiled it meanwhile
                 return False
             build(lib)  # missing, or not what was compiled: compile it (again)
             return True
@@ -258,7 +275,7 @@ def compiled_source(name: str, sources: tuple[Path, ...], flags: tuple[str, ...]
         h.update(b"\0source\0" + Path(src).read_bytes())
     lib = cache_dir() / f"{name}-{h.hexdigest()[:32]}.so"
     cmd = [*compiler, *SOURCE_CFLAGS, "-shared", *map(str, sources), *flags]
-    _cached(lib, lambda target: _install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler), target))
+    _cached(lib, lambda target: install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler), target))
     return lib
 
 
@@ -288,7 +305,7 @@ def is_cached(functions: list[ca.Function], compiler: list[str], sources: tuple[
     Raises:
         UntrustedCacheError: If the cache or the library is not private.
     """
-    return _trusted(cache_dir() / f"step-{library_key(functions, compiler, sources)}.so")
+    return trusted(cache_dir() / f"step-{library_key(functions, compiler, sources)}.so")
 
 
 class BackgroundCompile(threading.Thread):
@@ -328,7 +345,7 @@ def compile_in_background(
     with _BACKGROUND_LOCK:
         job = _BACKGROUND.get(key)
         if job is None or (not job.is_alive() and job.error is None):  # none yet, or its library gone
-            blobs = [f.serialize() for f in functions]
+            blobs = [serialized(f)[1] for f in functions]
             job = _BACKGROUND[key] = BackgroundCompile(blobs, compiler, key, tuple(sources))
             job.start()
     return job

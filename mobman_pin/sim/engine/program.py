@@ -35,6 +35,7 @@ __all__ = [
     "COMMAND_INPUT",
     "TRACED_PARTS",
     "Layout",
+    "NotStoredError",
     "Program",
     "UntraceableError",
     "build_program",
@@ -61,6 +62,9 @@ class Layout:
         self.slots: dict[str, tuple[int, tuple[int, ...]]] = {}
         self.size = 0
         self._symbols: list = []
+
+    def __getstate__(self) -> dict:  # kept on disk: the slots, not the symbols they were built from
+        return {**self.__dict__, "_symbols": []}
 
     def add(self, name: str, shape: tuple[int, ...]) -> Any:
         shape = tuple(int(s) for s in shape)
@@ -107,6 +111,11 @@ class Layout:
         return out
 
 
+class NotStoredError(MobmanError):
+    """A program loaded from disk lacks a function or limited step a run asks for (the runner
+    traces the structure again)."""
+
+
 class Program:
     """The fast engine's functions for one controller structure, each built the first time it is
     asked for (a run needs ``step``, or ``command`` and ``plant``: the graph of the other is not
@@ -130,17 +139,62 @@ class Program:
     #: The functions a program has, by name.
     FUNCTIONS = ("step", "command", "plant", "plant_own", "ground")
 
-    def __init__(self, builders: dict, params: Layout, outputs: Layout, row: Layout, nq: int, h: int, m: int):
-        self._builders, self._built, self._limited = builders, {}, {}
+    def __init__(
+        self,
+        builders: dict | None,
+        params: Layout,
+        outputs: Layout,
+        row: Layout,
+        nq: int,
+        h: int,
+        m: int,
+        built: tuple[dict, dict, bool] | None = None,
+    ):
+        """``builders``: how to build each function (``None``: a program restored from disk,
+        ``built``: its functions, limited steps, and whether it has a ``ground`` function)."""
+        self._builders = builders
+        self._built: dict[str, ca.Function | None] = {} if built is None else built[0]
+        self._limited: dict[tuple, Any] = {} if built is None else built[1]
         self.params, self.outputs, self.row = params, outputs, row
         self.nq, self.h, self.m = nq, h, m
+        self._has_ground = builders.get("ground") is not None if built is None else built[2]
 
     def function(self, name: str) -> ca.Function | None:
-        """The function ``name`` (:data:`FUNCTIONS`), built now if it was not yet."""
+        """The function ``name`` (:data:`FUNCTIONS`), built now if it was not yet.
+
+        Raises:
+            NotStoredError: If the program was loaded from disk without it (trace it again).
+        """
         if name not in self._built:
+            if self._builders is None:
+                raise NotStoredError(f"the stored program has no {name!r} function")
             build = self._builders.get(name)
             self._built[name] = None if build is None else build()
         return self._built[name]
+
+    def contents(self) -> tuple:
+        """What the program has built: its functions' and limited steps' keys."""
+        return (frozenset(self._built), frozenset(self._limited))
+
+    def snapshot(self, pack: Any) -> dict:
+        """What the program has built, for :meth:`restore` (``pack`` turns a function into
+        something picklable): its layouts, sizes, functions and traced limited steps."""
+        return {
+            "layouts": (self.params, self.outputs, self.row),
+            "sizes": (self.nq, self.h, self.m),
+            "has_ground": self._has_ground,
+            "functions": {name: pack(f) for name, f in self._built.items()},
+            "limited": {key: t._replace(function=pack(t.function)) for key, t in self._limited.items()},
+        }
+
+    @classmethod
+    def restore(cls, state: dict, unpack: Any) -> Program:
+        """The program of a :meth:`snapshot` (``unpack`` its functions back): what it had built,
+        and nothing to build more (:class:`NotStoredError`)."""
+        functions = {name: unpack(f) for name, f in state["functions"].items()}
+        limited = {key: t._replace(function=unpack(t.function)) for key, t in state["limited"].items()}
+        built = (functions, limited, state["has_ground"])
+        return cls(None, *state["layouts"], *state["sizes"], built=built)
 
     def limited(self, limiter: Any, observer: Any = None) -> Any:
         """The traced ``mobman_limited`` of a compilable ``limiter`` and ``observer``
@@ -150,13 +204,15 @@ class Program:
 
         key = (limiter_key(limiter), None if observer is None else observer.bandwidth)
         if key not in self._limited:
+            if self._builders is None:
+                raise NotStoredError("the stored program has no limited step for this limiter")
             self._limited[key] = self._builders["limited"](limiter, observer)
         return self._limited[key]
 
     @property
     def has_ground(self) -> bool:
         """Whether the program has a ``ground`` function (without building it)."""
-        return self._builders.get("ground") is not None
+        return self._has_ground
 
     step = property(lambda self: self.function("step"))
     command = property(lambda self: self.function("command"))

@@ -19,9 +19,17 @@ from ...errors import ConfigError, MobmanWarning, SimulationError
 from ...model.robot import MobileManipulator
 from ...model.symbolic import structure_key
 from ...validation import parse_enum
-from .compiler import CompileError, compile_in_background, compiled_functions, find_compiler, is_cached
+from . import program_cache
+from .compiler import (
+    CompileError,
+    UntrustedCacheError,
+    compile_in_background,
+    compiled_functions,
+    find_compiler,
+    is_cached,
+)
 from .limited import SOURCES, LimitedRoll
-from .program import COMMAND_INPUT, TRACED_PARTS, Program, UntraceableError, build_program
+from .program import COMMAND_INPUT, TRACED_PARTS, NotStoredError, Program, UntraceableError, build_program
 
 __all__ = [
     "CHUNK",
@@ -85,6 +93,8 @@ class Loaded(NamedTuple):
 
 
 _PROGRAMS: dict[Any, Program] = {}
+#: What each program held when it was last kept on disk (by its id; programs live in _PROGRAMS).
+_STORED: dict[int, tuple] = {}
 _LOADED: dict[tuple, tuple[Program, tuple[ca.Function, ...]]] = {}
 _ROLLS: dict[tuple, Any] = {}
 
@@ -148,24 +158,35 @@ def load_program(
     key = program_key(controller, substeps) if memo else None
     key = None if key is None else (*key, outline)
     program = _PROGRAMS.get(key) if key is not None else None
+    if program is None and key is not None:
+        program = _from_disk(key)
     if program is None:
         program = build_program(controller, substeps, outline)
+    if key is not None:
+        _PROGRAMS[key] = program
+    want_limited = limited and compile_limiter and compiler is not None
+    try:
+        names, fns, traced = _needed(program, controller, limited, want_limited, plant_own)
+    except NotStoredError:  # kept on disk without what this run needs: traced again, with what it had
+        kept = program.contents()[0]
+        program = build_program(controller, substeps, outline)
+        for name in kept:
+            program.function(name)
         if key is not None:
             _PROGRAMS[key] = program
-    names = ("command", "plant") if limited else ("step",)
-    if limited and program.has_ground:
-        names += ("ground",)
-    fns = {n: program.function(n) if n in names else None for n in Program.FUNCTIONS}
+        names, fns, traced = _needed(program, controller, limited, want_limited, plant_own)
+    if key is not None:
+        _to_disk(key, program)
     vm = Loaded(program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.VM)
     if compiler is None:
         return vm
     wanted = [fns[n] for n in names]
-    traced, sources = None, ()
-    if limited and compile_limiter:
-        traced, sources = program.limited(controller.limiter, controller.observer), SOURCES
+    sources = ()
+    if traced is not None:
+        sources = SOURCES
         wanted.append(traced.function)
         if plant_own:
-            wanted.append(program.function("plant_own"))
+            wanted.append(fns["plant_own"])
     lkey = (id(program), names, None if traced is None else id(traced), plant_own)
     hit = _LOADED.get(lkey)
     if hit is None or hit[0] is not program:
@@ -191,6 +212,46 @@ def load_program(
         sizes = (program.nq, program.h, _state_size(program))
         roll = LimitedRoll(hit[2], traced, controller.limiter, *sizes, controller.robot.over_actuation)
     return Loaded(program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.COMPILED, roll)
+
+
+def _needed(program: Program, controller: Controller, limited: bool, with_limiter: bool, plant_own: bool):
+    """The names of the functions a run needs, the program's functions (those it needs built),
+    and its traced limited step (or ``None``).
+
+    Raises:
+        NotStoredError: If the program was loaded from disk without one of them.
+    """
+    names = ("command", "plant") if limited else ("step",)
+    if limited and program.has_ground:
+        names += ("ground",)
+    built = (*names, "plant_own") if with_limiter and plant_own else names
+    fns = {n: program.function(n) if n in built else None for n in Program.FUNCTIONS}
+    traced = program.limited(controller.limiter, controller.observer) if with_limiter else None
+    return names, fns, traced
+
+
+def _from_disk(key: tuple) -> Program | None:
+    """The program of ``key`` kept on disk (:mod:`~mobman_pin.sim.engine.program_cache`), or
+    ``None`` (none, or a cache that is not private: the run traces, and says so where it compiles)."""
+    try:
+        program = program_cache.load(key, Program)
+    except UntrustedCacheError:
+        return None
+    if program is not None:
+        _STORED[id(program)] = program.contents()
+    return program
+
+
+def _to_disk(key: tuple, program: Program) -> None:
+    """Keep ``program`` on disk if it has built something since it was last kept."""
+    contents = program.contents()
+    if _STORED.get(id(program)) == contents:
+        return
+    try:
+        program_cache.store(key, program)
+    except (UntrustedCacheError, OSError):  # not kept: the next process traces again
+        return
+    _STORED[id(program)] = contents
 
 
 def _state_size(program: Program) -> int:
