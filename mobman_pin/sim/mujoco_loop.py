@@ -20,6 +20,7 @@ from __future__ import annotations
 import ctypes
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -199,7 +200,7 @@ class MujocoLoopPlant:
         n: The run's steps.
     """
 
-    def __init__(self, plant: MujocoPlant, loaded, dt: float, n: int) -> None:
+    def __init__(self, plant: MujocoPlant, loaded: Any, dt: float, n: int) -> None:
         self._plant, self._loaded, self._dt, self._n = plant, loaded, dt, n
         self._c: CompiledMujocoStep | None = None
 
@@ -213,7 +214,7 @@ class MujocoLoopPlant:
         self._loaded.roll.set_plant_step(c.address, c.context)
         return np.concatenate([q, dz, [0.0], p])
 
-    def advance(self, q: np.ndarray, dz: np.ndarray, out, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def advance(self, q: np.ndarray, dz: np.ndarray, out: Any, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """The state after a deferred step (MuJoCo's, in C)."""
         assert self._c is not None
         x = np.concatenate([q, dz])
