@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import pickle
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +30,11 @@ from .compiler import cache_dir, install, remember_serialized, serialized, trust
 
 __all__ = ["load", "program_file", "source_digest", "store"]
 
-#: The format of the program files (part of their key).
-FORMAT = 1
+#: The format of the program files (part of their key): 2, a zlib-compressed pickle.
+FORMAT = 2
+#: zlib's level: the serialized graphs shrink about 7× (the paper's qp + traction program, 12.6 MB
+#: to 1.8 MB) in 0.1 s; higher levels take 3× longer for 15 % less.
+LEVEL = 1
 
 
 @functools.cache
@@ -66,7 +70,7 @@ def store(key: tuple, program: Any) -> None:
     """Keep ``program`` (what it has built) on disk for the structure ``key``; written whole or
     not at all."""
     state = program.snapshot(_pack)
-    data = pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+    data = zlib.compress(pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL), LEVEL)
     target = program_file(key)
     install(lambda out: Path(out).write_bytes(data), target)
 
@@ -81,7 +85,7 @@ def load(key: tuple, program_type: type) -> Any | None:
     if not trusted(path):
         return None
     try:
-        state = pickle.loads(path.read_bytes())
+        state = pickle.loads(zlib.decompress(path.read_bytes()))
         return program_type.restore(state, _unpack)
     except Exception:  # a file of another layout: traced again (and rewritten)
         return None
