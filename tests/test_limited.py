@@ -128,7 +128,9 @@ def test_a_plant_that_is_not_the_model_in_the_compiled_loop(monkeypatch):
 
 
 @pytest.mark.parametrize(
-    "fields", [{"plant_payload": 2.0}, {"disturbance_observer": 20.0}], ids=["payload", "observer"]
+    "fields",
+    [{"plant_payload": 2.0}, pytest.param({"disturbance_observer": 20.0}, marks=pytest.mark.slow)],
+    ids=["payload", "observer"],
 )
 def test_no_limiter_in_the_compiled_loop(fields, monkeypatch):
     """Without a limiter, a plant that is not the model or an observer still needs a loop with

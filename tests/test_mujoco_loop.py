@@ -143,6 +143,7 @@ def test_a_mujoco_run_without_a_limiter_in_the_compiled_loop(monkeypatch):
     assert np.abs(ref.diagnostics["slip"]).max() > 0.1  # the wheels slip: a real contact run
 
 
+@pytest.mark.slow  # (the deferral itself is tested on the ideal plant in the default run)
 def test_a_deferred_step_on_mujoco_goes_through_the_same_c_step(monkeypatch):
     """Every 300th step deferred to the Python limiter: its MuJoCo step is the loop's C step, and
     the run is still the reference's."""

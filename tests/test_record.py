@@ -51,23 +51,26 @@ def test_a_step_record_holds_what_signals_of_gives():
 
 
 def _paths():
-    paths = [
-        ("rolled", mp.paper_scenario("inertia", duration=0.5)),
-        ("limited", mp.paper_scenario("inertia", limits="qp", tau_limits=8.0, duration=0.5)),
-        ("none in the loop", mp.paper_scenario("inertia", disturbance_observer=20.0, duration=0.5)),
-    ]
+    """Each recording path, by name (all but the limited loop's in the slow group: each has its
+    own equality tests in the default run)."""
+    cases = {
+        "rolled": mp.paper_scenario("inertia", duration=0.5),
+        "limited": mp.paper_scenario("inertia", limits="qp", tau_limits=8.0, duration=0.5),
+        "none in the loop": mp.paper_scenario("inertia", disturbance_observer=20.0, duration=0.5),
+    }
     try:
         import mujoco  # noqa: F401
 
-        sc = mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, plant="mujoco", duration=0.5)
-        paths.append(("mujoco", sc))
+        on_mujoco = {"plant": "mujoco", "traction_limit": 0.5}
+        cases["mujoco"] = mp.paper_scenario("inertia", limits="qp", duration=0.5, **on_mujoco)
     except ImportError:  # pragma: no cover - the extra is part of [test]
         pass
-    return paths
+    slow = pytest.mark.slow
+    return [pytest.param(k, v, id=k, marks=() if k == "limited" else slow) for k, v in cases.items()]
 
 
 @pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
-@pytest.mark.parametrize("path, scenario", _paths(), ids=[p for p, _ in _paths()])
+@pytest.mark.parametrize("path, scenario", _paths())
 def test_every_path_records_every_signal_as_the_reference(path, scenario):
     got = mp.simulate(scenario, engine="compiled")
     ref = mp.simulate(scenario, engine="reference")
