@@ -89,15 +89,16 @@ class CompiledMujocoStep:
         plant: The plant, reset (its state is the run's first).
         dt: The control period [s].
         n: The states to record (the run's steps).
+        library: The compiled C step (:func:`mujoco_library`; found or compiled if not given).
 
     Attributes:
         address: The C step's address (``int (*)(void *ctx, const double *T, double *x)``).
         context: Its context's address (the plant, its layout, its record).
     """
 
-    def __init__(self, plant: MujocoPlant, dt: float, n: int) -> None:
+    def __init__(self, plant: MujocoPlant, dt: float, n: int, library: Path | None = None) -> None:
         self.plant, self.dt = plant, dt
-        self._lib = ctypes.CDLL(str(mujoco_library()))
+        self._lib = ctypes.CDLL(str(mujoco_library() if library is None else library))
         m, robot, at = plant.model, plant.robot, plant.layout
         layout = plant.diagnostics_layout()
         self._layout = layout
@@ -198,17 +199,21 @@ class MujocoLoopPlant:
         loaded: The loaded program, with its limited loop (``loaded.roll``).
         dt: The control period [s].
         n: The run's steps.
+        library: The compiled C step (:func:`mujoco_library`; found or compiled if not given).
     """
 
-    def __init__(self, plant: MujocoPlant, loaded: Any, dt: float, n: int) -> None:
+    def __init__(
+        self, plant: MujocoPlant, loaded: Any, dt: float, n: int, library: Path | None = None
+    ) -> None:
         self._plant, self._loaded, self._dt, self._n = plant, loaded, dt, n
+        self._library = library
         self._c: CompiledMujocoStep | None = None
 
     def start(self, q: np.ndarray, dz: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The loop's first ``x = [q, ż, 0, p]`` (the controller's first step sees the scenario's
         state, as on the Python path); the plant reset to it, its first diagnostics recorded."""
         self._plant.reset(q, dz)
-        c = self._c = CompiledMujocoStep(self._plant, self._dt, self._n)
+        c = self._c = CompiledMujocoStep(self._plant, self._dt, self._n, self._library)
         nq, h = len(q), len(dz)
         c.start(nq + h)
         self._loaded.roll.set_plant_step(c.address, c.context)

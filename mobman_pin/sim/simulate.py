@@ -325,13 +325,14 @@ def _mujoco_loop_plant(scenario, plant_model, loaded, engine: Engine):
     from .mujoco_loop import MujocoLoopPlant, mujoco_library
 
     try:
-        mujoco_library()
+        library = mujoco_library()
     except CompileError as exc:
         if engine is not Engine.FAST:
             raise
         warnings.warn(f"{exc}; MuJoCo runs in its Python loop", EngineFallbackWarning, stacklevel=3)
         return None
-    return MujocoLoopPlant(make_plant(scenario, plant_model), loaded, scenario.dt, scenario.n_steps + 1)
+    plant = make_plant(scenario, plant_model)
+    return MujocoLoopPlant(plant, loaded, scenario.dt, scenario.n_steps + 1, library)
 
 
 def _limited_rolled(
