@@ -84,6 +84,7 @@ nav:
       - mobman_pin.sim.perturbations: api/sim_perturbations.md
       - mobman_pin.sim.engine.program: api/sim_engine_program.md
       - mobman_pin.sim.engine.program_cache: api/sim_engine_program_cache.md
+      - mobman_pin.sim.engine.first_run: api/sim_engine_first_run.md
       - mobman_pin.sim.engine.compiler: api/sim_engine_compiler.md
       - mobman_pin.sim.engine.runner: api/sim_engine_runner.md
       - mobman_pin.sim.engine.limited: api/sim_engine_limited.md

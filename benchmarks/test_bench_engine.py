@@ -160,6 +160,8 @@ def test_paper_run_20s(benchmark, engine):
     """The 20 s paper run (20 000 steps), recorded, as ``simulate`` returns it."""
     sc = mp.paper_scenario("inertia")
     mp.simulate(sc, engine=engine)  # compiled once (cached), outside the rounds
+    for job in pending_compiles():
+        job.join()
     rounds = 1 if engine == "reference" else 5
     result = benchmark.pedantic(
         mp.simulate, args=(sc,), kwargs={"engine": engine}, rounds=rounds, iterations=1

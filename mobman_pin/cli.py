@@ -431,8 +431,7 @@ def _finish_compiles(args) -> None:
     jobs = pending_compiles()
     if jobs and not getattr(args, "quiet", False):
         print(
-            f"mobman-pin {args.command}: done; compiling {len(jobs)} step(s) for the next run (this run "
-            "used CasADi's VM)",
+            f"mobman-pin {args.command}: done; compiling {len(jobs)} step(s) for the next run",
             file=sys.stderr,
             flush=True,
         )

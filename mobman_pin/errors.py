@@ -46,6 +46,14 @@ class SimulationError(MobmanError, RuntimeError):
     result = None
 
     @classmethod
+    def controller_failed(cls, t: float, exc: BaseException) -> SimulationError:
+        """The controller refused the state at ``t`` [s]: ``exc`` is its check's error."""
+        hint = " (the state diverged?)" if type(exc).__name__ == "LinAlgError" else ""
+        err = cls(f"the controller failed at t = {t:.4f} s: {exc}{hint}")
+        err.__cause__ = exc
+        return err
+
+    @classmethod
     def non_finite_torque(cls, t: float) -> SimulationError:
         """The controller's torque at ``t`` [s] is not finite."""
         return cls(f"the controller's torque became non-finite at t = {t:.4f} s")

@@ -5,6 +5,11 @@ run does, and the reference is the oracle. The fast engine is held equal to it b
 tests/test_engine.py (every combination, explicitly ``engine=``), which also runs the behaviour
 that differs between engines (divergence, fallback, limits, sweeps, the CLI). Compiled steps go to
 a cache folder of the session, so a run of the suite never reads a stale one.
+
+A new structure's first run on ``fast`` is the reference engine's while a child traces it
+(mobman_pin.sim.engine.first_run); tests that hold the fast engine to the reference need it to
+run the traced step, so the child is off (``can_fork`` false: the run traces in the foreground,
+as in a multi-threaded process) except in tests marked ``first_run``.
 """
 
 from __future__ import annotations
@@ -18,6 +23,13 @@ os.environ.setdefault("MOBMAN_PIN_ENGINE", "reference")
 os.environ.setdefault("MOBMAN_PIN_CACHE", tempfile.mkdtemp(prefix="mobman-pin-test-cache-"))
 
 import mobman_pin
+from mobman_pin.sim.engine import first_run
+
+
+@pytest.fixture(autouse=True)
+def _first_run_in_the_foreground(request, monkeypatch):
+    if request.node.get_closest_marker("first_run") is None:
+        monkeypatch.setattr(first_run, "can_fork", lambda: False)
 
 
 @pytest.fixture(scope="session")

@@ -7,15 +7,19 @@ a finite number: the runner's non-finite check then stops the run, never a silen
 from __future__ import annotations
 
 import math
+import re
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from mobman_pin import InputError
+import mobman_pin as mp
+from mobman_pin import InputError, SimulationError
 from mobman_pin.control.backstepping import wrap_angle
 from mobman_pin.control.fuzzy import FuzzyController, FuzzyScaling
 from mobman_pin.control.redundancy import damped_inverse
+from mobman_pin.ops import ops_of
+from mobman_pin.sim.engine import find_compiler
 
 ANGLES = [k * math.pi for k in range(-5, 6)] + [
     math.nextafter(k * math.pi, s) for k in (-3, -1, 1, 3) for s in (-math.inf, math.inf)
@@ -79,3 +83,59 @@ def test_a_non_finite_fuzzy_input_stops_both_paths(bad):
     e, de = ca.SX.sym("e"), ca.SX.sym("de")
     got = float(ca.Function("fz", [e, de], [fz(e, de)])(bad, 0.0))
     assert math.isnan(got)
+
+
+class _TargetGone:
+    """The scenario's reference, its hand target at infinity from t = 0.1 s: the fuzzy controller's
+    input is not finite there, which its numeric path refuses (a check the traced step cannot raise)."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+
+    def task_at(self, t):
+        x, dx, ddx = self.inner.task_at(t)
+        o = ops_of(t, x)
+        return x + o.select(t > 0.1, math.inf, 0.0), dx, ddx
+
+    def task(self, t):
+        return self.inner.task(t)
+
+    def platform(self, t):
+        return self.inner.platform(t)
+
+    def platform_path(self, t):
+        return self.inner.platform_path(t)
+
+
+_CC = pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
+
+
+@pytest.mark.parametrize(
+    "engine, limits",
+    [
+        ("vm", "none"),  # the rolled step
+        ("vm", "qp"),  # the compiled command, the Python limiter
+        pytest.param("compiled", "none", marks=[_CC, pytest.mark.slow]),
+        pytest.param("compiled", "qp", marks=[_CC, pytest.mark.slow]),  # the compiled limited loop
+    ],
+)
+def test_a_check_the_numeric_path_raises_stops_every_path_with_its_error(engine, limits):
+    """The traced step gives a non-finite torque where the numeric path's check refuses the
+    state; the runner runs that step's check and raises its error: the reference's (the same
+    words, its numbers to rounding), at the same time, with the same partial run."""
+    sc = mp.paper_scenario("inertia", duration=0.3, limits=limits)
+
+    def run(on):
+        ctrl = mp.build_controller(sc, reference=_TargetGone(sc.trajectory))
+        with pytest.raises(SimulationError) as stopped:
+            mp.simulate(sc, controller=ctrl, engine=on)
+        return stopped.value
+
+    want, got = run("reference"), run(engine)
+    number = r"-?\d+\.\d+(?:e-?\d+)?"
+    assert re.sub(number, "#", str(want)) == re.sub(number, "#", str(got))  # the same words
+    said = [float(x) for x in re.findall(number, str(got))]  # the same numbers (de: to rounding)
+    np.testing.assert_allclose(said, [float(x) for x in re.findall(number, str(want))], rtol=1e-12)
+    assert "t = 0.1010 s" in str(got) and "fuzzy controller inputs must be finite" in str(got)
+    assert isinstance(got.__cause__, InputError)
+    np.testing.assert_allclose(got.result.q, want.result.q, atol=1e-9)

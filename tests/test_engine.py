@@ -429,23 +429,6 @@ def test_a_failing_compiler_makes_fast_fall_back_to_the_vm(tmp_path, monkeypatch
 
 
 @pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
-def test_a_new_structure_runs_on_the_vm_while_its_library_compiles(tmp_path, monkeypatch):
-    """No slow first run: ``fast`` does not wait for the compiler; the next run loads the library
-    (equal to the VM bit for bit), and the compile left no temporary file."""
-    monkeypatch.setenv("MOBMAN_PIN_CACHE", str(tmp_path))
-    sc = mp.paper_scenario("identity", duration=0.3, fuzzy_resolution=37)  # a structure of its own
-    first = mp.simulate(sc, engine="fast")
-    assert first.engine == "vm" and len(pending_compiles()) == 1
-    for job in pending_compiles():
-        job.join()
-    second = mp.simulate(sc, engine="fast")
-    assert second.engine == "compiled"
-    assert np.array_equal(first.q, second.q)
-    folder = tmp_path / "engine"
-    assert len(list(folder.glob("step-*.so"))) == 1 and not list(folder.glob(".*tmp"))
-
-
-@pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
 def test_the_cli_finishes_the_next_runs_library_before_it_exits(tmp_path, monkeypatch):
     monkeypatch.setenv("MOBMAN_PIN_CACHE", str(tmp_path / "cache"))
     code, _ = run_main(

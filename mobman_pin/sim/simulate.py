@@ -11,7 +11,7 @@ import warnings
 import numpy as np
 
 from ..control.controller import Controller
-from ..errors import ConfigError, SimulationError
+from ..errors import ConfigError, InputError, SimulationError
 from ..model.robot import MobileManipulator
 from ..progress import Progress
 from ..validation import parse_enum, require_methods
@@ -29,8 +29,10 @@ from .engine import (
     parameter_vector,
     roll,
 )
+from .engine.compiler import failed_compiles, pending_compiles
+from .engine.first_run import POLL_EVERY, RestartRun, aside
 from .engine.limited import not_compiled_because, observer_state, observer_vector, roll_limited
-from .engine.runner import fallback_warning, floor_wrenches
+from .engine.runner import fallback_warning, floor_wrenches, load_seconds, new_structure
 from .perturbations import PerturbedPlant
 from .plant import IdealPlant, Plant
 from .record import StepRecord
@@ -106,7 +108,10 @@ def simulate(
             without a compiler), ``"compiled"``, ``"vm"``, or ``"reference"`` (Pinocchio and
             NumPy, the oracle). A part the fast engine cannot trace makes ``"fast"`` fall back to
             the reference with an :class:`~mobman_pin.sim.engine.EngineFallbackWarning` naming it
-            (``"compiled"`` and ``"vm"`` raise instead). On the ideal plant (or MuJoCo's:
+            (``"compiled"`` and ``"vm"`` raise instead). A structure ``"fast"`` has never traced
+            runs its first run on the reference while a child process traces and compiles it,
+            and starts over on the VM or the compiled step where that would end sooner
+            (:mod:`~mobman_pin.sim.engine.first_run`). On the ideal plant (or MuJoCo's:
             :mod:`~mobman_pin.sim.mujoco_loop`), compiled, the ``qp`` mechanism with its
             joint ranges, velocities, self-collision and traction, ``scale`` or no limiter,
             and the disturbance observer run inside one compiled loop
@@ -125,6 +130,15 @@ def simulate(
             f"simulate() takes a Scenario (see mobman_pin.paper_scenario), got {type(scenario).__name__}"
         )
     engine = default_engine() if engine is None else parse_enum(Engine, engine, "engine")
+    try:
+        return _simulate(scenario, robot, plant, controller, progress, engine)
+    except RestartRun:  # a new structure's first run, on a faster engine (first_run)
+        return _simulate(scenario, robot, plant, controller, progress, engine)
+
+
+def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine) -> SimulationResult:
+    """:func:`simulate`, its engine parsed."""
+    given = (robot, controller)  # as the caller gave them (a new structure's child runs them so)
     if controller is not None:
         if not isinstance(controller, Controller):
             raise ConfigError(
@@ -160,7 +174,12 @@ def simulate(
         and not_compiled_because(controller.limiter, robot, controller.observer) is None
     )
     loaded = None
-    if engine is not Engine.REFERENCE:
+    watcher = None  # a new structure's child (first_run): this run on the reference meanwhile
+    if engine is Engine.FAST and plant is None:
+        key = new_structure(controller, scenario.plant.substeps)
+        if key is not None:
+            watcher = aside(key, lambda: _trace_job(scenario, *given, key))
+    if engine is not Engine.REFERENCE and watcher is None:
         try:
             loaded = load_program(
                 controller,
@@ -209,6 +228,7 @@ def simulate(
     dt = scenario.dt
     t_arr = dt * np.arange(n)
     rec: StepRecord | None = None
+    bad_torque = _bad_torque(getattr(controller, "numeric", None))
     bar = Progress(n, scenario.label, "step", enabled=progress)
     start = time.perf_counter()
     # Divergence is detected below and reported with its time; numpy's overflow warnings on
@@ -221,13 +241,11 @@ def simulate(
                 t = float(t_arr[i])
                 try:
                     out = controller.step(t, q, dz)
-                except np.linalg.LinAlgError as exc:
-                    raise SimulationError(
-                        f"the controller failed at t = {t:.4f} s: {exc} (the state diverged?)"
-                    ) from exc
+                except _REFUSED as exc:
+                    raise SimulationError.controller_failed(t, exc) from exc
                 tau = out.tau
                 if not math.isfinite(float(tau.sum())):
-                    raise SimulationError.non_finite_torque(t)
+                    raise bad_torque(t, q, dz)
                 if rec is None:
                     rec = StepRecord(n, _sizes(robot, len(out.ee)))
                     rec.engine = Engine.REFERENCE.value if loaded is None else loaded.backend.value
@@ -251,6 +269,8 @@ def simulate(
                     raise SimulationError.non_finite_state(t + dt, i + 1, n - 1)
                 if i % 500 == 499:
                     bar.update(500)
+                if watcher is not None and i % POLL_EVERY == POLL_EVERY - 1:
+                    watcher.check(i + 1, n, time.perf_counter() - start)
             bar.update(n - bar.n)
     except SimulationError as err:
         _attach_partial(err, scenario, robot, controller.reference, rec, lim, start)
@@ -259,11 +279,83 @@ def simulate(
         bar.close()
     wall = time.perf_counter() - start
     assert rec is not None
+    if watcher is not None:
+        watcher.poll()
+        watcher.warn_untraceable()
     if true_state is not None:
         _true_task(rec, robot, controller, t_arr)
     if loaded is not None and loaded.ground is not None and "ground_forces" not in rec.diagnostics:
         rec.floor_wrench = floor_wrenches(loaded, rec.q, rec.dz, rec.tau, p_plant)  # the plant's floor
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
+
+
+#: Steps of the short runs a new structure's child measures each backend on.
+TRIAL_STEPS = 200
+
+
+def _trace_job(scenario: Scenario, robot, controller, key: tuple):
+    """The work of a new structure's child (:class:`~mobman_pin.sim.engine.first_run.BackgroundTrace`):
+    trace the structure on a short run of ``scenario`` (which keeps its program on disk and
+    compiles its library), and report each backend's estimate of the whole run."""
+    n = scenario.n_steps + 1
+    k = min(scenario.n_steps, TRIAL_STEPS)
+    short = scenario.replace(duration=k * scenario.dt)
+
+    def trial() -> tuple[str, float]:  # the whole run's estimate [s]: setup + the steps scaled
+        start = time.perf_counter()
+        try:
+            r = _simulate(short, robot, None, controller, False, Engine.FAST)
+        except SimulationError:
+            return "reference", math.inf
+        setup = time.perf_counter() - start - r.wall_time
+        return r.engine, setup + r.wall_time * n / (k + 1)
+
+    def job(send) -> None:
+        with warnings.catch_warnings(record=True) as said:
+            warnings.simplefilter("always")
+            backend, _ = trial()  # traced here, kept on disk, its compile started
+        if backend == Engine.REFERENCE.value:  # a part it cannot trace, or a run that failed
+            fell = [w for w in said if issubclass(w.category, EngineFallbackWarning)]
+            if fell:
+                send(kind="untraceable", text=str(fell[0].message))
+        else:
+            load = load_seconds(key)
+            backend, cost = trial()
+            send(kind="ready", backend=backend, cost=load + cost)
+        for running in pending_compiles():
+            running.join()
+        for failed in failed_compiles():
+            send(kind="failed", text=str(failed.error))
+            return
+        if backend != Engine.REFERENCE.value:
+            backend, cost = trial()
+            send(kind="ready", backend=backend, cost=load + cost)
+
+    return job
+
+
+#: What a controller's step raises where its own check refuses the state (a task Jacobian without
+#: rank, a non-finite fuzzy input, a singular matrix): the run stops with a SimulationError.
+_REFUSED = (InputError, np.linalg.LinAlgError)
+
+
+def _bad_torque(numeric: Controller | None):
+    """``(t, q, ż) → SimulationError`` for a step whose torque is not finite. The traced step
+    cannot raise: where the numeric controller's own check refuses a state, it gives a
+    non-finite torque. So that step is run again on ``numeric`` (the traced step's numeric
+    controller; ``None``: the step that failed was the numeric one's), and its check's error is
+    the run's — the reference engine's, word for word; else the non-finite torque's."""
+
+    def error(t: float, q: np.ndarray, dz: np.ndarray) -> SimulationError:
+        if numeric is not None:
+            try:
+                with np.errstate(all="ignore"):
+                    numeric.step(t, np.array(q, dtype=float), np.array(dz, dtype=float))
+            except _REFUSED as exc:
+                return SimulationError.controller_failed(t, exc)
+        return SimulationError.non_finite_torque(t)
+
+    return error
 
 
 def _true_task(rec: StepRecord, robot: MobileManipulator, controller, t_arr: np.ndarray) -> None:
@@ -284,7 +376,8 @@ def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> Sim
     if "floor_wrench" in loaded.program.row.slots:
         rec.floor_wrench = np.empty((n, 6))
     with _recording(scenario, robot, controller.reference, rec, lim, progress) as run:
-        roll(loaded, np.concatenate([q, dz, [0.0], p]), n, scenario.dt, rec, run.bar.update)
+        x0 = np.concatenate([q, dz, [0.0], p])
+        roll(loaded, x0, n, scenario.dt, rec, run.bar.update, _bad_torque(controller))
     return _result(scenario, robot, controller.reference, rec, t_arr, lim, run.wall)
 
 
@@ -351,12 +444,15 @@ def _limited_rolled(
     nq, h = robot.nq, robot.h
     observer = controller.observer
     obs0 = np.zeros(0) if observer is None else observer_vector(controller.observer_state, h, dt)
+    bad_torque = _bad_torque(controller)
 
     def python_step(i: int, x: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         qi, dzi = x[:nq], x[nq : nq + h]
         if observer is not None:
             controller.observer_state = observer_state(obs, h)
         out = fast.step(float(t_arr[i]), qi, dzi)
+        if not math.isfinite(float(out.tau.sum())):
+            raise bad_torque(float(t_arr[i]), qi, dzi)
         rec.record(i, qi, dzi, out)
         if callable(limits_said):
             rec.record_diagnostics(limits_said())
@@ -370,13 +466,19 @@ def _limited_rolled(
             raise SimulationError.non_finite_state(t_arr[i] + dt, i + 1, n - 1)
         return np.concatenate([qn, dzn, [i + 1.0], x[nq + h + 1 :]]), obs
 
+    def loop_bad_torque(t: float, qi: np.ndarray, dzi: np.ndarray, obs: np.ndarray) -> SimulationError:
+        if observer is not None:  # the loop's observer state at that step
+            controller.observer_state = observer_state(obs, h)
+        return bad_torque(t, qi, dzi)
+
     with _recording(scenario, robot, controller.reference, rec, lim, progress) as run:
         try:
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 x0 = loop_plant.start(q, dz, p)
                 obs = roll_limited(
-                    loaded, x0, obs0, n, dt, rec, run.bar.update, python_step, loop_plant.error
-                )
+                    loaded, x0, obs0, n, dt, rec, run.bar.update, python_step, loop_plant.error,
+                    loop_bad_torque,
+                )  # fmt: skip
         finally:  # (a failed run's partial result has them too)
             rec.diagnostics.update(loop_plant.diagnostics)
     if observer is not None:

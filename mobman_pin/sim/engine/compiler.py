@@ -46,6 +46,7 @@ import tempfile
 import threading
 import weakref
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 
@@ -64,6 +65,7 @@ __all__ = [
     "is_cached",
     "library_key",
     "pending_compiles",
+    "register_background",
 ]
 
 #: Flags of the compilation (``-O1``: on these straight-line graphs ``-O2``/``-O3`` take several
@@ -351,8 +353,17 @@ def compile_in_background(
     return job
 
 
+def register_background(key: str, job: Any) -> None:
+    """Count ``job`` (``is_alive``, ``join``, ``error``, ``reported``: a child tracing and compiling
+    a structure, :mod:`~mobman_pin.sim.engine.first_run`) among this process's background
+    compilations, waited for and reported as they are."""
+    with _BACKGROUND_LOCK:
+        _BACKGROUND[key] = job
+
+
 def pending_compiles() -> list[BackgroundCompile]:
-    """The background compilations still running in this process."""
+    """The background compilations still running in this process (and the children compiling
+    for it)."""
     with _BACKGROUND_LOCK:
         return [job for job in _BACKGROUND.values() if job.is_alive()]
 

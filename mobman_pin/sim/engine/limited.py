@@ -99,7 +99,7 @@ class RollStatus(int, Enum):
 
     DONE = 0  #: every step asked for
     DEFER = 1  #: the next step is the Python limiter's
-    BAD_TORQUE = 2  #: the next step's torque is not finite
+    BAD_TORQUE = 2  #: the next step's torque (or the law's, before the limiter) is not finite
     BAD_STATE = 3  #: the state after the last recorded step is not finite
     PLANT_FAILED = 4  #: the plant in place of the ideal one failed after the last recorded step
 
@@ -368,6 +368,7 @@ def roll_limited(
     tick: Any,
     python_step: Any,
     plant_error: Any = None,
+    bad_torque: Any = None,
 ) -> np.ndarray:
     """Run ``n`` control steps of the compiled limited loop (``loaded.roll``, a
     :class:`~mobman_pin.sim.engine.runner.Loaded`) from ``x0 = [q, ż, 0, p]`` and the observer's
@@ -380,7 +381,8 @@ def roll_limited(
     Raises:
         SimulationError: If the torque or the state becomes non-finite (with its time), or
             ``plant_error()`` if the loop's plant (:meth:`LimitedRoll.set_plant_step`) failed;
-            the rows before it are recorded.
+            the rows before it are recorded. A non-finite torque's is
+            ``bad_torque(t, q, ż, obs)`` if given.
     """
     from .runner import CHUNK  # (the runner imports this module)
 
@@ -419,7 +421,10 @@ def roll_limited(
             record.n = i = i + 1
             tick(1)
         elif status is RollStatus.BAD_TORQUE:
-            raise SimulationError.non_finite_torque(i * dt)
+            if bad_torque is None:
+                raise SimulationError.non_finite_torque(i * dt)
+            nq = r.nqh - r.h
+            raise bad_torque(i * dt, x[:nq], x[nq : r.nqh], obs)
         elif status is RollStatus.BAD_STATE:
             raise SimulationError.non_finite_state(i * dt, i, n - 1)
         elif status is RollStatus.PLANT_FAILED:

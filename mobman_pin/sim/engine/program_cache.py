@@ -28,7 +28,7 @@ import casadi as ca
 
 from .compiler import cache_dir, install, remember_serialized, serialized, trusted
 
-__all__ = ["load", "program_file", "source_digest", "store"]
+__all__ = ["is_kept", "load", "program_file", "source_digest", "store"]
 
 #: The format of the program files (part of their key): 2, a zlib-compressed pickle.
 FORMAT = 2
@@ -73,6 +73,15 @@ def store(key: tuple, program: Any) -> None:
     data = zlib.compress(pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL), LEVEL)
     target = program_file(key)
     install(lambda out: Path(out).write_bytes(data), target)
+
+
+def is_kept(key: tuple) -> bool:
+    """Whether a program of the structure ``key`` is on disk, whole and trusted.
+
+    Raises:
+        UntrustedCacheError: If the cache or the file is not private.
+    """
+    return trusted(program_file(key))
 
 
 def load(key: tuple, program_type: type) -> Any | None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 import warnings
 from enum import Enum
 from typing import Any, NamedTuple
@@ -19,7 +20,7 @@ from ...errors import ConfigError, MobmanWarning, SimulationError
 from ...model.robot import MobileManipulator
 from ...model.symbolic import structure_key
 from ...validation import parse_enum
-from . import program_cache
+from . import first_run, program_cache
 from .compiler import (
     CompileError,
     UntrustedCacheError,
@@ -43,6 +44,8 @@ __all__ = [
     "fallback_warning",
     "floor_wrenches",
     "load_program",
+    "load_seconds",
+    "new_structure",
     "program_key",
     "roll",
 ]
@@ -54,7 +57,9 @@ CHUNK = 1000
 class Engine(str, Enum):
     """How :func:`mobman_pin.simulate` runs the closed loop."""
 
-    FAST = "fast"  #: compiled C if a C compiler is found, else the CasADi VM (the default)
+    #: compiled C if a C compiler is found, else the CasADi VM (the default); a new structure's
+    #: first run on the reference while a child traces and compiles it (first_run)
+    FAST = "fast"
     COMPILED = "compiled"  #: generated C, compiled once per robot and controller structure, cached
     VM = "vm"  #: the same symbolic step on CasADi's virtual machine (no compiler needed)
     REFERENCE = "reference"  #: Pinocchio and NumPy, part by part: the oracle
@@ -192,6 +197,8 @@ def load_program(
     if hit is None or hit[0] is not program:
         try:
             if engine is Engine.FAST and not is_cached(wanted, compiler, sources):
+                if first_run.tracing(key) is not None:  # the child tracing it compiles it
+                    return vm
                 job = compile_in_background(wanted, compiler, sources)  # for the next run: this one on the VM
                 if job.error is None:
                     return vm
@@ -212,6 +219,33 @@ def load_program(
         sizes = (program.nq, program.h, _state_size(program))
         roll = LimitedRoll(hit[2], traced, controller.limiter, *sizes, controller.robot.over_actuation)
     return Loaded(program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.COMPILED, roll)
+
+
+def new_structure(controller: Controller, substeps: int) -> tuple | None:
+    """The memo key of ``controller``'s program on ``engine="fast"`` if its structure was never
+    traced: not in this process, not kept on disk (:mod:`~mobman_pin.sim.engine.first_run`);
+    ``None`` otherwise, for a part that declares no structure, or for a cache that is not
+    private (the run then traces in the foreground, and says why where it compiles)."""
+    key = program_key(controller, substeps)
+    if key is None:
+        return None
+    key = (*key, find_compiler() is not None)
+    if key in _PROGRAMS:
+        return None
+    try:
+        return None if program_cache.is_kept(key) else key
+    except UntrustedCacheError:
+        return None
+
+
+def load_seconds(key: tuple) -> float:
+    """The wall time of loading the kept program of ``key`` from disk [s] (``inf``: none)."""
+    start = time.perf_counter()
+    try:
+        program = program_cache.load(key, Program)
+    except UntrustedCacheError:
+        program = None
+    return math.inf if program is None else time.perf_counter() - start
 
 
 def _needed(program: Program, controller: Controller, limited: bool, with_limiter: bool, plant_own: bool):
@@ -275,14 +309,16 @@ def _first_bad(tau: np.ndarray, states: np.ndarray) -> tuple[int, str] | None:
     return (int(jt), "tau") if jt <= jx else (int(jx), "state")
 
 
-def roll(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: Any) -> None:
+def roll(
+    loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: Any, bad_torque: Any = None
+) -> None:
     """Run ``n`` control steps of ``loaded.step`` from ``x0 = [q, ż, 0, p]`` in calls of
     :data:`CHUNK` steps, filling ``record`` (the simulator's recorder; ``record.n`` counts the rows
     filled) and calling ``tick(steps)``.
 
     Raises:
         SimulationError: If the torque or the state becomes non-finite (with its time); the rows
-            before it are recorded.
+            before it are recorded. A non-finite torque's is ``bad_torque(t, q, ż)`` if given.
     """
     prog = loaded.program
     nq, h = prog.nq, prog.h
@@ -315,7 +351,9 @@ def roll(loaded: Loaded, x0: np.ndarray, n: int, dt: float, record: Any, tick: A
             j, what = bad
             t = (i + j) * dt
             if what == "tau":
-                raise SimulationError.non_finite_torque(t)
+                if bad_torque is None:
+                    raise SimulationError.non_finite_torque(t)
+                raise bad_torque(t, before[:nq, j], before[nq:, j])
             raise SimulationError.non_finite_state(t + dt, i + j + 1, n - 1)
         x = X[:, c - 1].copy()
         i += c

@@ -452,7 +452,7 @@ static void work_free(Work *W)
 /* Run up to `steps` control steps from x (nx: [q, ż, k, p]; updated to the state reached), each
  * recorded as one row of `record` (steps × n_row, row-major); `plant_last`: step the plant after
  * the last one. Returns the steps recorded; *status says why it stopped (DONE, DEFER: the next
- * step is Python's, BAD_TORQUE: the next step's torque is not finite, BAD_STATE: the state after
+ * step is Python's, BAD_TORQUE: the next step's torque (or the law's) is not finite, BAD_STATE: the state after
  * the last recorded step is not finite, PLANT_FAILED: the plant_step after the last recorded
  * step failed); *clipped counts the steps whose stack was dropped. */
 int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int plant_last, double *record,
@@ -500,8 +500,8 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
             *status = DEFER;
             break;
         }
-        int finite = 1;
-        for (int j = 0; j < n; j++) finite &= isfinite(T[j]) != 0;
+        int finite = 1; /* the law's torque too: a limiter's clamp may hide a NaN command */
+        for (int j = 0; j < n; j++) finite &= isfinite(T[j]) && isfinite(d[s->o_Tlaw + j]);
         if (!finite) {
             *status = BAD_TORQUE;
             break;
