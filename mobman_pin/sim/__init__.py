@@ -5,11 +5,11 @@ closed loop and its recorded result."""
 from .assembly import PARTS, build_controller, initial_state, scenario_robot, torque_limits
 from .configs import ControlConfig, FuzzyConfig, LimitsConfig, PlantConfig, PlantKind, RobotConfig
 from .engine import ENGINES, Engine, EngineFallbackWarning
-from .plant import IdealPlant, Plant, rk4_step
+from .plant import IdealPlant, Plant, make_plant, rk4_step
 from .presets import paper_scenario, tiago_pro_scenario, tiago_scenario
 from .result import SimulationResult
 from .scenario import FLAT_FIELDS, Scenario, field_names
-from .simulate import make_plant, simulate
+from .simulate import simulate
 
 __all__ = [
     "ENGINES",

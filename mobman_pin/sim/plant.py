@@ -15,14 +15,18 @@ predicts.
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from ..model.robot import MobileManipulator
 from ..validation import integer
+from .configs import PlantKind
 
-__all__ = ["IdealPlant", "Plant", "rk4_step"]
+if TYPE_CHECKING:
+    from .scenario import Scenario
+
+__all__ = ["IdealPlant", "Plant", "make_plant", "rk4_step"]
 
 
 @runtime_checkable
@@ -123,3 +127,13 @@ class IdealPlant:
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """The current ``(q, ż)``."""
         return self._q, self._dz
+
+
+def make_plant(scenario: Scenario, robot: MobileManipulator) -> Plant:
+    """The plant a scenario names (``scenario.plant.kind``) for ``robot``."""
+    pc = scenario.plant
+    if pc.kind is PlantKind.IDEAL:
+        return IdealPlant(robot, pc.substeps)
+    from .mujoco_plant import MujocoPlant
+
+    return MujocoPlant(robot, pc)

@@ -3,7 +3,6 @@ hold, on any plant, recorded step by step."""
 
 from __future__ import annotations
 
-import contextlib
 import math
 import time
 import warnings
@@ -11,14 +10,14 @@ import warnings
 import numpy as np
 
 from ..control.controller import Controller
-from ..errors import ConfigError, InputError, SimulationError
+from ..errors import ConfigError, SimulationError
 from ..model.robot import MobileManipulator
 from ..progress import Progress
 from ..validation import parse_enum, require_methods
 from .assembly import build_controller, initial_state, plant_robot, scenario_robot, torque_limits
+from .compiled_runs import IdealLoopPlant, limited_run, mujoco_loop_plant, rolled_run
 from .configs import PlantKind
 from .engine import (
-    CompileError,
     Engine,
     EngineFallbackWarning,
     FastController,
@@ -27,31 +26,22 @@ from .engine import (
     default_engine,
     load_program,
     parameter_vector,
-    roll,
 )
 from .engine.compiler import failed_compiles, pending_compiles
 from .engine.first_run import POLL_EVERY, RestartRun, aside
-from .engine.limited import not_compiled_because, observer_state, observer_vector, roll_limited
-from .engine.runner import fallback_warning, floor_wrenches, load_seconds, new_structure
+from .engine.limited import not_compiled_because
+from .engine.runner import fallback_warning, load_seconds, new_structure
+from .engine.running import floor_wrenches
 from .perturbations import PerturbedPlant
-from .plant import IdealPlant, Plant
+from .plant import Plant, make_plant
 from .record import StepRecord
+from .recording import REFUSED, attach_partial, signal_sizes, to_result, torque_failure
 from .result import SimulationResult
 from .scenario import Scenario
 
-__all__ = ["make_plant", "simulate"]
+__all__ = ["simulate"]
 
 _PLANT_METHODS = ("reset", "step", "state")
-
-
-def make_plant(scenario: Scenario, robot: MobileManipulator) -> Plant:
-    """The plant a scenario names (``scenario.plant.kind``) for ``robot``."""
-    pc = scenario.plant
-    if pc.kind is PlantKind.IDEAL:
-        return IdealPlant(robot, pc.substeps)
-    from .mujoco_plant import MujocoPlant
-
-    return MujocoPlant(robot, pc)
 
 
 def _check_plant(plant: object) -> Plant:
@@ -173,7 +163,7 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
         and not rolled
         and not_compiled_because(controller.limiter, robot, controller.observer) is None
     )
-    loaded = None
+    loaded = p_plant = None
     watcher = None  # a new structure's child (first_run): this run on the reference meanwhile
     if engine is Engine.FAST and plant is None:
         key = new_structure(controller, scenario.plant.substeps)
@@ -196,22 +186,32 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
     if loaded is not None:
         p = parameter_vector(loaded.program, controller, scenario.dt)
         if rolled:
-            return _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress)
+            return rolled_run(scenario, robot, controller, loaded, p, q, dz, lim, progress)
         p_plant = p if exact else parameter_vector(loaded.program, controller, scenario.dt, plant_model)
         if loaded.roll is not None:
             if on_mujoco:  # None: MuJoCo's C step did not compile (fast: warned, MuJoCo's Python loop)
-                loop_plant = _mujoco_loop_plant(scenario, plant_model, loaded, engine)
+                loop_plant = mujoco_loop_plant(scenario, plant_model, loaded, engine)
             else:
                 observed = controller.observer is not None
-                loop_plant = _IdealLoopPlant(plant_model, loaded, p_plant, exact, observed)
+                loop_plant = IdealLoopPlant(plant_model, loaded, p_plant, exact, observed)
             if loop_plant is not None:
                 start = (loop_plant, q, dz, lim, progress)
-                return _limited_rolled(scenario, robot, controller, loaded, p, *start)
+                return limited_run(scenario, robot, controller, loaded, p, *start)
         if ideal:
             plant = FastPlant(plant_model, loaded, p_plant)
         controller = FastController(controller, loaded, p)  # type: ignore[assignment]
     plant = make_plant(scenario, plant_model) if plant is None else plant
     plant = _check_plant(PerturbedPlant(plant, scenario.plant, robot.joint_rate_map) if perturbed else plant)
+    start = (q, dz, lim, progress, watcher, exact)
+    return _python_loop(scenario, robot, controller, plant, loaded, p_plant, *start)
+
+
+def _python_loop(scenario, robot, controller, plant, loaded, p_plant, q, dz, lim, progress, watcher, exact):
+    """The run with Python between the controller and the plant, step by step: the reference
+    engine, any plant given to :func:`simulate` or perturbed, a limiter the loop does not compile
+    (on the compiled command and plant: ``controller`` a FastController, ``loaded`` its program,
+    ``p_plant`` the plant's parameters), and a new structure's first run (``watcher``: its child,
+    :mod:`~mobman_pin.sim.engine.first_run`); ``exact``: the plant is the controller's model."""
     plant.reset(q, dz)
     _plant_state(plant, robot)
     diagnose = getattr(plant, "diagnostics", None)
@@ -228,7 +228,7 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
     dt = scenario.dt
     t_arr = dt * np.arange(n)
     rec: StepRecord | None = None
-    bad_torque = _bad_torque(getattr(controller, "numeric", None))
+    bad_torque = torque_failure(getattr(controller, "numeric", None))
     bar = Progress(n, scenario.label, "step", enabled=progress)
     start = time.perf_counter()
     # Divergence is detected below and reported with its time; numpy's overflow warnings on
@@ -241,13 +241,13 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
                 t = float(t_arr[i])
                 try:
                     out = controller.step(t, q, dz)
-                except _REFUSED as exc:
+                except REFUSED as exc:
                     raise SimulationError.controller_failed(t, exc) from exc
                 tau = out.tau
                 if not math.isfinite(float(tau.sum())):
                     raise bad_torque(t, q, dz)
                 if rec is None:
-                    rec = StepRecord(n, _sizes(robot, len(out.ee)))
+                    rec = StepRecord(n, signal_sizes(robot, len(out.ee)))
                     rec.engine = Engine.REFERENCE.value if loaded is None else loaded.backend.value
                     if diagnose is not None:
                         rec.record_diagnostics(first_diag)
@@ -273,7 +273,7 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
                     watcher.check(i + 1, n, time.perf_counter() - start)
             bar.update(n - bar.n)
     except SimulationError as err:
-        _attach_partial(err, scenario, robot, controller.reference, rec, lim, start)
+        attach_partial(err, scenario, robot, controller.reference, rec, lim, start)
         raise
     finally:
         bar.close()
@@ -286,7 +286,7 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
         _true_task(rec, robot, controller, t_arr)
     if loaded is not None and loaded.ground is not None and "ground_forces" not in rec.diagnostics:
         rec.floor_wrench = floor_wrenches(loaded, rec.q, rec.dz, rec.tau, p_plant)  # the plant's floor
-    return _result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
+    return to_result(scenario, robot, controller.reference, rec, t_arr, lim, wall)
 
 
 #: Steps of the short runs a new structure's child measures each backend on.
@@ -334,30 +334,6 @@ def _trace_job(scenario: Scenario, robot, controller, key: tuple):
     return job
 
 
-#: What a controller's step raises where its own check refuses the state (a task Jacobian without
-#: rank, a non-finite fuzzy input, a singular matrix): the run stops with a SimulationError.
-_REFUSED = (InputError, np.linalg.LinAlgError)
-
-
-def _bad_torque(numeric: Controller | None):
-    """``(t, q, ż) → SimulationError`` for a step whose torque is not finite. The traced step
-    cannot raise: where the numeric controller's own check refuses a state, it gives a
-    non-finite torque. So that step is run again on ``numeric`` (the traced step's numeric
-    controller; ``None``: the step that failed was the numeric one's), and its check's error is
-    the run's — the reference engine's, word for word; else the non-finite torque's."""
-
-    def error(t: float, q: np.ndarray, dz: np.ndarray) -> SimulationError:
-        if numeric is not None:
-            try:
-                with np.errstate(all="ignore"):
-                    numeric.step(t, np.array(q, dtype=float), np.array(dz, dtype=float))
-            except _REFUSED as exc:
-                return SimulationError.controller_failed(t, exc)
-        return SimulationError.non_finite_torque(t)
-
-    return error
-
-
 def _true_task(rec: StepRecord, robot: MobileManipulator, controller, t_arr: np.ndarray) -> None:
     """The hand's task coordinates and error of the true motion (the recorded state), where the
     controller saw a perturbed measurement of it."""
@@ -365,181 +341,3 @@ def _true_task(rec: StepRecord, robot: MobileManipulator, controller, t_arr: np.
     for i in range(rec.n):
         ct = robot.control_terms(rec.q[i], rec.dz[i], c.task_dim)
         rec.ee[i], rec.ee_error[i] = c.task_error(c.reference.task_at(float(t_arr[i]))[0], ct.x_ee, ct.R_ee)
-
-
-def _rolled(scenario, robot, controller, loaded, p, q, dz, lim, progress) -> SimulationResult:
-    """The run without a limiter on the ideal plant: the whole loop in compiled calls."""
-    n = scenario.n_steps + 1
-    t_arr = scenario.dt * np.arange(n)
-    rec = StepRecord(n, _sizes(robot, loaded.program.m))
-    rec.engine = loaded.backend.value
-    if "floor_wrench" in loaded.program.row.slots:
-        rec.floor_wrench = np.empty((n, 6))
-    with _recording(scenario, robot, controller.reference, rec, lim, progress) as run:
-        x0 = np.concatenate([q, dz, [0.0], p])
-        roll(loaded, x0, n, scenario.dt, rec, run.bar.update, _bad_torque(controller))
-    return _result(scenario, robot, controller.reference, rec, t_arr, lim, run.wall)
-
-
-class _IdealLoopPlant:
-    """The ideal plant of the compiled limited loop (its RK4 compiled in; a plant that is not the
-    controller's model: its own parameters), and a deferred step's in Python."""
-
-    def __init__(self, plant_model, loaded, p_plant, exact: bool, observed: bool) -> None:
-        self._plant, self._predicted = FastPlant(plant_model, loaded, p_plant), exact and not observed
-        self._loaded, self._p = loaded, p_plant
-        if not exact:
-            loaded.roll.set_plant(p_plant)
-        #: What the plant records besides the state (none).
-        self.diagnostics: dict = {}
-
-    def start(self, q, dz, p) -> np.ndarray:
-        return np.concatenate([q, dz, [0.0], p])
-
-    def advance(self, q, dz, out, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """The state after a deferred step."""
-        self._plant.reset(q, dz)
-        if self._predicted:
-            self._plant.step_predicted(out.tau, dt, out.ddz)
-        else:  # the plant's own z̈ (the prediction holds the estimate, or another model)
-            self._plant.step(out.tau, dt)
-        return self._plant.state()
-
-    def error(self) -> SimulationError:  # pragma: no cover - the ideal plant has no failure of its own
-        raise AssertionError("the ideal plant does not fail")
-
-    def floor_wrench(self, rec) -> np.ndarray:
-        return floor_wrenches(self._loaded, rec.q, rec.dz, rec.tau, self._p)
-
-
-def _mujoco_loop_plant(scenario, plant_model, loaded, engine: Engine):
-    """MuJoCo's C step for the loop, or None if it cannot be compiled on ``engine="fast"``
-    (warned; the run keeps MuJoCo's Python loop)."""
-    from .mujoco_loop import MujocoLoopPlant, mujoco_library
-
-    try:
-        library = mujoco_library()
-    except CompileError as exc:
-        if engine is not Engine.FAST:
-            raise
-        warnings.warn(f"{exc}; MuJoCo runs in its Python loop", EngineFallbackWarning, stacklevel=3)
-        return None
-    plant = make_plant(scenario, plant_model)
-    return MujocoLoopPlant(plant, loaded, scenario.dt, scenario.n_steps + 1, library)
-
-
-def _limited_rolled(
-    scenario, robot, controller, loaded, p, loop_plant, q, dz, lim, progress
-) -> SimulationResult:
-    """The run with a compiled limiter (:mod:`~mobman_pin.sim.engine.limited`) on the loop's
-    plant (the ideal one, or MuJoCo's in C): the loop in compiled calls, a step it defers in
-    Python (the numeric limiter)."""
-    n = scenario.n_steps + 1
-    dt = scenario.dt
-    t_arr = dt * np.arange(n)
-    rec = StepRecord(n, _sizes(robot, controller.task_dim))
-    rec.engine = loaded.backend.value
-    fast = FastController(controller, loaded, p)
-    limits_said = getattr(controller.limiter, "diagnostics", None)
-    nq, h = robot.nq, robot.h
-    observer = controller.observer
-    obs0 = np.zeros(0) if observer is None else observer_vector(controller.observer_state, h, dt)
-    bad_torque = _bad_torque(controller)
-
-    def python_step(i: int, x: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        qi, dzi = x[:nq], x[nq : nq + h]
-        if observer is not None:
-            controller.observer_state = observer_state(obs, h)
-        out = fast.step(float(t_arr[i]), qi, dzi)
-        if not math.isfinite(float(out.tau.sum())):
-            raise bad_torque(float(t_arr[i]), qi, dzi)
-        rec.record(i, qi, dzi, out)
-        if callable(limits_said):
-            rec.record_diagnostics(limits_said())
-        if observer is not None:
-            rec.record_diagnostics({"disturbance": controller.observer_state.d})
-            obs = observer_vector(controller.observer_state, h, dt)
-        if i == n - 1:
-            return x, obs
-        qn, dzn = loop_plant.advance(qi, dzi, out, dt)
-        if not math.isfinite(float(qn.sum() + dzn.sum())):
-            raise SimulationError.non_finite_state(t_arr[i] + dt, i + 1, n - 1)
-        return np.concatenate([qn, dzn, [i + 1.0], x[nq + h + 1 :]]), obs
-
-    def loop_bad_torque(t: float, qi: np.ndarray, dzi: np.ndarray, obs: np.ndarray) -> SimulationError:
-        if observer is not None:  # the loop's observer state at that step
-            controller.observer_state = observer_state(obs, h)
-        return bad_torque(t, qi, dzi)
-
-    with _recording(scenario, robot, controller.reference, rec, lim, progress) as run:
-        try:
-            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                x0 = loop_plant.start(q, dz, p)
-                obs = roll_limited(
-                    loaded, x0, obs0, n, dt, rec, run.bar.update, python_step, loop_plant.error,
-                    loop_bad_torque,
-                )  # fmt: skip
-        finally:  # (a failed run's partial result has them too)
-            rec.diagnostics.update(loop_plant.diagnostics)
-    if observer is not None:
-        controller.observer_state = observer_state(obs, h)
-    if loaded.ground is not None and "ground_forces" not in rec.diagnostics:
-        rec.floor_wrench = loop_plant.floor_wrench(rec)
-    return _result(scenario, robot, controller.reference, rec, t_arr, lim, run.wall)
-
-
-class _Run:
-    """A recorded run in progress: its progress bar, and its wall time once it has ended."""
-
-    def __init__(self, bar: Progress) -> None:
-        self.bar, self.wall = bar, math.nan
-
-
-@contextlib.contextmanager
-def _recording(scenario, robot, reference, rec, lim, progress):
-    """A run's progress bar and wall time; a SimulationError gets the run up to its last step."""
-    run = _Run(Progress(rec.q.shape[0], scenario.label, "step", enabled=progress))
-    start = time.perf_counter()
-    try:
-        yield run
-    except SimulationError as err:
-        _attach_partial(err, scenario, robot, reference, rec, lim, start)
-        raise
-    finally:
-        run.bar.close()
-        run.wall = time.perf_counter() - start
-
-
-def _attach_partial(err: SimulationError, scenario, robot, reference, rec, lim, start: float) -> None:
-    """Give a diverged run's error the result up to its last finite step (``err.result``), its
-    scenario's duration cut to that step; none if it stopped before its second step."""
-    if rec is None or rec.n < 2 or err.result is not None:
-        return
-    k = rec.n
-    cut = rec.cut(k)
-    cut.floor_wrench = None if rec.floor_wrench is None else rec.floor_wrench[:k]
-    short = scenario.replace(duration=(k - 1) * scenario.dt)
-    t = scenario.dt * np.arange(k)
-    err.result = _result(short, robot, reference, cut, t, lim, time.perf_counter() - start)
-
-
-def _sizes(robot: MobileManipulator, m: int) -> dict[str, int]:
-    """The sizes of a run's signals (:data:`~mobman_pin.sim.record.STEP_SIGNALS`)."""
-    return {"nq": robot.nq, "h": robot.h, "n_act": robot.n_act, "m": m}
-
-
-def _result(scenario, robot, reference, rec, t_arr, lim, wall) -> SimulationResult:
-    return SimulationResult(
-        t=t_arr,
-        **rec.arrays(),
-        ee_desired=np.asarray(reference.task(t_arr).x, dtype=float),
-        platform_error=np.asarray(reference.platform_path(t_arr), dtype=float) - rec.q[:, :2],
-        tau_limits=lim,
-        scenario=scenario,
-        wall_time=wall,
-        robot_source=robot.source,
-        diagnostics={k: v if isinstance(v, np.ndarray) else np.stack(v) for k, v in rec.diagnostics.items()},
-        floor_wrench=rec.floor_wrench,
-        robot=robot,
-        engine=rec.engine,
-    )

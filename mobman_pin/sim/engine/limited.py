@@ -372,7 +372,7 @@ def roll_limited(
 ) -> np.ndarray:
     """Run ``n`` control steps of the compiled limited loop (``loaded.roll``, a
     :class:`~mobman_pin.sim.engine.runner.Loaded`) from ``x0 = [q, ż, 0, p]`` and the observer's
-    state ``obs0`` (empty without one), :data:`~mobman_pin.sim.engine.runner.CHUNK` steps per
+    state ``obs0`` (empty without one), :data:`~mobman_pin.sim.engine.running.CHUNK` steps per
     call, filling ``record`` (``record.n`` counts the rows filled) and calling ``tick(steps)``. A
     step the loop defers is run by ``python_step(i, x, obs)`` (the Python limiter between the
     compiled command and plant), which records it and returns the state and observer state
@@ -384,7 +384,7 @@ def roll_limited(
             the rows before it are recorded. A non-finite torque's is
             ``bad_torque(t, q, ż, obs)`` if given.
     """
-    from .runner import CHUNK  # (the runner imports this module)
+    from .running import CHUNK  # (the runner imports this module)
 
     r = loaded.roll
     cols = r.columns()
