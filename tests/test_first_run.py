@@ -137,15 +137,16 @@ def test_a_part_the_child_cannot_trace_is_warned_and_runs_on_the_reference():
 
 
 @pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
-def test_the_cli_waits_for_the_child_and_says_so(tmp_path):
-    """The command line's first run of a structure: the reference's run, then the child's compile
-    waited for (one line), the library and the program kept, no process left."""
+def test_the_cli_leaves_the_next_runs_library_and_no_process(tmp_path):
+    """The command line's first run of a structure: the reference's run; the child's work waited
+    for before it exits (said in one line if the child was still at it when the run's files were
+    written), the library and the program kept, no process left."""
     code, err = run_main(
         "simulate", "--out", str(tmp_path / "o"), "--duration", "0.2", "--set", "fuzzy_resolution=33",
         "--engine", "fast",
     )  # fmt: skip
     assert code == 0, err
-    assert "compiling 1 step(s) for the next run" in err
+    assert err in ("", "mobman-pin simulate: done; compiling 1 step(s) for the next run\n"), err
     assert not pending_compiles()
     folder = tmp_path / "engine"
     assert len(list(folder.glob("step-*.so"))) == 1 and len(list(folder.glob("program-*.pkl"))) == 1
