@@ -49,7 +49,6 @@ __all__ = [
     "RestartRun",
     "aside",
     "can_fork",
-    "in_child",
     "tracing",
 ]
 
@@ -71,11 +70,6 @@ class RestartRun(Exception):  # noqa: N818 - a control-flow signal, not an error
     def __init__(self, backend: str) -> None:
         super().__init__(backend)
         self.backend = backend
-
-
-def in_child() -> bool:
-    """Whether this process is a :class:`BackgroundTrace`'s child (it never forks another)."""
-    return _CHILD
 
 
 def can_fork() -> bool:

@@ -107,6 +107,13 @@ def program_key(controller: Controller, substeps: int) -> tuple | None:
     return (structure_key(controller.robot), controller.task_dim, controller.arm_damping, substeps, *parts)
 
 
+def _memo_key(controller: Controller, substeps: int, outline: bool) -> tuple | None:
+    """The key of ``controller``'s program in this process and on disk: its :func:`program_key`
+    and whether the acceleration is outlined (a C compiler is found); ``None`` if not memoized."""
+    key = program_key(controller, substeps)
+    return None if key is None else (*key, outline)
+
+
 def load_program(
     controller: Controller,
     substeps: int,
@@ -148,8 +155,7 @@ def load_program(
             "engine='vm' or 'fast' run without one"
         )
     outline = compiler is not None
-    key = program_key(controller, substeps) if memo else None
-    key = None if key is None else (*key, outline)
+    key = _memo_key(controller, substeps, outline) if memo else None
     program = _PROGRAMS.get(key) if key is not None else None
     if program is None and key is not None:
         program = _from_disk(key)
@@ -214,11 +220,8 @@ def new_structure(controller: Controller, substeps: int) -> tuple | None:
     traced: not in this process, not kept on disk (:mod:`~mobman_pin.sim.engine.first_run`);
     ``None`` otherwise, for a part that declares no structure, or for a cache that is not
     private (the run then traces in the foreground, and says why where it compiles)."""
-    key = program_key(controller, substeps)
-    if key is None:
-        return None
-    key = (*key, find_compiler() is not None)
-    if key in _PROGRAMS:
+    key = _memo_key(controller, substeps, find_compiler() is not None)
+    if key is None or key in _PROGRAMS:
         return None
     try:
         return None if program_cache.is_kept(key) else key
