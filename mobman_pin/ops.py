@@ -82,11 +82,14 @@ NUMERIC = SimpleNamespace(
     zeros=np.zeros,
     eye=_np_eye,
     inv=np.linalg.inv,
+    spd_inv=np.linalg.inv,
+    spd_solve=np.linalg.solve,
     scale_rows=_np_scale_rows,
     norm=lambda v: math.hypot(*v.tolist()),
     exp3=pin.exp3,
     log3=pin.log3,
     singular_values=lambda W: np.linalg.svd(W, compute_uv=False),
+    symmetric_singular_values=lambda W: np.linalg.svd(W, compute_uv=False),
     const=lambda a: a,
     expm1=math.expm1,
     take=lambda v, idx: v[idx],
@@ -165,6 +168,100 @@ def _sx_singular_values(W, sweeps: int = 8):
     return ca.vertcat(*[ca.norm_2(v) for v in cols])
 
 
+def _sx_ldl(M):
+    """``M = L D Lᵀ`` of a symmetric positive definite ``M`` (its lower triangle read): ``L``'s
+    rows below the diagonal (unit diagonal) and ``D``, as lists of expressions (no square root:
+    about a fifth of the operations of CasADi's ``solve`` on a 9 × 9 mass matrix)."""
+    n = M.shape[0]
+    L: list[list] = [[None] * n for _ in range(n)]
+    d: list = [None] * n
+    for j in range(n):
+        s = M[j, j]
+        for k in range(j):
+            s = s - L[j][k] * L[j][k] * d[k]
+        d[j] = s
+        for i in range(j + 1, n):
+            t = M[i, j]
+            for k in range(j):
+                t = t - L[i][k] * L[j][k] * d[k]
+            L[i][j] = t / s
+    return L, d
+
+
+def _sx_spd_solve(M, b):
+    """``M⁻¹ b`` for a symmetric positive definite ``M`` (by :func:`_sx_ldl`)."""
+    ca = _casadi()
+    n = M.shape[0]
+    L, d = _sx_ldl(M)
+    y = []
+    for i in range(n):  # L y = b
+        t = b[i]
+        for k in range(i):
+            t = t - L[i][k] * y[k]
+        y.append(t)
+    x: list = [None] * n
+    for i in reversed(range(n)):  # D Lᵀ x = y
+        t = y[i] / d[i]
+        for k in range(i + 1, n):
+            t = t - L[k][i] * x[k]
+        x[i] = t
+    return ca.vertcat(*x)
+
+
+def _sx_spd_inv(M):
+    """``M⁻¹`` of a symmetric positive definite ``M`` as ``L⁻ᵀ D⁻¹ L⁻¹`` (by :func:`_sx_ldl`),
+    exactly symmetric."""
+    ca = _casadi()
+    n = M.shape[0]
+    L, d = _sx_ldl(M)
+    X: list[list] = [[None] * n for _ in range(n)]  # X = L⁻¹, unit lower triangular
+    for j in range(n):
+        X[j][j] = ca.SX(1.0)
+        for i in range(j + 1, n):
+            t = -L[i][j]
+            for k in range(j + 1, i):
+                t = t - L[i][k] * X[k][j]
+            X[i][j] = t
+    out: list[list] = [[None] * n for _ in range(n)]
+    for a in range(n):
+        for b in range(a, n):  # (L⁻ᵀ D⁻¹ L⁻¹)_ab = Σ_k X_ka X_kb / d_k, k ≥ max(a, b)
+            t = X[b][a] * X[b][b] / d[b]
+            for k in range(b + 1, n):
+                t = t + X[k][a] * X[k][b] / d[k]
+            out[a][b] = out[b][a] = t
+    return ca.vertcat(*[ca.horzcat(*row) for row in out])
+
+
+def _sx_symmetric_singular_values(W, sweeps: int | None = None):
+    """Singular values of a small symmetric positive semi-definite ``W`` (its upper triangle
+    read): the magnitudes of its eigenvalues, by cyclic Jacobi rotations (``sweeps`` fixed
+    sweeps: 5 up to 3 × 3, else 7, one more than reach machine precision on random and
+    rank-deficient ``J Jᵀ``). A rotation updates two rows and columns, not two columns' norms
+    and products: on the 3 × 3 ``J M⁻¹ Jᵀ``, 674 operations against :func:`_sx_singular_values`'
+    1 569. Returned unsorted."""
+    ca = _casadi()
+    n = W.shape[0]
+    sweeps = (5 if n <= 3 else 7) if sweeps is None else sweeps
+    A = [[W[min(i, j), max(i, j)] for j in range(n)] for i in range(n)]
+    for _ in range(sweeps):
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                g = A[p][q]
+                zeta = (A[q][q] - A[p][p]) / (2.0 * g + 1e-300)
+                t = ca.sign(zeta) / (ca.fabs(zeta) + ca.sqrt(1.0 + zeta * zeta))
+                t = ca.if_else(ca.fabs(g) <= 1e-300, 0.0, ca.if_else(zeta == 0.0, 1.0, t))
+                c = 1.0 / ca.sqrt(1.0 + t * t)
+                s = c * t
+                A[p][p], A[q][q] = A[p][p] - t * g, A[q][q] + t * g
+                A[p][q] = A[q][p] = ca.SX(0.0)
+                for r in range(n):
+                    if r not in (p, q):
+                        rp, rq = A[r][p], A[r][q]
+                        A[r][p] = A[p][r] = c * rp - s * rq
+                        A[r][q] = A[q][r] = s * rp + c * rq
+    return ca.vertcat(*[ca.fabs(A[i][i]) for i in range(n)])
+
+
 def _sx_gather(table, idx):
     """``[table[k] for k in idx]`` for symbolic integer-valued indices.
 
@@ -220,11 +317,14 @@ SYMBOLIC = SimpleNamespace(
     zeros=lambda n: _casadi().SX.zeros(n) if isinstance(n, int) else _casadi().SX.zeros(*n),
     eye=lambda n: _casadi().SX.eye(n),
     inv=_lazy("inv"),
+    spd_inv=_sx_spd_inv,
+    spd_solve=_sx_spd_solve,
     scale_rows=_sx_scale_rows,
     norm=_sx_norm,
     exp3=_sx_exp3,
     log3=_sx_log3,
     singular_values=_sx_singular_values,
+    symmetric_singular_values=_sx_symmetric_singular_values,
     const=lambda a: _casadi().DM(np.asarray(a, dtype=float)),
     expm1=_lazy("expm1"),
     take=lambda v, idx: v[[int(i) for i in idx], :],

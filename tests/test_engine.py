@@ -178,21 +178,61 @@ def test_symbolic_singular_values(n):
         np.testing.assert_allclose(got, s, rtol=1e-12, atol=1e-15)
 
 
+@pytest.mark.parametrize("n", [3, 6])
+def test_symbolic_symmetric_singular_values_on_adversarial_inputs(n):
+    """The Jacobi eigenvalues of a symmetric ``J Jᵀ`` against LAPACK's singular values, to
+    1e-15 of σ_max: random, graded, rank-deficient (down to zero), repeated, and the zero matrix."""
+    W = ca.SX.sym("W", n, n)
+    f = ca.Function("sv", [W], [SYMBOLIC.symmetric_singular_values(W)])
+    rng = np.random.default_rng(n)
+    cases = [np.zeros((n, n)), np.eye(n), 1e6 * np.eye(n) + 1e-3 * np.ones((n, n))]
+    for _ in range(200):
+        J = rng.normal(size=(n, n + 4)) * rng.uniform(0.01, 10.0, n + 4)
+        cases.append(J @ J.T)
+    for r in range(n):
+        J = rng.normal(size=(n, r)) @ rng.normal(size=(r, n + 4))
+        cases.append(J @ J.T)
+    for A in cases:
+        want = np.sort(np.linalg.svd(A, compute_uv=False))
+        got = np.sort(np.asarray(f(A)).ravel())
+        assert np.abs(got - want).max() <= 2e-15 * max(want.max(), 1e-300) * n
+
+
+def test_symbolic_spd_inverse_and_solve():
+    """``M⁻¹`` and ``M⁻¹ b`` by LDLᵀ against LAPACK: to the conditioning's rounding, ``M⁻¹``
+    exactly symmetric."""
+    n = 9
+    M, b = ca.SX.sym("M", n, n), ca.SX.sym("b", n)
+    S = ca.triu(M) + ca.triu(M, False).T
+    f = ca.Function("i", [M, b], [SYMBOLIC.spd_inv(S), SYMBOLIC.spd_solve(S, b)])
+    rng = np.random.default_rng(4)
+    for cond in (1.0, 1e4, 1e8):
+        U, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        A = U @ np.diag(np.geomspace(1.0, cond, n)) @ U.T
+        A = 0.5 * (A + A.T)
+        v = rng.normal(size=n)
+        inv, x = (np.asarray(r) for r in f(A, v))
+        assert np.array_equal(inv, inv.T)
+        assert _rel(inv, np.linalg.inv(A)) < 1e-15 * cond * 10
+        assert _rel(x.ravel(), np.linalg.solve(A, v)) < 1e-15 * cond * 10
+
+
 @pytest.mark.parametrize("n", [2, 3])
 def test_symbolic_damped_inverse_matches_numeric_near_singularity(n):
     """The damping switches on below σ_min/σ_max = 1e-6; the symbolic form gives the same."""
     W = ca.SX.sym("W", n, n)
-    inv, lam2 = damped_inverse(W)
-    f = ca.Function("d", [W], [inv, lam2])
     rng = np.random.default_rng(2)
-    for smin in (1e-2, 1e-7, 0.0):
-        U, _ = np.linalg.qr(rng.normal(size=(n, n)))
-        A = U @ np.diag(np.linspace(1.0, smin, n)) @ U.T
-        want, want_lam = damped_inverse(A)
-        got, got_lam = f(A)
-        assert (want_lam > 0) == (smin < 1e-6)
-        assert abs(float(got_lam) - want_lam) <= 1e-15
-        assert _rel(got, want) < 1e-9
+    for symmetric in (False, True):
+        inv, lam2 = damped_inverse(W, symmetric=symmetric)
+        f = ca.Function("d", [W], [inv, lam2])
+        for smin in (1e-2, 1e-7, 0.0):
+            U, _ = np.linalg.qr(rng.normal(size=(n, n)))
+            A = U @ np.diag(np.linspace(1.0, smin, n)) @ U.T
+            want, want_lam = damped_inverse(A)
+            got, got_lam = f(A)
+            assert (want_lam > 0) == (smin < 1e-6)
+            assert abs(float(got_lam) - want_lam) <= 1e-15
+            assert _rel(got, want) < 1e-9
 
 
 def test_numeric_ops_are_the_reference_calls():

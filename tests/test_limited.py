@@ -158,11 +158,10 @@ def test_the_observer_estimates_an_unknown_payload_in_the_compiled_loop():
 def test_the_compiled_loop_is_the_reference_qp(weighting, monkeypatch):
     seen = count_loop_calls(monkeypatch)
     got, _ = _agree(mp.paper_scenario(weighting, limits="qp", tau_limits=8.0, duration=2.0))
-    # The torque weighting's Q = M L⁻² M squares M's conditioning. At one step (t = 0.037 s, three
-    # of four boxes binding) the C QP fails and defers it to the Python solver, which gives the
-    # reference's torque (5e-10 N·m); it deferred none before the symbolic CRBA changed M's rounding.
-    allowed = 2 if weighting == "torque" else 0
-    assert seen["calls"] >= 1 and seen["deferred"] <= allowed
+    # No step deferred to the Python solver, the torque weighting's included: its metric is the
+    # constant L⁻² (torque_metric); formed as M⁻ᵀ (M L⁻² M) M⁻¹ it squared M's conditioning, and
+    # the C QP failed at one step in 2 000.
+    assert seen["calls"] >= 1 and seen["deferred"] == 0
     assert got.limit_active.sum() > 20  # the box binds
 
 
@@ -217,7 +216,10 @@ def test_the_fallback_clip_is_counted_as_the_reference():
     r = mp.build_controller(sc)
     mp.simulate(sc, controller=r, engine="reference")
     assert c.limiter.traction_fallbacks == r.limiter.traction_fallbacks > 0
-    _agree(sc)
+    # clip drops the stack at some steps and not others: the run amplifies rounding (the law's
+    # torques 1e-8 N·m apart at t = 0.9 s, q 7e-11 rad); its task error reaches 100 m/s², so it
+    # is compared to 1e-9 of that
+    _agree(sc, de=1e-7)
 
 
 def test_the_fallback_raise_defers_to_python_and_raises_as_the_reference(monkeypatch):

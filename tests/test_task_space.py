@@ -5,8 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mobman_pin.control.redundancy import WEIGHTINGS, resolve
-from mobman_pin.control.task_space import jbar_dot, law_terms, torque_acceleration
+from mobman_pin.control.redundancy import (
+    WEIGHTINGS,
+    Weighting,
+    limits_squared,
+    resolve,
+    torque_metric,
+    weight_matrix,
+)
+from mobman_pin.control.task_space import jbar_dot, jbar_dot_times, law_terms, torque_acceleration
 
 from _helpers import random_state
 
@@ -107,3 +114,49 @@ def test_jbar_dot_by_finite_differences(any_robot, weighting):
 
         fd = (Jbar(q + eps * dq) - Jbar(q - eps * dq)) / (2 * eps)
         np.testing.assert_allclose(got, fd, rtol=0, atol=1e-6 * max(1.0, np.abs(fd).max()))
+
+
+@pytest.mark.parametrize("weighting", WEIGHTINGS)
+def test_jbar_dot_times_traced_is_the_numeric(paper_robot, weighting):
+    """The law's J̄̇ Ẋ as CasADi expressions (the fast engine's) equals the numeric one, which
+    the finite-difference test above checks through :func:`jbar_dot`."""
+    import casadi as ca
+
+    robot = paper_robot
+    lim = np.full(robot.h, 10.0)
+    lim[-1] = 4.0
+    L2 = limits_squared(lim)
+    q, dz, d, Minv, _, _ = _setup(robot, 0)
+    rates = robot.rates(q, dz)
+    w = Weighting(weighting)
+    res = resolve(weighting, d.J, Minv, lim)
+    X = d.J @ dz
+    want = jbar_dot_times(w, res, d.J, rates, Minv, L2, X)
+    h, m = robot.h, d.J.shape[0]
+    sJ, sMi, sMd, sJd = (
+        ca.SX.sym(n, *s) for n, s in [("J", (m, h)), ("Mi", (h, h)), ("Md", (h, h)), ("Jd", (m, h))]
+    )
+    sres = resolve(weighting, sJ, sMi, lim)
+    expr = jbar_dot_times(w, sres, sJ, type(rates)(sMd, sJd), sMi, L2, sJ @ ca.DM(dz))
+    got = ca.Function("f", [sJ, sMi, sMd, sJd], [expr])(d.J, Minv, rates.Mdot, rates.Jdot)
+    np.testing.assert_allclose(
+        np.asarray(got).ravel(), want, rtol=0, atol=1e-12 * max(1.0, np.abs(want).max())
+    )
+
+
+@pytest.mark.parametrize("weighting", WEIGHTINGS)
+def test_the_qp_metric_in_closed_form_is_the_product_with_Q(any_robot, weighting):
+    """``torque_metric`` = ``M⁻ᵀ sym(Q) M⁻¹`` formed from ``Q`` itself; for ``torque`` it is the
+    diagonal ``L⁻²`` (the product squares M's conditioning: it agrees only to that)."""
+    lim = np.full(any_robot.h, 10.0)
+    lim[-1] = 4.0
+    for seed in range(3):
+        _, _, d, Minv, _, _ = _setup(any_robot, seed)
+        Q = weight_matrix(weighting, d.M, lim)
+        want = Minv.T @ (0.5 * (Q + Q.T)) @ Minv
+        got = torque_metric(weighting, Minv, lim)
+        np.testing.assert_array_equal(got, got.T)
+        cond = np.linalg.cond(d.M) ** (2 if weighting == "torque" else 1)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-15 * cond * np.abs(want).max())
+    if weighting == "torque":
+        np.testing.assert_array_equal(got, np.diag(1.0 / limits_squared(lim)))

@@ -177,7 +177,7 @@ class Controller:
         o = ops_of(q, dz)
         ct = robot.control_terms(q, dz, self.task_dim)
         M, CG, J, Jdot_dz, x_ee, R_ee = ct
-        Minv = o.inv(M)
+        Minv = o.spd_inv(M)
         law = self.law.terms(robot, q, dz, ct, Minv)
 
         x_d, dx_d, ddx_d = self.reference.task_at(t)

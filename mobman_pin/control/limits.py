@@ -77,7 +77,7 @@ from ..errors import ConfigError, InfeasibleError
 from ..model.mecanum import OverActuation
 from ..validation import parse_enum
 from .constraint_stack import Stacked, relax, stack
-from .redundancy import Weighting, as_weighting, weight_matrix
+from .redundancy import Weighting, as_weighting, torque_metric
 from .task_space import LawTerms
 from .traction import TractionConstraint
 
@@ -370,13 +370,12 @@ class QPLimiter:
             self._record(rows, rows.h if rows is not None else None, T_law, 0)
             return LimitResult(T_law, False)
         M, Minv, J = step.M, step.Minv, step.J
-        Q = weight_matrix(self.weighting, M, self.generalized_limits)
         h = M.shape[0]
         u_T = step.ddx_d + step.feedback
         # In torque coordinates: z̈ = M⁻¹ (τ − C − G); the bounds are a box on τ.
         JMi = J @ Minv
         b = u_T - step.Jdot_dz + JMi @ step.CG  # J z̈ + J̇ż = u_T  ⇔  J M⁻¹ τ = b
-        P = Minv.T @ (0.5 * (Q + Q.T)) @ Minv  # ‖z̈ − z̈*‖²_Q = ‖τ − τ_law‖²_P
+        P = torque_metric(self.weighting, Minv, self.generalized_limits)  # ‖z̈ − z̈*‖²_Q = ‖τ − τ_law‖²_P
         P = _positive_definite(P * (h / np.trace(P)))
         Pf = P @ tau_law
         if A is not None:  # in the actuators' torques T, τ = A T (module docstring)

@@ -57,6 +57,7 @@ __all__ = [
     "limits_squared",
     "pseudo_inverse",
     "resolve",
+    "torque_metric",
     "torque_normalization",
     "weight_inverse",
     "weight_inverse_of",
@@ -125,11 +126,15 @@ def torque_normalization(tau_limits) -> np.ndarray:
     return np.diag(lim)
 
 
-def damped_inverse(W: np.ndarray, threshold: float = DEFAULT_DAMPING_THRESHOLD) -> tuple[np.ndarray, float]:
+def damped_inverse(
+    W: np.ndarray, threshold: float = DEFAULT_DAMPING_THRESHOLD, symmetric: bool = False
+) -> tuple[np.ndarray, float]:
     """``W⁻¹``, or ``(W + λ² I)⁻¹`` near a singularity (module docstring); returns it and ``λ²``.
 
     Numeric or symbolic (:mod:`mobman_pin.ops`): a symbolic ``W`` gives the same formula as
-    CasADi expressions, the damping switched by ``if_else`` (the fast engine).
+    CasADi expressions, the damping switched by ``if_else`` (the fast engine). ``symmetric``:
+    ``W`` is symmetric positive semi-definite (``J Q⁻¹ Jᵀ`` of a symmetric ``Q``), so its
+    singular values are its eigenvalues (fewer operations on the symbolic path).
     """
     o = ops_of(W)
     if W.shape == (2, 2):  # closed form (the planar task): σ² are the eigenvalues of WᵀW
@@ -141,7 +146,7 @@ def damped_inverse(W: np.ndarray, threshold: float = DEFAULT_DAMPING_THRESHOLD) 
         smax = o.sqrt(0.5 * (s1 + o.sqrt(o.fmax(s1 * s1 - 4.0 * det * det, 0.0))))
         smin = o.select(smax > 0.0, det / o.select(smax > 0.0, smax, 1.0), 0.0)
     else:
-        sv = o.singular_values(W)
+        sv = o.symmetric_singular_values(W) if symmetric else o.singular_values(W)
         smax, smin = o.vmax(sv), o.vmin(sv)
     if not o.symbolic and not (math.isfinite(smax) and smax > 0.0):
         raise InputError("J Q⁻¹ Jᵀ is zero or not finite: the task Jacobian has no rank")
@@ -157,7 +162,10 @@ def damped_inverse(W: np.ndarray, threshold: float = DEFAULT_DAMPING_THRESHOLD) 
 
 
 def weighted_pseudo_inverse(
-    J: np.ndarray, Qinv: np.ndarray, damping_threshold: float = DEFAULT_DAMPING_THRESHOLD
+    J: np.ndarray,
+    Qinv: np.ndarray,
+    damping_threshold: float = DEFAULT_DAMPING_THRESHOLD,
+    symmetric: bool = False,
 ) -> Resolution:
     """``J_Q# = Q⁻¹ Jᵀ (J Q⁻¹ Jᵀ)⁻¹`` and ``N̄ = I − J_Q# J`` (eqs. 8, 13), damped near singularities.
 
@@ -165,9 +173,10 @@ def weighted_pseudo_inverse(
         J: Task Jacobian (m, h).
         Qinv: Inverse of the weight matrix (h, h).
         damping_threshold: ``ε`` of the module docstring.
+        symmetric: ``Qinv`` is symmetric (every weighting but ``paper``'s).
     """
     QJt = Qinv @ J.T
-    Lam, lam2 = damped_inverse(J @ QJt, damping_threshold)
+    Lam, lam2 = damped_inverse(J @ QJt, damping_threshold, symmetric)
     Jbar = QJt @ Lam
     o = ops_of(J)
     Nbar = o.eye(J.shape[1]) - Jbar @ J
@@ -176,7 +185,7 @@ def weighted_pseudo_inverse(
 
 def pseudo_inverse(J: np.ndarray, damping_threshold: float = DEFAULT_DAMPING_THRESHOLD) -> Resolution:
     """Moore-Penrose pseudo-inverse ``J# = Jᵀ (J Jᵀ)⁻¹`` and ``N = I − J# J`` (eq. 7)."""
-    return weighted_pseudo_inverse(J, np.eye(J.shape[1]), damping_threshold)
+    return weighted_pseudo_inverse(J, np.eye(J.shape[1]), damping_threshold, symmetric=True)
 
 
 def weight_inverse(
@@ -222,6 +231,24 @@ def weight_matrix(weighting: Weighting | str, M: np.ndarray, tau_limits: np.ndar
     return ML if w is Weighting.PAPER else ML @ M
 
 
+def torque_metric(weighting: Weighting | str, Minv: np.ndarray, tau_limits: np.ndarray | None) -> np.ndarray:
+    """``P = M⁻ᵀ sym(Q) M⁻¹`` (h, h): the metric in which ``‖τ − τ_law‖²_P = ‖z̈ − z̈*‖²_Q`` for
+    ``z̈ = M⁻¹ (τ − C − G)`` (the QP limiter's objective), in closed form from ``M⁻ᵀ M = I``:
+    ``M⁻ᵀ M⁻¹``, ``M⁻¹``, ``sym(L⁻² M⁻¹)`` and ``L⁻²`` for the four weightings (no product with
+    ``Q``, whose ``M L⁻² M`` would square ``M``'s condition number)."""
+    w = as_weighting(weighting)
+    o = ops_of(Minv)
+    if w is Weighting.IDENTITY:
+        return Minv.T @ Minv
+    if w is Weighting.INERTIA:
+        return 0.5 * (Minv + Minv.T)
+    inv_L2 = 1.0 / limits_squared(tau_limits)
+    if w is Weighting.PAPER:
+        X = o.scale_rows(inv_L2, Minv)
+        return 0.5 * (X + X.T)
+    return o.scale_rows(inv_L2, o.eye(Minv.shape[0]))
+
+
 def resolve(
     weighting: Weighting | str,
     J: np.ndarray,
@@ -240,7 +267,9 @@ def resolve(
         damping_threshold: Relative singular-value threshold of the damped inverse.
         L2: :func:`limits_squared` of ``tau_limits`` if already known.
     """
-    return weighted_pseudo_inverse(J, weight_inverse(weighting, Minv, tau_limits, L2), damping_threshold)
+    w = as_weighting(weighting)
+    Qinv = weight_inverse_of(w, Minv, tau_limits, L2)
+    return weighted_pseudo_inverse(J, Qinv, damping_threshold, symmetric=w is not Weighting.PAPER)
 
 
 def coupling(res: Resolution, M: np.ndarray) -> float:

@@ -33,8 +33,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..model.robot import MobileManipulator
-from ..model.terms import ControlTerms
-from ..ops import ops_of
+from ..model.terms import ControlTerms, DynamicsRates
 from ..validation import parse_enum, qualified_name
 from .redundancy import (
     DEFAULT_DAMPING_THRESHOLD,
@@ -55,6 +54,7 @@ __all__ = [
     "PrioritizedLaw",
     "jbar_dot",
     "jbar_dot_of",
+    "jbar_dot_times",
     "law_terms",
     "law_terms_of",
     "torque_acceleration",
@@ -111,22 +111,59 @@ def jbar_dot_of(
     tau_limits: np.ndarray | None,
     L2: np.ndarray | None = None,
 ) -> np.ndarray:
-    """:func:`jbar_dot` of a parsed :class:`Weighting` (the per-step call: nothing is parsed)."""
-    Qi, Lam = res.Qinv, res.Lambda
-    o = ops_of(J)
+    """:func:`jbar_dot` of a parsed :class:`Weighting`: :func:`jbar_dot_times`' columns (numeric)."""
     if w in (Weighting.PAPER, Weighting.TORQUE) and L2 is None:
         L2 = limits_squared(tau_limits)
-    if w is Weighting.IDENTITY:
-        dQi = o.zeros(Qi.shape)
-    elif w is Weighting.INERTIA:
-        dQi = -Minv @ Mdot @ Minv
-    elif w is Weighting.PAPER:
-        dQi = o.scale_rows(L2, -Minv @ Mdot @ Minv)  # Q⁻¹ = L² M⁻¹
-    else:
-        dMi = -Minv @ Mdot @ Minv  # Q⁻¹ = M⁻¹ L² M⁻¹
-        dQi = dMi @ o.scale_rows(L2, Minv) + Minv @ o.scale_rows(L2, dMi)
-    dLam = -Lam @ (Jdot @ Qi @ J.T + J @ dQi @ J.T + J @ Qi @ Jdot.T) @ Lam
-    return dQi @ J.T @ Lam + Qi @ Jdot.T @ Lam + Qi @ J.T @ dLam
+    rates = DynamicsRates(Mdot, Jdot)
+    return np.column_stack([jbar_dot_times(w, res, J, rates, Minv, L2, e) for e in np.eye(J.shape[0])])
+
+
+def jbar_dot_times(
+    w: Weighting,
+    res: Resolution,
+    J: np.ndarray,
+    rates: DynamicsRates,
+    Minv: np.ndarray,
+    L2: np.ndarray | None,
+    X: np.ndarray,
+) -> np.ndarray:
+    """``J̄̇ X`` (h,) for a vector ``X`` (m,), by products with vectors only (no h × h product:
+    about 4 300 operations fewer on TIAGo's traced step than the matrix times ``X``). Numeric
+    or symbolic.
+
+    ``J̄ = Q⁻¹ Jᵀ Λ`` with ``d(Q⁻¹) = −Q⁻¹ Q̇ Q⁻¹`` (``d(M⁻¹) = −M⁻¹ Ṁ M⁻¹``) and
+    ``dΛ = −Λ (J̇ Q⁻¹ Jᵀ + J d(Q⁻¹) Jᵀ + J Q⁻¹ J̇ᵀ) Λ``; the damping of a near-singular ``Λ`` is
+    held constant.
+
+    Args:
+        w: The weighting of ``res``.
+        res: The resolution at the current state.
+        J: Task Jacobian (m, h).
+        rates: ``Ṁ`` and ``J̇``.
+        Minv: ``M⁻¹`` (h, h).
+        L2: :func:`~mobman_pin.control.redundancy.limits_squared` of the torque limits (the
+            ``paper`` and ``torque`` weightings; otherwise unused).
+        X: The vector (m,).
+    """
+    Qi, Lam, Mdot, Jdot = res.Qinv, res.Lambda, rates.Mdot, rates.Jdot
+
+    def dMi(u):
+        return -(Minv @ (Mdot @ (Minv @ u)))
+
+    def dQi(v):  # d(Q⁻¹) v
+        if w is Weighting.IDENTITY:
+            return 0.0 * v
+        if w is Weighting.INERTIA:
+            return dMi(v)
+        if w is Weighting.PAPER:
+            return L2 * dMi(v)  # Q⁻¹ = L² M⁻¹
+        return dMi(L2 * (Minv @ v)) + Minv @ (L2 * dMi(v))  # Q⁻¹ = M⁻¹ L² M⁻¹
+
+    y = Lam @ X
+    u = J.T @ y
+    a, b = dQi(u), Qi @ (Jdot.T @ y)  # d(Q⁻¹) Jᵀ Λ X, Q⁻¹ J̇ᵀ Λ X
+    dLam_X = -(Lam @ (Jdot @ (Qi @ u) + J @ a + J @ b))
+    return a + b + Qi @ (J.T @ dLam_X)
 
 
 class LawTerms(NamedTuple):
@@ -273,11 +310,13 @@ class PrioritizedLaw:
         M, CG, J, Jdot_dz = ct.M, ct.CG, ct.J, ct.Jdot_dz
         lim, L2 = self.tau_limits, self.L2
         w = self.weighting
-        res = weighted_pseudo_inverse(J, weight_inverse_of(w, Minv, lim, L2), self.damping_threshold)
+        res = weighted_pseudo_inverse(
+            J, weight_inverse_of(w, Minv, lim, L2), self.damping_threshold, symmetric=w is not Weighting.PAPER
+        )
         Jbd_X = None
         if self.jbar_dot:
             rates = robot.control_rates(q, dz, J.shape[0])
-            Jbd_X = jbar_dot_of(w, res, J, rates.Jdot, Minv, rates.Mdot, lim, L2) @ (J @ dz)
+            Jbd_X = jbar_dot_times(w, res, J, rates, Minv, L2, J @ dz)
         W = res.Lambda if w is Weighting.INERTIA else None
         return LawStep(law_terms_of(self.law, M, CG, J, Jdot_dz, Minv, res, Jbd_X, W), res)
 

@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ModelError
+from ..ops import SYMBOLIC
 from .robot import MobileManipulator
 from .terms import TASK_DIMS, ControlTerms, DynamicsRates
 
@@ -385,12 +386,15 @@ class SymbolicRobot:
         return ca.triu(full) + ca.triu(full, False).T  # exactly symmetric (its upper triangle)
 
     def joint_motions(self, q, dz, joints) -> dict:
-        """Each Pinocchio joint of ``joints``: its world pose and its spatial velocity and
-        acceleration at ``z̈ = 0`` (no gravity) in world axes at its origin, ``(R, p, v, ω, a, α)``
-        — Pinocchio's ``oMi`` and ``v``, ``a`` of ``forwardKinematics(q, S_pin ż, 0)``, rotated
-        to the world."""
+        """Each Pinocchio joint of ``joints``: its world pose, its spatial velocity and
+        acceleration at ``z̈ = 0`` (no gravity) in world axes at its origin, and its Jacobian
+        ``(R, p, v, ω, a, α, J)`` — Pinocchio's ``oMi`` and ``v``, ``a`` of
+        ``forwardKinematics(q, S_pin ż, 0)``, rotated to the world, and ``J`` (6, h) with
+        ``(v, ω) = J ż`` (``LOCAL_WORLD_ALIGNED``), each column the ancestors' motions for that
+        rate moved to the joint's origin (no differentiation of ``v``: a third of the operations)."""
         wanted = set(int(j) for j in joints)
         place = self._placements(q)
+        S = self._motion_subspaces()
         zero = ca.SX.zeros(self.h)
         n = len(self._joints)
         world: list = [(ca.SX.eye(3), ca.SX.zeros(3))] + [None] * (n - 1)
@@ -412,8 +416,25 @@ class SymbolicRobot:
             if i in wanted:
                 Rw, pw = world[i]
                 (a, b) = acc[i]
-                out[i] = (Rw, pw, Rw @ v, Rw @ w, Rw @ a, Rw @ b)
+                out[i] = (Rw, pw, Rw @ v, Rw @ w, Rw @ a, Rw @ b, self._jacobian(i, world, S))
         return out
+
+    def _jacobian(self, i: int, world: list, S: list):
+        """Joint ``i``'s Jacobian (6, h) in world axes at its origin, from its ancestors' world
+        poses and motion subspaces: column k is ``Σ_a (R_a v + R_a ω × (p_i − p_a), R_a ω)``."""
+        cols = [[ca.SX(0.0)] * 6 for _ in range(self.h)]
+        p_i = world[i][1]
+        a = i
+        while a > 0:
+            Ra, pa = world[a]
+            r = p_i - pa
+            for k, v, w in S[a]:
+                wl = Ra @ ca.DM(w)
+                vl = Ra @ ca.DM(v) + ca.cross(wl, r)
+                column = [vl[0], vl[1], vl[2], wl[0], wl[1], wl[2]]
+                cols[k] = [c + x for c, x in zip(cols[k], column, strict=True)]
+            a = self._joints[a].parent
+        return ca.horzcat(*[ca.vertcat(*c) for c in cols])
 
     def _ee_pose(self, q):
         joints = self._joints
@@ -505,7 +526,7 @@ class SymbolicRobot:
         """
         if not self.outline:
             M, CG = self.mass_and_bias(q, dz)
-            return ca.solve(M, self.generalized_force(tau) - CG)
+            return SYMBOLIC.spd_solve(M, self.generalized_force(tau) - CG)
         if self._accel is None:
             qs, dzs, ts = ca.SX.sym("q", self.nq), ca.SX.sym("dz", self.h), ca.SX.sym("tau", self.n_act)
             pi = ca.SX.sym("inertia", dynamic_parameters(self.robot).size)
@@ -513,7 +534,7 @@ class SymbolicRobot:
             self._accel = ca.Function(
                 "mobman_accel",
                 [qs, dzs, ts, pi],
-                [ca.solve(M, self.generalized_force(ts) - CG)],
+                [SYMBOLIC.spd_solve(M, self.generalized_force(ts) - CG)],
                 {"never_inline": True, "cse": True},
             )
         return self._accel(q, dz, tau, self.inertia)

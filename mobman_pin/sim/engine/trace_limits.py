@@ -16,7 +16,7 @@ import numpy as np
 from ...control.constraint_stack import JointPositionLimit, JointVelocityLimit, stack
 from ...control.limits import QPLimiter, QPSolver, ScaleLimiter
 from ...control.observer import DisturbanceObserver, ObserverState
-from ...control.redundancy import weight_matrix
+from ...control.redundancy import torque_metric
 from ...control.self_collision import SelfCollisionLimit
 from ...control.traction import TractionConstraint
 from ...model.ground import GroundModel
@@ -161,8 +161,7 @@ def _qp_items(limiter: QPLimiter, li: Any, command: Any, sym_robot: Any) -> tupl
     rows, self-collision's joints' slots), the stack and self-collision's joints."""
     h = li.M.shape[0]
     A = None if limiter.actuation is None else limiter.actuation.matrix
-    Q = weight_matrix(limiter.weighting, li.M, limiter.generalized_limits)
-    P = li.Minv.T @ (0.5 * (Q + Q.T)) @ li.Minv
+    P = torque_metric(limiter.weighting, li.Minv, limiter.generalized_limits)
     JMi = li.J @ li.Minv
     rows = stack(tuple(_traced_limit(limit, sym_robot) for limit in limiter.limits), li, A)
     collision = self_collision_of(limiter)
@@ -171,8 +170,7 @@ def _qp_items(limiter: QPLimiter, li: Any, command: Any, sym_robot: Any) -> tupl
     if joints:  # each joint's pose, motion and Jacobian (csrc/collision.c's slot layout)
         motions = sym_robot.joint_motions(li.q, li.dz, joints)
         for j in joints:
-            R, p, v, w, a, al = motions[j]
-            J = ca.jacobian(ca.vertcat(v, w), li.dz)
+            R, p, v, w, a, al, J = motions[j]
             slots.append(ca.vertcat(ca.vec(R), p, v, w, a, al, ca.vec(J)))
     items = {
         "P": P * (h / ca.trace(P)),
