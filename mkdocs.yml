@@ -72,6 +72,7 @@ nav:
       - mobman_pin.control.constraint_stack: api/control_constraint_stack.md
       - mobman_pin.control.traction: api/control_traction.md
       - mobman_pin.control.self_collision: api/control_self_collision.md
+      - mobman_pin.control.collision_geometry: api/control_collision_geometry.md
       - mobman_pin.control.trajectory: api/control_trajectory.md
       - mobman_pin.control.parts: api/control_parts.md
       - mobman_pin.control.controller: api/control_controller.md

@@ -152,10 +152,10 @@ def test_distance_rows_match_finite_differences(tiago):
     """ḋ = Jd ż of each near pair (recovered from its row, G = −Jd M⁻¹) against differences of the
     hull distances along q̇ = S(q) ż: equal to the central difference where the distance is smooth;
     where the closest features switch (a polytope's edge), between the one-sided derivatives."""
-    limit = self_collision_limit(tiago, 0.0, 1e-3)
+    limit = self_collision_limit(tiago, 0.0, 1e-3, activation=0.3)  # (rows from many pairs)
     step = _step(tiago, 5)
     G, _ = limit.rows(step)
-    near = np.flatnonzero(limit._gaps() < limit._dmin + 0.08)
+    near = np.flatnonzero(limit.distances(step.q) < limit.pair_table[2] + 0.3)
     assert near.size == len(G) > 5
     rate = -G @ step.M @ step.dz
     qdot = tiago.feasible_velocity_matrix(step.q) @ step.dz
@@ -168,6 +168,68 @@ def test_distance_rows_match_finite_differences(tiago):
     np.testing.assert_allclose(rate[smooth], 0.5 * (fwd + bwd)[smooth], rtol=1e-4, atol=1e-6)
     lo, hi = np.minimum(fwd, bwd), np.maximum(fwd, bwd)
     assert np.all((rate >= lo - 1e-5) & (rate <= hi + 1e-5))
+
+
+@pytest.mark.quick
+def test_the_rows_are_the_near_pairs_and_the_bounds_never_exceed_the_distance(tiago):
+    """At random arm poses: the spheres' and the boxes' bounds are at most each pair's hull distance
+    (coal), the rows are exactly the pairs nearer than ``d_min + activation``, and the recorded
+    smallest distance is the exact one over those, a bound (its reach, or the spheres' gap
+    beyond it) over the others. The boxes decide at least half the far pairs the spheres leave."""
+    from mobman_pin.control.self_collision import box_gap
+
+    limit = self_collision_limit(tiago, 0.0, 1e-3)
+    (centre, axes, half), (pa, pb, dmin) = limit.boxes, limit.pair_table
+    reach, radius = dmin + limit.activation, limit.spheres[1]
+    rng = np.random.default_rng(3)
+    lower, upper = tiago.position_limits
+    data = tiago.model.createData()
+    step = _step(tiago, 0)
+    passed = decided = near_seen = 0
+    for _ in range(40):
+        q = step.q.copy()
+        q[5:] = rng.uniform(lower[2:], upper[2:])
+        d = limit.distances(q)
+        pin.forwardKinematics(tiago.model, data, tiago.to_pinocchio(q))
+        pose = [data.oMi[int(b.joint)] for b in limit.bodies]
+        sc = [P.rotation @ c + P.translation for P, c in zip(pose, limit.spheres[0], strict=True)]
+        box = [
+            (P.rotation @ c + P.translation, P.rotation @ A, h)
+            for P, c, A, h in zip(pose, centre, axes, half, strict=True)
+        ]
+        pairs = list(zip(pa, pb, strict=True))
+        sphere = np.array([np.linalg.norm(sc[a] - sc[b]) - radius[a] - radius[b] for a, b in pairs])
+        boxed = np.array([box_gap(*box[a], *box[b]) for a, b in pairs])
+        assert np.all(sphere <= d + 1e-9) and np.all(boxed <= d + 1e-9)
+        passed += np.sum(sphere < reach)
+        decided += np.sum((sphere < reach) & (boxed >= reach))
+        G, _ = limit.rows(step._replace(q=q))
+        near = d < reach
+        near_seen += near.sum()
+        assert len(G) == near.sum()
+        expected = np.where(near, d, np.maximum(sphere, reach)).min()
+        assert limit.diagnostics()["min_self_distance"] == pytest.approx(expected, abs=1e-9)
+    assert near_seen > 5 and decided >= (passed - near_seen) / 2  # of the far pairs they pass
+
+
+@pytest.mark.quick
+def test_climbing_the_hulls_edges_finds_every_support_point(tiago):
+    """The compiled loop's GJK finds a hull's farthest vertex along a direction by climbing its
+    edges (coal's neighbour lists): a vertex no neighbour beats must be the maximum. From random
+    starts and directions, the climb reaches the value a scan of every vertex gives."""
+    limit = self_collision_limit(tiago, 0.0, 1e-3)
+    rng = np.random.default_rng(5)
+    for pts, nbrs in zip(limit.hull_vertices(), limit.hull_neighbours(), strict=True):
+        assert all(nbrs) and all(0 <= j < len(pts) for n in nbrs for j in n)
+        for _ in range(200):
+            d = rng.normal(size=3)
+            best = int(rng.integers(len(pts)))
+            while True:
+                nxt = max(nbrs[best], key=lambda j: pts[j] @ d)
+                if pts[nxt] @ d <= pts[best] @ d:
+                    break
+                best = nxt
+            assert pts[best] @ d == pytest.approx((pts @ d).max(), abs=1e-12)
 
 
 def test_hull_distances_never_exceed_the_mesh_distances(tiago):

@@ -41,6 +41,8 @@ API_MODULES = (
     "mobman_pin.model.mecanum_ground",
     "mobman_pin.control.holonomic",
     "mobman_pin.control.traction",
+    "mobman_pin.control.self_collision",
+    "mobman_pin.control.collision_geometry",
     "mobman_pin.model.terms",
     "mobman_pin.model.symbolic",
     "mobman_pin.control.redundancy",

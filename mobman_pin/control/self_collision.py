@@ -19,20 +19,43 @@ normal ``n`` (from a to b), ``ḋ = nᵀ (J_b − J_a) ż`` and, with ``n`` held
 Pinocchio's planar velocity is ``S_pin ż`` with a constant ``S_pin``, so no other drift). The
 second-order barrier ``d̈ + 2α ḋ + α² (d − d_min) ≥ 0`` (critically damped, time constant
 ``1/α`` = :data:`BARRIER_TIME`) is one row in ``τ`` through ``z̈ = M⁻¹ (τ − C − G)``: the
-distance may fall towards ``d_min`` no faster than that. Only pairs whose bounding spheres are
-within :data:`ACTIVATION_DISTANCE` of each other are computed (a broad phase).
+distance may fall towards ``d_min`` no faster than that.
+
+**Which pairs give a row.** A pair gives a row when its hulls are closer than ``d_min +
+activation`` (:data:`ACTIVATION_DISTANCE` by default); the rows of pairs farther apart could only
+bind at an approach faster than ``α · activation / 2`` (0.8 m/s). Two lower bounds on a pair's
+distance decide most pairs without its hulls, each exact in what it skips: the gap between the
+bodies' bounding spheres, then the largest gap between the projections of their oriented
+bounding boxes (principal axes of the hull's vertices) on the separating axis test's 15 axes.
+Of TIAGo's 54 pairs, about 13 pass the spheres, 5 the boxes, and 1 is near (the arm moving
+about its workspace, 0.5 s). The reference path asks coal for the pairs past the spheres and
+keeps those within reach; the compiled loop adds the boxes' bound and GJK's own
+(``csrc/collision.c``): the same rows.
+
+**The smallest distance recorded** (``min_self_distance``) is each pair's hull distance where it is
+below ``d_min + activation``, and beyond that a lower bound: the larger of that threshold and the
+spheres' gap. It is exact wherever the limit can act.
 """
 
 from __future__ import annotations
 
-import re
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from ..errors import ConfigError
 from ..model.robot import MobileManipulator
+from .collision_geometry import (
+    Body,
+    box_gap,
+    convex_hull,
+    geometry_vertices,
+    joint_frame_vertices,
+    link_of,
+    oriented_box,
+    pal_collision_parameters,
+)
 from .constraint_stack import Priority, Rows
 
 __all__ = [
@@ -42,6 +65,8 @@ __all__ = [
     "Body",
     "CollisionPair",
     "SelfCollisionLimit",
+    "box_gap",
+    "oriented_box",
     "pal_collision_parameters",
     "self_collision_limit",
 ]
@@ -52,7 +77,7 @@ BARRIER_TIME = 0.05
 #: a micrometre: TIAGo's arm near its torso then ends 2e-5 rad from the compiled loop's GJK in 3 s;
 #: at 1e-12 the two agree to 2e-15 rad).
 GJK_TOLERANCE = 1e-12
-#: Pairs farther apart than this (bounding spheres, beyond ``d_min``) give no row [m].
+#: Pairs farther apart than this beyond ``d_min`` give no row [m] (the default ``activation``).
 ACTIVATION_DISTANCE = 0.08
 _BODY_PREFIXES = ("base_link", "torso", "head")
 
@@ -71,60 +96,6 @@ class CollisionPair(NamedTuple):
     d_min: float
 
 
-def pal_collision_parameters(path: str | Path) -> tuple[float, set[str], set[frozenset[str]]]:
-    """``(padding, links_with_padding, blacklisted link pairs)`` of PAL's collision_parameters.yaml
-    (its ``default`` blacklist), read without a YAML library (the file's plain layout)."""
-    text = Path(path).read_text(encoding="utf-8")
-    padding = float(re.search(r"^\s*padding:\s*([0-9.eE+-]+)", text, re.M).group(1))
-    padded = set(
-        re.findall(r"[A-Za-z0-9_]+", re.search(r"links_with_padding:\s*\[([^\]]*)\]", text).group(1))
-    )
-    pairs = re.findall(r"-\s*first:\s*([A-Za-z0-9_]+)[^\n]*\n\s*second:\s*([A-Za-z0-9_]+)", text)
-    return padding, padded, {frozenset(p) for p in pairs}
-
-
-def _link_of(geometry_name: str) -> str:
-    """The URDF link of a collision geometry (Pinocchio names them ``<link>_<k>``)."""
-    return geometry_name.rsplit("_", 1)[0]
-
-
-def _world_points(go: pin.GeometryObject) -> np.ndarray:
-    """A geometry's vertices (its hull's, for a mesh) in its joint's frame, (k, 3)."""
-    g = go.geometry
-    if hasattr(g, "buildConvexRepresentation"):
-        g.buildConvexRepresentation(False)
-        g = g.convex
-    pts = _points(g)
-    R, t = go.placement.rotation, go.placement.translation
-    return pts @ R.T + t
-
-
-def _hull(points: np.ndarray):
-    import coal
-
-    v = coal.StdVec_Vec3s()
-    for p in points:
-        v.append(np.asarray(p, dtype=float))
-    return coal.Convex.convexHull(v, False, "")
-
-
-class Body(NamedTuple):
-    """One convex object of the limit: the hull of some of the URDF's collision geometries that
-    move with one joint.
-
-    Attributes:
-        name: A name for reports (the link, or the joint's link for a merged group).
-        joint: The Pinocchio joint it moves with.
-        links: The URDF links it covers.
-        points: Its vertices in the joint's frame (k, 3).
-    """
-
-    name: str
-    joint: int
-    links: frozenset[str]
-    points: np.ndarray
-
-
 class SelfCollisionLimit:
     """The arm kept off base, torso and head (module docstring).
 
@@ -132,18 +103,30 @@ class SelfCollisionLimit:
         robot: The robot (its kinematics).
         bodies: The convex objects.
         pairs: ``CollisionPair(arm, body, d_min)`` by index into ``bodies``.
+        activation: A pair gives a row when its distance is below ``d_min + activation`` [m].
     """
 
     name = "self-collision"
     priority = Priority.SAFETY
 
-    def __init__(self, robot: MobileManipulator, bodies: list[Body], pairs: list[CollisionPair]) -> None:
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        bodies: list[Body],
+        pairs: list[CollisionPair],
+        activation: float = ACTIVATION_DISTANCE,
+    ) -> None:
+        if not (np.isfinite(activation) and activation >= 0.0):
+            raise ConfigError(f"the self-collision activation distance must be ≥ 0 m, got {activation!r}")
         self.robot = robot
+        self.activation = float(activation)
         self.bodies = list(bodies)
         self.pairs = list(pairs)
         gm = pin.GeometryModel()
         for b in self.bodies:
-            gm.addGeometryObject(pin.GeometryObject(b.name, b.joint, pin.SE3.Identity(), _hull(b.points)))
+            gm.addGeometryObject(
+                pin.GeometryObject(b.name, b.joint, pin.SE3.Identity(), convex_hull(b.points))
+            )
         for a, b, _ in self.pairs:
             gm.addCollisionPair(pin.CollisionPair(a, b))
         self.geometry = gm
@@ -162,14 +145,22 @@ class SelfCollisionLimit:
         self._pa = np.array([p.arm for p in self.pairs])
         self._pb = np.array([p.body for p in self.pairs])
         self._dmin = np.array([p.d_min for p in self.pairs])
-        #: The smallest distance over the pairs at the last :meth:`rows` [m] (exact for the pairs
-        #: in the broad phase's reach, a lower bound from the bounding spheres beyond it).
+        self._reach = self._dmin + self.activation
+        self._boxes = [oriented_box(b.points) for b in self.bodies]
+        #: The smallest distance over the pairs at the last :meth:`rows` [m] (exact below a
+        #: pair's ``d_min + activation``, a lower bound beyond it: module docstring).
         self.last_min_distance = np.inf
 
     @property
     def spheres(self) -> tuple[np.ndarray, np.ndarray]:
         """The broad phase's bounding spheres: centres (n_bodies, 3) in their joints' frames, radii."""
         return self._centre, self._radius
+
+    @property
+    def boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The bodies' oriented bounding boxes in their joints' frames: centres (n_bodies, 3),
+        axes (n_bodies, 3, 3; the columns), half extents (n_bodies, 3)."""
+        return tuple(np.array([b[i] for b in self._boxes]) for i in range(3))
 
     @property
     def pair_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -179,7 +170,19 @@ class SelfCollisionLimit:
     def hull_vertices(self) -> list[np.ndarray]:
         """Each body's convex hull's vertices (k, 3) in its joint's frame (the hull coal holds;
         fewer than the body's points: 26 of 1702 for TIAGo's wrist and hand)."""
-        return [np.asarray(_points(go.geometry), dtype=float) for go in self.geometry.geometryObjects]
+        return [
+            np.asarray(geometry_vertices(go.geometry), dtype=float) for go in self.geometry.geometryObjects
+        ]
+
+    def hull_neighbours(self) -> list[list[list[int]]]:
+        """Each hull's vertices' neighbours along its edges (indices into :meth:`hull_vertices`):
+        a support point is found by climbing them (a vertex no neighbour beats maximizes a linear
+        function over a convex polytope)."""
+        out = []
+        for go in self.geometry.geometryObjects:
+            g = go.geometry
+            out.append([[int(j) for j in g.neighbors(i)] for i in range(g.num_points)])
+        return out
 
     def distances(self, q: np.ndarray) -> np.ndarray:
         """The distance of every pair at ``q`` (no broad phase) [m]."""
@@ -194,12 +197,15 @@ class SelfCollisionLimit:
         """``min_self_distance`` [m] at the last :meth:`rows`."""
         return {"min_self_distance": np.array(self.last_min_distance)}
 
-    def _gaps(self) -> np.ndarray:
-        """Bounding-sphere gaps of every pair at the current kinematics (a lower bound) [m]."""
+    def _world(self) -> tuple[dict, dict]:
+        """Each body's joint's rotation and origin at the current kinematics."""
         d = self._data
         joints = np.unique(self._joint)
-        R = {j: d.oMi[int(j)].rotation for j in joints}
-        t = {j: d.oMi[int(j)].translation for j in joints}
+        return {j: d.oMi[int(j)].rotation for j in joints}, {j: d.oMi[int(j)].translation for j in joints}
+
+    def _gaps(self) -> np.ndarray:
+        """Bounding-sphere gaps of every pair at the current kinematics (a lower bound) [m]."""
+        R, t = self._world()
         world = np.array([R[j] @ c + t[j] for j, c in zip(self._joint, self._centre, strict=True)])
         sep = np.linalg.norm(world[self._pa] - world[self._pb], axis=1)
         return sep - self._radius[self._pa] - self._radius[self._pb]
@@ -209,20 +215,26 @@ class SelfCollisionLimit:
         h = step.tau.size
         qp = robot.to_pinocchio(step.q)
         pin.forwardKinematics(m, d, qp, self._S @ step.dz, np.zeros(m.nv))
-        gaps = self._gaps()
-        near = np.flatnonzero(gaps < self._dmin + ACTIVATION_DISTANCE)
-        lower = float(gaps.min()) if gaps.size else np.inf
-        if near.size == 0:
-            self.last_min_distance = lower
+        # each pair's distance where it is below its reach, else a lower bound at or beyond it (the
+        # boxes' bound, which the C loop adds, changes no row: here coal is cheaper than it)
+        bound = self._gaps()
+        maybe = np.flatnonzero(bound < self._reach)
+        bound = np.maximum(bound, self._reach)
+        if maybe.size:
+            pin.updateGeometryPlacements(m, d, self.geometry, self._gdata)
+        found = [(k, pin.computeDistance(self.geometry, self._gdata, int(k))) for k in maybe]
+        found = [(k, res) for k, res in found if res.min_distance < self._reach[k]]
+        for k, res in found:
+            bound[k] = res.min_distance
+        self.last_min_distance = float(bound.min()) if bound.size else np.inf
+        if not found:
             return Rows(np.zeros((0, h)), np.zeros(0))
         pin.computeJointJacobians(m, d, qp)
-        pin.updateGeometryPlacements(m, d, self.geometry, self._gdata)
-        k = near.size
-        pa, pb, n, dist = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3)), np.empty(k)
-        for i, pair in enumerate(near):
-            res = pin.computeDistance(self.geometry, self._gdata, int(pair))
-            pa[i], pb[i] = res.getNearestPoint1(), res.getNearestPoint2()  # first: the arm
-            n[i], dist[i] = res.normal, res.min_distance  # the normal points from the arm to the body
+        near = np.array([k for k, _ in found])
+        pa = np.array([res.getNearestPoint1() for _, res in found])  # first: the arm
+        pb = np.array([res.getNearestPoint2() for _, res in found])
+        n = np.array([res.normal for _, res in found])  # the normal points from the arm to the body
+        dist = bound[near]
         Ja, aa = self._points_motion(self._joint[self._pa[near]], pa, n)
         Jb, ab = self._points_motion(self._joint[self._pb[near]], pb, n)
         Jd = (Jb - Ja) @ self._S  # (k, h): ḋ = Jd ż
@@ -231,8 +243,6 @@ class SelfCollisionLimit:
         alpha = 1.0 / BARRIER_TIME
         rows = Jd @ step.Minv
         hh = drift - rows @ step.CG + 2 * alpha * rate + alpha**2 * (dist - self._dmin[near])
-        far = np.delete(gaps, near)
-        self.last_min_distance = float(min(dist.min(), far.min() if far.size else np.inf))
         return Rows(-rows, hh)
 
     def _points_motion(
@@ -261,26 +271,9 @@ class SelfCollisionLimit:
         return nJ, np.einsum("ki,ki->k", n, acc)
 
 
-def _points(geometry) -> np.ndarray:
-    """Vertices of a convex geometry, or the corners of a primitive's bounding box."""
-    pts = getattr(geometry, "points", None)
-    if callable(pts):
-        return np.asarray(pts(), dtype=float)
-    name = type(geometry).__name__
-    if name in ("Cylinder", "Capsule"):
-        r, hl = float(geometry.radius), float(geometry.halfLength)
-        hl += r if name == "Capsule" else 0.0
-        return np.array([[x, y, z] for x in (-r, r) for y in (-r, r) for z in (-hl, hl)])
-    if name == "Sphere":
-        r = float(geometry.radius)
-        return np.array([[x, y, z] for x in (-r, r) for y in (-r, r) for z in (-r, r)])
-    if name == "Box":
-        s = np.asarray(geometry.halfSide, dtype=float)
-        return np.array([[x, y, z] for x in (-s[0], s[0]) for y in (-s[1], s[1]) for z in (-s[2], s[2])])
-    raise TypeError(f"no vertices for a collision geometry of type {name}")
-
-
-def self_collision_limit(robot: MobileManipulator, margin: float, dt: float) -> SelfCollisionLimit | None:
+def self_collision_limit(
+    robot: MobileManipulator, margin: float, dt: float, activation: float = ACTIVATION_DISTANCE
+) -> SelfCollisionLimit | None:
     """The self-collision limit of a robot whose pairs are known (TIAGo: PAL's file next to its
     URDF), or ``None``. The arm's geometries are merged per joint (one hull per arm link; the
     wrist and the hand, which all move with ``arm_7_joint``, one hull); the base's, torso's and
@@ -306,16 +299,16 @@ def self_collision_limit(robot: MobileManipulator, margin: float, dt: float) -> 
         members = [go for go in cm.geometryObjects if go.parentJoint == j]
         if members:
             link = joint_name.replace("_joint", "_link")
-            links = frozenset({link, *(_link_of(go.name) for go in members)})
+            links = frozenset({link, *(link_of(go.name) for go in members)})
             arm.append(len(bodies))
-            bodies.append(Body(link, j, links, np.vstack([_world_points(go) for go in members])))
+            bodies.append(Body(link, j, links, np.vstack([joint_frame_vertices(go) for go in members])))
     arm_joints = {m.getJointId(n) for n in robot.arm_joints}
     body = []
     for go in cm.geometryObjects:
-        link = _link_of(go.name)
+        link = link_of(go.name)
         if go.parentJoint not in arm_joints and link.startswith(_BODY_PREFIXES):
             body.append(len(bodies))
-            bodies.append(Body(go.name, go.parentJoint, frozenset({link}), _world_points(go)))
+            bodies.append(Body(go.name, go.parentJoint, frozenset({link}), joint_frame_vertices(go)))
     pairs = []
     for ia in arm:
         for ib in body:
@@ -325,4 +318,4 @@ def self_collision_limit(robot: MobileManipulator, margin: float, dt: float) -> 
                 continue
             pad = padding if (la & padded or lb in padded) else 0.0
             pairs.append(CollisionPair(ia, ib, pad + float(margin)))
-    return SelfCollisionLimit(robot, bodies, pairs) if pairs else None
+    return SelfCollisionLimit(robot, bodies, pairs, activation) if pairs else None

@@ -15,10 +15,11 @@ steps (``csrc/limited.c``; ``scale``'s closed form in place of 2 and 3 below):
    self-collision each of its joints' pose, motion and Jacobian
    (:meth:`~mobman_pin.model.symbolic.SymbolicRobot.joint_motions`). With an observer, its state
    ``s`` is an input and a part of the output: the loop carries it (:func:`observer_vector`);
-2. self-collision's rows (``csrc/collision.c``): the limit's broad phase, GJK between the same
-   convex hulls coal holds (to 1e-12, as :data:`~mobman_pin.control.self_collision.GJK_TOLERANCE`
-   asks of coal), and :meth:`SelfCollisionLimit.rows <mobman_pin.control.self_collision.
-   SelfCollisionLimit.rows>`'s barrier rows;
+2. self-collision's rows (``csrc/collision.c``): the limit's bounds (spheres, then oriented
+   boxes), GJK between the same convex hulls coal holds (to 1e-12, as
+   :data:`~mobman_pin.control.self_collision.GJK_TOLERANCE` asks of coal), and
+   :meth:`SelfCollisionLimit.rows <mobman_pin.control.self_collision.SelfCollisionLimit.rows>`'s
+   barrier rows for the pairs within reach;
 3. :meth:`QPLimiter.limit <mobman_pin.control.limits.QPLimiter.limit>` in C, step for step: the
    admissibility test, level 1, the relaxation by priority (``relax``) or the fallback ``clip``,
    level 2; the QPs solved by a dense Goldfarb-Idnani dual active set (``csrc/qp.c``, the method
@@ -46,7 +47,7 @@ import numpy as np
 
 from ...control.limits import INTERNAL_FORCE_WEIGHT, Fallback, QPLimiter, ScaleLimiter
 from ...control.observer import ObserverState
-from ...control.self_collision import ACTIVATION_DISTANCE, BARRIER_TIME, SelfCollisionLimit
+from ...control.self_collision import BARRIER_TIME, SelfCollisionLimit
 from ...errors import MobmanError, SimulationError
 from ...model.mecanum import OverActuation
 from ..record import STEP_SIGNALS
@@ -142,13 +143,18 @@ class _Collision(ctypes.Structure):
         ("n_bodies", ctypes.c_int),
         ("n_pairs", ctypes.c_int),
         *((name, _INT_P) for name in ("slot", "npts", "offset")),
-        *((name, _DOUBLE_P) for name in ("points", "centre", "radius")),
+        ("points", _DOUBLE_P),
+        ("nb_start", _INT_P),
+        ("nb", _INT_P),
+        *((name, _DOUBLE_P) for name in ("centre", "radius", "box_centre", "box_axes", "box_half")),
         ("pair_a", _INT_P),
         ("pair_b", _INT_P),
         ("dmin", _DOUBLE_P),
         ("activation", ctypes.c_double),
         ("alpha", ctypes.c_double),
         ("warm", _INT_P),
+        ("dir", _DOUBLE_P),
+        ("centre_w", _DOUBLE_P),
     ]
 
 
@@ -290,18 +296,29 @@ class LimitedRoll:
     def _collision_struct(self, limit: SelfCollisionLimit, joints: tuple[int, ...]) -> _Collision:
         bodies, hulls = limit.bodies, limit.hull_vertices()
         (centre, radius), (pa, pb, dmin) = limit.spheres, limit.pair_table
+        box_centre, box_axes, box_half = limit.boxes
         npts = np.array([len(v) for v in hulls], dtype=np.int32)
+        # each body's vertices' neighbours: a block of n + 1 starts into one list, body after body
+        neighbours = [nbrs for body in limit.hull_neighbours() for nbrs in (*body, None)]
+        starts = np.cumsum([0] + [len(n or ()) for n in neighbours])[:-1]
         arrays = {
             "slot": np.array([joints.index(int(b.joint)) for b in bodies], dtype=np.int32),
             "npts": npts,
             "offset": np.concatenate([[0], np.cumsum(npts)[:-1]]).astype(np.int32),
             "points": np.ascontiguousarray(np.vstack(hulls), dtype=float),
+            "nb_start": np.ascontiguousarray(starts, dtype=np.int32),
+            "nb": np.array([j for n in neighbours for j in (n or ())], dtype=np.int32),
             "centre": np.ascontiguousarray(centre, dtype=float),
             "radius": np.ascontiguousarray(radius, dtype=float),
+            "box_centre": np.ascontiguousarray(box_centre, dtype=float),
+            "box_axes": np.ascontiguousarray(box_axes.transpose(0, 2, 1), dtype=float),  # columns
+            "box_half": np.ascontiguousarray(box_half, dtype=float),
             "pair_a": np.ascontiguousarray(pa, dtype=np.int32),
             "pair_b": np.ascontiguousarray(pb, dtype=np.int32),
             "dmin": np.ascontiguousarray(dmin, dtype=float),
-            "warm": np.zeros(2 * len(limit.pairs), dtype=np.int32),
+            "warm": np.zeros(7 * len(limit.pairs), dtype=np.int32),  # csrc/collision.c's WARM
+            "dir": np.zeros(3 * len(limit.pairs)),
+            "centre_w": np.zeros(3 * len(bodies)),
         }
         self._keep["collision"] = arrays
         ptr = {
@@ -309,7 +326,7 @@ class LimitedRoll:
             for k, v in arrays.items()
         }
         return _Collision(
-            len(bodies), len(limit.pairs), **ptr, activation=ACTIVATION_DISTANCE, alpha=1.0 / BARRIER_TIME
+            len(bodies), len(limit.pairs), **ptr, activation=limit.activation, alpha=1.0 / BARRIER_TIME
         )
 
     def run(
