@@ -176,7 +176,7 @@ def test_the_rows_are_the_near_pairs_and_the_bounds_never_exceed_the_distance(ti
     (coal), the rows are exactly the pairs nearer than ``d_min + activation``, and the recorded
     smallest distance is the exact one over those, a bound (its reach, or the spheres' gap
     beyond it) over the others. The boxes decide at least half the far pairs the spheres leave."""
-    from mobman_pin.control.self_collision import box_gap
+    from mobman_pin.control.collision_geometry import box_gap
 
     limit = self_collision_limit(tiago, 0.0, 1e-3)
     (centre, axes, half), (pa, pb, dmin) = limit.boxes, limit.pair_table

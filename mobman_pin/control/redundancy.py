@@ -76,6 +76,11 @@ class Weighting(str, Enum):
     PAPER = "paper"  #: Q = M L⁻² (eq. 13 as printed)
     TORQUE = "torque"  #: Q = M L⁻² M (minimum normalized torque, eq. 12)
 
+    @property
+    def symmetric(self) -> bool:
+        """``Q`` (so ``Q⁻¹`` and ``J Q⁻¹ Jᵀ``) is symmetric: every weighting but eq. 13's ``M L⁻²``."""
+        return self is not Weighting.PAPER
+
 
 #: Names of the weightings, in the order of the paper.
 WEIGHTINGS: tuple[str, ...] = tuple(w.value for w in Weighting)
@@ -269,7 +274,7 @@ def resolve(
     """
     w = as_weighting(weighting)
     Qinv = weight_inverse_of(w, Minv, tau_limits, L2)
-    return weighted_pseudo_inverse(J, Qinv, damping_threshold, symmetric=w is not Weighting.PAPER)
+    return weighted_pseudo_inverse(J, Qinv, damping_threshold, symmetric=w.symmetric)
 
 
 def coupling(res: Resolution, M: np.ndarray) -> float:

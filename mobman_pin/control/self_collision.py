@@ -48,7 +48,6 @@ from ..errors import ConfigError
 from ..model.robot import MobileManipulator
 from .collision_geometry import (
     Body,
-    box_gap,
     convex_hull,
     geometry_vertices,
     joint_frame_vertices,
@@ -65,8 +64,6 @@ __all__ = [
     "Body",
     "CollisionPair",
     "SelfCollisionLimit",
-    "box_gap",
-    "oriented_box",
     "pal_collision_parameters",
     "self_collision_limit",
 ]
@@ -146,7 +143,9 @@ class SelfCollisionLimit:
         self._pb = np.array([p.body for p in self.pairs])
         self._dmin = np.array([p.d_min for p in self.pairs])
         self._reach = self._dmin + self.activation
-        self._boxes = [oriented_box(b.points) for b in self.bodies]
+        self._boxes = tuple(
+            np.array(x) for x in zip(*(oriented_box(b.points) for b in self.bodies), strict=True)
+        )
         #: The smallest distance over the pairs at the last :meth:`rows` [m] (exact below a
         #: pair's ``d_min + activation``, a lower bound beyond it: module docstring).
         self.last_min_distance = np.inf
@@ -160,7 +159,7 @@ class SelfCollisionLimit:
     def boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The bodies' oriented bounding boxes in their joints' frames: centres (n_bodies, 3),
         axes (n_bodies, 3, 3; the columns), half extents (n_bodies, 3)."""
-        return tuple(np.array([b[i] for b in self._boxes]) for i in range(3))
+        return self._boxes
 
     @property
     def pair_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -197,15 +196,12 @@ class SelfCollisionLimit:
         """``min_self_distance`` [m] at the last :meth:`rows`."""
         return {"min_self_distance": np.array(self.last_min_distance)}
 
-    def _world(self) -> tuple[dict, dict]:
-        """Each body's joint's rotation and origin at the current kinematics."""
-        d = self._data
-        joints = np.unique(self._joint)
-        return {j: d.oMi[int(j)].rotation for j in joints}, {j: d.oMi[int(j)].translation for j in joints}
-
     def _gaps(self) -> np.ndarray:
         """Bounding-sphere gaps of every pair at the current kinematics (a lower bound) [m]."""
-        R, t = self._world()
+        d = self._data
+        joints = np.unique(self._joint)
+        R = {j: d.oMi[int(j)].rotation for j in joints}
+        t = {j: d.oMi[int(j)].translation for j in joints}
         world = np.array([R[j] @ c + t[j] for j, c in zip(self._joint, self._centre, strict=True)])
         sep = np.linalg.norm(world[self._pa] - world[self._pb], axis=1)
         return sep - self._radius[self._pa] - self._radius[self._pb]

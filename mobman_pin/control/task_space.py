@@ -311,7 +311,7 @@ class PrioritizedLaw:
         lim, L2 = self.tau_limits, self.L2
         w = self.weighting
         res = weighted_pseudo_inverse(
-            J, weight_inverse_of(w, Minv, lim, L2), self.damping_threshold, symmetric=w is not Weighting.PAPER
+            J, weight_inverse_of(w, Minv, lim, L2), self.damping_threshold, symmetric=w.symmetric
         )
         Jbd_X = None
         if self.jbar_dot:

@@ -142,7 +142,7 @@ class _Collision(ctypes.Structure):
     _fields_ = [
         ("n_bodies", ctypes.c_int),
         ("n_pairs", ctypes.c_int),
-        *((name, _INT_P) for name in ("slot", "npts", "offset")),
+        *((name, _INT_P) for name in ("slot", "offset")),
         ("points", _DOUBLE_P),
         ("nb_start", _INT_P),
         ("nb", _INT_P),
@@ -303,7 +303,6 @@ class LimitedRoll:
         starts = np.cumsum([0] + [len(n or ()) for n in neighbours])[:-1]
         arrays = {
             "slot": np.array([joints.index(int(b.joint)) for b in bodies], dtype=np.int32),
-            "npts": npts,
             "offset": np.concatenate([[0], np.cumsum(npts)[:-1]]).astype(np.int32),
             "points": np.ascontiguousarray(np.vstack(hulls), dtype=float),
             "nb_start": np.ascontiguousarray(starts, dtype=np.int32),
@@ -311,7 +310,9 @@ class LimitedRoll:
             "centre": np.ascontiguousarray(centre, dtype=float),
             "radius": np.ascontiguousarray(radius, dtype=float),
             "box_centre": np.ascontiguousarray(box_centre, dtype=float),
-            "box_axes": np.ascontiguousarray(box_axes.transpose(0, 2, 1), dtype=float),  # columns
+            "box_axes": np.ascontiguousarray(
+                box_axes.transpose(0, 2, 1), dtype=float
+            ),  # each axis contiguous
             "box_half": np.ascontiguousarray(box_half, dtype=float),
             "pair_a": np.ascontiguousarray(pa, dtype=np.int32),
             "pair_b": np.ascontiguousarray(pb, dtype=np.int32),

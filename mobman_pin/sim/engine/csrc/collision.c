@@ -3,7 +3,7 @@
  *
  * A pair gives a row when its hulls are closer than its reach, d_min + activation (the limit's
  * rule). Lower bounds on the distance settle most pairs without it: the bounding spheres' gap (as
- * rows() in Python), the oriented bounding boxes' (box_gap, as self_collision.box_gap), and GJK's
+ * rows() in Python), the oriented bounding boxes' (box_gap, as collision_geometry.box_gap), and GJK's
  * own, v·w / |v|, at each iteration. The distance is GJK's (Gilbert, Johnson, Keerthi 1988)
  * between the convex hulls' vertex sets, warm-started from the pair's last simplex, its supports
  * climbed along the hulls' edges, its simplex reduced by the smallest-norm face whose closest
@@ -16,7 +16,7 @@
 
 typedef struct Collision {
     int n_bodies, n_pairs;
-    const int *slot, *npts, *offset; /* each body's joint slot, vertex count and first vertex */
+    const int *slot, *offset;        /* each body's joint slot and first vertex */
     const double *points;            /* vertices in their joint's frame, xyz */
     const int *nb_start, *nb;        /* each vertex's neighbours: nb[nb_start[v] .. nb_start[v + 1]) */
     const double *centre, *radius;   /* bounding spheres, in the joint's frame */
@@ -56,7 +56,7 @@ static void rotate(const double *R, const double *x, double *out)
     for (int i = 0; i < 3; i++) out[i] = R[i] * x[0] + R[i + 3] * x[1] + R[i + 6] * x[2];
 }
 
-/* A lower bound on the distance between two bodies' oriented boxes (self_collision.box_gap): the
+/* A lower bound on the distance between two bodies' oriented boxes (collision_geometry.box_gap): the
  * largest gap between their projections on each box's 3 axes and the 9 unit cross products, in
  * the first box's axes (Gottschalk, Lin, Manocha 1996: C = AᵀB, T = Aᵀ(c_b − c_a)). */
 static double box_gap(const Collision *c, int ia, int ib, const double *sa, const double *sb)
