@@ -59,6 +59,7 @@ nav:
       - mobman_pin.model.robots: api/model_robots.md
       - mobman_pin.model.registry: api/model_registry.md
       - mobman_pin.model.source: api/model_source.md
+      - mobman_pin.model.step_model: api/model_step_model.md
       - mobman_pin.model.ground: api/model_ground.md
       - mobman_pin.model.mecanum_ground: api/model_mecanum_ground.md
       - mobman_pin.model.terms: api/model_terms.md
@@ -91,6 +92,7 @@ nav:
       - mobman_pin.sim.engine.running: api/sim_engine_running.md
       - mobman_pin.sim.engine.limited: api/sim_engine_limited.md
       - mobman_pin.sim.engine.trace_limits: api/sim_engine_trace_limits.md
+      - mobman_pin.sim.engine.tracing: api/sim_engine_tracing.md
       - mobman_pin.sim.record: api/sim_record.md
       - mobman_pin.sim.recording: api/sim_recording.md
       - mobman_pin.sim.compiled_runs: api/sim_compiled_runs.md
@@ -111,6 +113,7 @@ nav:
       - mobman_pin.viz.html: api/viz_html.md
       - mobman_pin.viz.scene: api/viz_scene.md
       - mobman_pin.viz.page: api/viz_page.md
+      - mobman_pin.viz.figure_files: api/viz_figure_files.md
       - mobman_pin.viz.limit_figures: api/viz_limit_figures.md
       - mobman_pin.viz.robustness_figure: api/viz_robustness_figure.md
       - mobman_pin.settings: api/settings.md
@@ -202,3 +205,7 @@ markdown_extensions:
       anchor_linenums: false
   - pymdownx.inlinehilite
   - pymdownx.superfences
+  # docs/examples/*.py shown in a page (docs/extending.md) as they are: the files the tests import
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true

@@ -86,6 +86,21 @@ TARGETS = [
         0.3,
         "<=",
     ),
+    # limits of a user's own (issue 31, docs/examples/): in the compiled loop within 2x the plain qp step
+    (
+        "paper qp + the user's yaw-acceleration limit / paper qp, compiled loop",
+        "test_user_limit_steps[paper yaw acceleration]",
+        "test_user_limit_steps[paper plain]",
+        2.0,
+        "<=",
+    ),
+    (
+        "TIAGo qp + the user's elbow-height limit (a second frame) / TIAGo qp, compiled loop",
+        "test_user_limit_steps[tiago elbow height]",
+        "test_user_limit_steps[tiago plain]",
+        2.0,
+        "<=",
+    ),
     (
         "MuJoCo plant, paper qp + traction, compiled loop / (bare mj_step loop + unlimited compiled step)",
         "test_mujoco_loop_steps",

@@ -95,6 +95,60 @@ def test_limited_loop_steps(benchmark, config):
     assert status.name == "DONE" and len(rows) == STEPS
 
 
+def _user_limit(name: str, robot):
+    """A limit of docs/examples/ (a user's own file), or ``None``."""
+    import importlib.util
+    from pathlib import Path
+
+    if name == "plain":
+        return None
+    file, make = {
+        "yaw acceleration": ("yaw_acceleration", lambda m: m.YawAcceleration(robot, 2.0)),
+        "elbow height": ("frame_height", lambda m: m.FrameBelow("arm_4_link", 0.52)),
+    }[name]
+    spec = importlib.util.spec_from_file_location(
+        file, Path(__file__).parent.parent / "docs" / "examples" / f"{file}.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return make(module)
+
+
+@pytest.mark.benchmark(group="engine-user-limit")
+@pytest.mark.parametrize(
+    "config", ["paper plain", "paper yaw acceleration", "tiago plain", "tiago elbow height"]
+)
+def test_user_limit_steps(benchmark, config):
+    """STEPS steps of the compiled limited loop with a limit of the user's own added to the
+    scenario's stack (``plain``: without it): the paper's qp, TIAGo's qp with every limit."""
+    from mobman_pin.control.limits import make_limiter
+    from mobman_pin.sim.assembly import constraint_stack, torque_limits
+    from mobman_pin.sim.engine.limited import not_compiled_because
+
+    if "compiled" not in ENGINES:
+        pytest.skip("no C compiler")
+    robot_name, limit_name = config.split(" ", 1)
+    sc = (mp.paper_scenario if robot_name == "paper" else mp.tiago_scenario)(
+        "inertia", limits="qp", duration=1.0
+    )
+    robot = mp.load_robot(robot_name)
+    extra = _user_limit(limit_name, robot)
+    stack = (*constraint_stack(sc, robot), *(() if extra is None else (extra,)))
+    ctrl = mp.build_controller(sc, robot, limiter=make_limiter("qp", torque_limits(sc, robot), limits=stack))
+    assert not_compiled_because(ctrl) is None
+    loaded = load_program(ctrl, 1, Engine.COMPILED, True, compile_limiter=True)
+    q, dz = mp.initial_state(sc)
+    x0 = np.concatenate([q, dz, [0.0], parameter_vector(loaded.program, ctrl, sc.dt)])
+    h = robot.h
+    obs0 = np.zeros(0) if ctrl.observer is None else observer_vector(ctrl.observer.initial_state(h), h, sc.dt)
+
+    def run():
+        return loaded.roll.run(x0.copy(), obs0.copy(), STEPS, True)
+
+    rows, status, _ = benchmark.pedantic(run, rounds=7, iterations=1, warmup_rounds=1)
+    assert status.name == "DONE" and len(rows) == STEPS
+
+
 #: The paper's robot on MuJoCo, qp with a traction limit.
 MUJOCO_QP = mp.paper_scenario("inertia", plant="mujoco", limits="qp", traction_limit=0.5, duration=1.0)
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 __all__ = [
     "ConfigError",
+    "EngineFallbackWarning",
     "InfeasibleError",
     "InputError",
     "MobmanError",
@@ -73,3 +74,8 @@ class InfeasibleError(SimulationError):
 
 class MobmanWarning(UserWarning):
     """Root of every warning mobman_pin issues (the command line prints each as one line)."""
+
+
+class EngineFallbackWarning(MobmanWarning):
+    """``engine="fast"`` fell back: to the reference engine (a part it cannot trace), or to the VM
+    (the C compiler failed)."""

@@ -45,6 +45,7 @@ API_MODULES = (
     "mobman_pin.control.collision_geometry",
     "mobman_pin.model.terms",
     "mobman_pin.model.symbolic",
+    "mobman_pin.model.step_model",
     "mobman_pin.control.redundancy",
     "mobman_pin.control.fuzzy",
     "mobman_pin.control.backstepping",
@@ -130,8 +131,12 @@ def _nav_pages() -> list[str]:
 
 
 def _fenced_blocks(text: str, lang: str) -> list[str]:
+    """The page's ``lang`` blocks, a snippet line (``--8<-- "path"``, pymdownx.snippets) replaced by
+    the file it names, as the built page shows it."""
     pattern = rf"^```{re.escape(lang)}[ \t]*\n(.*?)^```[ \t]*$"
-    return [textwrap.dedent(b) for b in re.findall(pattern, text, flags=re.M | re.S)]
+    blocks = [textwrap.dedent(b) for b in re.findall(pattern, text, flags=re.M | re.S)]
+    snippet = re.compile(r'^--8<-- "([^"]+)"[ \t]*$', flags=re.M)
+    return [snippet.sub(lambda m: (ROOT / m.group(1)).read_text(encoding="utf-8"), b) for b in blocks]
 
 
 # --------------------------------------------------------------------------- structure

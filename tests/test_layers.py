@@ -110,3 +110,35 @@ def test_all_lists_exactly_the_public_api():
     assert set(mobman_pin.__all__) == public - modules
     for name in mobman_pin.__all__:
         assert getattr(mobman_pin, name) is not None
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE).with_suffix("").parts
+    return ".".join(["mobman_pin", *(parts[:-1] if parts[-1] == "__init__" else parts)])
+
+
+def test_no_import_cycle():
+    """No module reaches itself through the package's imports — those inside functions and under
+    ``TYPE_CHECKING`` included (an import inside a function hides a cycle, it does not remove it).
+    A package's ``__init__`` re-exports its modules and is left out, as importing a submodule runs it."""
+    files = {_module_name(f): f for f in PACKAGE.rglob("*.py")}
+    modules = {m for m, f in files.items() if f.name != "__init__.py"}
+    edges: dict[str, set[str]] = {m: set() for m in modules}
+    for m in modules:
+        for _, target in _imports(files[m]):
+            for t in (target, target.rsplit(".", 1)[0]):
+                if t in modules and t != m:
+                    edges[m].add(t)
+                    break
+
+    def reach(a: str) -> set[str]:
+        seen, todo = set(), [a]
+        while todo:
+            for b in edges[todo.pop()]:
+                if b not in seen:
+                    seen.add(b)
+                    todo.append(b)
+        return seen
+
+    cycles = sorted({tuple(sorted(b for b in reach(m) if m in reach(b))) for m in modules if m in reach(m)})
+    assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)

@@ -253,7 +253,7 @@ def test_a_deferred_step_hands_the_observer_state_to_python_and_back(monkeypatch
 def test_an_over_actuated_base_in_the_compiled_loop():
     """TIAGo Pro (mecanum, the QPs in the actuators' torques), 1 s with ranges and velocities."""
     sc = mp.tiago_pro_scenario("inertia", limits="qp", duration=1.0)
-    assert limited.not_compiled_because(mp.build_controller(sc).limiter, None) is None
+    assert limited.not_compiled_because(mp.build_controller(sc)) is None
     _agree(sc)
 
 
@@ -278,11 +278,12 @@ def test_self_collision_in_the_compiled_loop(monkeypatch):
 
 def test_what_is_not_traced_keeps_the_python_limiter():
     pro = mp.tiago_pro_scenario("inertia", limits="qp", traction_limit=0.1, duration=0.01)
-    assert "traction" in limited.not_compiled_because(mp.build_controller(pro).limiter, None)
+    assert "traction" in limited.not_compiled_because(mp.build_controller(pro))
     prox = mp.paper_scenario("inertia", limits="qp", qp_solver="proxsuite", duration=0.01)
-    assert "proxsuite" in limited.not_compiled_because(mp.build_controller(prox).limiter, None)
-    r = mp.simulate(prox, engine="compiled")
-    assert r.engine == "compiled"  # the command and the plant are, with the limiter in Python
+    assert "proxsuite" in limited.not_compiled_because(mp.build_controller(prox))
+    with pytest.warns(mp.EngineFallbackWarning, match="proxsuite"):  # said once, and recorded
+        r = mp.simulate(prox, engine="compiled")
+    assert r.engine == "compiled+python" and "proxsuite" in r.engine_note
 
 
 def test_the_limiter_key_is_its_structure():

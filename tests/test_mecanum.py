@@ -284,7 +284,7 @@ def test_the_vm_runs_tiago_pro_as_the_reference(limits):
     sc = mp.tiago_pro_scenario(duration=0.5, limits=limits, traction_limit=0.1 if limits else None)
     ref = mp.simulate(sc, engine="reference", progress=False)
     vm = mp.simulate(sc, engine="vm", progress=False)
-    assert vm.engine == "vm"
+    assert vm.engine == "vm+python"  # the VM's command, the limiter and the plant in Python
     np.testing.assert_allclose(vm.q, ref.q, atol=1e-11)
     np.testing.assert_allclose(vm.tau, ref.tau, atol=1e-9)
 

@@ -33,7 +33,7 @@ def test_the_command_carries_the_limiters_input_by_name():
     sc = mp.paper_scenario("inertia", limits="qp", duration=0.01)
     loaded = load_program(mp.build_controller(sc), 1, Engine.VM, True)
     slots = loaded.program.outputs.slots
-    assert set(COMMAND_INPUT) == set(LimiterInput._fields) - {"t", "q", "dz", "terms"}
+    assert set(COMMAND_INPUT) == set(LimiterInput._fields) - {"t", "q", "dz", "terms", "model"}
     assert set(COMMAND_INPUT) | set(LawTerms._fields) <= set(slots)
 
 

@@ -26,7 +26,7 @@ The limits here:
 from __future__ import annotations
 
 import math
-from enum import IntEnum
+from enum import Enum, IntEnum
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -41,6 +41,7 @@ __all__ = [
     "JointPositionLimit",
     "JointVelocityLimit",
     "Limit",
+    "LoopKernel",
     "Priority",
     "Rows",
     "relax",
@@ -69,6 +70,19 @@ class Priority(IntEnum):
     SAFETY = 1  #: joint ranges and self-collision
     VELOCITY = 2  #: joint velocities
     TRACTION = 3  #: the floor's friction and loads
+
+
+class LoopKernel(str, Enum):
+    """Rows that the compiled loop computes in its own C, for a limit whose rows need more than
+    expressions (a distance between convex bodies): a limit names its kernel as ``loop_kernel``
+    and gives the kernel's data through the kernel's protocol."""
+
+    #: Distances between convex hulls carried by the robot's joints, with barrier rows for the
+    #: pairs within reach (csrc/collision.c). The limit gives ``bodies`` (each with its
+    #: ``joint``), ``pairs``, ``hull_vertices()``, ``hull_neighbours()``, ``spheres``, ``boxes``,
+    #: ``pair_table`` and ``activation``
+    #: (:class:`~mobman_pin.control.self_collision.SelfCollisionLimit`).
+    CONVEX_PAIRS = "convex pairs"
 
 
 class Rows(NamedTuple):

@@ -191,7 +191,9 @@ class Controller:
         arm = -self.arm_damping * dz[nb:] if self.arm_damping else o.zeros(robot.n_arm)
         u_N = o.concat([cmd.u_wheels, arm])
         tau = law.terms.torque(u_T, u_N)
-        limiter_input = LimiterInput(t, q, dz, tau, law.terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz)
+        limiter_input = LimiterInput(
+            t, q, dz, tau, law.terms, ddx_d, fb, u_N, M, Minv, CG, J, Jdot_dz, robot.step_model(q, dz)
+        )
         return Command(self.observe(limiter_input), u_T, x_ee, e, de, cmd.e, law.resolution.damping)
 
     def task_error(self, x_d, x_ee, R_ee) -> tuple:

@@ -75,6 +75,7 @@ import numpy as np
 
 from ..errors import ConfigError, InfeasibleError
 from ..model.mecanum import OverActuation
+from ..model.step_model import StepModel
 from ..validation import parse_enum
 from .constraint_stack import Stacked, relax, stack
 from .redundancy import Weighting, as_weighting, torque_metric
@@ -146,6 +147,9 @@ class LimiterInput(NamedTuple):
         CG: ``C + G`` (h,) [N·m].
         J: Task Jacobian (m, h).
         Jdot_dz: ``J̇ ż`` (m,) [m/s²].
+        model: The robot at this step, for what the fields above do not hold: any frame's pose,
+            Jacobian and drift, the floor's wrench (:class:`~mobman_pin.model.step_model.StepModel`;
+            numeric on the reference path, symbolic when the compiled loop traces a limit).
     """
 
     t: float
@@ -161,6 +165,7 @@ class LimiterInput(NamedTuple):
     CG: np.ndarray
     J: np.ndarray
     Jdot_dz: np.ndarray
+    model: StepModel | None = None
 
 
 class LimitResult(NamedTuple):

@@ -55,7 +55,7 @@ from .collision_geometry import (
     oriented_box,
     pal_collision_parameters,
 )
-from .constraint_stack import Priority, Rows
+from .constraint_stack import LoopKernel, Priority, Rows
 
 __all__ = [
     "ACTIVATION_DISTANCE",
@@ -105,6 +105,8 @@ class SelfCollisionLimit:
 
     name = "self-collision"
     priority = Priority.SAFETY
+    #: The compiled loop computes its rows in C (:class:`~mobman_pin.control.constraint_stack.LoopKernel`).
+    loop_kernel = LoopKernel.CONVEX_PAIRS
 
     def __init__(
         self,

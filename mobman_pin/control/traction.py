@@ -56,12 +56,17 @@ class TractionConstraint:
         E[6:, 3:] = -np.eye(n - 3)
         self._E = E
         self._d = np.concatenate([np.zeros(6), -self.min_load])
+        self._split = ground.split_matrix
 
     def rows(self, step) -> tuple[np.ndarray, np.ndarray]:
-        """``(C, d)`` with ``C τ ≤ d`` at the step's state."""
-        f0, G = self.ground.affine(step.q, step.dz, step.M, step.CG, step.Minv)
-        o = ops_of(G)
-        E = o.const(self._E)
+        """``(C, d)`` with ``C τ ≤ d`` at the step's state: the floor's wrench ``W0 + Wa z̈`` of the
+        step's model (numeric or symbolic, :class:`~mobman_pin.model.step_model.StepModel`) split
+        into the wheels' and supports' forces, ``f = f0 + G τ``."""
+        W0, Wa = step.model.floor_wrench()
+        o = ops_of(step.M)
+        E, split = o.const(self._E), o.const(self._split)
+        G = split @ (Wa @ step.Minv)
+        f0 = split @ (W0 - Wa @ (step.Minv @ step.CG))
         return E @ G, o.const(self._d) - E @ f0
 
 

@@ -47,6 +47,7 @@ import pinocchio as pin
 
 from ..errors import ModelError
 from .robot import MobileManipulator
+from .step_model import floor_wrench_affine
 
 __all__ = ["ChassisSphere", "GroundForces", "GroundModel", "chassis_spheres", "support_points"]
 
@@ -164,15 +165,9 @@ class FloorWrench:
 
     def _wrench(self, q: np.ndarray, dz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Floor wrench ``W = W0 + Wa z̈`` (6,) [N, N·m] in the platform frame, about ``o`` on the ground."""
-        robot, m, d = self.robot, self.robot.model, self._data
-        qp = robot.to_pinocchio(q)
-        Sp = self._S_pin
-        Ag = pin.computeCentroidalMap(m, d, qp) @ Sp  # (6, h), world-aligned, at the COM
-        dh0 = pin.computeCentroidalMomentumTimeVariation(m, d, qp, Sp @ dz, self._v0)
-        r, Rt = self._frame(q)
-        W0 = self._to_platform(dh0.linear + self._weight, dh0.angular, r, Rt)
-        Wa = self._to_platform(Ag[:3], Ag[3:], r, Rt)
-        return W0, Wa
+        robot = self.robot
+        pose = (float(q[0]), float(q[1]), float(q[2]))
+        return floor_wrench_affine(robot.model, self._data, robot.to_pinocchio(q), pose, self._S_pin, dz)
 
     def _wrench_at(self, q: np.ndarray, dz: np.ndarray, ddz: np.ndarray) -> np.ndarray:
         """The floor wrench (6,) for the motion ``(q, ż, z̈)``: one Pinocchio pass."""

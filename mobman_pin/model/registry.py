@@ -19,9 +19,17 @@ from ..errors import ConfigError
 from ..validation import non_negative
 from .robot import MobileManipulator
 from .robots import load_paper_robot, load_tiago, load_tiago_pro, planar_chain_robot
-from .source import RobotSource
+from .source import RobotSource, SourceKind
 
-__all__ = ["RobotEntry", "default_arm", "load_robot", "register_robot", "robot_entry", "robot_names"]
+__all__ = [
+    "RobotEntry",
+    "default_arm",
+    "load_robot",
+    "register_robot",
+    "robot_entry",
+    "robot_from_source",
+    "robot_names",
+]
 
 #: The paper's initial arm angles (θ_1, θ_2) [rad] (Sec. 4).
 PAPER_INITIAL_ARM = (math.pi / 4, -math.pi / 2)
@@ -175,3 +183,26 @@ register_robot(
     default_arm=lambda robot: tuple(0.5 * (-1) ** k for k in range(robot.n_arm)),
     description="the paper's platform with an n-link planar arm (option n, default 4), no URDF",
 )
+
+
+def robot_from_source(source: RobotSource, *, load_geometry: bool = False) -> MobileManipulator:
+    """Build the robot a :class:`~mobman_pin.model.source.RobotSource` names (with its visuals when
+    ``load_geometry``).
+
+    Raises:
+        ModelError: If the registry has no such robot or the URDF cannot be loaded.
+    """
+    if source.kind is SourceKind.REGISTRY:
+        return load_robot(
+            source.name,
+            payload=source.payload,
+            wheel_armature=source.wheel_armature,
+            load_geometry=load_geometry,
+            **source.kwargs,
+        )
+    robot = MobileManipulator.from_urdf(source.name, load_geometry=load_geometry, **source.kwargs)
+    if source.payload:
+        robot = robot.with_payload(source.payload)
+    if source.wheel_armature:
+        robot = robot.with_wheel_armature(source.wheel_armature)
+    return robot

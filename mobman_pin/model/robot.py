@@ -39,6 +39,7 @@ from ..validation import as_vector
 from .constraints import DiffDriveGeometry, wheel_geometry_from_model
 from .mecanum import MecanumGeometry, OverActuation, mecanum_geometry_from_model
 from .source import RobotSource
+from .step_model import NumericStepModel
 from .terms import TASK_DIMS, ControlTerms, Dynamics, DynamicsRates, UnconstrainedDynamics
 from .urdf import load_urdf_model
 
@@ -249,6 +250,7 @@ class MobileManipulator:
         self._tau_pin = np.zeros(m.nv)
         self._g0 = np.zeros(A_pin.shape[0])
         self._data = m.createData()
+        self._step_data: pin.Data | None = None  # step_model's scratch data, made on first use
         self._a0 = np.zeros(m.nv)
         self._q_template = pin.neutral(m)
         # Pinocchio 4's Python crba returns the full matrix; older versions only the upper part.
@@ -802,9 +804,13 @@ class MobileManipulator:
         pin.forwardKinematics(self.model, self._data, qp)
         return pin.updateFramePlacement(self.model, self._data, self._ee_id).translation[:2].copy()
 
-    def platform_pose(self, q) -> np.ndarray:
-        """Platform pose ``(x, y, φ)`` of ``q`` (3,) [m, m, rad]."""
-        return self._check_q(q)[:3].copy()
+    def step_model(self, q: np.ndarray, dz: np.ndarray) -> NumericStepModel:
+        """The robot at ``(q, ż)`` as a limit may ask it — any frame's pose, Jacobian and drift, the
+        floor's wrench (:class:`~mobman_pin.model.step_model.StepModel`; computed on demand in a
+        scratch ``Data`` of its own, so valid until the next step's)."""
+        if self._step_data is None:
+            self._step_data = self.model.createData()
+        return NumericStepModel(self, self._step_data, q, dz)
 
     def kinetic_energy(self, q, dz) -> float:
         """Kinetic energy ``½ żᵀ M ż`` [J]."""

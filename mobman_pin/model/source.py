@@ -2,7 +2,7 @@
 
 A :class:`RobotSource` is what a :class:`~mobman_pin.model.robot.MobileManipulator` remembers of
 how it was built, so that a saved result can name its robot and be animated later without the
-caller saying again which robot it was.
+caller saying again which robot it was (:func:`~mobman_pin.model.registry.robot_from_source` builds it).
 """
 
 from __future__ import annotations
@@ -13,12 +13,9 @@ import os
 from dataclasses import dataclass, replace
 from enum import Enum
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ..errors import InputError
-
-if TYPE_CHECKING:
-    from .robot import MobileManipulator
 
 __all__ = ["RobotSource", "SourceKind"]
 
@@ -76,32 +73,6 @@ class RobotSource:
         what = self.name if self.kind is SourceKind.REGISTRY else f"urdf:{self.name}"
         what += f" + {self.payload:g} kg" if self.payload else ""
         return what + (f" + wheel armature {self.wheel_armature:g} kg·m²" if self.wheel_armature else "")
-
-    def load(self, *, load_geometry: bool = False) -> MobileManipulator:
-        """Build the robot (with its visuals when ``load_geometry``).
-
-        Raises:
-            ModelError: If the registry has no such robot or the URDF cannot be loaded.
-        """
-        if self.kind is SourceKind.REGISTRY:
-            from .registry import load_robot
-
-            robot = load_robot(
-                self.name,
-                payload=self.payload,
-                wheel_armature=self.wheel_armature,
-                load_geometry=load_geometry,
-                **self.kwargs,
-            )
-        else:
-            from .robot import MobileManipulator
-
-            robot = MobileManipulator.from_urdf(self.name, load_geometry=load_geometry, **self.kwargs)
-            if self.payload:
-                robot = robot.with_payload(self.payload)
-            if self.wheel_armature:
-                robot = robot.with_wheel_armature(self.wheel_armature)
-        return robot
 
     def to_json(self) -> str:
         """JSON text (the inverse of :meth:`from_json`)."""

@@ -38,6 +38,7 @@ import pinocchio as pin
 from ..errors import ModelError
 from ..ops import SYMBOLIC
 from .robot import MobileManipulator
+from .step_model import SymbolicStepModel
 from .terms import TASK_DIMS, ControlTerms, DynamicsRates
 
 __all__ = ["SymbolicRobot", "dynamic_parameters", "structure_key"]
@@ -452,6 +453,11 @@ class SymbolicRobot:
         return R @ ca.DM(self._ee_R), p + R @ ca.DM(self._ee_p)
 
     # ---- the fast-path methods of MobileManipulator --------------------------------------------
+    def step_model(self, q, dz) -> SymbolicStepModel:
+        """The robot at symbolic ``(q, ż)`` as a limit may ask it
+        (:class:`~mobman_pin.model.step_model.StepModel`)."""
+        return SymbolicStepModel(self, q, dz)
+
     def allocate(self, tau):
         """The actuators' least-norm torques of the generalized force ``tau`` (a differential
         drive's torques are its generalized forces: ``tau`` itself)."""

@@ -93,6 +93,8 @@ class StepRecord:
         self.n = 0
         #: The engine that ran the step: ``"reference"``, ``"vm"`` or ``"compiled"``.
         self.engine = "reference"
+        #: Why the run was not in the compiled loop, or ``""``.
+        self.engine_note = ""
         self.diagnostics: dict[str, Any] = {}
         #: The floor's wrench (n, 6) when the fast engine computes it with the step, else None.
         self.floor_wrench: np.ndarray | None = None

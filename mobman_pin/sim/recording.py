@@ -98,4 +98,5 @@ def to_result(scenario, robot, reference, rec, t_arr, lim, wall) -> SimulationRe
         floor_wrench=rec.floor_wrench,
         robot=robot,
         engine=rec.engine,
+        engine_note=rec.engine_note,
     )

@@ -17,6 +17,7 @@ import numpy as np
 from ..errors import ConfigError, InputError, MobmanError
 from ..files import atomic_write
 from ..model.ground import GroundModel
+from ..model.registry import robot_from_source
 from ..model.robot import MobileManipulator
 from ..model.source import RobotSource
 from ..version import __version__
@@ -65,8 +66,12 @@ class SimulationResult:
             for a robot built in code.
         diagnostics: What the plant reported at every step (``Plant.diagnostics``), name → (N, …).
         robot: The robot the run used (in memory only: not saved; see :meth:`resolve_robot`).
-        engine: The engine that ran the step: ``"reference"``, ``"vm"`` or ``"compiled"`` (``""``:
-            not recorded, a file of format 1).
+        engine: The engine that ran the step: ``"reference"``, ``"vm"`` or ``"compiled"`` (the
+            whole loop compiled or on the VM), ``"compiled+python"`` or ``"vm+python"`` (the
+            command compiled, the limiter or the plant a Python call at every step:
+            :attr:`engine_note` says why) (``""``: not recorded, a file of format 1).
+        engine_note: Why the run was not on the compiled loop (``""``: it was, or the reference
+            was asked for).
         floor_wrench: The floor's wrench on the robot (N, 6) ``[Σ F, Σ (p − o) × F]`` [N, N·m]
             in the platform frame, as the fast engine computed it with the run (the ideal model's,
             under each step's torque); in memory only, ``None`` otherwise.
@@ -94,6 +99,7 @@ class SimulationResult:
     robot: MobileManipulator | None = field(default=None, repr=False)
     floor_wrench: np.ndarray | None = field(default=None, repr=False)
     engine: str = ""
+    engine_note: str = ""
 
     @functools.cached_property
     def ground_forces(self) -> np.ndarray:
@@ -198,7 +204,7 @@ class SimulationResult:
             raise ConfigError(
                 "this result's robot was built in code (it has no registry name or URDF): pass robot="
             )
-        return self.robot_source.load(load_geometry=visuals)
+        return robot_from_source(self.robot_source, load_geometry=visuals)
 
     # ------------------------------------------------------------------ files
     def save(self, path: str | os.PathLike) -> Path:
@@ -214,6 +220,7 @@ class SimulationResult:
         arrays["format_version"] = np.array(FORMAT_VERSION)
         arrays["package_version"] = np.array(_package_version())
         arrays["engine"] = np.array(self.engine)
+        arrays["engine_note"] = np.array(self.engine_note)
         if self.robot_source is not None:
             arrays["robot_source"] = np.array(self.robot_source.to_json())
         for k, v in self.diagnostics.items():
@@ -255,6 +262,7 @@ class SimulationResult:
                 wall = float(z["wall_time"]) if "wall_time" in z.files else 0.0
                 source_text = str(z["robot_source"]) if "robot_source" in z.files else None
                 engine = str(z["engine"]) if "engine" in z.files else ""
+                note = str(z["engine_note"]) if "engine_note" in z.files else ""
                 diag = {k[len(_DIAG) :]: z[k] for k in z.files if k.startswith(_DIAG)}
         except InputError:
             raise
@@ -277,6 +285,7 @@ class SimulationResult:
             robot_source=source,
             diagnostics=diag,
             engine=engine,
+            engine_note=note,
         )
 
     def to_csv(self, path: str | os.PathLike, coordinate_names: tuple[str, ...] | None = None) -> Path:

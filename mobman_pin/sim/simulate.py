@@ -158,11 +158,10 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
     on_mujoco = plant is None and scenario.plant.kind is PlantKind.MUJOCO and not perturbed
     # else the limiter (qp with traced limits, scale, or none), the observer and the plant
     # (the ideal one, one that is not the model, MuJoCo's) compiled into one loop (engine.limited)
-    in_loop = (
-        (alone or on_mujoco)
-        and not rolled
-        and not_compiled_because(controller.limiter, robot, controller.observer) is None
-    )
+    why_python = None if rolled else _why_python(plant, perturbed, alone or on_mujoco)
+    refused = None if rolled or why_python is not None else not_compiled_because(controller)
+    why_python = why_python or refused
+    in_loop = not rolled and why_python is None
     loaded = p_plant = None
     watcher = None  # a new structure's child (first_run): this run on the reference meanwhile
     if engine is Engine.FAST and plant is None:
@@ -183,6 +182,16 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
             if engine is not Engine.FAST:
                 raise
             fallback_warning(exc)
+            why_python = str(exc)
+    if loaded is not None and in_loop and loaded.roll is None:
+        why_python = f"the {loaded.backend.value} backend has no compiled loop"
+    if loaded is not None and refused is not None:  # a limit (or observer) that cannot be compiled
+        warnings.warn(
+            f"{why_python}; the limiter runs in Python between the compiled command and the plant "
+            "(slower per step)",
+            EngineFallbackWarning,
+            stacklevel=3,
+        )
     if loaded is not None:
         p = parameter_vector(loaded.program, controller, scenario.dt)
         if rolled:
@@ -197,21 +206,36 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
             if loop_plant is not None:
                 start = (loop_plant, q, dz, lim, progress)
                 return limited_run(scenario, robot, controller, loaded, p, *start)
+            why_python = "MuJoCo's C step did not compile"
         if ideal:
             plant = FastPlant(plant_model, loaded, p_plant)
         controller = FastController(controller, loaded, p)  # type: ignore[assignment]
     plant = make_plant(scenario, plant_model) if plant is None else plant
     plant = _check_plant(PerturbedPlant(plant, scenario.plant, robot.joint_rate_map) if perturbed else plant)
-    start = (q, dz, lim, progress, watcher, exact)
+    start = (q, dz, lim, progress, watcher, exact, why_python)
     return _python_loop(scenario, robot, controller, plant, loaded, p_plant, *start)
 
 
-def _python_loop(scenario, robot, controller, plant, loaded, p_plant, q, dz, lim, progress, watcher, exact):
+def _why_python(plant, perturbed: bool, loop_plant: bool) -> str | None:
+    """Why the run's plant cannot run inside the compiled loop (``None``: it can)."""
+    if plant is not None:
+        return f"the plant is a {type(plant).__name__} given to simulate()"
+    if perturbed:
+        return "the plant is perturbed (a measurement the controller does not see exactly)"
+    if not loop_plant:
+        return "the plant has no C step"
+    return None
+
+
+def _python_loop(
+    scenario, robot, controller, plant, loaded, p_plant, q, dz, lim, progress, watcher, exact, why_python
+):
     """The run with Python between the controller and the plant, step by step: the reference
     engine, any plant given to :func:`simulate` or perturbed, a limiter the loop does not compile
     (on the compiled command and plant: ``controller`` a FastController, ``loaded`` its program,
     ``p_plant`` the plant's parameters), and a new structure's first run (``watcher``: its child,
-    :mod:`~mobman_pin.sim.engine.first_run`); ``exact``: the plant is the controller's model."""
+    :mod:`~mobman_pin.sim.engine.first_run`); ``exact``: the plant is the controller's model;
+    ``why_python``: why the run is not in the compiled loop (recorded as ``result.engine_note``)."""
     plant.reset(q, dz)
     _plant_state(plant, robot)
     diagnose = getattr(plant, "diagnostics", None)
@@ -248,7 +272,10 @@ def _python_loop(scenario, robot, controller, plant, loaded, p_plant, q, dz, lim
                     raise bad_torque(t, q, dz)
                 if rec is None:
                     rec = StepRecord(n, signal_sizes(robot, len(out.ee)))
-                    rec.engine = Engine.REFERENCE.value if loaded is None else loaded.backend.value
+                    rec.engine = (
+                        Engine.REFERENCE.value if loaded is None else f"{loaded.backend.value}+python"
+                    )
+                    rec.engine_note = why_python or ""
                     if diagnose is not None:
                         rec.record_diagnostics(first_diag)
                 rec.record(i, *(true_state() if true_state is not None else (q, dz)), out)

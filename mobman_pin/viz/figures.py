@@ -19,9 +19,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ..files import atomic_write
 from ..model.robot import MobileManipulator
 from ..sim.result import SimulationResult
+from .figure_files import save_figure
+from .limit_figures import LIMITS_FILE, has_limits_to_draw, plot_limits
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -54,14 +55,6 @@ FIGURE_FILES: dict[str, str] = {
 _STYLES = (("-", 3.2), ("--", 2.2), ("-.", 1.6), (":", 1.6), ((0, (5, 1, 1, 1)), 1.2), ((0, (1, 1)), 1.0))
 
 _JOINT_LABELS = ("right wheel", "left wheel", "joint 1", "joint 2")
-
-
-def save_figure(fig, path: Path) -> Path:
-    """Write ``fig`` as a PNG (atomically) and close it."""
-    try:
-        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png"))
-    finally:
-        plt.close(fig)
 
 
 def _robot(result, robot: MobileManipulator | None) -> MobileManipulator | None:
@@ -312,8 +305,6 @@ def plot_result(
     f = {k: out / v for k, v in FIGURE_FILES.items()}
     extra = {}
     if robot is not None and (result.robot is not None or result.robot_source is not None):
-        from .limit_figures import LIMITS_FILE, has_limits_to_draw, plot_limits
-
         if has_limits_to_draw(result):  # a robot with joint ranges: the limits figure too
             extra["limits"] = plot_limits(result, out / LIMITS_FILE, title=f"Every limit{tag}")
     return extra | {

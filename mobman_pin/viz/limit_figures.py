@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..sim.result import SimulationResult
+from .figure_files import save_figure
 
 __all__ = ["LIMITS_FILE", "has_limits_to_draw", "plot_limits"]
 
@@ -26,8 +27,6 @@ def plot_limits(result: SimulationResult, path: str | os.PathLike, title: str = 
     """Each ranged joint's position as a fraction of its range (0 and 1: the URDF's bounds), each
     joint's speed as a fraction of its URDF limit, and the closest arm–body distance [mm]."""
     import matplotlib.pyplot as plt
-
-    from .figures import save_figure
 
     robot = result.resolve_robot()
     lower, upper = robot.joint_ranges  # of q[3:], the actuated joints

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .figure_files import save_figure
+
 __all__ = ["plot_robustness"]
 
 #: Where the hand counts as on its path [m] (issue 22's criterion), drawn as a line.
@@ -39,8 +41,6 @@ def plot_robustness(
         title: The figure's title.
     """
     import matplotlib.pyplot as plt
-
-    from .figures import save_figure
 
     t = table.assign(_case=table.apply(case_of, axis=1), _controller=table.apply(controller_of, axis=1))
     robots = list(dict.fromkeys(t["robot"]))

@@ -40,6 +40,7 @@ import warnings
 from collections.abc import Callable
 from typing import Any
 
+from ...errors import EngineFallbackWarning
 from .compiler import register_background
 
 __all__ = [
@@ -190,8 +191,6 @@ class BackgroundTrace:
         part it cannot trace."""
         if self.untraceable is not None and not self._warned:
             self._warned = True
-            from .runner import EngineFallbackWarning
-
             warnings.warn(f"{self.untraceable}", EngineFallbackWarning, stacklevel=4)
 
     # ---- the process ---------------------------------------------------------------------------

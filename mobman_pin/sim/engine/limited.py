@@ -47,20 +47,21 @@ import numpy as np
 
 from ...control.limits import INTERNAL_FORCE_WEIGHT, Fallback, QPLimiter, ScaleLimiter
 from ...control.observer import ObserverState
-from ...control.self_collision import BARRIER_TIME, SelfCollisionLimit
+from ...control.self_collision import BARRIER_TIME
 from ...errors import MobmanError, SimulationError
 from ...model.mecanum import OverActuation
 from ..record import STEP_SIGNALS
 from .trace_limits import (
     Traced,
+    kernel_limit_of,
     limiter_key,
     not_compiled_because,
     observer_layout,
-    self_collision_of,
     trace_limited,
 )
 
 __all__ = [
+    "CHUNK",
     "SOURCES",
     "LimitedRoll",
     "Mechanism",
@@ -77,6 +78,10 @@ __all__ = [
 SOURCES: tuple[Path, ...] = tuple(
     Path(__file__).with_name("csrc") / f for f in ("qp.c", "collision.c", "limited.c")
 )
+
+#: Steps per compiled call of a loop, the rolled step's and the limited loop's (the progress bar
+#: and the divergence check run between calls).
+CHUNK = 1000
 
 _FALLBACK_CODE = {Fallback.RELAX: 0, Fallback.RAISE: 1, Fallback.CLIP: 2}
 
@@ -223,7 +228,7 @@ class LimitedRoll:
         self.n, self.h, self.nqh, self.nlim = n, h, nq + h, len(limits)
         self.extras = traced.extras
         n_extra = sum(k for _, k in traced.extras)
-        collision = self_collision_of(limiter) if qp else None
+        collision = kernel_limit_of(limiter) if qp else None
         self.has_collision = collision is not None
         self.n_row = self.nqh + 2 * n + 3 + self.nlim + n_extra + self.has_collision
         # the arrays the Spec points to, kept alive with it
@@ -293,7 +298,7 @@ class LimitedRoll:
         self.spec.p_plant = _pointer(self._keep["p_plant"], ctypes.c_double)
         self.spec.n_p = self._keep["p_plant"].size
 
-    def _collision_struct(self, limit: SelfCollisionLimit, joints: tuple[int, ...]) -> _Collision:
+    def _collision_struct(self, limit: Any, joints: tuple[int, ...]) -> _Collision:
         bodies, hulls = limit.bodies, limit.hull_vertices()
         (centre, radius), (pa, pb, dmin) = limit.spheres, limit.pair_table
         box_centre, box_axes, box_half = limit.boxes
@@ -390,7 +395,7 @@ def roll_limited(
 ) -> np.ndarray:
     """Run ``n`` control steps of the compiled limited loop (``loaded.roll``, a
     :class:`~mobman_pin.sim.engine.runner.Loaded`) from ``x0 = [q, ż, 0, p]`` and the observer's
-    state ``obs0`` (empty without one), :data:`~mobman_pin.sim.engine.running.CHUNK` steps per
+    state ``obs0`` (empty without one), :data:`CHUNK` steps per
     call, filling ``record`` (``record.n`` counts the rows filled) and calling ``tick(steps)``. A
     step the loop defers is run by ``python_step(i, x, obs)`` (the Python limiter between the
     compiled command and plant), which records it and returns the state and observer state
@@ -402,7 +407,6 @@ def roll_limited(
             the rows before it are recorded. A non-finite torque's is
             ``bad_torque(t, q, ż, obs)`` if given.
     """
-    from .running import CHUNK  # (the runner imports this module)
 
     r = loaded.roll
     cols = r.columns()

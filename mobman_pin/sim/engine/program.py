@@ -18,7 +18,6 @@ with ``t = k·dt``, parameters ``p``):
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import casadi as ca
@@ -30,6 +29,8 @@ from ...errors import MobmanError, ModelError
 from ...model.symbolic import SymbolicRobot, dynamic_parameters
 from ..plant import rk4_step
 from ..record import signals_of
+from .trace_limits import limiter_key, trace_limited
+from .tracing import Layout, UntraceableError, flat, no_numbers, refuse_state, state_of
 
 __all__ = [
     "COMMAND_INPUT",
@@ -44,71 +45,13 @@ __all__ = [
 
 #: The limiter's input the command computes, by :class:`~mobman_pin.control.limits.LimiterInput`'s
 #: field names (the time and the state are the loop's; the law's terms are its ``A_T, A_N, b``).
-COMMAND_INPUT: tuple[str, ...] = tuple(f for f in LimiterInput._fields if f not in ("t", "q", "dz", "terms"))
+COMMAND_INPUT: tuple[str, ...] = tuple(
+    f for f in LimiterInput._fields if f not in ("t", "q", "dz", "terms", "model")
+)
 
 #: The parts traced into the symbolic step (the limiter is traced apart, when it can be:
 #: :mod:`~mobman_pin.sim.engine.trace_limits`).
 TRACED_PARTS: tuple[str, ...] = ("reference", "task_controller", "platform_controller", "law")
-
-
-class UntraceableError(MobmanError):
-    """A part cannot be traced into the fast engine's symbolic step (the message names it)."""
-
-
-class Layout:
-    """Named slots of a flat vector: symbols when built, NumPy values when packed (column-major)."""
-
-    def __init__(self) -> None:
-        self.slots: dict[str, tuple[int, tuple[int, ...]]] = {}
-        self.size = 0
-        self._symbols: list = []
-
-    def __getstate__(self) -> dict:  # kept on disk: the slots, not the symbols they were built from
-        return {**self.__dict__, "_symbols": []}
-
-    def add(self, name: str, shape: tuple[int, ...]) -> Any:
-        shape = tuple(int(s) for s in shape)
-        if len(shape) > 2:
-            raise UntraceableError(f"parameter {name!r} has {len(shape)} dimensions; at most 2 are supported")
-        rows, cols = (*shape, 1, 1)[:2]
-        self.slots[name] = (self.size, shape)
-        self.size += rows * cols
-        sym = ca.SX.sym(name.replace(".", "_"), rows, cols)
-        self._symbols.append(sym)
-        return sym[0, 0] if shape == () else sym
-
-    def vector(self) -> Any:
-        """The symbols added, as one column (their column-major entries, in order)."""
-        return ca.vertcat(*[ca.vec(s) for s in self._symbols]) if self._symbols else ca.SX(0, 1)
-
-    def pack(self, values: dict[str, Any]) -> np.ndarray:
-        out = np.zeros(self.size)
-        for name, (off, shape) in self.slots.items():
-            v = np.asarray(values[name], dtype=float)
-            if v.shape != shape:
-                raise MobmanError(
-                    f"parameter {name!r} has shape {v.shape}, the compiled step expects {shape}"
-                )
-            out[off : off + v.size] = v.ravel(order="F")
-        return out
-
-    def unpack(self, vec: np.ndarray) -> dict[str, np.ndarray]:
-        """The slots of ``vec`` as arrays of their shapes (views; scalars as floats)."""
-        cuts = self.__dict__.get("_cuts")
-        if cuts is None or len(cuts) != len(self.slots):
-            cuts = self.__dict__["_cuts"] = [
-                (name, off, off + (math.prod(shape) if shape else 1), shape)
-                for name, (off, shape) in self.slots.items()
-            ]
-        out: dict[str, np.ndarray] = {}
-        for name, a, b, shape in cuts:
-            if not shape:
-                out[name] = float(vec[a])
-            elif len(shape) == 1:
-                out[name] = vec[a:b]
-            else:
-                out[name] = vec[a:b].reshape(shape, order="F")
-        return out
 
 
 class NotStoredError(MobmanError):
@@ -200,8 +143,6 @@ class Program:
         """The traced ``mobman_limited`` of a compilable ``limiter`` and ``observer``
         (:mod:`~mobman_pin.sim.engine.limited`), built once per
         :func:`~mobman_pin.sim.engine.limited.limiter_key` and observer bandwidth."""
-        from .trace_limits import limiter_key
-
         key = (limiter_key(limiter), None if observer is None else observer.bandwidth)
         if key not in self._limited:
             if self._builders is None:
@@ -268,49 +209,6 @@ class _Guard:
         return traced
 
 
-def _symbolic(value: Any) -> bool:
-    """Whether ``value`` holds a CasADi expression (itself, in an object array, or in a container)."""
-    if isinstance(value, (ca.SX, ca.MX)):
-        return True
-    if isinstance(value, np.ndarray):
-        return value.dtype == object and any(_symbolic(v) for v in value.flat)
-    if isinstance(value, (list, tuple, set)):
-        return any(_symbolic(v) for v in value)
-    if isinstance(value, dict):
-        return any(_symbolic(v) for v in value.values())
-    return False
-
-
-def _state_of(part: Any) -> dict[str, Any]:
-    """A part's attributes (a shallow copy of its ``__dict__``; containers copied one level)."""
-    own = getattr(part, "__dict__", None)
-    if own is None:
-        return {}
-    return {k: (type(v)(v) if isinstance(v, (list, dict, set)) else v) for k, v in own.items()}
-
-
-def _refuse_state(name: str, part: Any, before: dict[str, Any]) -> None:
-    """UntraceableError if tracing left a CasADi expression in an attribute of ``part`` (a part
-    that keeps state in ``self``: the compiled step would run it once, not at every step). The
-    part's attributes are put back as they were first."""
-    own = getattr(part, "__dict__", None)
-    if own is None:
-        return
-    kept = sorted(k for k, v in own.items() if _symbolic(v) and (k not in before or before[k] is not v))
-    kept += sorted(k for k, v in own.items() if isinstance(v, (list, dict, set)) and _symbolic(v))
-    if not kept:
-        return
-    for k in list(own):
-        if k not in before:
-            del own[k]
-    own.update(before)
-    raise UntraceableError(
-        f"the fast engine cannot compile the {name} ({type(part).__name__}): it keeps state in "
-        f"self.{kept[0]} (it changed while the step was traced), which the compiled step would not "
-        "carry from one step to the next; such a part runs on engine='reference' (docs/extending.md)"
-    )
-
-
 def _lift(name: str, part: Any, layout: Layout) -> Any:
     values = _parameters(part)
     if values is None:
@@ -335,7 +233,7 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
     inertia = params.add("robot.inertia", dynamic_parameters(robot).shape)
     lifted = {name: _lift(name, getattr(controller, name), params) for name in TRACED_PARTS}
     traced = {name: g.traced_object for name, g in lifted.items()}
-    before = {name: _state_of(part) for name, part in traced.items()}
+    before = {name: state_of(part) for name, part in traced.items()}
     sym_robot = SymbolicRobot(robot, inertia, outline=outline)
     sym = Controller(
         sym_robot,  # type: ignore[arg-type]
@@ -347,12 +245,13 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
     q, dz, k = ca.SX.sym("q", nq), ca.SX.sym("dz", h), ca.SX.sym("k")
     p = params.vector()
     x = ca.vertcat(q, dz, k, p)
-    c = sym.command(k * dt, q, dz)
-    li = c.limiter_input
-    torques = sym_robot.allocate(li.tau)  # the actuators' (the law's own on a differential drive)
-    out = sym.output(c, torques, False)
+    with no_numbers():  # float() of an expression raises (CasADi's gives NaN): the part is named
+        c = sym.command(k * dt, q, dz)
+        li = c.limiter_input
+        torques = sym_robot.allocate(li.tau)  # the actuators' (the law's own on a differential drive)
+        out = sym.output(c, torques, False)
     for name, part in traced.items():
-        _refuse_state(name, part, before[name])
+        refuse_state(name, part, before[name])
 
     def advance(tau, ddz0) -> tuple[Any, Any]:
         qn, dzn = q, dz
@@ -379,7 +278,7 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
         if grounded:
             row_items["floor_wrench"] = sym_robot.floor_wrench(q, dz, out.ddz)
         state = ca.densify(ca.vertcat(qn, dzn, k + 1.0, p))
-        return ca.Function("mobman_step", [x], [state, _flat(row, row_items)], opts)
+        return ca.Function("mobman_step", [x], [state, flat(row, row_items)], opts)
 
     outputs = Layout()
     cmd_items = {  # the limiter's input by its fields' names, then the rest of the command
@@ -392,7 +291,7 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
         "platform_e": ca.vertcat(*c.platform_e),
         "damping": c.damping,
     }
-    command = ca.Function("mobman_command", [x], [_flat(outputs, cmd_items)], opts)
+    command = ca.Function("mobman_command", [x], [flat(outputs, cmd_items)], opts)
     tau_in, ddz_in = ca.SX.sym("tau", robot.n_act), ca.SX.sym("ddz", h)
 
     def plant() -> ca.Function:
@@ -408,9 +307,7 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
         return ca.Function("mobman_ground", [x, tau_in], [ca.densify(W)], opts)
 
     def limited(limiter: Any, observer: Any) -> Any:
-        from .trace_limits import trace_limited
-
-        return trace_limited(limiter, x, li, c, sym_robot, _flat, observer)
+        return trace_limited(limiter, x, li, c, sym_robot, observer)
 
     builders = {
         "limited": limited,
@@ -421,16 +318,3 @@ def build_program(controller: Controller, substeps: int = 1, outline: bool = Fal
         "ground": ground if grounded else None,
     }
     return Program(builders, params, outputs, row, nq, h, m)
-
-
-def _flat(layout: Layout, items: dict[str, Any]) -> Any:
-    parts = []
-    for name, value in items.items():
-        value = ca.SX(value) if not isinstance(value, ca.SX) else value
-        shape = (value.shape[0],) if value.shape[1] == 1 else tuple(value.shape)
-        if value.shape == (1, 1):
-            shape = ()
-        layout.slots[name] = (layout.size, shape)
-        layout.size += value.numel()
-        parts.append(ca.densify(ca.vec(value)))  # structural zeros would shift the buffer
-    return ca.vertcat(*parts)

@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 import casadi as ca
 
 from ...control.controller import Controller
-from ...errors import ConfigError, MobmanWarning
+from ...errors import ConfigError, EngineFallbackWarning
 from ...model.symbolic import structure_key
 from ...validation import parse_enum
 from . import first_run, program_cache
@@ -66,11 +66,6 @@ def default_engine() -> Engine:
     """
     name = os.environ.get("MOBMAN_PIN_ENGINE")
     return Engine.FAST if not name else parse_enum(Engine, name, "MOBMAN_PIN_ENGINE")
-
-
-class EngineFallbackWarning(MobmanWarning):
-    """``engine="fast"`` fell back: to the reference engine (a part it cannot trace), or to the VM
-    (the C compiler failed)."""
 
 
 class Loaded(NamedTuple):

@@ -16,13 +16,12 @@ from ...control.limits import LimiterInput
 from ...control.task_space import LawTerms
 from ...errors import ConfigError, SimulationError
 from ...model.robot import MobileManipulator
+from .limited import CHUNK
 from .program import COMMAND_INPUT
 from .runner import Loaded
 
 __all__ = ["CHUNK", "FastController", "FastPlant", "floor_wrenches", "roll"]
 
-#: Steps per call of the rolled loop (the progress bar and the divergence check run between calls).
-CHUNK = 1000
 _ROLLS: dict[tuple, Any] = {}
 
 
@@ -178,7 +177,14 @@ class FastController:
         x[:nq], x[nq : nq + h], x[nq + h] = q, dz, round(t / self._dt)
         self._run()
         o, e = self._views, self._views["platform_e"]
-        li = LimiterInput(t=t, q=q, dz=dz, terms=self._terms, **{name: o[name] for name in COMMAND_INPUT})
+        li = LimiterInput(
+            t=t,
+            q=q,
+            dz=dz,
+            terms=self._terms,
+            model=self._controller.robot.step_model(q, dz),
+            **{name: o[name] for name in COMMAND_INPUT},
+        )
         li = self._controller.observe(li)
         c = Command(
             li,

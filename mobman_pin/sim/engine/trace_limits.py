@@ -1,40 +1,57 @@
 """Tracing the limiter for the compiled loop (:mod:`~mobman_pin.sim.engine.limited`):
 ``mobman_limited(x, s)``, the data the C loop's limiter needs at a step, from the very parts the
 reference runs — the law's torque, the QPs' metric, ``J M⁻¹``, the stack's normalized rows,
-self-collision's joints, ``scale``'s allocated parts, and the observer's update on its carried
-state — and what can be traced (:func:`not_compiled_because`) and what its graph bakes in
-(:func:`limiter_key`)."""
+the joints' motions a loop kernel needs, ``scale``'s allocated parts, and the observer's update on
+its carried state — and what can be traced (:func:`not_compiled_because`) and what its graph bakes
+in (:func:`limiter_key`).
+
+Every limit of the stack comes through one door, :func:`traced_rows`: its own ``rows(step)``
+called on a symbolic :class:`~mobman_pin.control.limits.LimiterInput` (its fields CasADi ``SX``,
+its ``model`` a :class:`~mobman_pin.model.step_model.SymbolicStepModel`); a limit written with
+NumPy's operators and functions (``@``, ``np.vstack``, ``np.array``), which CasADi's matrices do not
+mix with, is called again on the same step as NumPy arrays of ``SX`` scalars. A limit whose rows
+the C loop computes itself declares its ``loop_kernel``
+(:class:`~mobman_pin.control.constraint_stack.LoopKernel`); the engine knows kernels, never the
+types of limits."""
 
 from __future__ import annotations
 
+import hashlib
 from enum import Enum
 from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
 
-from ...control.constraint_stack import JointPositionLimit, JointVelocityLimit, stack
-from ...control.limits import QPLimiter, QPSolver, ScaleLimiter
+from ...control.constraint_stack import LoopKernel, Rows, stack
+from ...control.limits import LimiterInput, QPLimiter, QPSolver, ScaleLimiter
 from ...control.observer import DisturbanceObserver, ObserverState
 from ...control.redundancy import torque_metric
-from ...control.self_collision import SelfCollisionLimit
-from ...control.traction import TractionConstraint
-from ...model.ground import GroundModel
+from ...control.task_space import LawTerms
+from ...model.step_model import FrameMotion
+from ...model.symbolic import SymbolicRobot, structure_key
 from ..record import command_signals
+from .tracing import Layout, UntraceableError, flat, no_numbers, refuse_state, state_of
 
 __all__ = [
     "Traced",
+    "check_limit",
+    "kernel_limit_of",
     "limiter_key",
     "not_compiled_because",
     "observer_layout",
-    "self_collision_of",
+    "symbolic_step",
     "trace_limited",
+    "traced_rows",
 ]
 
 
-def not_compiled_because(limiter: Any, robot: Any, observer: Any = None) -> str | None:
-    """Why ``limiter`` (and ``observer``) cannot run inside the compiled loop (``None``: they can;
-    no limiter: the law's torque)."""
+def not_compiled_because(controller: Any) -> str | None:
+    """Why ``controller``'s limiter (and observer) cannot run inside the compiled loop (``None``:
+    they can; no limiter: the law's torque). Each limit of a ``qp`` stack is traced once on fresh
+    symbols and its traced rows checked against its own numeric rows at a random state
+    (:func:`check_limit`; the verdict is kept per limit and robot structure)."""
+    limiter, observer = controller.limiter, controller.observer
     if observer is not None and type(observer) is not DisturbanceObserver:
         return f"the observer is a {type(observer).__name__}"
     if limiter is None or type(limiter) is ScaleLimiter:
@@ -43,19 +60,195 @@ def not_compiled_because(limiter: Any, robot: Any, observer: Any = None) -> str 
         return f"the limiter is a {type(limiter).__name__}, not the qp or the scale mechanism"
     if limiter.solver is not QPSolver.QUADPROG:
         return f"qp_solver={limiter.solver.value!r} (the compiled loop solves quadprog's QPs)"
+    kernels = [lim for lim in limiter.limits if getattr(lim, "loop_kernel", None) is not None]
+    if len(kernels) > 1:
+        return f"the {kernels[1].name} limit needs a second loop kernel (the loop runs one)"
     for limit in limiter.limits:
-        if isinstance(limit, (JointPositionLimit, JointVelocityLimit)):
-            continue
-        if isinstance(limit, TractionConstraint) and isinstance(limit.ground, GroundModel):
-            continue
-        if isinstance(limit, SelfCollisionLimit):
-            continue
-        return f"the {getattr(limit, 'name', type(limit).__name__)} limit is not traced"
+        if getattr(limit, "loop_kernel", None) is None:
+            why = check_limit(limit, controller.robot, controller.task_dim, limiter.actuation)
+            if why is not None:
+                return why
     return None
 
 
-def _constants(obj: Any) -> tuple:
-    """The numbers an object bakes into a traced graph: its array, number and enum attributes."""
+_VERDICTS: dict[tuple, str | None] = {}
+
+
+def check_limit(limit: Any, robot: Any, task_dim: int, actuation: Any = None) -> str | None:
+    """Why ``limit`` cannot be compiled for ``robot`` (``None``: it can): its rows traced on fresh
+    symbols (:func:`traced_rows`) must equal its numeric rows at a random state (``M`` random
+    symmetric positive definite, ``M⁻¹`` its inverse, the rest random) to 1e-8 — a limit whose
+    NumPy code means something else on CasADi's matrices is refused, never run wrong."""
+    key = (limit_key(limit), structure_key(robot), task_dim)
+    if key in _VERDICTS:
+        return _VERDICTS[key]
+    symbols = _fresh_symbols(robot, task_dim)
+    li = symbolic_step(robot, task_dim, symbols)
+    try:
+        G, h = traced_rows(limit, li, actuation)
+        verdict = _same_as_numeric(limit, robot, symbols, G, h)
+    except UntraceableError as exc:
+        verdict = str(exc)
+    _VERDICTS[key] = verdict
+    return verdict
+
+
+def _fresh_symbols(robot: Any, m: int) -> dict[str, Any]:
+    h, sym = robot.h, ca.SX.sym
+    shapes = {
+        "t": (1, 1), "q": (robot.nq, 1), "dz": (h, 1), "tau": (h, 1), "A_T": (h, m), "A_N": (h, h),
+        "b": (h, 1), "ddx_d": (m, 1), "feedback": (m, 1), "u_N": (h, 1), "M": (h, h), "Minv": (h, h),
+        "CG": (h, 1), "J": (m, h), "Jdot_dz": (m, 1),
+    }  # fmt: skip
+    return {k: sym(k, *shape) for k, shape in shapes.items()}
+
+
+def symbolic_step(robot: Any, task_dim: int, symbols: dict[str, Any] | None = None) -> LimiterInput:
+    """A :class:`~mobman_pin.control.limits.LimiterInput` of fresh ``SX`` symbols for ``robot``
+    (its model the symbolic robot's): what a limit is traced on when the engine asks whether it
+    can be."""
+    s = _fresh_symbols(robot, task_dim) if symbols is None else symbols
+    terms = LawTerms(s["A_T"], s["A_N"], s["b"])
+    model = SymbolicRobot(robot).step_model(s["q"], s["dz"])
+    fields = {k: v for k, v in s.items() if k not in LawTerms._fields}
+    return LimiterInput(terms=terms, model=model, **fields)
+
+
+def _same_as_numeric(limit: Any, robot: Any, symbols: dict[str, Any], G: Any, h: Any) -> str | None:
+    """``None`` if the traced rows ``(G, h)`` equal ``limit.rows`` on the numeric robot at three
+    random states (times in [0, 20] s), else what differs."""
+    f = ca.Function("rows", list(symbols.values()), [G, h])
+    name = getattr(limit, "name", type(limit).__name__)
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        values = {k: rng.uniform(-1.0, 1.0, v.shape) for k, v in symbols.items()}
+        B = values["M"]
+        values["M"] = B @ B.T + robot.h * np.eye(robot.h)
+        values["Minv"] = np.linalg.inv(values["M"])
+        values["t"] = rng.uniform(0.0, 20.0, (1, 1))
+        G_sym, h_sym = (np.array(v) for v in f(*values.values()))
+        flat = {
+            k: (float(v[0, 0]) if k == "t" else v[:, 0] if v.shape[1] == 1 else v) for k, v in values.items()
+        }
+        terms = LawTerms(flat.pop("A_T"), flat.pop("A_N"), flat.pop("b"))
+        step = LimiterInput(terms=terms, model=robot.step_model(flat["q"], flat["dz"]), **flat)
+        try:
+            G_num, h_num = (np.asarray(x, dtype=float) for x in limit.rows(step))
+        except Exception as exc:
+            return f"the {name!r} limit's rows failed on a numeric step: {type(exc).__name__}: {exc}"
+        h_num = h_num.ravel()
+        if G_num.shape != G_sym.shape or h_num.shape != h_sym[:, 0].shape:
+            return (
+                f"the {name!r} limit's traced rows (G {G_sym.shape}) are not its numeric rows "
+                f"(G {G_num.shape}): its code means something else on CasADi expressions"
+            )
+        scale = 1.0 + max(np.abs(G_num).max(initial=0.0), np.abs(h_num).max(initial=0.0))
+        err = max(np.abs(G_num - G_sym).max(initial=0.0), np.abs(h_num - h_sym[:, 0]).max(initial=0.0))
+        if not err <= 1e-8 * scale:
+            return (
+                f"the {name!r} limit's traced rows differ from its numeric rows by {err:.3g} at a "
+                "random state: its code means something else on CasADi expressions"
+            )
+    return None
+
+
+def _elements(x: Any) -> Any:
+    """An ``SX`` matrix as a NumPy object array of its ``SX`` scalars ((n,) for a column)."""
+    if not isinstance(x, (ca.SX, ca.DM)):
+        return x
+    x = ca.SX(x)
+    r, c = x.shape
+    out = np.empty((r,) if c == 1 else (r, c), dtype=object)
+    for i in range(r):
+        for j in range(c):
+            out[(i,) if c == 1 else (i, j)] = x[i, j]
+    return out
+
+
+class _ElementModel:
+    """A symbolic step model whose answers are object arrays (:func:`_elements`)."""
+
+    def __init__(self, model: Any) -> None:
+        self._model = model
+
+    def frame(self, name: str) -> FrameMotion:
+        return FrameMotion(*(_elements(v) for v in self._model.frame(name)))
+
+    def floor_wrench(self) -> tuple[Any, Any]:
+        return tuple(_elements(v) for v in self._model.floor_wrench())
+
+
+def _element_step(li: LimiterInput) -> LimiterInput:
+    fields = {k: _elements(v) for k, v in li._asdict().items() if k not in ("t", "terms", "model")}
+    terms = LawTerms(*(_elements(v) for v in li.terms))
+    return LimiterInput(t=li.t, terms=terms, model=_ElementModel(li.model), **fields)
+
+
+def _as_sx(x: Any, what: str) -> Any:
+    """A limit's ``G`` or ``h`` as an ``SX`` matrix (a column for a vector)."""
+    if isinstance(x, ca.SX):
+        return x
+    if isinstance(x, ca.DM):
+        return ca.SX(x)
+    a = np.asarray(x)
+    if a.ndim not in (1, 2):
+        raise TypeError(f"its {what} has {a.ndim} dimensions")
+    if a.dtype != object:
+        return ca.SX(ca.DM(a.astype(float).reshape(a.shape[0], -1) if a.ndim == 2 else a.astype(float)))
+    if a.ndim == 1:
+        return ca.vertcat(*(ca.SX(e) for e in a)) if a.size else ca.SX(0, 1)
+    if a.shape[0] == 0:
+        return ca.SX(0, a.shape[1])
+    return ca.vertcat(*(ca.horzcat(*(ca.SX(e) for e in row)) for row in a))
+
+
+def traced_rows(limit: Any, li: LimiterInput, actuation: Any = None) -> Rows:
+    """``limit.rows`` on the symbolic step ``li`` as ``SX`` rows ``(G (k, n), h (k, 1))``.
+
+    Raises:
+        UntraceableError: If its rows do not work on CasADi expressions (a branch on a number, a
+            NumPy function with no symbolic form, LAPACK), are not of the step's shape, or it keeps
+            state in ``self`` (the message names the limit).
+    """
+    name = getattr(limit, "name", type(limit).__name__)
+    before = state_of(limit)
+    try:
+        with no_numbers():
+            try:
+                G, h = limit.rows(li)
+                G, h = _as_sx(G, "G"), _as_sx(h, "h")
+            except Exception:  # written with NumPy: its operators on arrays of SX scalars
+                G, h = limit.rows(_element_step(li))
+                G, h = _as_sx(G, "G"), _as_sx(h, "h")
+    except UntraceableError:
+        raise
+    except Exception as exc:
+        raise UntraceableError(
+            f"the {name!r} limit ({type(limit).__name__}.rows) cannot be compiled: "
+            f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
+        ) from exc
+    refuse_state(f"{name!r} limit", limit, before)
+    in_t = actuation is not None and getattr(limit, "in_actuators", False)
+    n = actuation.matrix.shape[1] if in_t else li.tau.shape[0]
+    if G.shape[1] != n or h.shape != (G.shape[0], 1):
+        raise UntraceableError(
+            f"the {name!r} limit's rows have shapes G {G.shape}, h {h.shape}; expected G (k, {n}) and h (k,)"
+        )
+    return Rows(G, h)
+
+
+def _code_key(obj: Any) -> tuple:
+    """What a limit's class computes its rows with (so that a changed ``rows`` is a new graph)."""
+    rows = getattr(type(obj), "rows", None)
+    code = getattr(rows, "__code__", None)
+    if code is None:
+        return ()
+    return (hashlib.sha256(code.co_code + repr(code.co_consts).encode()).hexdigest()[:16],)
+
+
+def limit_key(obj: Any) -> tuple:
+    """The numbers a limit bakes into a traced graph: its class, its ``rows``' code and its array,
+    number and enum attributes."""
     out = []
     for k, v in sorted(vars(obj).items()):
         if isinstance(v, np.ndarray):
@@ -64,7 +257,7 @@ def _constants(obj: Any) -> tuple:
             out.append((k, v))
         elif isinstance(v, tuple) and all(isinstance(x, (int, float, str)) for x in v):
             out.append((k, v))
-    return (type(obj).__qualname__, tuple(out))
+    return (type(obj).__module__, type(obj).__qualname__, *_code_key(obj), tuple(out))
 
 
 def limiter_key(limiter: QPLimiter | ScaleLimiter | None) -> tuple:
@@ -77,29 +270,12 @@ def limiter_key(limiter: QPLimiter | ScaleLimiter | None) -> tuple:
     return (
         limiter.weighting,
         limiter.generalized_limits.tobytes(),
-        tuple(_constants(limit) for limit in limiter.limits),
-        *(_constants(limit.ground)[1] for limit in limiter.limits if isinstance(limit, TractionConstraint)),
+        tuple(limit_key(limit) for limit in limiter.limits),
     )
 
 
-class _TracedFloor:
-    """A :class:`~mobman_pin.model.ground.GroundModel`'s ``affine`` on the symbolic robot: the floor
-    wrench's affine form from the traced Newton-Euler pass, split into the same outputs."""
-
-    def __init__(self, ground: GroundModel, sym_robot: Any) -> None:
-        self._split = ca.DM(ground.split_matrix)
-        self._robot = sym_robot
-
-    def affine(self, q, dz, M, CG, Minv):
-        a = ca.SX.sym("ddz", dz.shape[0])
-        W = self._robot.floor_wrench(q, dz, a)
-        Wa = ca.jacobian(W, a)  # W is affine in z̈
-        W0 = ca.substitute(W, a, ca.DM.zeros(a.shape[0]))
-        return self._split @ (W0 - Wa @ (Minv @ CG)), self._split @ (Wa @ Minv)
-
-
-class _InTheLoop:
-    """A limit whose rows the C loop computes (self-collision): no traced rows, its place kept."""
+class _KernelRows:
+    """A limit whose rows the C loop's kernel computes: no traced rows, its place in the stack kept."""
 
     def __init__(self, limit: Any) -> None:
         self.name, self.priority = limit.name, limit.priority
@@ -109,15 +285,16 @@ class _InTheLoop:
         return np.zeros((0, step.tau.shape[0])), np.zeros(0)
 
 
-def _traced_limit(limit: Any, sym_robot: Any) -> Any:
-    if isinstance(limit, SelfCollisionLimit):
-        return _InTheLoop(limit)
-    if not isinstance(limit, TractionConstraint):
-        return limit
-    twin = object.__new__(type(limit))
-    twin.__dict__.update(vars(limit))
-    twin.ground = _TracedFloor(limit.ground, sym_robot)
-    return twin
+class _TracedLimit:
+    """A limit's rows traced once (:func:`traced_rows`), for :func:`~mobman_pin.control.
+    constraint_stack.stack`."""
+
+    def __init__(self, limit: Any, rows: Rows) -> None:
+        self.name, self.priority, self._rows = limit.name, limit.priority, rows
+        self.in_actuators = getattr(limit, "in_actuators", False)
+
+    def rows(self, step) -> Rows:
+        return self._rows
 
 
 class Traced(NamedTuple):
@@ -163,9 +340,15 @@ def _qp_items(limiter: QPLimiter, li: Any, command: Any, sym_robot: Any) -> tupl
     A = None if limiter.actuation is None else limiter.actuation.matrix
     P = torque_metric(limiter.weighting, li.Minv, limiter.generalized_limits)
     JMi = li.J @ li.Minv
-    rows = stack(tuple(_traced_limit(limit, sym_robot) for limit in limiter.limits), li, A)
-    collision = self_collision_of(limiter)
-    joints = () if collision is None else tuple(sorted({int(b.joint) for b in collision.bodies}))
+    traced = tuple(
+        _KernelRows(limit)
+        if getattr(limit, "loop_kernel", None) is not None
+        else _TracedLimit(limit, traced_rows(limit, li, limiter.actuation))
+        for limit in limiter.limits
+    )
+    rows = stack(traced, li, A)
+    kernel = kernel_limit_of(limiter)
+    joints = () if kernel is None else tuple(sorted({int(b.joint) for b in kernel.bodies}))
     slots = []
     if joints:  # each joint's pose, motion and Jacobian (csrc/collision.c's slot layout)
         motions = sym_robot.joint_motions(li.q, li.dz, joints)
@@ -202,14 +385,11 @@ def trace_limited(
     li: Any,
     command: Any,
     sym_robot: Any,
-    flat: Any,
     observer: Any = None,
 ) -> Traced:
     """``mobman_limited(x, s)`` from the traced step's limiter input ``li`` (before any
     compensation) and command; ``s`` is the observer's state (empty without one). Without a
     limiter: the law's torque and the loop's record only."""
-    from .program import Layout
-
     h = li.M.shape[0]
     n_obs = 0 if observer is None else observer_layout(h)["t"].stop
     s = ca.SX.sym("observer", n_obs)
@@ -245,5 +425,9 @@ def trace_limited(
     return Traced(fn, dict(layout.slots), layout.size, priority, owner, sizes, n_obs, joints)
 
 
-def self_collision_of(limiter: QPLimiter) -> SelfCollisionLimit | None:
-    return next((lim for lim in limiter.limits if isinstance(lim, SelfCollisionLimit)), None)
+def kernel_limit_of(limiter: QPLimiter) -> Any:
+    """The limit of ``limiter``'s stack whose rows the loop's kernel computes
+    (:class:`~mobman_pin.control.constraint_stack.LoopKernel`), or ``None``."""
+    return next(
+        (lim for lim in limiter.limits if getattr(lim, "loop_kernel", None) is LoopKernel.CONVEX_PAIRS), None
+    )
