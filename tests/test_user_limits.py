@@ -146,6 +146,7 @@ def test_the_yaw_acceleration_limit_is_compiled_and_holds(paper_robot):
     assert peak(ref) <= 2.0 * 1.01
 
 
+@pytest.mark.slow  # TIAGo's library with the limit compiles in ~30 s
 @needs_cc
 def test_a_limit_on_a_second_frame_is_compiled_and_holds(tiago):
     below = _example("frame_height").FrameBelow("arm_4_link", 0.52)
@@ -164,6 +165,7 @@ def test_a_limit_on_a_second_frame_is_compiled_and_holds(tiago):
     assert ref.metrics()["ee_rms_error"] < 0.01  # the hand still tracks (the arm is redundant)
 
 
+@pytest.mark.slow  # TIAGo's command compiles in ~30 s
 @needs_cc
 def test_a_limit_with_a_python_branch_runs_in_python_and_says_so(tiago, tmp_path):
     gentle = _example("gentle_start").GentleStart(tiago, 0.2)
