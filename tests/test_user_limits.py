@@ -97,8 +97,9 @@ def test_a_frames_jacobian_and_drift_are_the_derivatives_of_its_motion(tiago, fr
 
 
 def test_the_symbolic_step_model_is_the_numeric_one(tiago, paper_robot):
-    """Frames (pose, Jacobian, drift) and the floor's wrench on the symbolic robot equal Pinocchio's
-    at random states, and the numeric floor wrench is the ground model's."""
+    """Frames (pose, Jacobian, drift) and the floor's wrench on the symbolic robot (its Newton-Euler
+    root force) equal Pinocchio's (the centroidal map) at random states, and the numeric affine
+    wrench ``W0 + Wa z̈`` is the ground model's one-pass wrench at random accelerations."""
     from mobman_pin.model.symbolic import SymbolicRobot
 
     rng = np.random.default_rng(5)
@@ -114,9 +115,9 @@ def test_the_symbolic_step_model_is_the_numeric_one(tiago, paper_robot):
             want = [x for name in frames for x in num.frame(name)] + list(num.floor_wrench())
             for got, ref in zip(f(q, dz), want, strict=True):
                 np.testing.assert_allclose(np.array(got).reshape(np.shape(ref)), ref, atol=1e-10)
-            W0, Wa = GroundModel(robot)._wrench(q, dz)
-            np.testing.assert_allclose(want[-2], W0, atol=1e-12)
-            np.testing.assert_allclose(want[-1], Wa, atol=1e-12)
+            ddz = rng.uniform(-1, 1, robot.h)
+            one_pass = GroundModel(robot)._wrench_at(q, dz, ddz)
+            np.testing.assert_allclose(want[-2] + want[-1] @ ddz, one_pass, atol=1e-10)
 
 
 def test_an_unknown_frame_is_one_line(tiago):

@@ -47,7 +47,7 @@ import pinocchio as pin
 
 from ..errors import ModelError
 from .robot import MobileManipulator
-from .step_model import floor_wrench_affine
+from .step_model import floor_wrench_affine, platform_wrench
 
 __all__ = ["ChassisSphere", "GroundForces", "GroundModel", "chassis_spheres", "support_points"]
 
@@ -143,7 +143,6 @@ class FloorWrench:
         self._normal = np.linalg.pinv(A)  # (n_w + k, 3)
         self._data = robot.model.createData()
         self._mass = float(sum(body.mass for body in robot.model.inertias))
-        self._v0 = np.zeros(robot.model.nv)
         self._S_pin = robot.S_pin
         self._weight = np.array([0.0, 0.0, self._mass * _G])  # −m g
 
@@ -151,17 +150,6 @@ class FloorWrench:
     def mass(self) -> float:
         """Total mass of the robot [kg]."""
         return self._mass
-
-    def _frame(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(r, Rt)``: the COM relative to ``o`` (world frame) and the world → platform rotation."""
-        r = self._data.com[0] - np.array([q[0], q[1], 0.0])
-        cphi, sphi = math.cos(q[2]), math.sin(q[2])
-        return r, np.array([[cphi, sphi, 0.0], [-sphi, cphi, 0.0], [0.0, 0.0, 1.0]])
-
-    def _to_platform(self, F: np.ndarray, K: np.ndarray, r: np.ndarray, Rt: np.ndarray) -> np.ndarray:
-        """The wrench ``[Σ F, Σ (p − o) × F]`` in the platform frame from ``L̇ − m g`` and ``K̇_G``."""
-        rx = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])  # r × ·
-        return np.concatenate([Rt @ F, Rt @ (K + rx @ F)])
 
     def _wrench(self, q: np.ndarray, dz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Floor wrench ``W = W0 + Wa z̈`` (6,) [N, N·m] in the platform frame, about ``o`` on the ground."""
@@ -174,8 +162,9 @@ class FloorWrench:
         robot, m, d = self.robot, self.robot.model, self._data
         Sp = self._S_pin
         dh = pin.computeCentroidalMomentumTimeVariation(m, d, robot.to_pinocchio(q), Sp @ dz, Sp @ ddz)
-        r, Rt = self._frame(q)
-        return self._to_platform(dh.linear + self._weight, dh.angular, r, Rt)
+        return platform_wrench(
+            d.com[0], (float(q[0]), float(q[1]), float(q[2])), dh.linear + self._weight, dh.angular
+        )
 
 
 class GroundModel(FloorWrench):

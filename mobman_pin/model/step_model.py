@@ -28,7 +28,14 @@ import pinocchio as pin
 
 from ..errors import ConfigError
 
-__all__ = ["FrameMotion", "NumericStepModel", "StepModel", "SymbolicStepModel", "floor_wrench_affine"]
+__all__ = [
+    "FrameMotion",
+    "NumericStepModel",
+    "StepModel",
+    "SymbolicStepModel",
+    "floor_wrench_affine",
+    "platform_wrench",
+]
 
 _G = 9.81
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -78,18 +85,23 @@ def floor_wrench_affine(
     ``pose = (x, y, φ)``: ``Σ F = L̇ − m g``, ``Σ (p − o) × F = K̇_G + (c − o) × Σ F``."""
     Ag = pin.computeCentroidalMap(model, data, qp) @ S_pin  # (6, h), world-aligned, at the COM
     dh0 = pin.computeCentroidalMomentumTimeVariation(model, data, qp, S_pin @ dz, np.zeros(model.nv))
-    mass = data.mass[0]
+    com = data.com[0]
+    W0 = platform_wrench(com, pose, dh0.linear + np.array([0.0, 0.0, data.mass[0] * _G]), dh0.angular)
+    return W0, platform_wrench(com, pose, Ag[:3], Ag[3:])
+
+
+def platform_wrench(
+    com: np.ndarray, pose: tuple[float, float, float], F: np.ndarray, K: np.ndarray
+) -> np.ndarray:
+    """The wrench ``[Σ F, Σ (p − o) × F]`` in the platform frame (``pose = (x, y, φ)``, ``o`` its
+    origin on the ground) from ``F = L̇ − m g`` and ``K = K̇_G`` about the COM ``com`` (world
+    axes): vectors (3,), or the columns (3, h) of an affine map's part."""
     x, y, phi = pose
-    r = data.com[0] - np.array([x, y, 0.0])
+    r = com - np.array([x, y, 0.0])
     c, s = math.cos(phi), math.sin(phi)
     Rt = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # world → platform
     rx = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])  # r × ·
-
-    def to_platform(F, K):
-        return np.concatenate([Rt @ F, Rt @ (K + rx @ F)])
-
-    W0 = to_platform(dh0.linear + np.array([0.0, 0.0, mass * _G]), dh0.angular)
-    return W0, to_platform(Ag[:3], Ag[3:])
+    return np.concatenate([Rt @ F, Rt @ (K + rx @ F)])
 
 
 class NumericStepModel:

@@ -158,8 +158,10 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
     on_mujoco = plant is None and scenario.plant.kind is PlantKind.MUJOCO and not perturbed
     # else the limiter (qp with traced limits, scale, or none), the observer and the plant
     # (the ideal one, one that is not the model, MuJoCo's) compiled into one loop (engine.limited)
-    why_python = None if rolled else _why_python(plant, perturbed, alone or on_mujoco)
-    refused = None if rolled or why_python is not None else not_compiled_because(controller)
+    # (on the reference engine nothing is compiled: no reason to find, no limit to trace)
+    asked_reference = engine is Engine.REFERENCE
+    why_python = None if rolled or asked_reference else _why_python(plant, perturbed, alone or on_mujoco)
+    refused = None if rolled or asked_reference or why_python else not_compiled_because(controller)
     why_python = why_python or refused
     in_loop = not rolled and why_python is None
     loaded = p_plant = None

@@ -60,11 +60,11 @@ def not_compiled_because(controller: Any) -> str | None:
         return f"the limiter is a {type(limiter).__name__}, not the qp or the scale mechanism"
     if limiter.solver is not QPSolver.QUADPROG:
         return f"qp_solver={limiter.solver.value!r} (the compiled loop solves quadprog's QPs)"
-    kernels = [lim for lim in limiter.limits if getattr(lim, "loop_kernel", None) is not None]
+    kernels = [lim for lim in limiter.limits if _kernel(lim) is not None]
     if len(kernels) > 1:
         return f"the {kernels[1].name} limit needs a second loop kernel (the loop runs one)"
     for limit in limiter.limits:
-        if getattr(limit, "loop_kernel", None) is None:
+        if _kernel(limit) is None:
             why = check_limit(limit, controller.robot, controller.task_dim, limiter.actuation)
             if why is not None:
                 return why
@@ -72,6 +72,11 @@ def not_compiled_because(controller: Any) -> str | None:
 
 
 _VERDICTS: dict[tuple, str | None] = {}
+
+
+def _kernel(limit: Any) -> LoopKernel | None:
+    """The loop kernel that computes ``limit``'s rows in C, or ``None`` (its rows are traced)."""
+    return getattr(limit, "loop_kernel", None)
 
 
 def check_limit(limit: Any, robot: Any, task_dim: int, actuation: Any = None) -> str | None:
@@ -127,11 +132,11 @@ def _same_as_numeric(limit: Any, robot: Any, symbols: dict[str, Any], G: Any, h:
         values["Minv"] = np.linalg.inv(values["M"])
         values["t"] = rng.uniform(0.0, 20.0, (1, 1))
         G_sym, h_sym = (np.array(v) for v in f(*values.values()))
-        flat = {
+        given = {
             k: (float(v[0, 0]) if k == "t" else v[:, 0] if v.shape[1] == 1 else v) for k, v in values.items()
         }
-        terms = LawTerms(flat.pop("A_T"), flat.pop("A_N"), flat.pop("b"))
-        step = LimiterInput(terms=terms, model=robot.step_model(flat["q"], flat["dz"]), **flat)
+        terms = LawTerms(given.pop("A_T"), given.pop("A_N"), given.pop("b"))
+        step = LimiterInput(terms=terms, model=robot.step_model(given["q"], given["dz"]), **given)
         try:
             G_num, h_num = (np.asarray(x, dtype=float) for x in limit.rows(step))
         except Exception as exc:
@@ -342,7 +347,7 @@ def _qp_items(limiter: QPLimiter, li: Any, command: Any, sym_robot: Any) -> tupl
     JMi = li.J @ li.Minv
     traced = tuple(
         _KernelRows(limit)
-        if getattr(limit, "loop_kernel", None) is not None
+        if _kernel(limit) is not None
         else _TracedLimit(limit, traced_rows(limit, li, limiter.actuation))
         for limit in limiter.limits
     )
@@ -428,6 +433,4 @@ def trace_limited(
 def kernel_limit_of(limiter: QPLimiter) -> Any:
     """The limit of ``limiter``'s stack whose rows the loop's kernel computes
     (:class:`~mobman_pin.control.constraint_stack.LoopKernel`), or ``None``."""
-    return next(
-        (lim for lim in limiter.limits if getattr(lim, "loop_kernel", None) is LoopKernel.CONVEX_PAIRS), None
-    )
+    return next((lim for lim in limiter.limits if _kernel(lim) is LoopKernel.CONVEX_PAIRS), None)
