@@ -29,7 +29,7 @@ def c_qp(tmp_path_factory):
     """``solve(H, f, C, b, meq) → (status, x)``: csrc/qp.c compiled alone, in quadprog's convention
     (``Cᵀ x ≥ b``, the first ``meq`` columns equalities)."""
     lib_path = tmp_path_factory.mktemp("qp") / "qp.so"
-    src = limited.SOURCES[0]
+    src = next(s for s in limited.SOURCES if s.name == "qp.c")
     subprocess.run([*COMPILER, "-O1", "-fPIC", "-shared", str(src), "-o", str(lib_path), "-lm"], check=True)
     lib = ctypes.CDLL(str(lib_path))
     lib.mm_qp.argtypes = [ctypes.c_int, _D, _D, ctypes.c_int, ctypes.c_int, _D, _D, _D, _D, _I]
@@ -48,6 +48,33 @@ def c_qp(tmp_path_factory):
         return st, x
 
     return solve
+
+
+def test_the_c_interface_is_the_python_one(tmp_path):
+    """The generated header compiled by the C compiler lays ``Spec`` and ``Collision`` out as the
+    ctypes structures Python fills: every field's offset, and each struct's size."""
+    from mobman_pin.sim.engine import c_layout
+
+    (tmp_path / c_layout.HEADER.name).write_text(c_layout.HEADER.text)
+    structs = {"Spec": (c_layout.SPEC_FIELDS, c_layout.SpecStruct),
+               "Collision": (c_layout.COLLISION_FIELDS, c_layout.CollisionStruct)}  # fmt: skip
+    prints = []
+    for name, (table, _) in structs.items():
+        prints.append(f'printf("{name} %zu\\n", sizeof({name}));')
+        prints += [f'printf("{name}.{f} %zu\\n", offsetof({name}, {f}));' for _, fs, _ in table for f in fs]
+    src = tmp_path / "layout.c"
+    src.write_text(
+        '#include <stddef.h>\n#include <stdio.h>\n#include "mobman_layout.h"\n'
+        "int main(void) {\n" + "\n".join(prints) + "\nreturn 0; }\n"
+    )
+    subprocess.run([*COMPILER, f"-I{tmp_path}", str(src), "-o", str(tmp_path / "layout")], check=True)
+    out = subprocess.run([str(tmp_path / "layout")], capture_output=True, text=True, check=True).stdout
+    c = dict(line.split() for line in out.splitlines())
+    for name, (table, struct) in structs.items():
+        assert int(c[name]) == ctypes.sizeof(struct)
+        for _, fields, _ in table:
+            for f in fields:
+                assert int(c[f"{name}.{f}"]) == getattr(struct, f).offset, f"{name}.{f}"
 
 
 def _random_qp(rng, n, m, k):

@@ -46,7 +46,7 @@ import tempfile
 import threading
 import weakref
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 
@@ -55,6 +55,7 @@ from ...errors import MobmanError
 __all__ = [
     "CFLAGS",
     "CompileError",
+    "GeneratedHeader",
     "UntrustedCacheError",
     "cache_dir",
     "compile_in_background",
@@ -74,6 +75,21 @@ CFLAGS: tuple[str, ...] = ("-O1", "-fPIC", "-shared", "-fno-math-errno")
 #: Flags of the hand-written C compiled with the generated code (the compiled loop's QP, GJK):
 #: loops, where ``-O2`` pays, in a fraction of a second.
 SOURCE_CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-fno-math-errno")
+
+
+class GeneratedHeader(NamedTuple):
+    """A C header the package generates (:mod:`~mobman_pin.sim.engine.c_layout`): among a library's
+    ``sources``, written beside the C files that include it, its text part of the library's key."""
+
+    name: str
+    text: str
+
+    def read_bytes(self) -> bytes:
+        return self.text.encode()
+
+
+def _source_bytes(src: Any) -> bytes:
+    return src.read_bytes() if isinstance(src, GeneratedHeader) else Path(src).read_bytes()
 
 
 class CompileError(MobmanError):
@@ -188,7 +204,7 @@ def library_key(functions: list[ca.Function], compiler: list[str], sources: tupl
     for f in functions:
         h.update(_digest(f))
     for src in sources:
-        h.update(b"\0source\0" + Path(src).read_bytes())
+        h.update(b"\0source\0" + _source_bytes(src))
     return h.hexdigest()[:32]
 
 
@@ -217,9 +233,12 @@ def _compile(functions: list[ca.Function], compiler: list[str], target: Path, so
         cg.generate(tmp + os.sep)
         src = Path(tmp) / "mobman_step.c"
         objects = []
-        for k, source in enumerate(sources):  # the hand-written C: small, compiled optimized
+        for header in (s for s in sources if isinstance(s, GeneratedHeader)):
+            (Path(tmp) / header.name).write_text(header.text, encoding="utf-8")
+        files = [s for s in sources if not isinstance(s, GeneratedHeader)]
+        for k, source in enumerate(files):  # the hand-written C: small, compiled optimized
             obj = Path(tmp) / f"source{k}.o"
-            _run([*compiler, *SOURCE_CFLAGS, "-c", str(source), "-o", str(obj)], compiler)
+            _run([*compiler, *SOURCE_CFLAGS, f"-I{tmp}", "-c", str(source), "-o", str(obj)], compiler)
             objects.append(str(obj))
         cmd = [*compiler, *CFLAGS, str(src), *objects]
         install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler), target)
@@ -274,7 +293,7 @@ def compiled_source(name: str, sources: tuple[Path, ...], flags: tuple[str, ...]
     command = [os.path.basename(compiler[0]), *compiler[1:], *SOURCE_CFLAGS, *flags]
     h = hashlib.sha256(" ".join(command).encode())
     for src in sources:
-        h.update(b"\0source\0" + Path(src).read_bytes())
+        h.update(b"\0source\0" + _source_bytes(src))
     lib = cache_dir() / f"{name}-{h.hexdigest()[:32]}.so"
     cmd = [*compiler, *SOURCE_CFLAGS, "-shared", *map(str, sources), *flags]
     _cached(lib, lambda target: install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler), target))

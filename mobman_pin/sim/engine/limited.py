@@ -51,6 +51,7 @@ from ...control.self_collision import BARRIER_TIME
 from ...errors import MobmanError, SimulationError
 from ...model.mecanum import OverActuation
 from ..record import STEP_SIGNALS
+from .c_layout import HEADER, CollisionStruct, SpecStruct
 from .trace_limits import (
     Traced,
     kernel_limit_of,
@@ -74,9 +75,12 @@ __all__ = [
     "trace_limited",
 ]
 
-#: The C sources compiled with the generated functions (their text is part of the library's key).
-SOURCES: tuple[Path, ...] = tuple(
-    Path(__file__).with_name("csrc") / f for f in ("qp.c", "collision.c", "limited.c")
+#: The C sources compiled with the generated functions (their text is part of the library's key):
+#: the interface's header generated from its tables (:mod:`~mobman_pin.sim.engine.c_layout`), and
+#: the hand-written C.
+SOURCES: tuple[Any, ...] = (
+    HEADER,
+    *(Path(__file__).with_name("csrc") / f for f in ("qp.c", "collision.c", "limited.c")),
 )
 
 #: Steps per compiled call of a loop, the rolled step's and the limited loop's (the progress bar
@@ -129,59 +133,6 @@ def observer_state(s: np.ndarray, h: int) -> ObserverState:
     f = {name: s[sl].copy() for name, sl in observer_layout(h).items()}
     M = f["M"].reshape(h, h, order="F")
     return ObserverState(f["d"], float(f["t"][0]), f["dz"], M, f["CG"], f["tau"] if f["has_tau"][0] else None)
-
-
-#: The integer fields of ``Spec`` before its pointers, and its offsets and sizes after them.
-_SIZES = ("nx", "nqh", "n", "h", "m", "k", "nlim", "fallback")
-_OFFSETS = (
-    "o_Tlaw", "o_P", "o_tau", "o_JMi", "o_b", "o_G", "o_hb", "o_Minv", "o_CG", "o_J", "o_Jdz", "o_uT",
-    "o_extra", "n_extra", "n_out", "n_row", "n_obs", "o_obs", "o_CGp",
-    "mechanism", "o_CGa", "o_ff", "o_fb", "o_N", "o_obs_tau",
-)  # fmt: skip
-_INT_P, _DOUBLE_P = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
-
-
-class _Collision(ctypes.Structure):
-    """``Collision`` of csrc/collision.c (the same fields, in order)."""
-
-    _fields_ = [
-        ("n_bodies", ctypes.c_int),
-        ("n_pairs", ctypes.c_int),
-        *((name, _INT_P) for name in ("slot", "offset")),
-        ("points", _DOUBLE_P),
-        ("nb_start", _INT_P),
-        ("nb", _INT_P),
-        *((name, _DOUBLE_P) for name in ("centre", "radius", "box_centre", "box_axes", "box_half")),
-        ("pair_a", _INT_P),
-        ("pair_b", _INT_P),
-        ("dmin", _DOUBLE_P),
-        ("activation", ctypes.c_double),
-        ("alpha", ctypes.c_double),
-        ("warm", _INT_P),
-        ("dir", _DOUBLE_P),
-        ("centre_w", _DOUBLE_P),
-    ]
-
-
-class _Spec(ctypes.Structure):
-    """``Spec`` of csrc/limited.c (the same fields, in order)."""
-
-    _fields_ = [
-        *((name, ctypes.c_int) for name in _SIZES),
-        ("priority", ctypes.POINTER(ctypes.c_int)),
-        ("owner", ctypes.POINTER(ctypes.c_int)),
-        ("lim", ctypes.POINTER(ctypes.c_double)),
-        ("A", ctypes.POINTER(ctypes.c_double)),
-        ("internal", ctypes.POINTER(ctypes.c_double)),
-        ("internal_weight", ctypes.c_double),
-        *((name, ctypes.c_int) for name in _OFFSETS),
-        ("collision", ctypes.POINTER(_Collision)),
-        *((name, ctypes.c_int) for name in ("o_slots", "n_pairs", "collision_owner", "collision_priority")),
-        ("p_plant", ctypes.POINTER(ctypes.c_double)),
-        ("n_p", ctypes.c_int),
-        ("plant_step", ctypes.c_void_p),
-        ("plant_ctx", ctypes.c_void_p),
-    ]
 
 
 def _pointer(a: np.ndarray | None, kind: Any) -> Any:
@@ -244,17 +195,18 @@ class LimitedRoll:
         at = {name: s[name][0] if name in s else 0 for name in ("P", "tau", "JMi", "b", "G", "hb")}
         first_extra = s[f"extra.{traced.extras[0][0]}"][0]  # the extras are contiguous
         at.update({name: s[name][0] if name in s else 0 for name in ("CG_a", "tau_ff", "tau_fb", "tau_N")})
-        self.spec = _Spec(
-            nx, self.nqh, n, h, m, len(traced.priority), self.nlim,
-            0 if limiter is None else _FALLBACK_CODE[limiter.fallback],
-            _pointer(k["priority"], ctypes.c_int), _pointer(k["owner"], ctypes.c_int),
-            _pointer(k["lim"], ctypes.c_double), _pointer(k["A"], ctypes.c_double),
-            _pointer(k["internal"], ctypes.c_double), INTERNAL_FORCE_WEIGHT,
-            s["T_law"][0], at["P"], at["tau"], at["JMi"], at["b"], at["G"], at["hb"],
-            s["Minv"][0], s["CG"][0], s["J"][0], s["Jdot_dz"][0], s["u_T"][0], first_extra,
-            n_extra, traced.size, self.n_row, traced.n_obs, s["observer_next"][0], s["CG_plant"][0],
-            self.mechanism.value, at["CG_a"], at["tau_ff"], at["tau_fb"], at["tau_N"],
-            observer_layout(h)["tau"].start,
+        self.spec = SpecStruct(
+            nx=nx, nqh=self.nqh, n=n, h=h, m=m, k=len(traced.priority), nlim=self.nlim,
+            fallback=0 if limiter is None else _FALLBACK_CODE[limiter.fallback],
+            priority=_pointer(k["priority"], ctypes.c_int), owner=_pointer(k["owner"], ctypes.c_int),
+            lim=_pointer(k["lim"], ctypes.c_double), A=_pointer(k["A"], ctypes.c_double),
+            internal=_pointer(k["internal"], ctypes.c_double), internal_weight=INTERNAL_FORCE_WEIGHT,
+            o_Tlaw=s["T_law"][0], o_P=at["P"], o_tau=at["tau"], o_JMi=at["JMi"], o_b=at["b"], o_G=at["G"],
+            o_hb=at["hb"], o_Minv=s["Minv"][0], o_CG=s["CG"][0], o_J=s["J"][0], o_Jdz=s["Jdot_dz"][0],
+            o_uT=s["u_T"][0], o_extra=first_extra, n_extra=n_extra, n_out=traced.size, n_row=self.n_row,
+            n_obs=traced.n_obs, o_obs=s["observer_next"][0], o_CGp=s["CG_plant"][0],
+            mechanism=self.mechanism.value, o_CGa=at["CG_a"], o_ff=at["tau_ff"], o_fb=at["tau_fb"],
+            o_N=at["tau_N"], o_obs_tau=observer_layout(h)["tau"].start,
         )  # fmt: skip
         if collision is not None:
             self._collision = self._collision_struct(collision, traced.joints)
@@ -271,7 +223,7 @@ class LimitedRoll:
         fn = lib.mobman_limited_roll
         fn.restype = ctypes.c_int
         fn.argtypes = [
-            ctypes.POINTER(_Spec),
+            ctypes.POINTER(SpecStruct),
             ctypes.POINTER(ctypes.c_double),
             ctypes.POINTER(ctypes.c_double),
             ctypes.c_int,
@@ -298,7 +250,7 @@ class LimitedRoll:
         self.spec.p_plant = _pointer(self._keep["p_plant"], ctypes.c_double)
         self.spec.n_p = self._keep["p_plant"].size
 
-    def _collision_struct(self, limit: Any, joints: tuple[int, ...]) -> _Collision:
+    def _collision_struct(self, limit: Any, joints: tuple[int, ...]) -> CollisionStruct:
         bodies, hulls = limit.bodies, limit.hull_vertices()
         (centre, radius), (pa, pb, dmin) = limit.spheres, limit.pair_table
         box_centre, box_axes, box_half = limit.boxes
@@ -331,7 +283,7 @@ class LimitedRoll:
             k: _pointer(v, ctypes.c_int if v.dtype == np.int32 else ctypes.c_double)
             for k, v in arrays.items()
         }
-        return _Collision(
+        return CollisionStruct(
             len(bodies), len(limit.pairs), **ptr, activation=limit.activation, alpha=1.0 / BARRIER_TIME
         )
 

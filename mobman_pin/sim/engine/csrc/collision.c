@@ -14,20 +14,7 @@
 #include <math.h>
 #include <string.h>
 
-typedef struct Collision {
-    int n_bodies, n_pairs;
-    const int *slot, *offset;        /* each body's joint slot and first vertex */
-    const double *points;            /* vertices in their joint's frame, xyz */
-    const int *nb_start, *nb;        /* each vertex's neighbours: nb[nb_start[v] .. nb_start[v + 1]) */
-    const double *centre, *radius;   /* bounding spheres, in the joint's frame */
-    const double *box_centre, *box_axes, *box_half; /* oriented boxes in the joint's frame */
-    const int *pair_a, *pair_b;
-    const double *dmin;
-    double activation, alpha;
-    int *warm;      /* (WARM n_pairs) each pair's last simplex, GJK's next start (a warm start) */
-    double *dir;    /* (3 n_pairs) each pair's last v (0: none yet), the first direction searched */
-    double *centre_w; /* (3 n_bodies) scratch: the spheres' centres in the world */
-} Collision; /* mirrored by limited.py's ctypes Structure (same order) */
+#include "mobman_layout.h" /* Collision, generated from c_layout.py's COLLISION_FIELDS */
 
 #define WARM 7 /* ints per pair of Collision.warm: the simplex's size, its vertex pairs */
 

@@ -15,6 +15,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "mobman_layout.h" /* Spec and Collision, generated (mobman_pin/sim/engine/c_layout.py) */
+
 typedef long long int casadi_int;
 typedef double casadi_real;
 
@@ -34,7 +36,6 @@ __attribute__((weak)) int mobman_plant_own(const casadi_real **arg, casadi_real 
 __attribute__((weak)) int mobman_plant_own_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw,
                                                 casadi_int *sz_w);
 
-typedef struct Collision Collision; /* collision.c */
 int mm_collision_rows(const Collision *c, const double *slots, int h, const double *dz, const double *Minv,
                       const double *CG, const double *A, int n, double *G, int ld, int row0, double *g,
                       double *min_distance, double *scratch);
@@ -43,29 +44,7 @@ enum { RELAX = 0, RAISE = 1, CLIP = 2 };
 enum { QP = 0, SCALE = 1, NO_LIMITER = 2 }; /* limited.py's Mechanism */
 enum { DONE = 0, DEFER = 1, BAD_TORQUE = 2, BAD_STATE = 3, PLANT_FAILED = 4 };
 
-/* What the loop needs to know; mirrored by limited.py's ctypes Structure (same order). */
-typedef struct {
-    int nx, nqh, n, h, m, k, nlim, fallback;
-    const int *priority, *owner; /* (k) each row's priority and limit */
-    const double *lim;           /* (n) the actuators' box */
-    const double *A, *internal;  /* (h × n) Sᵀ E and (n × n) I − (Sᵀ E)⁺ Sᵀ E, or NULL */
-    double internal_weight;
-    /* offsets of the slots of mobman_limited's output */
-    int o_Tlaw, o_P, o_tau, o_JMi, o_b, o_G, o_hb, o_Minv, o_CG, o_J, o_Jdz, o_uT, o_extra, n_extra, n_out;
-    int n_row; /* the record: [q ż | T | T_law | active, task_error, relaxed | rows active (nlim) | extra] */
-    int n_obs, o_obs; /* the observer's state [d, ż, M, C + G, τ, has τ, t] (0: none), its next value */
-    int o_CGp;        /* the plant's C + G (the model's, without the observer's estimate) */
-    int mechanism, o_CGa, o_ff, o_fb, o_N; /* QP, SCALE (its allocated parts) or NO_LIMITER */
-    int o_obs_tau;                     /* the torque's offset in the observer's state */
-    const Collision *collision; /* self-collision's bodies and pairs, or NULL */
-    int o_slots, n_pairs, collision_owner, collision_priority; /* its joints' data in the output; its rows */
-    const double *p_plant; /* the plant's parameters (its own inertias: mobman_plant_own), or NULL */
-    int n_p;
-    /* another plant in place of the ideal one (MuJoCo: mujoco_plant.c's mm_mujoco_step), or NULL:
-     * it steps x's (q, ż) under T and returns 0, or its failure (the loop then stops, PLANT_FAILED) */
-    int (*plant_step)(void *ctx, const double *T, double *x);
-    void *plant_ctx;
-} Spec;
+/* Spec, what the loop needs to know: generated from c_layout.py's SPEC_FIELDS. */
 
 /* The stack's rows at one step: G (k × n, leading dimension ld), their bounds, priorities, limits. */
 typedef struct {
