@@ -73,6 +73,36 @@ class DiffDriveGeometry:
     holonomic = False
     #: Names of the base's entries of ``ż`` (``None``: the wheel joints' own names).
     velocity_names = None
+    #: What its wheels are called in a robot's description.
+    wheels_label = "wheels"
+    #: ``q`` and ``ż`` as a check's message describes them.
+    q_layout = "= [x, y, φ, θ_R, θ_L, θ_1 … θ_n]"
+    dz_layout = "= [θ̇_R, θ̇_L, θ̇_1 … θ̇_n]"
+
+    @staticmethod
+    def base_velocity_entries(planar_v: np.ndarray, wheel_v: np.ndarray) -> np.ndarray:
+        """Which of Pinocchio's velocity entries are ``ż``'s base entries: the wheels' rates."""
+        return wheel_v
+
+    @staticmethod
+    def base_q_index(n_wheels: int) -> np.ndarray:
+        """The index in ``q`` of the coordinate each base entry of ``ż`` is the rate of: the wheel angles."""
+        return 3 + np.arange(n_wheels)
+
+    @staticmethod
+    def over_actuation(actuation: np.ndarray) -> None:
+        """How the actuators' torques act on ``ż`` beyond ``τ = T``: not at all (one torque per entry)."""
+        return None
+
+    def loader_options(self) -> dict:
+        """The options that rebuild this base from the same model
+        (:class:`~mobman_pin.model.robot.MobileManipulator`'s ``wheel_radius``, ``half_track``)."""
+        return {"wheel_radius": self.r, "half_track": self.half_track}
+
+    @staticmethod
+    def torque_layout(actuator_names: tuple[str, ...]) -> str:
+        """A torque's entries as a check's message describes them."""
+        return "= [τ_R, τ_L, τ_1 … τ_n] [N·m]"
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.r) and self.r > 0):

@@ -124,6 +124,38 @@ class MecanumGeometry:
     n_base = 3
     holonomic = True
     velocity_names = ("v_x", "v_y", "omega")
+    #: What its wheels are called in a robot's description.
+    wheels_label = "mecanum wheels"
+    #: ``q`` and ``ż`` as a check's message describes them.
+    q_layout = "= [x, y, φ, wheel angles…, θ_1 … θ_n]"
+    dz_layout = "= [v_x, v_y, ω, θ̇_1 … θ̇_n]"
+
+    @staticmethod
+    def base_velocity_entries(planar_v: np.ndarray, wheel_v: np.ndarray) -> np.ndarray:
+        """Which of Pinocchio's velocity entries are ``ż``'s base entries: the planar joint's twist."""
+        return planar_v
+
+    @staticmethod
+    def base_q_index(n_wheels: int) -> np.ndarray:
+        """The index in ``q`` of the coordinate each base entry of ``ż`` is the rate of: none
+        (``−1``: the twist is not a coordinate's rate)."""
+        return np.full(3, -1)
+
+    @staticmethod
+    def over_actuation(actuation: np.ndarray) -> OverActuation:
+        """How the actuators' torques ``T`` act on ``ż``: ``τ = Sᵀ E T`` (``actuation``), more
+        torques than entries."""
+        return OverActuation.of(actuation)
+
+    def loader_options(self) -> dict:
+        """The options that rebuild this base from the same model
+        (:class:`~mobman_pin.model.robot.MobileManipulator`'s ``wheel_radius``, ``half_track``)."""
+        return {"wheel_radius": None if len({w.r for w in self.wheels}) > 1 else self.r, "half_track": None}
+
+    @staticmethod
+    def torque_layout(actuator_names: tuple[str, ...]) -> str:
+        """A torque's entries as a check's message describes them."""
+        return f"= the torques of {list(actuator_names)} [N·m]"
 
     def __post_init__(self) -> None:
         if len(self.wheels) < 3:

@@ -220,9 +220,8 @@ class MobileManipulator:
         self._pv = m.joints[self._planar_id].idx_v
         self._iv_act = np.array([m.joints[j].idx_v for j in act_ids])
         iv_arm = self._iv_act[nw:]
-        # the entries of Pinocchio's v that are ż's own: the wheels (differential drive) or the
-        # planar twist (holonomic), then the arm
-        base_v = self._iv_act[:nw] if not self.holonomic else self._pv + np.arange(3)
+        # the entries of Pinocchio's v that are ż's own (the base's, as its kind says), then the arm
+        base_v = self.geometry.base_velocity_entries(self._pv + np.arange(3), self._iv_act[:nw])
         self._iz = np.concatenate([base_v, iv_arm]).astype(int)
         unbounded = [k for k, j in enumerate(act_ids) if m.joints[j].nq == 2]
         bounded = [k for k, j in enumerate(act_ids) if m.joints[j].nq == 1]
@@ -246,7 +245,7 @@ class MobileManipulator:
         self._A_pin = A_pin
         #: How the actuators' torques act on ż on an over-actuated base (``None`` on a
         #: differential drive, where ``Sᵀ E = I``).
-        self.over_actuation = OverActuation.of(S_pin[self._iv_act].T) if self.holonomic else None
+        self.over_actuation: OverActuation | None = self.geometry.over_actuation(S_pin[self._iv_act].T)
         self._tau_pin = np.zeros(m.nv)
         self._g0 = np.zeros(A_pin.shape[0])
         self._data = m.createData()
@@ -257,8 +256,6 @@ class MobileManipulator:
         H0 = pin.crba(m, self._data, pin.neutral(m))
         self._crba_full = bool(np.allclose(H0, H0.T))
         self._ub_any, self._b_any = bool(self._ub_iq.size), bool(self._b_iq.size)
-        self._Bx, self._By, self._Bw = (B[0, 0], B[0, 1]), (B[1, 0], B[1, 1]), (B[2, 0], B[2, 1])
-        self._base_q = slice(3, 3 + nw)  # the wheel angles in q
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -359,9 +356,8 @@ class MobileManipulator:
 
     def __repr__(self) -> str:
         g = self.geometry
-        kind = "mecanum wheels" if self.holonomic else "wheels"
         return (
-            f"MobileManipulator({self.name!r}, h={self.h}, {kind}={self.wheel_joints!r}, "
+            f"MobileManipulator({self.name!r}, h={self.h}, {g.wheels_label}={self.wheel_joints!r}, "
             f"arm={list(self.arm_joints)}, ee={self.ee_frame!r}, r={g.r:.4g} m, b={g.half_track:.4g} m)"
         )
 
@@ -414,8 +410,6 @@ class MobileManipulator:
 
     def _copy(self, model: pin.Model, name: str, source: RobotSource | None) -> MobileManipulator:
         """The robot on another (modified) copy of its Pinocchio model."""
-        g = self.geometry
-        holo = self.holonomic
         return MobileManipulator(
             model,
             right_wheel=self.right_wheel,
@@ -423,8 +417,7 @@ class MobileManipulator:
             ee_frame=self.ee_frame,
             arm_joints=self.arm_joints,
             mecanum_wheels=self.mecanum_wheels,
-            wheel_radius=None if holo and len({w.r for w in g.wheels}) > 1 else g.r,
-            half_track=None if holo else g.half_track,
+            **self.geometry.loader_options(),
             visual_model=self.visual_model,
             collision_model=self.collision_model,
             name=name,
@@ -497,11 +490,9 @@ class MobileManipulator:
         m]; ``∓inf`` for continuous joints (Pinocchio's cos/sin joints), for joints whose range
         is unbounded and for a holonomic base's twist."""
         lo, hi = self.joint_ranges
-        nb, nw = self.n_base, self.n_wheels
-        if not self.holonomic:
-            return lo, hi
-        inf = np.full(nb, np.inf)
-        return np.concatenate([-inf, lo[nw:]]), np.concatenate([inf, hi[nw:]])
+        k = self.q_index - 3  # the actuated joint each entry is the rate of (< 0: none)
+        free = k < 0
+        return np.where(free, -np.inf, lo[np.maximum(k, 0)]), np.where(free, np.inf, hi[np.maximum(k, 0)])
 
     @property
     def velocity_limits(self) -> np.ndarray:
@@ -521,10 +512,8 @@ class MobileManipulator:
     def q_index(self) -> np.ndarray:
         """For each entry of ``ż`` (h,), the index in ``q`` of the coordinate it is the rate of
         (−1 for a holonomic base's twist, which is not a coordinate's rate)."""
-        nb, nw = self.n_base, self.n_wheels
-        arm = 3 + nw + np.arange(self.n_arm)
-        base = 3 + np.arange(nw) if not self.holonomic else np.full(nb, -1)
-        return np.concatenate([base, arm]).astype(int)
+        arm = 3 + self.n_wheels + np.arange(self.n_arm)
+        return np.concatenate([self.geometry.base_q_index(self.n_wheels), arm]).astype(int)
 
     @property
     def S_pin(self) -> np.ndarray:
@@ -537,19 +526,13 @@ class MobileManipulator:
         return self._A_pin.copy()
 
     def _check_q(self, q) -> np.ndarray:
-        if self.holonomic:
-            return as_vector(q, self.nq, "q", "= [x, y, φ, wheel angles…, θ_1 … θ_n]")
-        return as_vector(q, self.nq, "q", "= [x, y, φ, θ_R, θ_L, θ_1 … θ_n]")
+        return as_vector(q, self.nq, "q", self.geometry.q_layout)
 
     def _check_dz(self, dz) -> np.ndarray:
-        if self.holonomic:
-            return as_vector(dz, self.h, "dz", "= [v_x, v_y, ω, θ̇_1 … θ̇_n]")
-        return as_vector(dz, self.h, "dz", "= [θ̇_R, θ̇_L, θ̇_1 … θ̇_n]")
+        return as_vector(dz, self.h, "dz", self.geometry.dz_layout)
 
     def _check_torques(self, tau) -> np.ndarray:
-        if self.holonomic:
-            return as_vector(tau, self.n_act, "tau", f"= the torques of {list(self.actuator_names)} [N·m]")
-        return as_vector(tau, self.h, "tau", "= [τ_R, τ_L, τ_1 … τ_n] [N·m]")
+        return as_vector(tau, self.n_act, "tau", self.geometry.torque_layout(self.actuator_names))
 
     def _q_pin(self, q: np.ndarray) -> np.ndarray:
         qp = self._q_template.copy()
@@ -569,17 +552,12 @@ class MobileManipulator:
         phi = float(q[2])
         c, s = math.cos(phi), math.sin(phi)
         dq = np.empty(self.nq)
-        if self.holonomic:
-            vx, vy, w = float(dz[0]), float(dz[1]), float(dz[2])
-            dq[0], dq[1], dq[2] = c * vx - s * vy, s * vx + c * vy, w
-            dq[self._base_q] = self._W @ dz[:3]
-            dq[3 + self.n_wheels :] = dz[3:]
-            return dq
-        wr, wl = float(dz[0]), float(dz[1])
-        Bx, By, Bw = self._Bx, self._By, self._Bw
-        vx, vy = Bx[0] * wr + Bx[1] * wl, By[0] * wr + By[1] * wl
-        dq[0], dq[1], dq[2] = c * vx - s * vy, s * vx + c * vy, Bw[0] * wr + Bw[1] * wl
-        dq[3:] = dz
+        nb, nw = self.n_base, self.n_wheels
+        zb = dz[:nb]
+        vx, vy, w = (self._B @ zb).tolist()  # the body twist
+        dq[0], dq[1], dq[2] = c * vx - s * vy, s * vx + c * vy, w
+        dq[3 : 3 + nw] = self._W @ zb  # the wheels' rates
+        dq[3 + nw :] = dz[nb:]
         return dq
 
     def to_pinocchio(self, q) -> np.ndarray:

@@ -114,7 +114,8 @@ def structure_key(robot: MobileManipulator) -> tuple:
         float(g.half_track),
         tuple(np.round(g.body_twist_map(), 15).ravel()),
         robot.h,
-        *((tuple(np.round(robot.S_pin, 15).ravel()), robot.n_act) if robot.holonomic else ()),
+        tuple(np.round(robot.S_pin, 15).ravel()),
+        robot.n_act,
     )
 
 
@@ -205,7 +206,7 @@ class SymbolicRobot:
         self.robot = robot
         self.outline = bool(outline)
         self.h, self.nq, self.n_arm, self.n_act = robot.h, robot.nq, robot.n_arm, robot.n_act
-        self.holonomic, self.n_wheels = robot.holonomic, robot.n_wheels
+        self.n_base, self.n_wheels = robot.n_base, robot.n_wheels
         self.geometry = robot.geometry
         self.name = robot.name
         self.inertia = dynamic_parameters(robot) if inertia is None else inertia
@@ -214,9 +215,11 @@ class SymbolicRobot:
         f = m.frames[m.getFrameId(robot.ee_frame)]
         self._ee_joint = f.parentJoint
         self._ee_R, self._ee_p = f.placement.rotation.copy(), f.placement.translation.copy()
-        self._B = robot.geometry.body_twist_map()
-        #: a holonomic base: the wheel rates' map W (n_w, 3), Sᵀ E and its pseudo-inverse
-        self._W = robot.geometry.wheel_rate_map() if robot.holonomic else None
+        #: the base's maps, of any kind: the body twist ``B ż_base`` and the wheel rates ``W ż_base``
+        #: (a differential drive's ``W`` and a mecanum base's ``B`` are identities, which CasADi's
+        #: products drop), and ``Sᵀ E`` (the identity where the actuators' torques are ``τ``)
+        self._B, self._W = ca.DM(robot.geometry.body_twist_map()), ca.DM(robot.geometry.wheel_rate_map())
+        self._E = ca.DM(robot.actuation)
         oa = robot.over_actuation
         self._A = None if oa is None else ca.DM(oa.matrix)
         self._Ainv = None if oa is None else ca.DM(oa.allocation)
@@ -245,21 +248,18 @@ class SymbolicRobot:
         return self._cache[key][0]
 
     def _rate(self, coord: int, z):
-        """The rate of the actuated joint ``coord`` for the rates ``z``: ``z``'s own entry on a
-        differential drive; a mecanum wheel's ``W_k z[:3]``, an arm joint's ``z[3 + k]``."""
-        if not self.holonomic:
-            return z[coord]
-        nw = self.n_wheels
+        """The rate of the actuated joint ``coord`` for the rates ``z``: a wheel's ``W_k ż_base``
+        (``z``'s own entry on a differential drive), an arm joint's ``z[n_base + k]``."""
+        nb, nw = self.n_base, self.n_wheels
         if coord < nw:
-            W = self._W[coord]
-            return W[0] * z[0] + W[1] * z[1] + W[2] * z[2]
-        return z[3 + coord - nw]
+            return (self._W[coord, :] @ z[:nb])[0]
+        return z[nb + coord - nw]
 
     def _joint_rate(self, j: _Joint, z):
-        """The joint's velocity ``(v, ω)`` in its own frame for the rates ``z`` (planar: ``B z[:2]``,
-        or the twist ``z[:3]`` of a holonomic base)."""
+        """The joint's velocity ``(v, ω)`` in its own frame for the rates ``z`` (planar: the body
+        twist ``B ż_base``)."""
         if j.kind == "planar":
-            t = z[:3] if self.holonomic else self._B @ z[:2]
+            t = self._B @ z[: self.n_base]
             return ca.vertcat(t[0], t[1], 0.0), ca.vertcat(0.0, 0.0, t[2])
         if j.coord < 0:
             return ca.SX.zeros(3), ca.SX.zeros(3)
@@ -313,13 +313,11 @@ class SymbolicRobot:
         armature = pi[10 * (n - 1) :]  # the rotors' inertia: on their own joint only (Pinocchio's)
         if isinstance(armature, np.ndarray):
             armature = ca.DM(armature)
-        if self.holonomic:  # Sᵀ of the joints' forces: the planar twist's and Wᵀ the wheels'
-            rates = ca.vertcat(*[self._rate(k, ddz) for k in range(self.n_act)])
-            joint = ca.vertcat(*tau) + armature * rates
-            return ca.vertcat(planar, ca.SX.zeros(self.n_arm)) + self._A @ joint
-        wheels = self._B.T @ planar
-        tau[0], tau[1] = tau[0] + wheels[0], tau[1] + wheels[1]
-        return ca.vertcat(*tau) + armature * ddz
+        # Sᵀ of the joints' forces: Bᵀ the planar joint's, and Sᵀ E the actuated joints' (with the
+        # rotors' armature times their own rates)
+        rates = ca.vertcat(*[self._rate(k, ddz) for k in range(self.n_act)])
+        joint = ca.vertcat(*tau) + armature * rates
+        return ca.vertcat(self._B.T @ planar, ca.SX.zeros(self.n_arm)) + self._E @ joint
 
     def _motion_subspaces(self) -> list[list[tuple[int, np.ndarray, np.ndarray]]]:
         """Each joint's motion for each rate it moves with: ``[(k, v, ω)]`` with ``(v, ω)`` the
@@ -470,34 +468,20 @@ class SymbolicRobot:
     def S(self, q):
         """``S(q)`` of eq. 3 (nq, h)."""
         c, s = ca.cos(q[2]), ca.sin(q[2])
-        if self.holonomic:
-            top = ca.vertcat(ca.horzcat(c, -s, 0.0), ca.horzcat(s, c, 0.0), ca.horzcat(0.0, 0.0, 1.0))
-            nb, nw = 3, self.n_wheels
-            return ca.vertcat(
-                ca.horzcat(top, ca.SX.zeros(3, self.n_arm)),
-                ca.horzcat(ca.DM(self._W), ca.SX.zeros(nw, self.n_arm)),
-                ca.horzcat(ca.SX.zeros(self.n_arm, nb), ca.SX.eye(self.n_arm)),
-            )
-        B = self._B
-        top = ca.vertcat(
-            ca.horzcat(c * B[0, 0] - s * B[1, 0], c * B[0, 1] - s * B[1, 1]),
-            ca.horzcat(s * B[0, 0] + c * B[1, 0], s * B[0, 1] + c * B[1, 1]),
-            ca.horzcat(B[2, 0], B[2, 1]),
+        nb, nw, na = self.n_base, self.n_wheels, self.n_arm
+        R = ca.vertcat(ca.horzcat(c, -s, 0.0), ca.horzcat(s, c, 0.0), ca.horzcat(0.0, 0.0, 1.0))
+        return ca.vertcat(
+            ca.horzcat(R @ self._B, ca.SX.zeros(3, na)),  # the platform: R(φ) B
+            ca.horzcat(self._W, ca.SX.zeros(nw, na)),  # the wheels: W
+            ca.horzcat(ca.SX.zeros(na, nb), ca.SX.eye(na)),  # the arm
         )
-        top = ca.horzcat(top, ca.SX.zeros(3, self.h - 2))
-        return ca.vertcat(top, ca.SX.eye(self.h))
 
     def qdot(self, q, dz):
         """``q̇ = S(q) ż`` (nq,)."""
-        if self.holonomic:
-            c, s = ca.cos(q[2]), ca.sin(q[2])
-            wheels = [self._rate(k, dz) for k in range(self.n_wheels)]
-            return ca.vertcat(c * dz[0] - s * dz[1], s * dz[0] + c * dz[1], dz[2], *wheels, dz[3:])
-        B = self._B
-        wr, wl = dz[0], dz[1]
-        vx, vy = B[0, 0] * wr + B[0, 1] * wl, B[1, 0] * wr + B[1, 1] * wl
+        nb = self.n_base
+        t = self._B @ dz[:nb]  # the body twist
         c, s = ca.cos(q[2]), ca.sin(q[2])
-        return ca.vertcat(c * vx - s * vy, s * vx + c * vy, B[2, 0] * wr + B[2, 1] * wl, dz)
+        return ca.vertcat(c * t[0] - s * t[1], s * t[0] + c * t[1], t[2], self._W @ dz[:nb], dz[nb:])
 
     def mass_and_bias(self, q, dz):
         """Reduced ``M`` (h, h) and ``C + G`` (h,)."""
