@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import ast
-import math
 import signal
 import sys
 import threading
@@ -245,11 +244,7 @@ def _info(args) -> int:
     print(f"  {robot_entry(args.robot).description}")
     print(f"  coordinates q ({robot.nq}): {', '.join(robot.coordinate_names)}")
     print(f"  feasible velocities ż ({robot.h}): {', '.join(robot.velocity_names)}")
-    if robot.holonomic:
-        angles = ", ".join(f"{n} {math.degrees(a):+.0f}°" for n, a in robot.mecanum_wheels.items())
-        print(f"  mecanum wheels, r = {g.r:.4g} m, roller angles: {angles}")
-    else:
-        print(f"  wheel radius r = {g.r:.4g} m, half-track b = {g.half_track:.4g} m")
+    print(f"  {g.summary(robot.wheel_joints)}")
     print(f"  torque limits [N·m] (wheels, then arm): {robot.tau_limits.tolist()}")
     return 0
 

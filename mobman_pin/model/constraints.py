@@ -79,6 +79,20 @@ class DiffDriveGeometry:
     q_layout = "= [x, y, φ, θ_R, θ_L, θ_1 … θ_n]"
     dz_layout = "= [θ̇_R, θ̇_L, θ̇_1 … θ̇_n]"
 
+    #: Whether the platform can move along its path with any heading (it cannot: it drives along it).
+    any_heading = False
+
+    def footprint(self) -> np.ndarray:
+        """The platform's outline drawn in figures: corners (4, 2) [m] in its frame (along the axle,
+        1.5 half-tracks ahead and behind)."""
+        half_l = max(1.5 * self.half_track, 0.1)
+        y_l, y_r = self.y_left, self.y_right
+        return np.array([[half_l, y_l], [-half_l, y_l], [-half_l, y_r], [half_l, y_r]])
+
+    def summary(self, wheel_joints: tuple[str, ...]) -> str:
+        """One line for ``mobman-pin info``."""
+        return f"wheel radius r = {self.r:.4g} m, half-track b = {self.half_track:.4g} m"
+
     @staticmethod
     def base_velocity_entries(planar_v: np.ndarray, wheel_v: np.ndarray) -> np.ndarray:
         """Which of Pinocchio's velocity entries are ``ż``'s base entries: the wheels' rates."""

@@ -130,6 +130,23 @@ class MecanumGeometry:
     q_layout = "= [x, y, φ, wheel angles…, θ_1 … θ_n]"
     dz_layout = "= [v_x, v_y, ω, θ̇_1 … θ̇_n]"
 
+    #: Whether the platform can move along its path with any heading (it can: sideways too).
+    any_heading = True
+
+    def footprint(self) -> np.ndarray:
+        """The platform's outline drawn in figures: the wheels' rectangle, corners (4, 2) [m] in its frame."""
+        xs, ys = [w.x for w in self.wheels], [w.y for w in self.wheels]
+        (x0, x1), (y0, y1) = (min(xs), max(xs)), (min(ys), max(ys))
+        return np.array([[x1, y1], [x0, y1], [x0, y0], [x1, y0]])
+
+    def summary(self, wheel_joints: tuple[str, ...]) -> str:
+        """One line for ``mobman-pin info``."""
+        angles = ", ".join(
+            f"{n} {math.degrees(w.roller_angle):+.0f}°"
+            for n, w in zip(wheel_joints, self.wheels, strict=True)
+        )
+        return f"mecanum wheels, r = {self.r:.4g} m, roller angles: {angles}"
+
     @staticmethod
     def base_velocity_entries(planar_v: np.ndarray, wheel_v: np.ndarray) -> np.ndarray:
         """Which of Pinocchio's velocity entries are ``ż``'s base entries: the planar joint's twist."""

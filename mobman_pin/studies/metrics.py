@@ -66,8 +66,9 @@ def constraint_drift(result: SimulationResult, robot: MobileManipulator | None =
     dt = float(result.t[1] - result.t[0])
     dq = np.gradient(q, dt, axis=0, edge_order=2 if n >= 3 else 1)
     residual = np.einsum("nij,nj->ni", g.constraint_matrix(q[:, 2], robot.n_arm), dq)
-    # φ̇ from the wheel rates: B's third row (differential drive), W⁺'s (mecanum wheels)
-    row = np.linalg.pinv(g.wheel_rate_map())[2] if robot.holonomic else g.body_twist_map()[2]
+    # φ̇ from the wheel rates θ̇ = W ż_base: the third row of B W⁺ (B on a differential drive, whose
+    # W is the identity; W⁺'s on mecanum wheels, whose B is)
+    row = (g.body_twist_map() @ np.linalg.pinv(g.wheel_rate_map()))[2]
     invariant = q[:, 2] - q[:, 3 : 3 + robot.n_wheels] @ row
     return {
         "constraint_drift": float(np.linalg.norm(residual, axis=1).max()),

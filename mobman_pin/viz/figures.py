@@ -83,15 +83,7 @@ def robot_outline(robot: MobileManipulator, q: np.ndarray) -> tuple[np.ndarray, 
     x, y, phi = q[:3]
     g = robot.geometry
     c, s = np.cos(phi), np.sin(phi)
-    if robot.holonomic:  # the wheels' rectangle
-        xs, ys = [w.x for w in g.wheels], [w.y for w in g.wheels]
-        (x0, x1), (y0, y1) = (min(xs), max(xs)), (min(ys), max(ys))
-        corners = np.array([[x1, y1], [x0, y1], [x0, y0], [x1, y0]])
-    else:
-        half_l = max(1.5 * g.half_track, 0.1)
-        corners = np.array(
-            [[half_l, g.y_left], [-half_l, g.y_left], [-half_l, g.y_right], [half_l, g.y_right]]
-        )
+    corners = g.footprint()
     corners = np.vstack([corners, corners[:1]])
     rect = np.column_stack(
         [x + c * corners[:, 0] - s * corners[:, 1], y + s * corners[:, 0] + c * corners[:, 1]]
