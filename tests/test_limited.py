@@ -303,9 +303,19 @@ def test_self_collision_in_the_compiled_loop(monkeypatch):
     assert np.nanmin(got.self_distance) > 0.0
 
 
+@pytest.mark.slow  # TIAGo Pro's library with its traction rows compiles in ~30 s
+def test_a_mecanum_bases_traction_in_the_compiled_loop():
+    """TIAGo Pro's traction rows (the wheels' roller-axis forces from the unreduced dynamics, in the
+    actuators' torques) through the step model, compiled: the reference's motion, and its traction
+    rows at their bound at the same steps (151 of 1 001 at μ = 0.1)."""
+    sc = mp.tiago_pro_scenario("inertia", limits="qp", traction_limit=0.1, duration=1.0)
+    assert limited.not_compiled_because(mp.build_controller(sc)) is None
+    _, ref = _agree(sc)
+    k = [lim.name for lim in mp.build_controller(sc).limiter.limits].index("traction")
+    assert ref.diagnostics["limit_rows_active"][:, k].sum() > 100
+
+
 def test_what_is_not_traced_keeps_the_python_limiter():
-    pro = mp.tiago_pro_scenario("inertia", limits="qp", traction_limit=0.1, duration=0.01)
-    assert "traction" in limited.not_compiled_because(mp.build_controller(pro))
     prox = mp.paper_scenario("inertia", limits="qp", qp_solver="proxsuite", duration=0.01)
     assert "proxsuite" in limited.not_compiled_because(mp.build_controller(prox))
     with pytest.warns(mp.EngineFallbackWarning, match="proxsuite"):  # said once, and recorded

@@ -20,6 +20,7 @@ import mobman_pin as mp
 from mobman_pin.control.constraint_stack import Priority, Rows
 from mobman_pin.control.limits import make_limiter
 from mobman_pin.model.ground import GroundModel
+from mobman_pin.model.mecanum_ground import MecanumGroundModel
 from mobman_pin.sim.assembly import constraint_stack, torque_limits
 from mobman_pin.sim.engine import EngineFallbackWarning, find_compiler
 
@@ -97,27 +98,54 @@ def test_a_frames_jacobian_and_drift_are_the_derivatives_of_its_motion(tiago, fr
 
 
 def test_the_symbolic_step_model_is_the_numeric_one(tiago, paper_robot):
-    """Frames (pose, Jacobian, drift) and the floor's wrench on the symbolic robot (its Newton-Euler
-    root force) equal Pinocchio's (the centroidal map) at random states, and the numeric affine
-    wrench ``W0 + Wa z̈`` is the ground model's one-pass wrench at random accelerations."""
+    """(TIAGo Pro's below; the paper's robot with rotors on its wheels, for the armature.)"""
+    rotors = paper_robot.with_wheel_armature(0.01)
+    _symbolic_is_numeric(
+        (
+            (tiago, ("arm_4_link", "arm_tool_link"), GroundModel),
+            (paper_robot, (paper_robot.ee_frame,), GroundModel),
+            (rotors, (paper_robot.ee_frame,), GroundModel),
+        )
+    )
+
+
+def test_the_symbolic_step_model_is_the_numeric_one_on_mecanum_wheels():
+    pro = mp.load_tiago_pro()
+    _symbolic_is_numeric(((pro, (pro.ee_frame,), MecanumGroundModel),))
+
+
+def _symbolic_is_numeric(cases):
+    """Frames (pose, Jacobian, drift), the floor's wrench and the actuated joints' torques on the
+    symbolic robot (its Newton-Euler pass) equal Pinocchio's (the centroidal map, crba and
+    nonLinearEffects) at random states; the numeric affine wrench ``W0 + Wa z̈`` is the ground
+    model's one-pass wrench, and the affine torques ``b + HS z̈`` Pinocchio's ``rnea``, at random
+    accelerations."""
     from mobman_pin.model.symbolic import SymbolicRobot
 
     rng = np.random.default_rng(5)
-    for robot, frames in ((tiago, ("arm_4_link", "arm_tool_link")), (paper_robot, (paper_robot.ee_frame,))):
+    for robot, frames, ground in cases:
         sym = SymbolicRobot(robot)
         q_s, dz_s = ca.SX.sym("q", robot.nq), ca.SX.sym("dz", robot.h)
         model = sym.step_model(q_s, dz_s)
-        outs = [x for name in frames for x in model.frame(name)] + list(model.floor_wrench())
+        outs = [x for name in frames for x in model.frame(name)]
+        outs += [*model.floor_wrench(), *model.actuated_torques()]
         f = ca.Function("f", [q_s, dz_s], outs)
         for _ in range(3):
             q, dz = rng.uniform(-1, 1, robot.nq), rng.uniform(-1, 1, robot.h)
             num = robot.step_model(q, dz)
-            want = [x for name in frames for x in num.frame(name)] + list(num.floor_wrench())
+            want = [x for name in frames for x in num.frame(name)]
+            want += [*num.floor_wrench(), *num.actuated_torques()]
             for got, ref in zip(f(q, dz), want, strict=True):
                 np.testing.assert_allclose(np.array(got).reshape(np.shape(ref)), ref, atol=1e-10)
             ddz = rng.uniform(-1, 1, robot.h)
-            one_pass = GroundModel(robot)._wrench_at(q, dz, ddz)
-            np.testing.assert_allclose(want[-2] + want[-1] @ ddz, one_pass, atol=1e-10)
+            one_pass = ground(robot)._wrench_at(q, dz, ddz)
+            np.testing.assert_allclose(want[-4] + want[-3] @ ddz, one_pass, atol=1e-10)
+            # the actuated joints' torques: Pinocchio's inverse dynamics at a = S_pin z̈ (the rotors'
+            # armature in it)
+            m, d = robot.model, robot.model.createData()
+            iv, Sp = robot.actuated_velocity_indices, robot.S_pin
+            rnea = pin.rnea(m, d, robot.to_pinocchio(q), Sp @ dz, Sp @ ddz)
+            np.testing.assert_allclose(want[-2] + want[-1] @ ddz, rnea[iv], atol=1e-10)
 
 
 def test_an_unknown_frame_is_one_line(tiago):

@@ -100,11 +100,33 @@ class MecanumTractionConstraint:
         E[2 * nw :, nw:] = -np.eye(n - nw)
         self._E = E
         self._d = np.concatenate([np.zeros(2 * nw), -self.min_load])
+        self._nw = nw
+        self._A = ground.robot.actuation  # Sᵀ E: z̈ = M⁻¹ (Sᵀ E T − C − G)
+        self._sr = ground.roller_scales  # each wheel's s r
+        self._normal = ground.normal_map  # (F_z, M_x, M_y) → the normal loads
+        self._own = np.eye(nw, ground.robot.n_act)  # a wheel's own drive torque among T
 
     def rows(self, step) -> tuple[np.ndarray, np.ndarray]:
-        """``(C, d)`` with ``C T ≤ d`` at the step's state."""
-        f0, G = self.ground.affine(step.q, step.dz, step.M, step.CG, step.Minv)
-        return self._E @ G, self._d - self._E @ f0
+        """``(C, d)`` with ``C T ≤ d`` at the step's state: each wheel's roller-axis force
+        ``λ = ((H a + b)_w − T_w) / (s r)`` from the unreduced dynamics and the normal loads from
+        the floor's wrench, both affine in ``T`` through ``z̈ = M⁻¹ (Sᵀ E T − C − G)``, from the
+        step's model (numeric or symbolic, :class:`~mobman_pin.model.step_model.StepModel`;
+        :meth:`MecanumGroundModel.affine <mobman_pin.model.mecanum_ground.MecanumGroundModel.affine>`
+        is the same forces)."""
+        o, nw = ops_of(step.M), self._nw
+        b, HS = step.model.actuated_torques()
+        W0, Wa = step.model.floor_wrench()
+        ddz0 = -(step.Minv @ step.CG)
+        ddz_T = step.Minv @ o.const(self._A)  # z̈ = ddz0 + ddz_T T
+        inv_sr = o.const(1.0 / self._sr)
+        HwS = HS[:nw, :]
+        lam0 = (b[:nw] + HwS @ ddz0) * inv_sr
+        lamT = o.scale_rows(inv_sr, HwS @ ddz_T - o.const(self._own))
+        normal = o.const(self._normal)
+        N0 = normal @ (W0 + Wa @ ddz0)[2:5]
+        NT = normal @ (Wa @ ddz_T)[2:5, :]
+        E = o.const(self._E)
+        return E @ o.vstack([lamT, NT]), o.const(self._d) - E @ o.concat([lam0, N0])
 
 
 def traction_constraint(robot, mu: float, min_load_share: float):

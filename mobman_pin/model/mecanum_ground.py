@@ -57,6 +57,17 @@ class MecanumGroundModel(FloorWrench):
         self.n_out = 2 * self.n_wheels + len(self.supports)
 
     @property
+    def roller_scales(self) -> np.ndarray:
+        """``s_k r_k`` (n_w,): a wheel's roller-axis force is ``((H a + b)_k − T_k) / (s_k r_k)``."""
+        return self._sr.copy()
+
+    @property
+    def normal_map(self) -> np.ndarray:
+        """The map (n_w + k, 3) from the floor wrench's ``(F_z, M_x, M_y)`` to the wheels' and
+        supports' normal loads."""
+        return self._normal.copy()
+
+    @property
     def roller_sines(self) -> np.ndarray:
         """``|sin γ_k|`` (n_w,): a wheel's floor force is ``|λ_k| / |sin γ_k|``."""
         return self._sin.copy()

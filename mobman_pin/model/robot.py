@@ -516,6 +516,11 @@ class MobileManipulator:
         return np.concatenate([self.geometry.base_q_index(self.n_wheels), arm]).astype(int)
 
     @property
+    def actuated_velocity_indices(self) -> np.ndarray:
+        """The actuated joints' entries (n_act,) in Pinocchio's velocity (wheels, then arm)."""
+        return self._iv_act.copy()
+
+    @property
     def S_pin(self) -> np.ndarray:
         """Constant feasible-velocity map in Pinocchio's velocity coordinates, (nv, h)."""
         return self._S_pin.copy()

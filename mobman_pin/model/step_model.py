@@ -16,6 +16,9 @@ Conventions (both implementations, to rounding):
 - ``floor_wrench()`` → ``(W0, Wa)``: the floor's wrench on the robot ``W = W0 + Wa z̈`` (6,) [N,
   N·m] in the platform frame about its origin on the ground
   (:class:`~mobman_pin.model.ground.GroundModel`'s module docstring).
+- ``actuated_torques()`` → ``(b, HS)``: the actuated joints' torques of the unreduced dynamics,
+  ``(H a + b)_act = b + HS z̈`` (n_act,) [N·m] with ``a = S_pin z̈`` (the rotors' armature in ``H``),
+  before the rolling constraints' forces share them out.
 """
 
 from __future__ import annotations
@@ -66,6 +69,10 @@ class StepModel(Protocol):
 
     def floor_wrench(self) -> tuple[Any, Any]:
         """``(W0, Wa)`` with the floor's wrench ``W = W0 + Wa z̈``."""
+        ...
+
+    def actuated_torques(self) -> tuple[Any, Any]:
+        """``(b, HS)`` with the actuated joints' unreduced torques ``b + HS z̈``."""
         ...
 
 
@@ -147,6 +154,16 @@ class NumericStepModel:
             robot.model, self._data, qp, (float(q[0]), float(q[1]), float(q[2])), robot.S_pin, self._dz
         )
 
+    def actuated_torques(self) -> tuple[np.ndarray, np.ndarray]:
+        robot, m, d = self._robot, self._robot.model, self._data
+        qp = robot.to_pinocchio(self._q)
+        self._kinematics = False  # crba's pass overwrites the kinematics
+        H = pin.crba(m, d, qp)
+        H = np.triu(H) + np.triu(H, 1).T
+        Sp, iv = robot.S_pin, robot.actuated_velocity_indices
+        b = pin.nonLinearEffects(m, d, qp, Sp @ self._dz)
+        return b[iv], H[iv] @ Sp
+
 
 class SymbolicStepModel:
     """:class:`StepModel` of a :class:`~mobman_pin.model.symbolic.SymbolicRobot` at symbolic
@@ -172,10 +189,17 @@ class SymbolicStepModel:
         acc = a + ca.cross(al, r) + ca.cross(w, v + ca.cross(w, r))  # classical, at z̈ = 0
         return FrameMotion(Rj @ ca.DM(f.placement.rotation), pj + r, Jf, ca.vertcat(acc, al))
 
+    def actuated_torques(self) -> tuple[Any, Any]:
+        return self._affine(self._robot.actuated_torques)
+
     def floor_wrench(self) -> tuple[Any, Any]:
+        return self._affine(self._robot.floor_wrench)
+
+    def _affine(self, of) -> tuple[Any, Any]:
+        """``(y0, Y)`` with ``of(q, ż, z̈) = y0 + Y z̈`` (affine in z̈)."""
         import casadi as ca
 
         a = ca.SX.sym("ddz", self._robot.h)
-        W = self._robot.floor_wrench(self._q, self._dz, a)
-        Wa = ca.jacobian(W, a)  # W is affine in z̈
+        W = of(self._q, self._dz, a)
+        Wa = ca.jacobian(W, a)
         return ca.substitute(W, a, ca.DM.zeros(a.shape[0])), Wa

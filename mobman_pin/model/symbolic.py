@@ -267,9 +267,11 @@ class SymbolicRobot:
             return ca.SX.zeros(3), ca.DM(j.axis) * self._rate(j.coord, z)
         return ca.DM(j.axis) * self._rate(j.coord, z), ca.SX.zeros(3)
 
-    def _rnea(self, q, dz, ddz, gravity: bool, root: bool = False):
+    def _rnea(self, q, dz, ddz, gravity: bool, root: bool = False, joints_only: bool = False):
         """``S_pinᵀ rnea(q, S_pin ż, S_pin z̈)`` (h,), with or without gravity; with ``root``, the
-        spatial force ``(f, n)`` (6,) the world exerts through the planar root joint instead."""
+        spatial force ``(f, n)`` (6,) the world exerts through the planar root joint instead; with
+        ``joints_only``, the actuated joints' own torques (n_act,) before the projection (their
+        rotors' armature included, as Pinocchio's ``crba``)."""
         joints, pi = self._joints, self.inertia
         place = self._placements(q)
         n = len(joints)
@@ -317,6 +319,8 @@ class SymbolicRobot:
         # rotors' armature times their own rates)
         rates = ca.vertcat(*[self._rate(k, ddz) for k in range(self.n_act)])
         joint = ca.vertcat(*tau) + armature * rates
+        if joints_only:
+            return joint
         return ca.vertcat(self._B.T @ planar, ca.SX.zeros(self.n_arm)) + self._E @ joint
 
     def _motion_subspaces(self) -> list[list[tuple[int, np.ndarray, np.ndarray]]]:
@@ -505,6 +509,12 @@ class SymbolicRobot:
         if not (np.allclose(planar.R0, np.eye(3), atol=0) and not planar.p0.any()):
             raise ModelError(f"the planar root joint of {self.name!r} has a placement: no floor wrench")
         return self._rnea(q, dz, ddz, True, root=True)
+
+    def actuated_torques(self, q, dz, ddz):
+        """The actuated joints' torques (n_act,) of the unreduced dynamics ``H a + b`` for the motion
+        ``(q, ż, z̈)`` (gravity on): what each joint's drive must give, before the rolling
+        constraints' forces share them out (a mecanum wheel's floor force)."""
+        return self._rnea(q, dz, ddz, True, joints_only=True)
 
     def constrained_acceleration(self, q, dz, tau):
         """``z̈ = M⁻¹ (Sᵀ E T − C − G)`` (h,): the constrained dynamics reduced onto ``ż``.

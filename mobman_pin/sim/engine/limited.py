@@ -3,8 +3,8 @@ disturbance observer inside the generated C.
 
 A run on the ideal plant (the controller's model, or one with other inertias) or on MuJoCo whose
 limiter is a :class:`~mobman_pin.control.limits.QPLimiter` (solver ``quadprog``) with the joint
-ranges, the joint velocities, self-collision and a differential drive's traction, a
-:class:`~mobman_pin.control.limits.ScaleLimiter`, or none (:class:`Mechanism`), with or without a
+ranges, the joint velocities, self-collision, traction (either base's) and any limit of a user's
+that traces, a :class:`~mobman_pin.control.limits.ScaleLimiter`, or none (:class:`Mechanism`), with or without a
 :class:`~mobman_pin.control.observer.DisturbanceObserver`, runs as one C loop over the control
 steps (``csrc/limited.c``; ``scale``'s closed form in place of 2 and 3 below):
 
@@ -31,9 +31,9 @@ steps (``csrc/limited.c``; ``scale``'s closed form in place of 2 and 3 below):
 What the Python limiter does off that path — a QP that fails, limits that cannot hold under the
 fallback ``raise``, a slack it cannot compute, hulls that overlap — ends the C loop at that
 step: the runner does the step with the Python limiter (so it raises, or falls back, exactly as
-the reference) and goes on in C. A mecanum base's traction (rows from its unreduced dynamics),
-``proxsuite`` or a perturbed plant keep the Python limiter between the compiled command and
-plant.
+the reference) and goes on in C. ``proxsuite``, a perturbed plant or a limit that cannot be
+traced (:func:`~mobman_pin.sim.engine.trace_limits.not_compiled_because`; warned) keep the
+Python limiter between the compiled command and plant.
 """
 
 from __future__ import annotations
