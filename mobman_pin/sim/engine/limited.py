@@ -4,7 +4,8 @@ disturbance observer inside the generated C.
 A run on the ideal plant (the controller's model, or one with other inertias) or on MuJoCo whose
 limiter is a :class:`~mobman_pin.control.limits.QPLimiter` (solver ``quadprog``) with the joint
 ranges, the joint velocities, self-collision, traction (either base's) and any limit of a user's
-that traces, a :class:`~mobman_pin.control.limits.ScaleLimiter`, or none (:class:`Mechanism`), with or without a
+that traces, a :class:`~mobman_pin.control.limits.ScaleLimiter`, or none (:class:`Mechanism`),
+with or without a
 :class:`~mobman_pin.control.observer.DisturbanceObserver`, runs as one C loop over the control
 steps (``csrc/limited.c``; ``scale``'s closed form in place of 2 and 3 below):
 
