@@ -420,8 +420,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _finish_compiles(args) -> None:
     """Wait for the compiled steps the run started in the background (for the next run), saying so."""
-    from .sim.engine import EngineFallbackWarning
     from .sim.engine.compiler import failed_compiles, pending_compiles
+    from .sim.engine.runner import vm_fallback_warning
 
     jobs = pending_compiles()
     if jobs and not getattr(args, "quiet", False):
@@ -433,9 +433,7 @@ def _finish_compiles(args) -> None:
     for job in jobs:
         job.join()
     for job in failed_compiles():
-        warnings.warn(
-            f"{job.error}; running the fast engine on CasADi's VM", EngineFallbackWarning, stacklevel=2
-        )
+        vm_fallback_warning(job.error, stacklevel=3)
 
 
 def _one_line_warning(command: str):

@@ -6,6 +6,9 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from dataclasses import dataclass, replace
+from enum import Enum
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -39,7 +42,7 @@ from .recording import REFUSED, attach_partial, signal_sizes, to_result, torque_
 from .result import SimulationResult
 from .scenario import Scenario
 
-__all__ = ["simulate"]
+__all__ = ["RunPath", "RunPlan", "plan_run", "simulate"]
 
 _PLANT_METHODS = ("reset", "step", "state")
 
@@ -148,22 +151,7 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
     if controller is None:
         controller = build_controller(scenario, robot)
     controller.reset()
-    ideal = plant is None and scenario.plant.kind is PlantKind.IDEAL
-    perturbed = scenario.plant.perturbed
-    # the whole loop as one function (the step, rolled), or command and plant with NumPy between
-    # them (a limiter, an observer, another plant, or a plant that is not the model)
-    alone = ideal and not perturbed  # nothing but the controller and an ideal plant
-    rolled = alone and exact and controller.limiter is None and controller.observer is None
-    # MuJoCo's step in the compiled loop (mujoco_loop), in place of the ideal plant
-    on_mujoco = plant is None and scenario.plant.kind is PlantKind.MUJOCO and not perturbed
-    # else the limiter (qp with traced limits, scale, or none), the observer and the plant
-    # (the ideal one, one that is not the model, MuJoCo's) compiled into one loop (engine.limited)
-    # (on the reference engine nothing is compiled: no reason to find, no limit to trace)
-    asked_reference = engine is Engine.REFERENCE
-    why_python = None if rolled or asked_reference else _why_python(plant, perturbed, alone or on_mujoco)
-    refused = None if rolled or asked_reference or why_python else not_compiled_because(controller)
-    why_python = why_python or refused
-    in_loop = not rolled and why_python is None
+    plan = plan_run(scenario, plant, controller, engine, exact)
     loaded = p_plant = None
     watcher = None  # a new structure's child (first_run): this run on the reference meanwhile
     if engine is Engine.FAST and plant is None:
@@ -171,36 +159,37 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
         if key is not None:
             watcher = aside(key, lambda: _trace_job(scenario, *given, key))
     if engine is not Engine.REFERENCE and watcher is None:
+        in_loop = plan.path is RunPath.LOOP
         try:
             loaded = load_program(
                 controller,
                 scenario.plant.substeps,
                 engine,
-                not rolled,
+                plan.path is not RunPath.ROLLED,
                 compile_limiter=in_loop,
-                plant_own=in_loop and not exact and not on_mujoco,
+                plant_own=in_loop and not exact and not plan.on_mujoco,
             )
         except UntraceableError as exc:
             if engine is not Engine.FAST:
                 raise
             fallback_warning(exc)
-            why_python = str(exc)
-    if loaded is not None and in_loop and loaded.roll is None:
-        why_python = f"the {loaded.backend.value} backend has no compiled loop"
-    if loaded is not None and refused is not None:  # a limit (or observer) that cannot be compiled
+            plan = plan.in_python(str(exc))
+    if loaded is not None and plan.refused:  # a limit (or observer) that cannot be compiled
         warnings.warn(
-            f"{why_python}; the limiter runs in Python between the compiled command and the plant "
+            f"{plan.why}; the limiter runs in Python between the compiled command and the plant "
             "(slower per step)",
             EngineFallbackWarning,
             stacklevel=3,
         )
     if loaded is not None:
         p = parameter_vector(loaded.program, controller, scenario.dt)
-        if rolled:
+        if plan.path is RunPath.ROLLED:
             return rolled_run(scenario, robot, controller, loaded, p, q, dz, lim, progress)
         p_plant = p if exact else parameter_vector(loaded.program, controller, scenario.dt, plant_model)
-        if loaded.roll is not None:
-            if on_mujoco:  # None: MuJoCo's C step did not compile (fast: warned, MuJoCo's Python loop)
+        if plan.path is RunPath.LOOP and loaded.roll is None:
+            plan = plan.in_python(f"the {loaded.backend.value} backend has no compiled loop")
+        if plan.path is RunPath.LOOP:
+            if plan.on_mujoco:  # None: MuJoCo's C step did not compile (fast: warned, MuJoCo's Python loop)
                 loop_plant = mujoco_loop_plant(scenario, plant_model, loaded, engine)
             else:
                 observed = controller.observer is not None
@@ -208,14 +197,68 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
             if loop_plant is not None:
                 start = (loop_plant, q, dz, lim, progress)
                 return limited_run(scenario, robot, controller, loaded, p, *start)
-            why_python = "MuJoCo's C step did not compile"
-        if ideal:
+            plan = plan.in_python("MuJoCo's C step did not compile")
+        if plant is None and scenario.plant.kind is PlantKind.IDEAL:
             plant = FastPlant(plant_model, loaded, p_plant)
         controller = FastController(controller, loaded, p)  # type: ignore[assignment]
     plant = make_plant(scenario, plant_model) if plant is None else plant
-    plant = _check_plant(PerturbedPlant(plant, scenario.plant, robot.joint_rate_map) if perturbed else plant)
-    start = (q, dz, lim, progress, watcher, exact, why_python)
-    return _python_loop(scenario, robot, controller, plant, loaded, p_plant, *start)
+    if scenario.plant.perturbed:
+        plant = PerturbedPlant(plant, scenario.plant, robot.joint_rate_map)
+    run = _PythonRun(scenario, robot, controller, _check_plant(plant), loaded, p_plant, lim, progress)
+    return _python_loop(run, q, dz, watcher, exact, plan.why)
+
+
+class RunPath(str, Enum):
+    """How a run's steps are carried out (:func:`plan_run`)."""
+
+    #: the whole loop in compiled calls (no limiter, no observer, the ideal plant that is the model)
+    ROLLED = "rolled"
+    #: the limiter, the observer and the plant inside the compiled loop (engine.limited)
+    LOOP = "loop"
+    PYTHON = "python"  #: Python between the controller and the plant, step by step
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """How a run is carried out, decided once, and why (:func:`plan_run`).
+
+    Attributes:
+        path: The :class:`RunPath`.
+        why: Why the run is not in the compiled loop (``""``: it is, or the reference was asked
+            for); recorded as ``result.engine_note``.
+        on_mujoco: MuJoCo's C step in the compiled loop, in place of the ideal plant.
+        refused: The limiter (or observer) could not be compiled (a warning says so, once).
+    """
+
+    path: RunPath
+    why: str = ""
+    on_mujoco: bool = False
+    refused: bool = False
+
+    def in_python(self, why: str) -> RunPlan:
+        """The plan on the Python path, for ``why`` (what the engine found when it loaded the run)."""
+        return replace(self, path=RunPath.PYTHON, why=why)
+
+
+def plan_run(scenario: Scenario, plant, controller: Controller, engine: Engine, exact: bool) -> RunPlan:
+    """The path of a run of ``scenario`` with ``controller`` on ``plant`` (``None``: the scenario's)
+    and ``engine``, and why; ``exact``: the plant is the controller's model. On the reference
+    engine nothing is compiled, so no limit is traced and no reason recorded."""
+    ideal = plant is None and scenario.plant.kind is PlantKind.IDEAL
+    perturbed = scenario.plant.perturbed
+    alone = ideal and not perturbed  # nothing but the controller and an ideal plant
+    if alone and exact and controller.limiter is None and controller.observer is None:
+        return RunPlan(RunPath.ROLLED)
+    if engine is Engine.REFERENCE:
+        return RunPlan(RunPath.PYTHON)
+    on_mujoco = plant is None and scenario.plant.kind is PlantKind.MUJOCO and not perturbed
+    why = _why_python(plant, perturbed, alone or on_mujoco)
+    if why is not None:
+        return RunPlan(RunPath.PYTHON, why)
+    refused = not_compiled_because(controller)
+    if refused is not None:
+        return RunPlan(RunPath.PYTHON, refused, refused=True)
+    return RunPlan(RunPath.LOOP, on_mujoco=on_mujoco)
 
 
 def _why_python(plant, perturbed: bool, loop_plant: bool) -> str | None:
@@ -229,15 +272,28 @@ def _why_python(plant, perturbed: bool, loop_plant: bool) -> str | None:
     return None
 
 
-def _python_loop(
-    scenario, robot, controller, plant, loaded, p_plant, q, dz, lim, progress, watcher, exact, why_python
-):
+class _PythonRun(NamedTuple):
+    """What the Python loop runs: the scenario, the controller's robot, the controller (a
+    FastController on the compiled command), the plant, the loaded program (``None``: the
+    reference) and the plant's parameters, the torque limits and whether to show progress."""
+
+    scenario: Scenario
+    robot: MobileManipulator
+    controller: Any
+    plant: Plant
+    loaded: Any
+    p_plant: np.ndarray | None
+    lim: np.ndarray
+    progress: bool
+
+
+def _python_loop(run: _PythonRun, q, dz, watcher, exact: bool, why: str) -> SimulationResult:
     """The run with Python between the controller and the plant, step by step: the reference
     engine, any plant given to :func:`simulate` or perturbed, a limiter the loop does not compile
-    (on the compiled command and plant: ``controller`` a FastController, ``loaded`` its program,
-    ``p_plant`` the plant's parameters), and a new structure's first run (``watcher``: its child,
+    (on the compiled command and plant), and a new structure's first run (``watcher``: its child,
     :mod:`~mobman_pin.sim.engine.first_run`); ``exact``: the plant is the controller's model;
-    ``why_python``: why the run is not in the compiled loop (recorded as ``result.engine_note``)."""
+    ``why``: why the run is not in the compiled loop (recorded as ``result.engine_note``)."""
+    scenario, robot, controller, plant, loaded, p_plant, lim, progress = run
     plant.reset(q, dz)
     _plant_state(plant, robot)
     diagnose = getattr(plant, "diagnostics", None)
@@ -277,7 +333,7 @@ def _python_loop(
                     rec.engine = (
                         Engine.REFERENCE.value if loaded is None else f"{loaded.backend.value}+python"
                     )
-                    rec.engine_note = why_python or ""
+                    rec.engine_note = why
                     if diagnose is not None:
                         rec.record_diagnostics(first_diag)
                 rec.record(i, *(true_state() if true_state is not None else (q, dz)), out)

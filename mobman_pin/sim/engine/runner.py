@@ -40,6 +40,7 @@ __all__ = [
     "load_seconds",
     "new_structure",
     "program_key",
+    "vm_fallback_warning",
 ]
 
 
@@ -198,9 +199,7 @@ def load_program(
         except CompileError as exc:
             if engine is not Engine.FAST:
                 raise
-            warnings.warn(
-                f"{exc}; running the fast engine on CasADi's VM", EngineFallbackWarning, stacklevel=3
-            )
+            vm_fallback_warning(exc, stacklevel=4)
             return vm
     fns.update(zip(names, hit[1], strict=True))
     roll = None
@@ -277,6 +276,14 @@ def _to_disk(key: tuple, program: Program) -> None:
 def _state_size(program: Program) -> int:
     """The size of ``x = [q, ż, k, p]``."""
     return program.nq + program.h + 1 + program.params.size
+
+
+def vm_fallback_warning(error: BaseException, stacklevel: int = 2) -> None:
+    """Warn that ``engine="fast"`` runs on CasADi's VM because the C compiler failed (``error``):
+    the one message, from a run or from a background compile that failed."""
+    warnings.warn(
+        f"{error}; running the fast engine on CasADi's VM", EngineFallbackWarning, stacklevel=stacklevel
+    )
 
 
 def fallback_warning(exc: UntraceableError) -> None:
