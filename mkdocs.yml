@@ -60,6 +60,8 @@ nav:
       - mobman_pin.model.registry: api/model_registry.md
       - mobman_pin.model.source: api/model_source.md
       - mobman_pin.model.step_model: api/model_step_model.md
+      - mobman_pin.model.coordinates: api/model_coordinates.md
+      - mobman_pin.model.joint_roles: api/model_joint_roles.md
       - mobman_pin.model.ground: api/model_ground.md
       - mobman_pin.model.mecanum_ground: api/model_mecanum_ground.md
       - mobman_pin.model.terms: api/model_terms.md
@@ -93,6 +95,7 @@ nav:
       - mobman_pin.sim.engine.limited: api/sim_engine_limited.md
       - mobman_pin.sim.engine.trace_limits: api/sim_engine_trace_limits.md
       - mobman_pin.sim.engine.tracing: api/sim_engine_tracing.md
+      - mobman_pin.sim.engine.c_layout: api/sim_engine_c_layout.md
       - mobman_pin.sim.record: api/sim_record.md
       - mobman_pin.sim.recording: api/sim_recording.md
       - mobman_pin.sim.compiled_runs: api/sim_compiled_runs.md

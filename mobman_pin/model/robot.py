@@ -37,6 +37,8 @@ from numpy.typing import ArrayLike
 from ..errors import InputError, ModelError
 from ..validation import as_vector
 from .constraints import DiffDriveGeometry, wheel_geometry_from_model
+from .coordinates import ConfigurationMap
+from .joint_roles import resolve_joints
 from .mecanum import MecanumGeometry, OverActuation, mecanum_geometry_from_model
 from .source import RobotSource
 from .step_model import NumericStepModel
@@ -133,58 +135,10 @@ class MobileManipulator:
         self.name = name or model.name
         m = self.model
 
-        roots = [j for j in range(1, m.njoints) if m.parents[j] == 0]
-        if len(roots) != 1 or m.joints[roots[0]].shortname() != "JointModelPlanar":
-            found = ", ".join(f"{m.names[j]!r} ({m.joints[j].shortname()})" for j in roots) or "none"
-            raise ModelError(
-                "the model must have exactly one root joint, of type JointModelPlanar "
-                f"(a URDF 'planar' joint, or root_joint=pin.JointModelPlanar()); found: {found}"
-            )
-        self._planar_id = roots[0]
-
-        names = list(m.names)[1:]
-        differential = mecanum_wheels is None  # then both wheels are named, else neither
-        if (right_wheel is not None, left_wheel is not None) != (differential, differential):
-            raise ModelError(
-                "give either right_wheel and left_wheel (a differential drive) or mecanum_wheels "
-                f"(a holonomic base), got right_wheel={right_wheel!r}, left_wheel={left_wheel!r}, "
-                f"mecanum_wheels={mecanum_wheels!r}"
-            )
-        if mecanum_wheels is None:
-            wheel_names: tuple[str, ...] = (right_wheel, left_wheel)
-            roles = ("right wheel", "left wheel")
-        else:
-            wheel_names = tuple(dict(mecanum_wheels))
-            roles = ("mecanum wheel",) * len(wheel_names)
-        wheel_ids = [self._joint_id(n, role) for n, role in zip(wheel_names, roles, strict=True)]
-        if len(set(wheel_ids)) != len(wheel_ids):
-            raise ModelError(f"the wheel joints must differ, got {list(wheel_names)}")
-        others = [n for n in names if m.getJointId(n) not in (self._planar_id, *wheel_ids)]
-        if arm_joints is None:
-            arm_joints = others
-        else:
-            arm_joints = list(arm_joints)
-            for n in arm_joints:
-                self._joint_id(n, "arm")
-            extra = [n for n in others if n not in arm_joints]
-            if extra:
-                raise ModelError(
-                    f"joints {extra} are neither wheels nor in arm_joints; lock them "
-                    "(MobileManipulator.from_urdf(..., locked_joints=...)) or list them in arm_joints"
-                )
-            if len(set(arm_joints)) != len(arm_joints):
-                raise ModelError(f"arm_joints has repeated names: {arm_joints}")
-        arm_ids = [m.getJointId(n) for n in arm_joints]
-        for n, j in zip(arm_joints, arm_ids, strict=True):
-            if m.joints[j].nv != 1:
-                raise ModelError(
-                    f"arm joint {n!r} must have one degree of freedom, it is a "
-                    f"{m.joints[j].shortname()} with {m.joints[j].nv}"
-                )
-        if not m.existFrame(ee_frame):
-            frames = [f.name for f in m.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)]
-            raise ModelError(f"no frame named {ee_frame!r}; body frames of the model: {frames}")
-
+        roles = resolve_joints(m, right_wheel, left_wheel, mecanum_wheels, arm_joints, ee_frame)
+        self._planar_id = roles.planar
+        wheel_names, wheel_ids = roles.wheel_names, list(roles.wheels)
+        arm_joints, arm_ids = list(roles.arm_names), list(roles.arm)
         self.right_wheel, self.left_wheel, self.ee_frame = right_wheel, left_wheel, ee_frame
         #: The driven wheels' joint names, in the order of their angles in ``q``.
         self.wheel_joints: tuple[str, ...] = wheel_names
@@ -216,19 +170,13 @@ class MobileManipulator:
         # Index maps between the paper's coordinates and Pinocchio's, by joint name.
         act_ids = [*wheel_ids, *arm_ids]  # the joints of q[3:], in order
         self._act_ids = tuple(act_ids)
-        self._pq = m.joints[self._planar_id].idx_q
+        self._configuration = ConfigurationMap(m, self._planar_id, act_ids)
         self._pv = m.joints[self._planar_id].idx_v
         self._iv_act = np.array([m.joints[j].idx_v for j in act_ids])
         iv_arm = self._iv_act[nw:]
         # the entries of Pinocchio's v that are ż's own (the base's, as its kind says), then the arm
         base_v = self.geometry.base_velocity_entries(self._pv + np.arange(3), self._iv_act[:nw])
         self._iz = np.concatenate([base_v, iv_arm]).astype(int)
-        unbounded = [k for k, j in enumerate(act_ids) if m.joints[j].nq == 2]
-        bounded = [k for k, j in enumerate(act_ids) if m.joints[j].nq == 1]
-        self._ub_k = 3 + np.array(unbounded, dtype=int)  # positions in q of the cos/sin joints
-        self._ub_iq = np.array([m.joints[act_ids[k]].idx_q for k in unbounded], dtype=int)
-        self._b_k = 3 + np.array(bounded, dtype=int)
-        self._b_iq = np.array([m.joints[act_ids[k]].idx_q for k in bounded], dtype=int)
 
         B = self.geometry.body_twist_map()
         W = self.geometry.wheel_rate_map()
@@ -251,11 +199,9 @@ class MobileManipulator:
         self._data = m.createData()
         self._step_data: pin.Data | None = None  # step_model's scratch data, made on first use
         self._a0 = np.zeros(m.nv)
-        self._q_template = pin.neutral(m)
         # Pinocchio 4's Python crba returns the full matrix; older versions only the upper part.
         H0 = pin.crba(m, self._data, pin.neutral(m))
         self._crba_full = bool(np.allclose(H0, H0.T))
-        self._ub_any, self._b_any = bool(self._ub_iq.size), bool(self._b_iq.size)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -346,13 +292,6 @@ class MobileManipulator:
             name=name,
             source=RobotSource.urdf(urdf_path, options),
         )
-
-    def _joint_id(self, name: str, role: str) -> int:
-        if not isinstance(name, str) or not self.model.existJointName(name):
-            raise ModelError(
-                f"no {role} joint named {name!r}; joints of the model: {list(self.model.names)[1:]}"
-            )
-        return self.model.getJointId(name)
 
     def __repr__(self) -> str:
         g = self.geometry
@@ -540,17 +479,7 @@ class MobileManipulator:
         return as_vector(tau, self.n_act, "tau", self.geometry.torque_layout(self.actuator_names))
 
     def _q_pin(self, q: np.ndarray) -> np.ndarray:
-        qp = self._q_template.copy()
-        p = self._pq
-        phi = float(q[2])
-        qp[p : p + 4] = q[0], q[1], math.cos(phi), math.sin(phi)
-        if self._ub_any:
-            ang = q[self._ub_k]
-            qp[self._ub_iq] = np.cos(ang)
-            qp[self._ub_iq + 1] = np.sin(ang)
-        if self._b_any:
-            qp[self._b_iq] = q[self._b_k]
-        return qp
+        return self._configuration.to_pinocchio(q)
 
     def qdot(self, q: np.ndarray, dz: np.ndarray) -> np.ndarray:
         """``q̇ = S(q) ż`` (nq,) without forming S; unchecked (the integrator's hot path)."""
@@ -575,16 +504,7 @@ class MobileManipulator:
         Angles of unbounded joints (cos/sin) come back in (−π, π]: the number of turns is
         not in a Pinocchio configuration.
         """
-        qp = as_vector(q_pin, self.model.nq, "q_pin")
-        q = np.zeros(self.nq)
-        p = self._pq
-        q[:2] = qp[p : p + 2]
-        q[2] = np.arctan2(qp[p + 3], qp[p + 2])
-        if self._ub_iq.size:
-            q[self._ub_k] = np.arctan2(qp[self._ub_iq + 1], qp[self._ub_iq])
-        if self._b_iq.size:
-            q[self._b_k] = qp[self._b_iq]
-        return q
+        return self._configuration.from_pinocchio(as_vector(q_pin, self.model.nq, "q_pin"))
 
     def velocity_to_pinocchio(self, dz) -> np.ndarray:
         """Pinocchio velocity ``v = S_pin ż`` (model.nv,) of the feasible velocities ``dz``."""
