@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 from ..control.fuzzy import DEFAULT_RESOLUTION, FuzzyScaling
-from ..control.limits import Fallback, LimitMechanism, QPSolver, default_fallback, require_qp
+from ..control.limits import Fallback, LimitMechanism, QPSolver, require_qp
 from ..control.redundancy import DEFAULT_DAMPING_THRESHOLD, Weighting
 from ..control.task_space import ControlLaw
 from ..model.registry import robot_entry, robot_names
@@ -272,13 +272,6 @@ class LimitsConfig(Settings):
             require_qp("traction_limit", self.mechanism)
         if self.fallback is Fallback.RELAX:
             require_qp("limits_fallback='relax'", self.mechanism)
-
-    @property
-    def effective_fallback(self) -> Fallback | None:
-        """The fallback in force: the given one, or the mechanism's default (``None`` without one)."""
-        if self.mechanism is None:
-            return None
-        return default_fallback(self.mechanism) if self.fallback is None else self.fallback
 
 
 _MUJOCO = ("plant", PlantKind.MUJOCO)

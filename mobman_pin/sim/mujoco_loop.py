@@ -184,10 +184,6 @@ class CompiledMujocoStep:
             c += size
         return out
 
-    def mark_warnings(self) -> None:
-        """Count MuJoCo's warnings so far (a reset's message names those since)."""
-        self._said = len(MUJOCO_WARNINGS)
-
 
 class MujocoLoopPlant:
     """MuJoCo as the plant of the compiled limited loop (``simulate`` makes it): :meth:`start`
