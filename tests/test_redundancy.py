@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -175,6 +175,9 @@ def test_projector_properties_for_random_full_rank_jacobians(J, seed):
     rng = np.random.default_rng(seed)
     M = _spd(rng, 5)
     res = weighted_pseudo_inverse(J, np.linalg.inv(M))
+    # the properties are the undamped inverse's: σ_min(J) ≥ 1e-3 does not keep J M⁻¹ Jᵀ's relative
+    # condition above the damping threshold (found: J = [[2, 1e-3 …], [1e-3 …]], σ ratio 5e-4)
+    assume(res.damping == 0.0)
     np.testing.assert_allclose(J @ res.Jbar, np.eye(2), atol=1e-8)
     np.testing.assert_allclose(J @ res.Nbar, 0, atol=1e-8)
     assert coupling(res, M) < 1e-9
