@@ -22,8 +22,16 @@ import pytest
 os.environ.setdefault("MOBMAN_PIN_ENGINE", "reference")
 os.environ.setdefault("MOBMAN_PIN_CACHE", tempfile.mkdtemp(prefix="mobman-pin-test-cache-"))
 
+from hypothesis import settings
+
 import mobman_pin
 from mobman_pin.sim.engine import first_run
+
+# In CI the property tests draw the same examples every run (a landing does not depend on the
+# draw); on a developer's machine they keep exploring, and what they find is mended in the test.
+settings.register_profile("ci", derandomize=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 
 @pytest.fixture(autouse=True)
