@@ -15,7 +15,7 @@ from ..model.mecanum_ground import MecanumGroundModel
 from ..ops import ops_of
 from .constraint_stack import Priority
 
-__all__ = ["MecanumTractionConstraint", "TractionConstraint", "traction_constraint"]
+__all__ = ["MecanumTractionConstraint", "TractionConstraint"]
 
 
 class TractionConstraint:
@@ -127,15 +127,3 @@ class MecanumTractionConstraint:
         NT = normal @ (Wa @ ddz_T)[2:5, :]
         E = o.const(self._E)
         return E @ o.vstack([lamT, NT]), o.const(self._d) - E @ o.concat([lam0, N0])
-
-
-def traction_constraint(robot, mu: float, min_load_share: float):
-    """The floor's limits of ``robot`` with friction ``mu`` and the lift-off margin ``N_min`` =
-    ``min_load_share`` × the robot's weight / its number of supports (wheels and casters)."""
-    if robot.holonomic:
-        ground = MecanumGroundModel(robot)
-        n_supports = ground.n_wheels + len(ground.supports)
-        return MecanumTractionConstraint(ground, mu, min_load_share * ground.mass * 9.81 / n_supports)
-    ground = GroundModel(robot)
-    n_supports = 2 + len(ground.supports)
-    return TractionConstraint(ground, mu, min_load_share * ground.mass * 9.81 / n_supports)

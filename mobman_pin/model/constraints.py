@@ -104,6 +104,21 @@ class DiffDriveGeometry:
         return 3 + np.arange(n_wheels)
 
     @staticmethod
+    def base_velocity_map() -> np.ndarray:
+        """``ż``'s base entries as a map of the chassis' twist and the wheels' rates
+        ``[v_x, v_y, ω, θ̇_R, θ̇_L]``, (2, 5): they are the wheel rates."""
+        return np.hstack([np.zeros((2, 3)), np.eye(2)])
+
+    def slip_map(self) -> np.ndarray:
+        """The rolling constraints' residual ``[lateral slip of the axle, longitudinal slip right,
+        left]`` [m/s] as a map of ``[v_x, v_y, ω, θ̇_R, θ̇_L]`` (body frame), (3, 5)."""
+        return self.pinocchio_constraint_matrix()
+
+    #: Each wheel's roller angle [rad]: 0, plain tyres. And how each wheel is called in a plant.
+    roller_angles = (0.0, 0.0)
+    wheel_labels = ("right", "left")
+
+    @staticmethod
     def over_actuation(actuation: np.ndarray) -> None:
         """How the actuators' torques act on ``ż`` beyond ``τ = T``: not at all (one torque per entry)."""
         return None

@@ -146,6 +146,11 @@ class FloorWrench:
         self._S_pin = robot.S_pin
         self._weight = np.array([0.0, 0.0, self._mass * _G])  # −m g
 
+    def run_forces(self, q, dz, tau, floor_wrench: np.ndarray | None = None) -> np.ndarray:
+        """The floor's force on each wheel (N, n_w, 3) ``[longitudinal, lateral, normal]`` [N] in
+        the platform frame along a recorded run: :meth:`forces` at each step's state and torque."""
+        return np.array([self.forces(*step).wheels for step in zip(q, dz, tau, strict=True)])
+
     @property
     def mass(self) -> float:
         """Total mass of the robot [kg]."""
@@ -193,6 +198,7 @@ class GroundModel(FloorWrench):
         self._x_axle = g.x_axle
         #: Number of outputs of :meth:`affine`: ``[F_R, F_L, F_y, N_R, N_L, N_s1 … N_sk]``.
         self.n_out = 5 + len(self.supports)
+        self.n_wheels = 2
 
     @property
     def split_matrix(self) -> np.ndarray:
@@ -241,6 +247,13 @@ class GroundModel(FloorWrench):
         share = (NR / total, NL / total) if total > 0 else (0.5, 0.5)
         wheels = np.array([[FR, Fy * share[0], NR], [FL, Fy * share[1], NL]])
         return GroundForces(wheels, np.asarray(f[5:], dtype=float))
+
+    def run_forces(self, q, dz, tau, floor_wrench: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`FloorWrench.run_forces`; from the run's floor wrenches (:meth:`wheel_forces`) when
+        the engine recorded them."""
+        if floor_wrench is not None:
+            return self.wheel_forces(floor_wrench)
+        return super().run_forces(q, dz, tau)
 
     def wheel_forces(self, W: np.ndarray) -> np.ndarray:
         """Per-wheel forces (n, 2, 3) ``[longitudinal, lateral, normal]`` [N] of floor wrenches

@@ -158,6 +158,32 @@ class MecanumGeometry:
         (``−1``: the twist is not a coordinate's rate)."""
         return np.full(3, -1)
 
+    def base_velocity_map(self) -> np.ndarray:
+        """``ż``'s base entries as a map of the chassis' twist and the wheels' rates
+        ``[v_x, v_y, ω, θ̇_1 … θ̇_nw]``, (3, 3 + n_w): they are the twist."""
+        return np.hstack([np.eye(3), np.zeros((3, len(self.wheels)))])
+
+    def slip_map(self) -> np.ndarray:
+        """The rolling constraints' residual, each wheel's slip along its roller axis
+        ``(W_k [v_x, v_y, ω] − θ̇_k) r_k sin γ_k`` [m/s], as a map of ``[v_x, v_y, ω, θ̇_1 … θ̇_nw]``
+        (body frame), (n_w, 3 + n_w)."""
+        nw = len(self.wheels)
+        S = np.zeros((nw, 3 + nw))
+        for k, w in enumerate(self.wheels):
+            sr = w.r * math.sin(w.roller_angle)
+            S[k, :3], S[k, 3 + k] = sr * w.row(), -sr
+        return S
+
+    @property
+    def roller_angles(self) -> tuple[float, ...]:
+        """Each wheel's roller angle ``γ`` [rad] (never 0: a wheel of rollers)."""
+        return tuple(w.roller_angle for w in self.wheels)
+
+    @property
+    def wheel_labels(self) -> tuple[str, ...]:
+        """How each wheel is called in a plant: its index."""
+        return tuple(str(k) for k in range(len(self.wheels)))
+
     @staticmethod
     def over_actuation(actuation: np.ndarray) -> OverActuation:
         """How the actuators' torques ``T`` act on ``ż``: ``τ = Sᵀ E T`` (``actuation``), more

@@ -447,6 +447,10 @@ class MobileManipulator:
         (a differential drive: ``ż`` holds them)."""
         return None if self.over_actuation is None else self._S_pin[self._iv_act].copy()
 
+    def joint_rates(self, dz: np.ndarray) -> np.ndarray:
+        """The actuated joints' rates (wheels, then arm) [rad/s] at the feasible velocity ``ż``."""
+        return self._S_pin[self._iv_act] @ np.asarray(dz, float)
+
     @property
     def q_index(self) -> np.ndarray:
         """For each entry of ``ż`` (h,), the index in ``q`` of the coordinate it is the rate of

@@ -12,17 +12,16 @@ from typing import Any
 
 import numpy as np
 
-from ..control.backstepping import BacksteppingController
+from ..control.bases import platform_controller
+from ..control.bases import traction_constraint as _traction
 from ..control.constraint_stack import JointPositionLimit, JointVelocityLimit
 from ..control.controller import Controller
 from ..control.fuzzy import FuzzyTaskController
-from ..control.holonomic import HolonomicController
 from ..control.limits import LimitMechanism, make_limiter
 from ..control.observer import DisturbanceObserver
 from ..control.self_collision import self_collision_limit
 from ..control.task_space import PrioritizedLaw
 from ..control.traction import MecanumTractionConstraint, TractionConstraint
-from ..control.traction import traction_constraint as _traction
 from ..errors import ConfigError
 from ..model.registry import default_arm, load_robot
 from ..model.robot import MobileManipulator
@@ -262,11 +261,7 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
         "task_controller": lambda: FuzzyTaskController(
             scenario.fuzzy.scaling, m=scenario.trajectory.task_dim, resolution=scenario.fuzzy.resolution
         ),
-        "platform_controller": lambda: (
-            HolonomicController(scenario.holonomic)
-            if robot.holonomic
-            else BacksteppingController(robot.geometry, scenario.platform)
-        ),
+        "platform_controller": lambda: platform_controller(robot, scenario.platform, scenario.holonomic),
         "law": lambda: PrioritizedLaw(
             c.law,
             c.weighting,

@@ -154,23 +154,27 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
     supports: list[str] = []
     geoms_of: dict[int, list[str]] = {}
     inner: dict[int, list[str]] = {}  # bodies inside a joint's body (a mecanum wheel's rollers)
-    if robot.holonomic:
-        tyres, tyre_wheel = _rollers(robot, planar, axes, o.rollers, ground_friction, solref, inner)
-        wheels: dict[int, str] = {}
-    else:
-        wheels = {m.getJointId(robot.right_wheel): "right", m.getJointId(robot.left_wheel): "left"}
-        tyres, tyre_wheel = ("tyre_right", "tyre_left"), (0, 1)
-    for j, side in wheels.items():
-        shape = (
-            f'type="sphere" size="{r:.17g}"'
-            if tyre == "sphere"
-            else f'type="cylinder" size="{r:.17g} {TYRE_WIDTH / 2:.17g}" quat="{_quat(_z_onto(axes[j]))}"'
-        )
-        geoms_of.setdefault(j, []).append(
-            f'<geom name="tyre_{side}" {shape} condim="3" '
-            f'friction="{ground_friction:.17g} 0 0" {solref} contype="2" conaffinity="1" '
-            'rgba="0.1 0.1 0.1 1"/>'
-        )
+    # Each wheel on the floor: a tyre, or (a roller angle γ ≠ 0: a mecanum or omni wheel) its rollers
+    g = robot.geometry
+    tyres, tyre_wheel = [], []
+    for k, (name, gamma) in enumerate(zip(robot.wheel_joints, g.roller_angles, strict=True)):
+        j = m.getJointId(name)
+        if gamma:
+            geoms = _rollers(robot, k, planar, axes, o.rollers, ground_friction, solref, inner)
+        else:
+            geoms = [f"tyre_{g.wheel_labels[k]}"]
+            shape = (
+                f'type="sphere" size="{r:.17g}"'
+                if tyre == "sphere"
+                else f'type="cylinder" size="{r:.17g} {TYRE_WIDTH / 2:.17g}" quat="{_quat(_z_onto(axes[j]))}"'
+            )
+            geoms_of.setdefault(j, []).append(
+                f'<geom name="{geoms[0]}" {shape} condim="3" '
+                f'friction="{ground_friction:.17g} 0 0" {solref} contype="2" conaffinity="1" '
+                'rgba="0.1 0.1 0.1 1"/>'
+            )
+        tyres += geoms
+        tyre_wheel += [k] * len(geoms)
     for sphere in chassis_spheres(robot):
         if sphere.center[2] - sphere.radius <= _SUPPORT_HEIGHT:
             name = f"support_{len(supports)}_{sphere.name}"
@@ -269,39 +273,38 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
     )
 
 
-def _rollers(robot, root: int, axes, n: int, friction: float, solref: str, inner: dict) -> tuple[list, list]:
-    """The rollers of each mecanum wheel (module docstring) as bodies in ``inner``; the names of
-    their geoms and the wheel of each."""
+def _rollers(robot, k: int, root: int, axes, n: int, friction: float, solref: str, inner: dict) -> list[str]:
+    """The ``n`` rollers of mecanum wheel ``k`` (module docstring) as bodies in ``inner``; the names
+    of their geoms."""
     m = robot.model
     data = m.createData()
     pin.forwardKinematics(m, data, pin.neutral(m))
-    tyres, owner = [], []
-    for k, (name, wheel) in enumerate(zip(robot.wheel_joints, robot.geometry.wheels, strict=True)):
-        j = m.getJointId(name)
-        R = data.oMi[root].actInv(data.oMi[j]).rotation  # wheel frame → platform frame
-        u = axes[j]
-        down = R.T @ np.array([0.0, 0.0, -1.0])
-        g = wheel.roller_angle
-        a = R.T @ np.array([-np.sin(g), np.cos(g), 0.0])  # the roller axis below the axle
-        rho = 0.5 * wheel.r
-        mass = ROLLER_MASS_SHARE * float(m.inertias[j].mass) / n
-        inertia = max(0.4 * mass * rho * rho, 1e-9)
-        for i in range(n):
-            turn = pin.exp3(u * (2.0 * np.pi * i / n))
-            geom = f"roller_{k}_{i}"
-            tyres.append(geom)
-            owner.append(k)
-            inner.setdefault(j, []).extend(
-                [
-                    f'<body name="{name}_roller_{i}" pos="{_v((wheel.r - rho) * (turn @ down))}">',
-                    f'  <joint name="{name}_roller_{i}" type="hinge" axis="{_v(turn @ a)}" damping="0" '
-                    f'armature="{ROLLER_ARMATURE:.17g}"/>',
-                    f'  <inertial pos="0 0 0" mass="{max(mass, 1e-9):.17g}" '
-                    f'diaginertia="{_v([inertia] * 3)}"/>',
-                    f'  <geom name="{geom}" type="sphere" size="{rho:.17g}" condim="3" '
-                    f'friction="{friction:.17g} 0 0" {solref} contype="2" conaffinity="1" '
-                    'rgba="0.1 0.1 0.1 1"/>',
-                    "</body>",
-                ]
-            )
-    return tyres, owner
+    name, wheel = robot.wheel_joints[k], robot.geometry.wheels[k]
+    j = m.getJointId(name)
+    R = data.oMi[root].actInv(data.oMi[j]).rotation  # wheel frame → platform frame
+    u = axes[j]
+    down = R.T @ np.array([0.0, 0.0, -1.0])
+    g = wheel.roller_angle
+    a = R.T @ np.array([-np.sin(g), np.cos(g), 0.0])  # the roller axis below the axle
+    rho = 0.5 * wheel.r
+    mass = ROLLER_MASS_SHARE * float(m.inertias[j].mass) / n
+    inertia = max(0.4 * mass * rho * rho, 1e-9)
+    geoms = []
+    for i in range(n):
+        turn = pin.exp3(u * (2.0 * np.pi * i / n))
+        geom = f"roller_{k}_{i}"
+        geoms.append(geom)
+        inner.setdefault(j, []).extend(
+            [
+                f'<body name="{name}_roller_{i}" pos="{_v((wheel.r - rho) * (turn @ down))}">',
+                f'  <joint name="{name}_roller_{i}" type="hinge" axis="{_v(turn @ a)}" damping="0" '
+                f'armature="{ROLLER_ARMATURE:.17g}"/>',
+                f'  <inertial pos="0 0 0" mass="{max(mass, 1e-9):.17g}" '
+                f'diaginertia="{_v([inertia] * 3)}"/>',
+                f'  <geom name="{geom}" type="sphere" size="{rho:.17g}" condim="3" '
+                f'friction="{friction:.17g} 0 0" {solref} contype="2" conaffinity="1" '
+                'rgba="0.1 0.1 0.1 1"/>',
+                "</body>",
+            ]
+        )
+    return geoms

@@ -59,13 +59,13 @@ class _MjPlant(ctypes.Structure):
     _fields_ = [
         ("m", ctypes.c_void_p),
         ("d", ctypes.c_void_p),
-        *((n, ctypes.c_int) for n in ("substeps", "holonomic", "n_joints", "n_wheels")),
+        *((n, ctypes.c_int) for n in ("substeps", "n_base", "n_joints", "n_wheels")),
         *((n, ctypes.c_int) for n in ("root_q", "root_v", "root_body")),
         *((n, _INT_P) for n in ("qadr", "vadr", "act")),
         *((n, ctypes.c_double) for n in ("dt", "max_speed", "max_tilt")),
-        *((n, ctypes.c_int) for n in ("floor", "n_geoms", "n_supports", "n_self")),
+        *((n, ctypes.c_int) for n in ("floor", "n_geoms", "n_supports", "n_self", "n_slip")),
         *((n, _INT_P) for n in ("geom_wheel", "self_a", "self_b")),
-        *((n, _DOUBLE_P) for n in ("slip", "rate_map", "sr", "diagnostics", "scratch")),
+        *((n, _DOUBLE_P) for n in ("base_map", "slip_map", "diagnostics", "scratch")),
         ("n_diag", ctypes.c_int),
         ("row", ctypes.c_int),
         *((n, ctypes.c_double) for n in ("yaw", "time", "speed", "tilt")),
@@ -111,31 +111,21 @@ class CompiledMujocoStep:
         for k, geom in enumerate(at.supports):
             geom_wheel[geom] = -1 - k
         pairs = at.self_pairs
-        g = robot.geometry
-        if at.holonomic:
-            slip = np.zeros(6)
-            rate_map = g.wheel_rate_map()
-            sr = [w.r * math.sin(w.roller_angle) for w in g.wheels]
-        else:
-            slip = [g.x_axle, g.y_right, g.y_left, g.s_right, g.s_left, g.r]
-            rate_map, sr = np.zeros((nw, 3)), np.zeros(nw)
         self._keep = {
             "qadr": _ints(at.qadr), "vadr": _ints(at.vadr), "act": _ints(at.act),
             "geom_wheel": geom_wheel, "self_a": _ints([a for a, _ in pairs] or [0]),
-            "self_b": _ints([b for _, b in pairs] or [0]), "slip": _doubles(slip),
-            "rate_map": _doubles(rate_map), "sr": _doubles(sr),
-            "scratch": np.zeros(3 * (nw + len(at.supports))),
+            "self_b": _ints([b for _, b in pairs] or [0]), "base_map": _doubles(at.base_map),
+            "slip_map": _doubles(at.slip_map), "scratch": np.zeros(3 * (nw + len(at.supports))),
         }  # fmt: skip
-        k = self._keep
-        ptr = {name: a.ctypes.data_as(_INT_P if a.dtype == np.int32 else _DOUBLE_P) for name, a in k.items()}
+        kind = {np.dtype(np.int32): _INT_P, np.dtype(float): _DOUBLE_P}
+        ptr = {name: a.ctypes.data_as(kind[a.dtype]) for name, a in self._keep.items()}
         self._c = _MjPlant(
-            m._address, plant.data._address, round(dt / plant.timestep), int(at.holonomic),
-            len(at.qadr), nw, at.root_q, at.root_v, at.root_body,
-            ptr["qadr"], ptr["vadr"], ptr["act"], dt, MAX_SPEED, MAX_TILT,
-            at.floor, m.ngeom, len(at.supports), len(pairs), ptr["geom_wheel"], ptr["self_a"],
-            ptr["self_b"], ptr["slip"], ptr["rate_map"], ptr["sr"],
-            self.record.ctypes.data_as(_DOUBLE_P), ptr["scratch"], n_diag, 0,
-            plant.yaw, plant.time, 0.0, 0.0, 0,
+            m=m._address, d=plant.data._address, substeps=round(dt / plant.timestep),
+            n_base=robot.n_base, n_joints=len(at.qadr), n_wheels=nw,
+            root_q=at.root_q, root_v=at.root_v, root_body=at.root_body, dt=dt, max_speed=MAX_SPEED,
+            max_tilt=MAX_TILT, floor=at.floor, n_geoms=m.ngeom, n_supports=len(at.supports),
+            n_self=len(pairs), n_slip=len(at.slip_map), diagnostics=self.record.ctypes.data_as(_DOUBLE_P),
+            n_diag=n_diag, row=0, yaw=plant.yaw, time=plant.time, speed=0.0, tilt=0.0, failure=0, **ptr,
         )  # fmt: skip
         self._step = self._lib.mm_mujoco_step
         self._step.restype = ctypes.c_int

@@ -73,8 +73,10 @@ class MujocoLayout:
     qadr: np.ndarray
     vadr: np.ndarray
     act: np.ndarray
-    #: Whether ż's base entries are the chassis twist (a mecanum base), else the wheel rates.
-    holonomic: bool
+    #: ż's base entries and the rolling constraints' residual (the slip) as maps of the chassis'
+    #: twist and the wheels' rates ``[v_x, v_y, ω, θ̇_1 … θ̇_nw]`` (the geometry's own maps).
+    base_map: np.ndarray
+    slip_map: np.ndarray
     #: The wheel of each tyre geom; the support geoms; the floor geom.
     tyre_wheel: dict[int, int]
     supports: tuple[int, ...]
@@ -113,7 +115,9 @@ class MujocoPlant:
         self._act = np.array([m.actuator(n).id for n in self.spec.joints])
         self._tyres = [m.geom(n).id for n in self.spec.tyres]
         self._tyre_wheel = dict(zip(self._tyres, self.spec.tyre_wheel, strict=True))
-        self._holonomic = robot.holonomic
+        g = robot.geometry
+        self._base_map, self._slip_map = g.base_velocity_map(), g.slip_map()
+        self._wheel_v = self._vadr[: robot.n_wheels]
         self._arm_v = self._vadr[robot.n_wheels :]
         self._supports = [m.geom(n).id for n in self.spec.supports]
         self._floor = m.geom("floor").id
@@ -129,8 +133,8 @@ class MujocoPlant:
         """Where the plant's quantities are in MuJoCo's model."""
         return MujocoLayout(
             self._root_q, self._root_v, self.model.body(self.spec.root).id, self._qadr, self._vadr,
-            self._act, self._holonomic, dict(self._tyre_wheel), tuple(self._supports), self._floor,
-            tuple(tuple(sorted(p)) for p in self._self_geoms),
+            self._act, self._base_map, self._slip_map, dict(self._tyre_wheel), tuple(self._supports),
+            self._floor, tuple(tuple(sorted(p)) for p in self._self_geoms),
         )  # fmt: skip
 
     @property
@@ -149,10 +153,9 @@ class MujocoPlant:
         q[0], q[1], q[2] = x, y, self._yaw
         q[3:] = d.qpos[self._qadr]
         self._body_velocity = d.qvel[v : v + 6].copy()
-        if self._holonomic:  # ż's base entries: the chassis twist in its heading frame
-            self._dz = np.concatenate([self._planar_twist(), d.qvel[self._arm_v]])
-        else:
-            self._dz = d.qvel[self._vadr].copy()
+        # ż's base entries of the chassis' twist in its heading frame and the wheels' rates
+        base = self._base_map @ np.concatenate([self._planar_twist(), d.qvel[self._wheel_v]])
+        self._dz = np.concatenate([base, d.qvel[self._arm_v]])
 
     def _planar_twist(self) -> np.ndarray:
         """``[v_x, v_y, ω]`` of the chassis: its linear velocity in the heading frame and its yaw rate."""
@@ -184,16 +187,14 @@ class MujocoPlant:
         tilt = _quat_mul(_quat_z(-yaw), quat)
         mujoco.mj_resetData(m, d)
         self.place(q, z=z, tilt=tilt)
+        # The chassis' twist that ż's base entries mean, the joints' rates that go with them
         dz = np.asarray(dz, float)
-        if self._holonomic:  # the chassis' twist, the wheels' rates that follow, the arm's
-            rates = self.robot.joint_rate_map @ dz
-            c, s = math.cos(float(q[2])), math.sin(float(q[2]))
-            v = self._root_v
-            d.qvel[v : v + 2] = c * dz[0] - s * dz[1], s * dz[0] + c * dz[1]
-            d.qvel[v + 5] = dz[2]  # body z ≈ world z (the settled tilt is small)
-            d.qvel[self._vadr] = rates
-        else:
-            d.qvel[self._vadr] = dz
+        twist = self.robot.geometry.body_twist_map() @ dz[: self.robot.n_base]
+        c, s = math.cos(float(q[2])), math.sin(float(q[2]))
+        v = self._root_v
+        d.qvel[v : v + 2] = c * twist[0] - s * twist[1], s * twist[0] + c * twist[1]
+        d.qvel[v + 5] = twist[2]  # body z ≈ world z (the settled tilt is small)
+        d.qvel[self._vadr] = self.robot.joint_rates(dz)
         mujoco.mj_forward(m, d)
         self._yaw = float(q[2])
         self.time = 0.0
@@ -279,7 +280,7 @@ class MujocoPlant:
         return (
             ("ground_forces", (nw, 3)),
             ("support_loads", (len(self._supports),)),
-            ("slip", (nw if self._holonomic else 3,)),
+            ("slip", (len(self._slip_map),)),
             ("tilt", ()),
             ("lift_off", (nw,)),
             ("self_contacts", ()),
@@ -306,21 +307,8 @@ class MujocoPlant:
         vw, w = self._body_velocity[:3], self._body_velocity[3:]
         xmat = d.xmat[self.model.body(self.spec.root).id].reshape(3, 3)
         vb = xmat.T @ vw
-        g = self.robot.geometry
-        if self._holonomic:  # along each roller axis: (W twist − θ̇) r sin γ
-            rates = d.qvel[self._vadr[: self.robot.n_wheels]]
-            want = g.wheel_rate_map() @ np.array([vb[0], vb[1], w[2]])
-            sr = np.array([x.r * math.sin(x.roller_angle) for x in g.wheels])
-            slip = (want - rates) * sr
-        else:
-            wr, wl = self._dz[0], self._dz[1]
-            slip = np.array(
-                [
-                    vb[1] + w[2] * g.x_axle,
-                    vb[0] - w[2] * g.y_right - g.s_right * g.r * wr,
-                    vb[0] - w[2] * g.y_left - g.s_left * g.r * wl,
-                ]
-            )
+        # the rolling constraints' residual (the geometry's slip map) in the chassis' frame
+        slip = self._slip_map @ np.concatenate([vb[:2], w[2:3], d.qvel[self._wheel_v]])
         return {
             "ground_forces": wheels,
             "support_loads": supports[:, 2].copy(),

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError, MobmanError
 from ..files import atomic_write
-from ..model.ground import GroundModel
+from ..model.bases import ground_model
 from ..model.registry import robot_from_source
 from ..model.robot import MobileManipulator
 from ..model.source import RobotSource
@@ -103,30 +103,18 @@ class SimulationResult:
 
     @functools.cached_property
     def ground_forces(self) -> np.ndarray:
-        """The floor's forces on the driven wheels (N, 2, 3): ``[longitudinal, lateral, normal]`` [N]
-        per wheel (right, left), in the platform frame.
+        """The floor's forces on the driven wheels (N, n_w, 3): ``[longitudinal, lateral, normal]``
+        [N] per wheel (right, left on a differential drive), in the platform frame.
 
         Measured by the plant when it reports them (``diagnostics["ground_forces"]``, e.g. MuJoCo's
-        contact forces); otherwise those the ideal model needs for the recorded motion
-        (:class:`~mobman_pin.model.ground.GroundModel`, at each step's state and torque), computed
-        on first use — from :attr:`floor_wrench` when the fast engine computed it with the run.
+        contact forces); otherwise those the ideal model needs for the recorded motion (the base
+        kind's :func:`~mobman_pin.model.bases.ground_model`, at each step's state and torque),
+        computed on first use — from :attr:`floor_wrench` when the fast engine computed it.
         """
         if "ground_forces" in self.diagnostics:
             return self.diagnostics["ground_forces"]
-        robot = self.resolve_robot()
-        if robot.holonomic:
-            from ..model.mecanum_ground import MecanumGroundModel
-
-            mecanum = MecanumGroundModel(robot)
-            steps = zip(self.q, self.dz, self.tau, strict=True)
-            return np.array([mecanum.forces(q, dz, t).wheels for q, dz, t in steps])
-        model = GroundModel(robot)
-        if self.floor_wrench is not None:
-            return model.wheel_forces(self.floor_wrench)
-        out = np.empty((self.t.size, 2, 3))
-        for i in range(self.t.size):
-            out[i] = model.forces(self.q[i], self.dz[i], self.tau[i]).wheels
-        return out
+        ground = ground_model(self.resolve_robot())
+        return ground.run_forces(self.q, self.dz, self.tau, self.floor_wrench)
 
     @property
     def friction_required(self) -> np.ndarray:

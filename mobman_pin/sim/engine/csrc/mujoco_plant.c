@@ -19,16 +19,17 @@ enum Failure { OK = 0, RESET = 1, TOO_FAST = 2, TIPPED = 3 };
 typedef struct {
     const mjModel *m;
     mjData *d;
-    int substeps, holonomic, n_joints, n_wheels; /* MuJoCo steps per control step; joints = wheels + arm */
+    int substeps, n_base, n_joints, n_wheels; /* MuJoCo steps per control step; ż's base entries; joints = wheels + arm */
     int root_q, root_v, root_body;               /* the chassis' free joint and body */
     const int *qadr, *vadr, *act;                /* (n_joints) each joint's qpos, qvel, actuator */
     double dt, max_speed, max_tilt;
     /* the diagnostics: tyres and supports, the floor, the arm-body pairs */
-    int floor, n_geoms, n_supports, n_self;
+    int floor, n_geoms, n_supports, n_self, n_slip;
     const int *geom_wheel;         /* (n_geoms) the wheel of each geom, -1 - k for support k, or -2^30 */
     const int *self_a, *self_b;    /* (n_self) the geom pairs of self-contacts */
-    const double *slip;            /* differential drive: x_axle, y_right, y_left, s_right, s_left, r */
-    const double *rate_map, *sr;   /* holonomic: (n_wheels × 3, row-major) W, and r sin γ (n_wheels) */
+    /* ż's base entries (n_base) and the slip (n_slip) as maps of the chassis' twist and the wheels'
+     * rates [v_x, v_y, ω, θ̇_1 … θ̇_nw], row-major (the geometry's base_velocity_map, slip_map) */
+    const double *base_map, *slip_map;
     double *diagnostics;           /* (steps × n_diag) the record, one row after each step */
     double *scratch;               /* (3 (n_wheels + n_supports)) the contact forces summed */
     int n_diag, row;               /* its width, and the next row written */
@@ -51,6 +52,19 @@ static double tilt_of(const MjPlant *p)
     return acos(fmax(-1.0, fmin(1.0, zz)));
 }
 
+/* out (n) = A (n × (3 + nw), row-major) [twist; the wheels' rates qvel[vadr[0 … nw − 1]]]. */
+static void affine_of_motion(const double *A, int n, int nw, const double *tw, const double *qvel,
+                             const int *vadr, double *out)
+{
+    for (int i = 0; i < n; i++) {
+        const double *a = A + i * (3 + nw);
+        double acc = 0.0;
+        for (int k = 0; k < 3; k++) acc += a[k] * tw[k];
+        for (int k = 0; k < nw; k++) acc += a[3 + k] * qvel[vadr[k]];
+        out[i] = acc;
+    }
+}
+
 /* The package's (q, ż) of MuJoCo's state into x (MujocoPlant._read). */
 static void read_state(MjPlant *p, double *x)
 {
@@ -60,26 +74,22 @@ static void read_state(MjPlant *p, double *x)
     int nq = 3 + p->n_joints, nj = p->n_joints, nw = p->n_wheels;
     x[0] = qp[0], x[1] = qp[1], x[2] = p->yaw;
     for (int j = 0; j < nj; j++) x[3 + j] = d->qpos[p->qadr[j]];
-    double *dz = x + nq;
-    if (p->holonomic) { /* the chassis twist in its heading frame, then the arm's rates */
-        double c = cos(p->yaw), s = sin(p->yaw);
-        const double *R = d->xmat + 9 * p->root_body;
-        dz[0] = c * bv[0] + s * bv[1];
-        dz[1] = -s * bv[0] + c * bv[1];
-        dz[2] = R[6] * bv[3] + R[7] * bv[4] + R[8] * bv[5];
-        for (int j = nw; j < nj; j++) dz[3 + j - nw] = d->qvel[p->vadr[j]];
-    } else {
-        for (int j = 0; j < nj; j++) dz[j] = d->qvel[p->vadr[j]];
-    }
+    double *dz = x + nq, c = cos(p->yaw), s = sin(p->yaw);
+    const double *R = d->xmat + 9 * p->root_body;
+    /* the chassis twist in its heading frame, then ż's base entries of it and the wheels' rates */
+    double tw[3] = {c * bv[0] + s * bv[1], -s * bv[0] + c * bv[1], R[6] * bv[3] + R[7] * bv[4] + R[8] * bv[5]};
+    affine_of_motion(p->base_map, p->n_base, nw, tw, d->qvel, p->vadr, dz);
+    for (int j = nw; j < nj; j++) dz[p->n_base + j - nw] = d->qvel[p->vadr[j]]; /* the arm's rates */
 }
 
 /* The diagnostics row (MujocoPlant.diagnostics): ground_forces (n_wheels × 3), support_loads
- * (n_supports), slip (3, or n_wheels), tilt, lift_off (n_wheels), self_contacts. ż at x + nq. */
+ * (n_supports), slip (n_slip), tilt, lift_off (n_wheels), self_contacts. The state at x. */
 void mm_mujoco_diagnostics(const MjPlant *p, const double *x, double *row)
 {
     const mjModel *m = p->m;
     const mjData *d = p->d;
-    int nw = p->n_wheels, ns = p->n_supports, nq = 3 + p->n_joints;
+    int nw = p->n_wheels, ns = p->n_supports;
+    (void)x; /* the state: the slip reads MuJoCo's own rates */
     double *tyres = p->scratch, *supports = tyres + 3 * nw, f6[6];
     memset(tyres, 0, sizeof(double) * 3 * (nw + ns));
     for (int i = 0; i < d->ncon; i++) {
@@ -107,24 +117,9 @@ void mm_mujoco_diagnostics(const MjPlant *p, const double *x, double *row)
     const double *bv = d->qvel + p->root_v, *R = d->xmat + 9 * p->root_body, *w = bv + 3;
     double vb[3];
     for (int a = 0; a < 3; a++) vb[a] = R[a] * bv[0] + R[3 + a] * bv[1] + R[6 + a] * bv[2]; /* Rᵀ v */
-    int n_slip;
-    if (p->holonomic) { /* along each roller axis: (W twist − θ̇) r sin γ */
-        double tw[3] = {vb[0], vb[1], w[2]};
-        for (int i = 0; i < nw; i++) {
-            const double *Wi = p->rate_map + 3 * i;
-            double want = Wi[0] * tw[0] + Wi[1] * tw[1] + Wi[2] * tw[2];
-            slip[i] = (want - d->qvel[p->vadr[i]]) * p->sr[i];
-        }
-        n_slip = nw;
-    } else {
-        const double *g = p->slip, *dz = x + nq;
-        double wr = dz[0], wl = dz[1];
-        slip[0] = vb[1] + w[2] * g[0];
-        slip[1] = vb[0] - w[2] * g[1] - g[3] * g[5] * wr;
-        slip[2] = vb[0] - w[2] * g[2] - g[4] * g[5] * wl;
-        n_slip = 3;
-    }
-    double *rest = slip + n_slip;
+    double tw[3] = {vb[0], vb[1], w[2]}; /* the rolling constraints' residual, chassis frame */
+    affine_of_motion(p->slip_map, p->n_slip, nw, tw, d->qvel, p->vadr, slip);
+    double *rest = slip + p->n_slip;
     rest[0] = tilt_of(p);
     for (int i = 0; i < nw; i++) rest[1 + i] = out[3 * i + 2] <= 0.0 ? 1.0 : 0.0;
     int touching = 0;
