@@ -119,7 +119,6 @@ def limited_run(
     rec = StepRecord(n, signal_sizes(robot, controller.task_dim))
     rec.engine = loaded.backend.value
     fast = FastController(controller, loaded, p)
-    limits_said = getattr(controller.limiter, "diagnostics", None)
     nq, h = robot.nq, robot.h
     observer = controller.observer
     obs0 = np.zeros(0) if observer is None else observer_vector(controller.observer_state, h, dt)
@@ -132,11 +131,8 @@ def limited_run(
         out = fast.step(float(t_arr[i]), qi, dzi)
         if not math.isfinite(float(out.tau.sum())):
             raise bad_torque(float(t_arr[i]), qi, dzi)
-        rec.record(i, qi, dzi, out)
-        if callable(limits_said):
-            rec.record_diagnostics(limits_said())
+        rec.record_step(i, qi, dzi, out, controller)
         if observer is not None:
-            rec.record_diagnostics({"disturbance": controller.observer_state.d})
             obs = observer_vector(controller.observer_state, h, dt)
         if i == n - 1:
             return x, obs

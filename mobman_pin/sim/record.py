@@ -110,6 +110,24 @@ class StepRecord:
             getattr(self, name)[i] = value
         self.n = i + 1
 
+    def record_step(self, i: int, q, dz, out, controller) -> None:
+        """Step ``i`` run in Python — its state, the controller's output (:meth:`record`) and what
+        the controller's parts report: the limiter's ``diagnostics()`` and the observer's estimate
+        (``disturbance``). The one bookkeeping of a step outside the compiled loop."""
+        self.record(i, q, dz, out)
+        said = getattr(getattr(controller, "limiter", None), "diagnostics", None)
+        if callable(said):
+            self.record_diagnostics(said())
+        state = getattr(controller, "observer_state", None)
+        if state is not None:
+            self.record_diagnostics({"disturbance": state.d})
+
+    def fill_diagnostics(self, rows: np.ndarray, columns: dict[str, int | slice]) -> None:
+        """A compiled chunk's diagnostics, appended: each name's column of ``rows`` (k, width) — an
+        index (one number per step) or a slice (a vector per step)."""
+        for name, where in columns.items():
+            self.diagnostics.setdefault(name, []).extend(rows[:, where].copy())
+
     def fill(self, rows: slice, values: dict[str, np.ndarray]) -> None:
         """Rows ``rows`` of the signals in ``values`` (name → (k, …) or (k, 1) arrays; also
         ``floor_wrench``)."""

@@ -8,6 +8,7 @@ import math
 import os
 import zipfile
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,7 @@ from ..version import __version__
 from .record import STEP_SIGNALS
 from .scenario import Scenario
 
-__all__ = ["FORMAT_VERSION", "SELF_DISTANCE_STRIDE", "SimulationResult"]
+__all__ = ["FORMAT_VERSION", "RUN_METRICS", "SELF_DISTANCE_STRIDE", "SimulationResult"]
 
 #: For a run without the self-collision limit, its distances are computed at every k-th step.
 SELF_DISTANCE_STRIDE = 20
@@ -329,51 +330,66 @@ class SimulationResult:
 
     # ------------------------------------------------------------------ metrics
     def metrics(self, settle_tol: float = 0.01) -> dict[str, float]:
-        """Summary numbers: peaks, RMS and final errors, settling time, limit activity.
+        """Summary numbers (:data:`RUN_METRICS`): peaks, RMS and final errors, settling time,
+        limit activity.
 
         Args:
             settle_tol: Error norm [m] below which the end effector counts as settled.
         """
-        ee = np.linalg.norm(self.ee_error, axis=1)
-        pl = np.linalg.norm(self.platform_error, axis=1)
-        outside = np.flatnonzero(ee > settle_tol)
-        settle = (
-            0.0
-            if outside.size == 0
-            else (float(self.t[outside[-1] + 1]) if outside[-1] + 1 < ee.size else math.inf)
-        )
-        ratio = self.torque_ratio
-        return {
-            "max_torque_ratio": float(ratio.max()),
-            "max_abs_tau": float(np.abs(self.tau).max()),
-            "ee_rms_error": float(np.sqrt(np.mean(ee**2))),
-            "ee_final_error": float(ee[-1]),
-            "ee_peak_error_after_1s": float(ee[self.t >= 1.0].max()) if np.any(self.t >= 1.0) else math.nan,
-            "ee_max_error_last_1s": float(ee[self.t >= self.t[-1] - 1.0].max()),
-            "platform_rms_error": float(np.sqrt(np.mean(pl**2))),
-            "platform_final_error": float(pl[-1]),
-            "settling_time": settle,
-            "limit_active_fraction": float(np.mean(self.limit_active)),
-            "peak_friction_required": float(self.friction_required.max()),
-            **self._limit_metrics(),
-            "wall_time": float(self.wall_time),
-        }
+        return {name: float(value(self, settle_tol)) for name, value in RUN_METRICS.items()}
 
-    def _limit_metrics(self) -> dict[str, float]:
-        """The limits beyond torque: joint ranges, velocities, self-distance, relaxed steps."""
+
+def _settling_time(r: SimulationResult, tol: float) -> float:
+    """The first time after which the end effector stays within ``tol`` [s] (inf: never)."""
+    outside = np.flatnonzero(np.linalg.norm(r.ee_error, axis=1) > tol)
+    if outside.size == 0:
+        return 0.0
+    return float(r.t[outside[-1] + 1]) if outside[-1] + 1 < r.t.size else math.inf
+
+
+def _of_the_robot(value: Callable[[SimulationResult], float]) -> Callable[[SimulationResult, float], float]:
+    """A metric that needs the run's robot: NaN for a robot built in code and no longer in memory."""
+
+    def metric(r: SimulationResult, tol: float) -> float:
         try:
-            violation = float(self.position_violation.max())
-            velocity = float(np.nanmax(self.velocity_ratio))
-            distance = float(np.nanmin(self.self_distance))
-        except ConfigError:  # a robot built in code and no longer in memory
-            violation = velocity = distance = math.nan
-        relaxed = self.diagnostics.get("limit_relaxed")
-        return {
-            "max_position_violation": violation,
-            "peak_velocity_ratio": velocity,
-            "min_self_distance": distance,
-            "relaxed_steps": float(np.count_nonzero(relaxed > 0)) if relaxed is not None else 0.0,
-        }
+            return value(r)
+        except ConfigError:
+            return math.nan
+
+    return metric
+
+
+def _norms(a: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(a, axis=1)
+
+
+def _relaxed_steps(r: SimulationResult, tol: float) -> float:
+    relaxed = r.diagnostics.get("limit_relaxed")
+    return float(np.count_nonzero(relaxed > 0)) if relaxed is not None else 0.0
+
+
+#: Each summary number of a run (:meth:`SimulationResult.metrics`), in order: its name → its value
+#: of ``(result, settle_tol)``. The one declaration of their names (a sweep's columns follow it).
+RUN_METRICS: dict[str, Callable[[SimulationResult, float], float]] = {
+    "max_torque_ratio": lambda r, tol: r.torque_ratio.max(),
+    "max_abs_tau": lambda r, tol: np.abs(r.tau).max(),
+    "ee_rms_error": lambda r, tol: np.sqrt(np.mean(_norms(r.ee_error) ** 2)),
+    "ee_final_error": lambda r, tol: _norms(r.ee_error)[-1],
+    "ee_peak_error_after_1s": lambda r, tol: (
+        _norms(r.ee_error)[r.t >= 1.0].max() if np.any(r.t >= 1.0) else math.nan
+    ),
+    "ee_max_error_last_1s": lambda r, tol: _norms(r.ee_error)[r.t >= r.t[-1] - 1.0].max(),
+    "platform_rms_error": lambda r, tol: np.sqrt(np.mean(_norms(r.platform_error) ** 2)),
+    "platform_final_error": lambda r, tol: _norms(r.platform_error)[-1],
+    "settling_time": _settling_time,
+    "limit_active_fraction": lambda r, tol: np.mean(r.limit_active),
+    "peak_friction_required": lambda r, tol: r.friction_required.max(),
+    "max_position_violation": _of_the_robot(lambda r: r.position_violation.max()),
+    "peak_velocity_ratio": _of_the_robot(lambda r: np.nanmax(r.velocity_ratio)),
+    "min_self_distance": _of_the_robot(lambda r: np.nanmin(r.self_distance)),
+    "relaxed_steps": _relaxed_steps,
+    "wall_time": lambda r, tol: r.wall_time,
+}
 
 
 def _package_version() -> str:

@@ -302,9 +302,6 @@ def _python_loop(run: _PythonRun, q, dz, watcher, exact: bool, why: str) -> Simu
     predicted = getattr(plant, "step_predicted", None) if exact and controller.observer is None else None
     predicted = predicted if callable(predicted) else None
     true_state = getattr(plant, "true_state", None)  # a perturbed plant: record what happened
-    observed = getattr(controller, "observer_state", None) is not None
-    limits_said = getattr(controller.limiter, "diagnostics", None)  # optional: what the limiter did
-    limits_said = limits_said if callable(limits_said) else None
 
     n = scenario.n_steps + 1
     dt = scenario.dt
@@ -336,11 +333,7 @@ def _python_loop(run: _PythonRun, q, dz, watcher, exact: bool, why: str) -> Simu
                     rec.engine_note = why
                     if diagnose is not None:
                         rec.record_diagnostics(first_diag)
-                rec.record(i, *(true_state() if true_state is not None else (q, dz)), out)
-                if limits_said is not None:
-                    rec.record_diagnostics(limits_said())
-                if observed:
-                    rec.record_diagnostics({"disturbance": controller.observer_state.d})
+                rec.record_step(i, *(true_state() if true_state is not None else (q, dz)), out, controller)
                 if i == n - 1:
                     break
                 if predicted is not None:

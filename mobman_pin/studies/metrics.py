@@ -3,38 +3,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
 from ..model.robot import MobileManipulator
-from ..sim.result import SimulationResult
+from ..sim.result import RUN_METRICS, SimulationResult
 
-__all__ = ["METRIC_COLUMNS", "constraint_drift", "result_metrics"]
-
-#: Metric columns of a sweep table, in order (NaN where a failed run has no value).
-METRIC_COLUMNS: tuple[str, ...] = (
-    "max_torque_ratio",
-    "max_abs_tau",
-    "ee_rms_error",
-    "ee_final_error",
-    "ee_peak_error_after_1s",
-    "ee_max_error_last_1s",
-    "platform_rms_error",
-    "platform_final_error",
-    "settling_time",
-    "limit_active_fraction",
-    "peak_friction_required",
-    "constraint_drift",
-    "heading_drift",
-    "tau_limit_min",
-    "tau_limit_max",
-    "max_position_violation",
-    "peak_velocity_ratio",
-    "min_self_distance",
-    "relaxed_steps",
-    "wall_time",
-)
-
+__all__ = ["METRIC_COLUMNS", "STUDY_METRICS", "constraint_drift", "result_metrics"]
 
 def constraint_drift(result: SimulationResult, robot: MobileManipulator | None = None) -> dict[str, float]:
     """How far the recorded motion is from the nonholonomic constraints ``A(q) q̇ = 0`` (eq. 2).
@@ -76,15 +52,28 @@ def constraint_drift(result: SimulationResult, robot: MobileManipulator | None =
     }
 
 
+def _tau_limit(bound) -> Callable[[SimulationResult, MobileManipulator | None], float]:
+    return lambda result, robot: float(bound(np.asarray(result.tau_limits, dtype=float)))
+
+
+#: What a sweep's table adds to a run's own metrics (:data:`~mobman_pin.sim.result.RUN_METRICS`):
+#: name → its value of ``(result, robot)``.
+STUDY_METRICS: dict[str, Callable[[SimulationResult, MobileManipulator | None], float]] = {
+    "constraint_drift": lambda result, robot: constraint_drift(result, robot)["constraint_drift"],
+    "heading_drift": lambda result, robot: constraint_drift(result, robot)["heading_drift"],
+    "tau_limit_min": _tau_limit(np.min),
+    "tau_limit_max": _tau_limit(np.max),
+}
+
+#: Metric columns of a sweep table, in order (NaN where a failed run has no value): the run's own
+#: metrics, then the study's.
+METRIC_COLUMNS: tuple[str, ...] = (*RUN_METRICS, *STUDY_METRICS)
+
+
 def result_metrics(result: SimulationResult, robot: MobileManipulator | None = None) -> dict[str, float]:
-    """The metric columns of one finished run (:data:`METRIC_COLUMNS`, plus any further
-    :meth:`SimulationResult.metrics` keys).
+    """The metric columns of one finished run (:data:`METRIC_COLUMNS`).
 
     ``wall_time`` is the simulation loop's time [s] as recorded in the result.
     """
-    m = {k: float(v) for k, v in result.metrics().items()}
-    m.update(constraint_drift(result, robot))
-    lim = np.asarray(result.tau_limits, dtype=float)
-    m["tau_limit_min"], m["tau_limit_max"] = float(lim.min()), float(lim.max())
-    m["wall_time"] = float(result.wall_time)
-    return m
+    metrics = result.metrics()
+    return metrics | {name: float(value(result, robot)) for name, value in STUDY_METRICS.items()}

@@ -367,9 +367,18 @@ def roll_limited(
     obs = np.ascontiguousarray(obs0, dtype=float).copy()
     i = 0
     qp = r.mechanism is Mechanism.QP
-    if qp:
-        relaxed = record.diagnostics.setdefault("limit_relaxed", [])
-        active = record.diagnostics.setdefault("limit_rows_active", [])
+    mechanism = (("limit_relaxed", "relaxed", True), ("limit_rows_active", "rows_active", False))
+    diagnostics = {  # the record's diagnostics of the loop's columns
+        name: cols[col].start if scalar else cols[col]
+        for name, col, scalar in (
+            *(mechanism if qp else ()),  # the qp mechanism's
+            ("min_self_distance", "min_self_distance", True),
+            ("disturbance", "disturbance", False),
+        )
+        if col in cols
+    }
+    for name in ("limit_relaxed", "limit_rows_active") if qp else ():  # (recorded even for no step)
+        record.diagnostics.setdefault(name, [])
     while i < n:
         c = min(CHUNK, n - i)
         rows, status, clipped = r.run(x, obs, c, plant_last=i + c < n)
@@ -378,15 +387,7 @@ def roll_limited(
         values = {sig.name: rows[:, cols[sig.name]] for sig in STEP_SIGNALS}
         values["limit_active"] = values["limit_active"] != 0.0
         record.fill(s, values)
-        if qp:  # the qp mechanism's diagnostics
-            relaxed.extend(rows[:, cols["relaxed"].start].copy())
-            active.extend(rows[:, cols["rows_active"]].copy())
-        if "min_self_distance" in cols:
-            record.diagnostics.setdefault("min_self_distance", []).extend(
-                rows[:, cols["min_self_distance"].start].copy()
-            )
-        if "disturbance" in cols:
-            record.diagnostics.setdefault("disturbance", []).extend(rows[:, cols["disturbance"]].copy())
+        record.fill_diagnostics(rows, diagnostics)
         if clipped:
             r.limiter.traction_fallbacks += clipped
         record.n = i = i + k
