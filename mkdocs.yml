@@ -90,15 +90,15 @@ nav:
       - mobman_pin.sim.engine.program_cache: api/sim_engine_program_cache.md
       - mobman_pin.sim.engine.first_run: api/sim_engine_first_run.md
       - mobman_pin.sim.engine.compiler: api/sim_engine_compiler.md
-      - mobman_pin.sim.engine.runner: api/sim_engine_runner.md
-      - mobman_pin.sim.engine.running: api/sim_engine_running.md
-      - mobman_pin.sim.engine.limited: api/sim_engine_limited.md
-      - mobman_pin.sim.engine.trace_limits: api/sim_engine_trace_limits.md
+      - mobman_pin.sim.engine.loading: api/sim_engine_runner.md
+      - mobman_pin.sim.engine.rolled: api/sim_engine_running.md
+      - mobman_pin.sim.engine.limited_loop: api/sim_engine_limited.md
+      - mobman_pin.sim.engine.limit_tracing: api/sim_engine_trace_limits.md
       - mobman_pin.sim.engine.tracing: api/sim_engine_tracing.md
       - mobman_pin.sim.engine.c_layout: api/sim_engine_c_layout.md
-      - mobman_pin.sim.record: api/sim_record.md
-      - mobman_pin.sim.recording: api/sim_recording.md
-      - mobman_pin.sim.compiled_runs: api/sim_compiled_runs.md
+      - mobman_pin.sim.step_record: api/sim_record.md
+      - mobman_pin.sim.run_recording: api/sim_recording.md
+      - mobman_pin.sim.compiled_loops: api/sim_compiled_runs.md
       - mobman_pin.sim.simulate: api/sim_simulate.md
       - mobman_pin.sim.mujoco_plant: api/sim_mujoco_plant.md
       - mobman_pin.sim.mujoco_loop: api/sim_mujoco_loop.md

@@ -13,8 +13,8 @@ import pytest
 import mobman_pin as mp
 from mobman_pin.sim.engine import Engine, find_compiler, load_program, parameter_vector, roll
 from mobman_pin.sim.engine.compiler import pending_compiles
-from mobman_pin.sim.engine.limited import observer_vector
-from mobman_pin.sim.record import StepRecord
+from mobman_pin.sim.engine.limited_loop import observer_vector
+from mobman_pin.sim.step_record import StepRecord
 from mobman_pin.studies import local_executor, sweep
 from mobman_pin.studies.builtin import study_named
 
@@ -123,7 +123,7 @@ def test_user_limit_steps(benchmark, config):
     scenario's stack (``plain``: without it): the paper's qp, TIAGo's qp with every limit."""
     from mobman_pin.control.limits import make_limiter
     from mobman_pin.sim.assembly import constraint_stack, torque_limits
-    from mobman_pin.sim.engine.limited import not_compiled_because
+    from mobman_pin.sim.engine.limited_loop import not_compiled_because
 
     if "compiled" not in ENGINES:
         pytest.skip("no C compiler")

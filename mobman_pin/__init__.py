@@ -29,6 +29,7 @@ from .model import (
     planar_chain_robot,
     register_robot,
 )
+from .model.world import Box, Cylinder, Sphere, load_scene
 from .sim import (
     ENGINES,
     Engine,
@@ -51,9 +52,11 @@ from .version import __version__ as __version__
 __all__ = [
     "ENGINES",
     "WEIGHTINGS",
+    "Box",
     "ConfigError",
     "ControlOutput",
     "Controller",
+    "Cylinder",
     "DiffDriveGeometry",
     "Dynamics",
     "DynamicsRates",
@@ -70,12 +73,14 @@ __all__ = [
     "Scenario",
     "SimulationError",
     "SimulationResult",
+    "Sphere",
     "UnconstrainedDynamics",
     "Weighting",
     "build_controller",
     "initial_state",
     "load_paper_robot",
     "load_robot",
+    "load_scene",
     "load_tiago",
     "load_tiago_pro",
     "paper_scenario",

@@ -421,7 +421,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _finish_compiles(args) -> None:
     """Wait for the compiled steps the run started in the background (for the next run), saying so."""
     from .sim.engine.compiler import failed_compiles, pending_compiles
-    from .sim.engine.runner import vm_fallback_warning
+    from .sim.engine.loading import vm_fallback_warning
 
     jobs = pending_compiles()
     if jobs and not getattr(args, "quiet", False):

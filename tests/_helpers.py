@@ -35,35 +35,35 @@ def run_main(*args: str) -> tuple[int, str]:
 def count_loop_calls(monkeypatch) -> dict[str, int]:
     """Count the compiled limited loop's calls and the steps it deferred to Python (the dict is
     updated as the loop runs)."""
-    from mobman_pin.sim.engine import limited
+    from mobman_pin.sim.engine import limited_loop
 
     seen = {"calls": 0, "deferred": 0}
-    run = limited.LimitedRoll.run
+    run = limited_loop.LimitedRoll.run
 
     def counted(self, x, obs, steps, plant_last):
         out = run(self, x, obs, steps, plant_last)
         seen["calls"] += 1
-        seen["deferred"] += out[1] is limited.RollStatus.DEFER
+        seen["deferred"] += out[1] is limited_loop.RollStatus.DEFER
         return out
 
-    monkeypatch.setattr(limited.LimitedRoll, "run", counted)
+    monkeypatch.setattr(limited_loop.LimitedRoll, "run", counted)
     return seen
 
 
 def defer_every_300(monkeypatch) -> None:
     """Make the compiled limited loop defer every 300th step to Python (as it does when a QP
     fails)."""
-    from mobman_pin.sim.engine import limited
+    from mobman_pin.sim.engine import limited_loop
 
-    run = limited.LimitedRoll.run
+    run = limited_loop.LimitedRoll.run
 
     def every_300(self, x, obs, steps, plant_last):
         cut = min(steps, 300)
         rows, status, clipped = run(self, x, obs, cut, plant_last or cut < steps)
-        done = status is limited.RollStatus.DONE and cut < steps
-        return rows, limited.RollStatus.DEFER if done else status, clipped
+        done = status is limited_loop.RollStatus.DONE and cut < steps
+        return rows, limited_loop.RollStatus.DEFER if done else status, clipped
 
-    monkeypatch.setattr(limited.LimitedRoll, "run", every_300)
+    monkeypatch.setattr(limited_loop.LimitedRoll, "run", every_300)
 
 
 def compiled_agrees(scenario, dq=1e-9, dtau=1e-8, de=1e-8):

@@ -359,7 +359,7 @@ class _PD:
 
 
 def _key(sc):
-    from mobman_pin.sim.engine.runner import program_key
+    from mobman_pin.sim.engine.loading import program_key
 
     return program_key(mp.build_controller(sc), sc.plant.substeps)
 
@@ -405,7 +405,7 @@ def test_the_task_dimension_and_a_users_part_are_in_the_key():
         def feedback(self, e, de):
             return 30.0 * e + 12.0 * de
 
-    from mobman_pin.sim.engine.runner import program_key
+    from mobman_pin.sim.engine.loading import program_key
 
     sc = mp.paper_scenario()
     assert program_key(mp.build_controller(sc, task_controller=PD()), 1) is None  # traced every time

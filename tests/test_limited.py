@@ -1,4 +1,4 @@
-"""The limited step compiled (mobman_pin/sim/engine/limited.py): the C QP against quadprog, and
+"""The limited step compiled (mobman_pin/sim/engine/limited_loop.py): the C QP against quadprog, and
 whole runs of the compiled loop against the reference engine (the Python QPLimiter on
 Pinocchio), through every path of the limiter: the torque box, the stack's rows, their
 relaxation by priority, the fallbacks ``clip`` and ``raise``, a step deferred to Python, an
@@ -15,7 +15,8 @@ import quadprog
 
 import mobman_pin as mp
 from mobman_pin.errors import InfeasibleError, SimulationError
-from mobman_pin.sim.engine import find_compiler, limited
+from mobman_pin.sim.engine import find_compiler
+from mobman_pin.sim.engine import limited_loop
 
 from _helpers import compiled_agrees, count_loop_calls, defer_every_300
 
@@ -29,7 +30,7 @@ def c_qp(tmp_path_factory):
     """``solve(H, f, C, b, meq) → (status, x)``: csrc/qp.c compiled alone, in quadprog's convention
     (``Cᵀ x ≥ b``, the first ``meq`` columns equalities)."""
     lib_path = tmp_path_factory.mktemp("qp") / "qp.so"
-    src = next(s for s in limited.SOURCES if s.name == "qp.c")
+    src = next(s for s in limited_loop.SOURCES if s.name == "qp.c")
     subprocess.run([*COMPILER, "-O1", "-fPIC", "-shared", str(src), "-o", str(lib_path), "-lm"], check=True)
     lib = ctypes.CDLL(str(lib_path))
     lib.mm_qp.argtypes = [ctypes.c_int, _D, _D, ctypes.c_int, ctypes.c_int, _D, _D, _D, _D, _I]
@@ -280,7 +281,7 @@ def test_a_deferred_step_hands_the_observer_state_to_python_and_back(monkeypatch
 def test_an_over_actuated_base_in_the_compiled_loop():
     """TIAGo Pro (mecanum, the QPs in the actuators' torques), 1 s with ranges and velocities."""
     sc = mp.tiago_pro_scenario("inertia", limits="qp", duration=1.0)
-    assert limited.not_compiled_because(mp.build_controller(sc)) is None
+    assert limited_loop.not_compiled_because(mp.build_controller(sc)) is None
     _agree(sc)
 
 
@@ -309,7 +310,7 @@ def test_a_mecanum_bases_traction_in_the_compiled_loop():
     actuators' torques) through the step model, compiled: the reference's motion, and its traction
     rows at their bound at the same steps (151 of 1 001 at μ = 0.1)."""
     sc = mp.tiago_pro_scenario("inertia", limits="qp", traction_limit=0.1, duration=1.0)
-    assert limited.not_compiled_because(mp.build_controller(sc)) is None
+    assert limited_loop.not_compiled_because(mp.build_controller(sc)) is None
     _, ref = _agree(sc)
     k = [lim.name for lim in mp.build_controller(sc).limiter.limits].index("traction")
     assert ref.diagnostics["limit_rows_active"][:, k].sum() > 100
@@ -317,7 +318,7 @@ def test_a_mecanum_bases_traction_in_the_compiled_loop():
 
 def test_what_is_not_traced_keeps_the_python_limiter():
     prox = mp.paper_scenario("inertia", limits="qp", qp_solver="proxsuite", duration=0.01)
-    assert "proxsuite" in limited.not_compiled_because(mp.build_controller(prox))
+    assert "proxsuite" in limited_loop.not_compiled_because(mp.build_controller(prox))
     with pytest.warns(mp.EngineFallbackWarning, match="proxsuite"):  # said once, and recorded
         r = mp.simulate(prox, engine="compiled")
     assert r.engine == "compiled+python" and "proxsuite" in r.engine_note
@@ -328,8 +329,8 @@ def test_the_limiter_key_is_its_structure():
     a = mp.build_controller(mp.paper_scenario("inertia", limits="qp", traction_limit=0.5))
     b = mp.build_controller(mp.paper_scenario("inertia", limits="qp", traction_limit=0.4))
     c = mp.build_controller(mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, k1=7.0))
-    assert limited.limiter_key(a.limiter) != limited.limiter_key(b.limiter)
-    assert limited.limiter_key(a.limiter) == limited.limiter_key(c.limiter)
+    assert limited_loop.limiter_key(a.limiter) != limited_loop.limiter_key(b.limiter)
+    assert limited_loop.limiter_key(a.limiter) == limited_loop.limiter_key(c.limiter)
 
 
 @pytest.mark.slow  # a library of its own (~7 s)

@@ -11,15 +11,16 @@ import numpy as np
 import pytest
 
 import mobman_pin as mp
-from mobman_pin.sim.engine import Engine, load_program, program_cache, runner
+from mobman_pin.sim.engine import Engine, load_program, program_cache
+from mobman_pin.sim.engine import loading
 
 SCRIPT = """
 import sys
 import mobman_pin as mp
-import mobman_pin.sim.engine.runner as runner
+import mobman_pin.sim.engine.loading as loading
 traced = []
-build = runner.build_program
-runner.build_program = lambda *a, **k: traced.append(1) or build(*a, **k)
+build = loading.build_program
+loading.build_program = lambda *a, **k: traced.append(1) or build(*a, **k)
 r = mp.simulate(mp.paper_scenario("identity", fuzzy_resolution=33, duration=0.3), engine="vm")
 print(len(traced), repr(float(r.q[-1].sum())), repr(float(r.tau.sum())))
 """
@@ -41,10 +42,10 @@ def test_a_new_process_loads_the_program_instead_of_tracing_it(tmp_path):
 def fresh(tmp_path, monkeypatch):
     """A private cache, no program memoized in this process, and a count of the traces."""
     monkeypatch.setenv("MOBMAN_PIN_CACHE", str(tmp_path))
-    monkeypatch.setattr(runner, "_PROGRAMS", {})
+    monkeypatch.setattr(loading, "_PROGRAMS", {})
     traced = []
-    build = runner.build_program
-    monkeypatch.setattr(runner, "build_program", lambda *a, **k: traced.append(1) or build(*a, **k))
+    build = loading.build_program
+    monkeypatch.setattr(loading, "build_program", lambda *a, **k: traced.append(1) or build(*a, **k))
     return tmp_path / "engine", traced
 
 
@@ -60,10 +61,10 @@ def test_a_changed_program_file_is_traced_again(fresh, monkeypatch):
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0xFF
     path.write_bytes(bytes(data))
-    monkeypatch.setattr(runner, "_PROGRAMS", {})
+    monkeypatch.setattr(loading, "_PROGRAMS", {})
     _load(sc)
     assert len(traced) == 2  # not loaded: its content is not what was written
-    monkeypatch.setattr(runner, "_PROGRAMS", {})
+    monkeypatch.setattr(loading, "_PROGRAMS", {})
     _load(sc)
     assert len(traced) == 2  # rewritten whole, then loaded
 
@@ -74,11 +75,11 @@ def test_a_program_without_what_a_run_needs_is_traced_again(fresh, monkeypatch):
     _, traced = fresh
     sc = mp.paper_scenario("inertia", duration=0.1)
     _load(sc)
-    monkeypatch.setattr(runner, "_PROGRAMS", {})
+    monkeypatch.setattr(loading, "_PROGRAMS", {})
     loaded = _load(sc, limited=True)
     assert len(traced) == 2 and loaded.command is not None
     for limited in (True, False):
-        monkeypatch.setattr(runner, "_PROGRAMS", {})
+        monkeypatch.setattr(loading, "_PROGRAMS", {})
         loaded = _load(sc, limited=limited)
         assert (loaded.command if limited else loaded.step) is not None
     assert len(traced) == 2
@@ -97,7 +98,7 @@ def test_a_loaded_program_runs_as_the_traced_one(fresh, monkeypatch):
     _, traced = fresh
     sc = mp.paper_scenario("inertia", limits="qp", duration=0.5)
     a = mp.simulate(sc, engine="vm")
-    monkeypatch.setattr(runner, "_PROGRAMS", {})
+    monkeypatch.setattr(loading, "_PROGRAMS", {})
     b = mp.simulate(sc, engine="vm")
     assert len(traced) == 1
     np.testing.assert_array_equal(a.q, b.q)

@@ -1,4 +1,4 @@
-"""One step record (mobman_pin/sim/record.py): the signals are declared once, and every path that
+"""One step record (mobman_pin/sim/step_record.py): the signals are declared once, and every path that
 records a run — the reference loop, the rolled compiled step, the compiled limited loop, MuJoCo's
 loop — fills every one of them with the reference's values."""
 
@@ -14,8 +14,8 @@ from mobman_pin.control.limits import LimiterInput
 from mobman_pin.control.task_space import LawTerms
 from mobman_pin.sim.engine import Engine, find_compiler, load_program
 from mobman_pin.sim.engine.program import COMMAND_INPUT
-from mobman_pin.sim.record import STEP_SIGNALS, StepRecord, signals_of
 from mobman_pin.sim.result import ARRAYS, SimulationResult
+from mobman_pin.sim.step_record import STEP_SIGNALS, StepRecord, signals_of
 
 NAMES = [s.name for s in STEP_SIGNALS]
 

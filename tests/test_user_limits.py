@@ -251,7 +251,7 @@ def test_a_limit_the_trace_would_get_wrong_is_refused(paper_robot, limit, why):
 
 def test_the_engine_knows_no_limit_type():
     """The tracer of the limits imports no limit class (they come through ``rows`` and ``loop_kernel``)."""
-    path = Path(mp.__file__).parent / "sim" / "engine" / "trace_limits.py"
+    path = Path(mp.__file__).parent / "sim" / "engine" / "limit_tracing.py"
     names = {
         a.name
         for n in ast.walk(ast.parse(path.read_text()))

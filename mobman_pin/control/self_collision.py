@@ -62,10 +62,13 @@ __all__ = [
     "BARRIER_TIME",
     "GJK_TOLERANCE",
     "Body",
+    "CollisionLimit",
     "CollisionPair",
     "SelfCollisionLimit",
+    "arm_bodies",
     "pal_collision_parameters",
     "self_collision_limit",
+    "self_collision_parts",
 ]
 
 #: Time constant of the distance barrier [s].
@@ -83,8 +86,8 @@ class CollisionPair(NamedTuple):
     """Two geometries of the collision model and the distance kept between them.
 
     Attributes:
-        arm: Index of the arm's geometry.
-        body: Index of the base's, torso's or head's geometry.
+        arm: Index of the moving geometry (an arm link's, or the robot's against the world).
+        body: Index of the other (the base's, torso's or head's; an obstacle's).
         d_min: The distance kept [m] (padding + margin).
     """
 
@@ -93,17 +96,21 @@ class CollisionPair(NamedTuple):
     d_min: float
 
 
-class SelfCollisionLimit:
-    """The arm kept off base, torso and head (module docstring).
+class CollisionLimit:
+    """Convex bodies kept apart in pairs (module docstring): the arm off base, torso and head, and
+    the robot off the world's obstacles (bodies on the universe, joint 0;
+    :mod:`~mobman_pin.control.world_collision`).
 
     Args:
         robot: The robot (its kinematics).
         bodies: The convex objects.
         pairs: ``CollisionPair(arm, body, d_min)`` by index into ``bodies``.
         activation: A pair gives a row when its distance is below ``d_min + activation`` [m].
+        groups: The name of each group's smallest distance in the diagnostics.
+        pair_groups: Each pair's group, an index into ``groups`` (default: all the first).
+        name: The limit's name in reports.
     """
 
-    name = "self-collision"
     priority = Priority.SAFETY
     #: The compiled loop computes its rows in C (:class:`~mobman_pin.control.constraint_stack.LoopKernel`).
     loop_kernel = LoopKernel.CONVEX_PAIRS
@@ -114,10 +121,15 @@ class SelfCollisionLimit:
         bodies: list[Body],
         pairs: list[CollisionPair],
         activation: float = ACTIVATION_DISTANCE,
+        groups: tuple[str, ...] = ("min_self_distance",),
+        pair_groups=None,
+        name: str = "self-collision",
     ) -> None:
         if not (np.isfinite(activation) and activation >= 0.0):
-            raise ConfigError(f"the self-collision activation distance must be ≥ 0 m, got {activation!r}")
+            raise ConfigError(f"the collision activation distance must be ≥ 0 m, got {activation!r}")
         self.robot = robot
+        self.name = name
+        self.groups = tuple(groups)
         self.activation = float(activation)
         self.bodies = list(bodies)
         self.pairs = list(pairs)
@@ -144,13 +156,20 @@ class SelfCollisionLimit:
         self._pa = np.array([p.arm for p in self.pairs])
         self._pb = np.array([p.body for p in self.pairs])
         self._dmin = np.array([p.d_min for p in self.pairs])
+        self._group = (
+            np.zeros(len(self.pairs), dtype=int) if pair_groups is None else np.array(pair_groups, int)
+        )
+        if self._group.shape != (len(self.pairs),) or (
+            self.pairs and not 0 <= self._group.min() <= self._group.max() < len(self.groups)
+        ):
+            raise ConfigError(f"a collision pair's group is not one of {self.groups}")
         self._reach = self._dmin + self.activation
         self._boxes = tuple(
             np.array(x) for x in zip(*(oriented_box(b.points) for b in self.bodies), strict=True)
         )
-        #: The smallest distance over the pairs at the last :meth:`rows` [m] (exact below a
-        #: pair's ``d_min + activation``, a lower bound beyond it: module docstring).
-        self.last_min_distance = np.inf
+        #: Each group's smallest distance over its pairs at the last :meth:`rows` [m] (exact below
+        #: a pair's ``d_min + activation``, a lower bound beyond it: module docstring).
+        self.last_min_distances = np.full(len(self.groups), np.inf)
 
     @property
     def spheres(self) -> tuple[np.ndarray, np.ndarray]:
@@ -167,6 +186,16 @@ class SelfCollisionLimit:
     def pair_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The pairs as arrays: arm body, other body (indices into :attr:`bodies`), ``d_min`` [m]."""
         return self._pa, self._pb, self._dmin
+
+    @property
+    def pair_groups(self) -> np.ndarray:
+        """Each pair's group (an index into :attr:`groups`)."""
+        return self._group
+
+    @property
+    def last_min_distance(self) -> float:
+        """The smallest distance over every pair at the last :meth:`rows` [m]."""
+        return float(self.last_min_distances.min()) if self.groups else np.inf
 
     def hull_vertices(self) -> list[np.ndarray]:
         """Each body's convex hull's vertices (k, 3) in its joint's frame (the hull coal holds;
@@ -195,8 +224,15 @@ class SelfCollisionLimit:
         )
 
     def diagnostics(self) -> dict[str, np.ndarray]:
-        """``min_self_distance`` [m] at the last :meth:`rows`."""
-        return {"min_self_distance": np.array(self.last_min_distance)}
+        """Each group's smallest distance [m] at the last :meth:`rows` (``min_self_distance``,
+        ``min_world_distance``)."""
+        return {name: np.array(d) for name, d in zip(self.groups, self.last_min_distances, strict=True)}
+
+    def group_minima(self, distances: np.ndarray) -> np.ndarray:
+        """Each group's smallest of per-pair ``distances`` (inf for a group without a pair)."""
+        out = np.full(len(self.groups), np.inf)
+        np.minimum.at(out, self._group, distances)
+        return out
 
     def _gaps(self) -> np.ndarray:
         """Bounding-sphere gaps of every pair at the current kinematics (a lower bound) [m]."""
@@ -224,7 +260,7 @@ class SelfCollisionLimit:
         found = [(k, res) for k, res in found if res.min_distance < self._reach[k]]
         for k, res in found:
             bound[k] = res.min_distance
-        self.last_min_distance = float(bound.min()) if bound.size else np.inf
+        self.last_min_distances = self.group_minima(bound)
         if not found:
             return Rows(np.zeros((0, h)), np.zeros(0))
         pin.computeJointJacobians(m, d, qp)
@@ -271,11 +307,34 @@ class SelfCollisionLimit:
 
 def self_collision_limit(
     robot: MobileManipulator, margin: float, dt: float, activation: float = ACTIVATION_DISTANCE
-) -> SelfCollisionLimit | None:
+) -> CollisionLimit | None:
     """The self-collision limit of a robot whose pairs are known (TIAGo: PAL's file next to its
-    URDF), or ``None``. The arm's geometries are merged per joint (one hull per arm link; the
-    wrist and the hand, which all move with ``arm_7_joint``, one hull); the base's, torso's and
-    head's are kept one by one."""
+    URDF), or ``None`` (:func:`self_collision_parts`)."""
+    parts = self_collision_parts(robot, margin)
+    return None if parts is None else CollisionLimit(robot, *parts, activation)
+
+
+def arm_bodies(robot: MobileManipulator, model: pin.GeometryModel) -> list[Body]:
+    """One body per arm joint: the hull of ``model``'s geometries that move with it (the wrist
+    and the hand, which all move with the last joint, one)."""
+    m = robot.model
+    out = []
+    for joint_name in robot.arm_joints:
+        j = m.getJointId(joint_name)
+        members = [go for go in model.geometryObjects if go.parentJoint == j]
+        if members:
+            link = joint_name.replace("_joint", "_link")
+            links = frozenset({link, *(link_of(go.name) for go in members)})
+            out.append(Body(link, j, links, np.vstack([joint_frame_vertices(go) for go in members])))
+    return out
+
+
+def self_collision_parts(
+    robot: MobileManipulator, margin: float
+) -> tuple[list[Body], list[CollisionPair]] | None:
+    """The bodies and pairs of the self-collision limit of a robot whose pairs are known (TIAGo:
+    PAL's file next to its URDF), or ``None``. The arm's geometries are merged per joint
+    (:func:`arm_bodies`); the base's, torso's and head's are kept one by one."""
     cm = robot.collision_model
     src = getattr(robot, "source", None)
     if cm is None or getattr(src, "name", None) != "tiago":
@@ -290,16 +349,8 @@ def self_collision_limit(
         return None
     padding, padded, blacklist = pal_collision_parameters(yaml)
     m = robot.model
-    bodies: list[Body] = []
-    arm = []
-    for joint_name in robot.arm_joints:
-        j = m.getJointId(joint_name)
-        members = [go for go in cm.geometryObjects if go.parentJoint == j]
-        if members:
-            link = joint_name.replace("_joint", "_link")
-            links = frozenset({link, *(link_of(go.name) for go in members)})
-            arm.append(len(bodies))
-            bodies.append(Body(link, j, links, np.vstack([joint_frame_vertices(go) for go in members])))
+    bodies = arm_bodies(robot, cm)
+    arm = list(range(len(bodies)))
     arm_joints = {m.getJointId(n) for n in robot.arm_joints}
     body = []
     for go in cm.geometryObjects:
@@ -316,4 +367,8 @@ def self_collision_limit(
                 continue
             pad = padding if (la & padded or lb in padded) else 0.0
             pairs.append(CollisionPair(ia, ib, pad + float(margin)))
-    return SelfCollisionLimit(robot, bodies, pairs, activation) if pairs else None
+    return (bodies, pairs) if pairs else None
+
+
+#: The name the limit had when it held self-collision alone.
+SelfCollisionLimit = CollisionLimit

@@ -404,6 +404,9 @@ class SymbolicRobot:
         vel = [(ca.SX.zeros(3), ca.SX.zeros(3))] * n
         acc = [(ca.SX.zeros(3), ca.SX.zeros(3))] * n
         out = {}
+        if 0 in wanted:  # the universe: what the world's bodies move with (they do not)
+            z3 = ca.SX.zeros(3)
+            out[0] = (ca.SX.eye(3), z3, z3, z3, z3, z3, ca.SX.zeros(6, self.h))
         for i in range(1, n):
             j = self._joints[i]
             R, p = place[i]

@@ -19,9 +19,9 @@ from ..control.controller import Controller
 from ..control.fuzzy import FuzzyTaskController
 from ..control.limits import LimitMechanism, make_limiter
 from ..control.observer import DisturbanceObserver
-from ..control.self_collision import self_collision_limit
 from ..control.task_space import PrioritizedLaw
 from ..control.traction import MecanumTractionConstraint, TractionConstraint
+from ..control.world_collision import collision_limit, start_clearance
 from ..errors import ConfigError
 from ..model.registry import default_arm, load_robot
 from ..model.robot import MobileManipulator
@@ -191,15 +191,17 @@ def constraint_stack(scenario: Scenario, robot: MobileManipulator | None = None)
             )
     if lc.velocity_limits and np.isfinite(robot.velocity_limits).any():
         out.append(JointVelocityLimit(robot.velocity_limits, scenario.dt, robot.joint_rate_map))
-    if lc.self_collision is not False:
-        limit = self_collision_limit(robot, lc.collision_margin, scenario.dt)
-        if limit is None and lc.self_collision:
-            raise ConfigError(
-                f"self_collision=True needs collision geometry and pairs for {robot.name!r} "
-                "(known for TIAGo: PAL's pairs and padding); set self_collision=False"
-            )
-        if limit is not None:
-            out.append(limit)
+    obstacles = scenario.world.obstacles
+    own = lc.self_collision is not False
+    limit = collision_limit(robot, lc.collision_margin, obstacles, self_collision=own)
+    if lc.self_collision and (limit is None or "min_self_distance" not in limit.groups):
+        raise ConfigError(
+            f"self_collision=True needs collision geometry and pairs for {robot.name!r} "
+            "(known for TIAGo: PAL's pairs and padding); set self_collision=False"
+        )
+    if limit is not None:
+        start_clearance(limit, initial_state(scenario, robot)[0], obstacles)
+        out.append(limit)
     return tuple(out)
 
 

@@ -13,9 +13,11 @@ from ..control.limits import Fallback, LimitMechanism, QPSolver, require_qp
 from ..control.redundancy import DEFAULT_DAMPING_THRESHOLD, Weighting
 from ..control.task_space import ControlLaw
 from ..model.registry import robot_entry, robot_names
+from ..model.world import Obstacle, obstacles_of
 from ..settings import (
     Angles,
     Boolean,
+    Check,
     Choice,
     Fraction,
     Integer,
@@ -40,6 +42,7 @@ __all__ = [
     "PlantKind",
     "RobotConfig",
     "TyreShape",
+    "WorldConfig",
 ]
 
 #: Fuzzy scalings of the paper scenario: chosen so that the paper's claim (b) — initial torques of
@@ -375,4 +378,30 @@ class PlantConfig(Settings):
     )
     rollers: int = setting(
         16, "mujoco_rollers", Integer(4, 64), "rollers on each mecanum wheel (MuJoCo plant)", only=_MUJOCO
+    )
+
+
+@dataclass(frozen=True)
+class ObstacleList(Check):
+    """Obstacles: a list of :class:`~mobman_pin.model.world.Box`, ``Cylinder``, ``Sphere`` (or
+    their dicts), or a scene file's path (:func:`~mobman_pin.model.world.load_scene`)."""
+
+    what = "a list of Box, Cylinder and Sphere, or a scene file (.json, .yaml)"
+
+    def __call__(self, value, name):
+        return obstacles_of(value, name)
+
+
+@dataclass(frozen=True)
+class WorldConfig(Settings):
+    """The world around the robot.
+
+    Attributes:
+        obstacles: Static obstacles (:mod:`mobman_pin.model.world`) the robot keeps clear of
+            under ``qp`` (world collision, ``collision_margin``), drawn in the figures and the
+            animation, and added to the MuJoCo plant.
+    """
+
+    obstacles: tuple[Obstacle, ...] = setting(
+        (), "obstacles", ObstacleList(), "static obstacles (world frame)", flag="--scene"
     )

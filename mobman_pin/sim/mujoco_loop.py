@@ -3,7 +3,7 @@
 :class:`CompiledMujocoStep` is :meth:`MujocoPlant.step <mobman_pin.sim.mujoco_plant.MujocoPlant.step>`,
 its state and its :meth:`~mobman_pin.sim.mujoco_plant.MujocoPlant.diagnostics` in C
 (``engine/csrc/mujoco_plant.c``), on the plant's own ``mjModel`` and ``mjData``: the compiled
-limited loop (:mod:`~mobman_pin.sim.engine.limited`) calls it in place of the ideal plant, so a
+limited loop (:mod:`~mobman_pin.sim.engine.limited_loop`) calls it in place of the ideal plant, so a
 control step is the traced command, the limiter in C and ``mj_step``. The C is compiled against
 the headers of the MuJoCo that Python loads and linked to its library (one small library, in
 the engine's cache, checked as its libraries are).

@@ -22,8 +22,8 @@ from ..model.registry import robot_from_source
 from ..model.robot import MobileManipulator
 from ..model.source import RobotSource
 from ..version import __version__
-from .record import STEP_SIGNALS
 from .scenario import Scenario
+from .step_record import STEP_SIGNALS
 
 __all__ = ["FORMAT_VERSION", "RUN_METRICS", "SELF_DISTANCE_STRIDE", "SimulationResult"]
 
@@ -36,7 +36,7 @@ SELF_DISTANCE_STRIDE = 20
 FORMAT_VERSION = 2
 
 #: The recorded arrays, in the order of the .npz file: the time, each step's signals
-#: (:data:`~mobman_pin.sim.record.STEP_SIGNALS`), and what is derived from them and the scenario.
+#: (:data:`~mobman_pin.sim.step_record.STEP_SIGNALS`), and what is derived from them and the scenario.
 ARRAYS = ("t", *(s.name for s in STEP_SIGNALS), "ee_desired", "platform_error", "tau_limits")
 _DIAG = "diagnostics/"
 

@@ -13,6 +13,7 @@ field              config                                     what
 ``control``        :class:`ControlConfig`                     weighting (eq. 13), law, null space
 ``limits``         :class:`LimitsConfig`                      torque limits and the hard mechanism
 ``plant``          :class:`PlantConfig`                       what is simulated, and how
+``world``          :class:`WorldConfig`                       obstacles around the robot
 ``duration, dt``   numbers                                    simulated time and control period [s]
 =================  =========================================  =========================================
 
@@ -40,7 +41,15 @@ from ..control.redundancy import Weighting
 from ..control.trajectory import PaperTrajectory
 from ..errors import ConfigError
 from ..settings import Positive, Setting, Settings, default_text, setting, settings_of
-from .configs import ControlConfig, FuzzyConfig, LimitsConfig, PlantConfig, PlantKind, RobotConfig
+from .configs import (
+    ControlConfig,
+    FuzzyConfig,
+    LimitsConfig,
+    PlantConfig,
+    PlantKind,
+    RobotConfig,
+    WorldConfig,
+)
 
 __all__ = [
     "FLAT_FIELDS",
@@ -56,22 +65,31 @@ __all__ = [
 MAX_STEPS = 5_000_000
 
 
-#: The config type of each group field (a group can also be replaced whole).
+#: The config type of each group field (a group can also be replaced whole), in the order of the
+#: sweep tables' columns.
 _GROUPS: dict[str, type] = {
     "robot": RobotConfig,
+    "control": ControlConfig,
+    "limits": LimitsConfig,
     "trajectory": PaperTrajectory,
     "platform": BacksteppingGains,
     "holonomic": HolonomicGains,
     "fuzzy": FuzzyConfig,
-    "control": ControlConfig,
-    "limits": LimitsConfig,
     "plant": PlantConfig,
+    "world": WorldConfig,
 }
 
 
 def _plain(value: Any) -> Any:
-    """A flat value as JSON-friendly data: enum members by their value, tuples as they are."""
-    return value.value if isinstance(value, Enum) else value
+    """A flat value as JSON-friendly data: enum members by their value, objects with a
+    ``to_dict`` (an obstacle) as their dict, tuples of them as lists."""
+    if isinstance(value, Enum):
+        return value.value
+    if hasattr(value, "to_dict"):
+        return value.to_dict()
+    if isinstance(value, tuple) and any(hasattr(v, "to_dict") for v in value):
+        return [_plain(v) for v in value]
+    return value
 
 
 @dataclass(frozen=True)
@@ -88,6 +106,7 @@ class Scenario(Settings):
         control: :class:`ControlConfig`.
         limits: :class:`LimitsConfig`.
         plant: :class:`PlantConfig`.
+        world: :class:`WorldConfig` (obstacles).
         duration: Simulated time [s] (paper: 20); a whole number of control periods.
         dt: Control period [s]; the controller runs at ``1/dt`` with zero-order hold (1 kHz).
     """
@@ -100,6 +119,7 @@ class Scenario(Settings):
     control: ControlConfig = field(default_factory=ControlConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
+    world: WorldConfig = field(default_factory=WorldConfig)
     duration: float = setting(20.0, "duration", Positive("s"), "simulated time", flag="--duration")
     dt: float = setting(1e-3, "dt", Positive("s"), "control period (zero-order hold)", flag="--dt")
 
@@ -233,8 +253,7 @@ def _declared() -> tuple[dict[str, tuple[str | None, str]], dict[str, Setting]]:
     """Every setting of :class:`Scenario`, from the declarations of its configs' fields."""
     flat: dict[str, tuple[str | None, str]] = {}
     decl: dict[str, Setting] = {}
-    order = ("robot", "control", "limits", "trajectory", "platform", "holonomic", "fuzzy", "plant")
-    groups: list[tuple[str | None, type]] = [(g, _GROUPS[g]) for g in order] + [(None, Scenario)]
+    groups: list[tuple[str | None, type]] = [*_GROUPS.items(), (None, Scenario)]
     for group, config in groups:
         for attr, s in settings_of(config):
             if s.name in flat:

@@ -18,7 +18,7 @@ from ..model.robot import MobileManipulator
 from ..progress import Progress
 from ..validation import parse_enum, require_methods
 from .assembly import build_controller, initial_state, plant_robot, scenario_robot, torque_limits
-from .compiled_runs import IdealLoopPlant, limited_run, mujoco_loop_plant, rolled_run
+from .compiled_loops import IdealLoopPlant, limited_run, mujoco_loop_plant, rolled_run
 from .configs import PlantKind
 from .engine import (
     Engine,
@@ -32,15 +32,15 @@ from .engine import (
 )
 from .engine.compiler import failed_compiles, pending_compiles
 from .engine.first_run import POLL_EVERY, RestartRun, aside
-from .engine.limited import not_compiled_because
-from .engine.runner import fallback_warning, load_seconds, new_structure
-from .engine.running import floor_wrenches
+from .engine.limited_loop import not_compiled_because
+from .engine.loading import fallback_warning, load_seconds, new_structure
+from .engine.rolled import floor_wrenches
 from .perturbations import PerturbedPlant
 from .plant import Plant, make_plant
-from .record import StepRecord
-from .recording import REFUSED, attach_partial, signal_sizes, to_result, torque_failure
 from .result import SimulationResult
+from .run_recording import REFUSED, attach_partial, signal_sizes, to_result, torque_failure
 from .scenario import Scenario
+from .step_record import StepRecord
 
 __all__ = ["RunPath", "RunPlan", "plan_run", "simulate"]
 
@@ -108,7 +108,7 @@ def simulate(
             :mod:`~mobman_pin.sim.mujoco_loop`), compiled, the ``qp`` mechanism with its
             joint ranges, velocities, self-collision and traction, ``scale`` or no limiter,
             and the disturbance observer run inside one compiled loop
-            (:mod:`~mobman_pin.sim.engine.limited`); any other limiter (or plant) is a Python
+            (:mod:`~mobman_pin.sim.engine.limited_loop`); any other limiter (or plant) is a Python
             call between the compiled command and the plant.
 
     Returns:

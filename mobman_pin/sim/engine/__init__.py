@@ -2,9 +2,9 @@
 its VM or as compiled C (docs/performance.md)."""
 
 from .compiler import CompileError, cache_dir, find_compiler
+from .loading import ENGINES, Engine, EngineFallbackWarning, default_engine, load_program
 from .program import TRACED_PARTS, Program, UntraceableError, build_program, parameter_vector
-from .runner import ENGINES, Engine, EngineFallbackWarning, default_engine, load_program
-from .running import FastController, FastPlant, roll
+from .rolled import FastController, FastPlant, roll
 
 __all__ = [
     "ENGINES",

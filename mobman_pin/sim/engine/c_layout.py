@@ -11,7 +11,17 @@ from typing import Any
 
 from .compiler import GeneratedHeader
 
-__all__ = ["COLLISION_FIELDS", "HEADER", "SPEC_FIELDS", "CollisionStruct", "SpecStruct"]
+__all__ = [
+    "COLLISION_FIELDS",
+    "HEADER",
+    "MAX_COLLISION_GROUPS",
+    "SPEC_FIELDS",
+    "CollisionStruct",
+    "SpecStruct",
+]
+
+#: Most groups of collision pairs one limit may have (a smallest distance recorded for each).
+MAX_COLLISION_GROUPS = 4
 
 #: ``Collision`` (csrc/collision.c): the convex-pairs kernel's bodies and pairs.
 COLLISION_FIELDS: tuple[tuple[str, tuple[str, ...], str], ...] = (
@@ -23,6 +33,8 @@ COLLISION_FIELDS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("const double *", ("box_centre", "box_axes", "box_half"), "oriented boxes in the joint's frame"),
     ("const int *", ("pair_a", "pair_b"), ""),
     ("const double *", ("dmin",), ""),
+    ("int", ("n_groups",), "the pairs' groups (self, world): a smallest distance recorded for each"),
+    ("const int *", ("pair_group",), "(n_pairs) each pair's group"),
     ("double", ("activation", "alpha"), ""),
     ("int *", ("warm",), "(WARM n_pairs) each pair's last simplex, GJK's next start (a warm start)"),
     ("double *", ("dir",), "(3 n_pairs) each pair's last v (0: none yet), the first direction searched"),
@@ -106,5 +118,6 @@ HEADER = GeneratedHeader(
     "mobman_layout.h",
     "/* Generated from mobman_pin/sim/engine/c_layout.py's tables when the library is compiled. */\n"
     "#ifndef MOBMAN_LAYOUT_H\n#define MOBMAN_LAYOUT_H\n"
+    f"#define MAX_GROUPS {MAX_COLLISION_GROUPS}\n"
     f"{_c_struct('Collision', COLLISION_FIELDS)}\n\n{_c_struct('Spec', SPEC_FIELDS)}\n#endif\n",
 )

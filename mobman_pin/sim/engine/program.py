@@ -12,7 +12,7 @@ with ``t = k·dt``, parameters ``p``):
   steps by ``mapaccum`` in one call;
 - ``command(x) → c``: everything before the limiter (the law's torque and the limiter's terms),
   for a limiter that stays a Python call (the limiters the compiled loop takes are traced apart,
-  :meth:`Program.limited`, :mod:`~mobman_pin.sim.engine.trace_limits`);
+  :meth:`Program.limited`, :mod:`~mobman_pin.sim.engine.limit_tracing`);
 - ``plant(x, τ, z̈₀) → x⁺``: the ideal plant under given torques.
 """
 
@@ -28,8 +28,8 @@ from ...control.limits import LimiterInput
 from ...errors import MobmanError, ModelError
 from ...model.symbolic import SymbolicRobot, dynamic_parameters
 from ..plant import rk4_step
-from ..record import signals_of
-from .trace_limits import limiter_key, trace_limited
+from ..step_record import signals_of
+from .limit_tracing import limiter_key, trace_limited
 from .tracing import Layout, UntraceableError, flat, no_numbers, refuse_state, state_of
 
 __all__ = [
@@ -50,7 +50,7 @@ COMMAND_INPUT: tuple[str, ...] = tuple(
 )
 
 #: The parts traced into the symbolic step (the limiter is traced apart, when it can be:
-#: :mod:`~mobman_pin.sim.engine.trace_limits`).
+#: :mod:`~mobman_pin.sim.engine.limit_tracing`).
 TRACED_PARTS: tuple[str, ...] = ("reference", "task_controller", "platform_controller", "law")
 
 
@@ -141,8 +141,8 @@ class Program:
 
     def limited(self, limiter: Any, observer: Any = None) -> Any:
         """The traced ``mobman_limited`` of a compilable ``limiter`` and ``observer``
-        (:mod:`~mobman_pin.sim.engine.limited`), built once per
-        :func:`~mobman_pin.sim.engine.limited.limiter_key` and observer bandwidth."""
+        (:mod:`~mobman_pin.sim.engine.limited_loop`), built once per
+        :func:`~mobman_pin.sim.engine.limited_loop.limiter_key` and observer bandwidth."""
         key = (limiter_key(limiter), None if observer is None else observer.bandwidth)
         if key not in self._limited:
             if self._builders is None:

@@ -3,11 +3,11 @@ instead of tracing it again.
 
 Tracing a structure's step is most of a short run in a new process (TIAGo 6D: about 1.5 s of
 trace and serialization for a 0.17 s compiled run), and every command-line call or sweep
-worker is a new process. :func:`load_program <mobman_pin.sim.engine.runner.load_program>` keeps
+worker is a new process. :func:`load_program <mobman_pin.sim.engine.loading.load_program>` keeps
 each program it traced in the engine's cache (``program-<key>.pkl``) with the functions it
 built, their serializations and digests (so the library's key needs no serialization either),
 and the traced limited step. The key is a SHA-256 of the program's structure key
-(:func:`~mobman_pin.sim.engine.runner.program_key`), CasADi's version and the package's own
+(:func:`~mobman_pin.sim.engine.loading.program_key`), CasADi's version and the package's own
 source: a change of the code that traces makes a new key, never a stale program.
 
 A program file is code-equivalent data (it is unpickled), so it is trusted as the libraries are

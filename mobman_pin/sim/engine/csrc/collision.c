@@ -279,28 +279,29 @@ static void point_motion(const double *slot, int h, const double *p, const doubl
 
 /* The near pairs' rows G T ≤ g (normalized, in the QP's variables: composed with A (h × n) if
  * given), written from row `row0` of G (leading dimension ld); the count written, or -1 (a pair
- * overlaps). *min_distance: the smallest distance (a far pair's: its reach, or the spheres' gap
- * beyond it). */
+ * overlaps). min_distance (n_groups): each group's smallest distance (a far pair's: its reach, or
+ * the spheres' gap beyond it). */
 int mm_collision_rows(const Collision *c, const double *slots, int h, const double *dz, const double *Minv,
                       const double *CG, const double *A, int n, double *G, int ld, int row0, double *g,
                       double *min_distance, double *scratch)
 {
     int k = 0;
-    double lowest = INFINITY;
+    for (int gi = 0; gi < c->n_groups; gi++) min_distance[gi] = INFINITY;
     double *nJa = scratch, *nJb = nJa + h, *Jd = nJb + h, *row = Jd + h;
     for (int b = 0; b < c->n_bodies; b++)
         to_world(slots + (long)SLOT_SIZE(h) * c->slot[b], c->centre + 3 * b, c->centre_w + 3 * b);
     for (int pi = 0; pi < c->n_pairs; pi++) {
         int ia = c->pair_a[pi], ib = c->pair_b[pi];
+        double *lowest = min_distance + c->pair_group[pi];
         const double *sa = slots + (long)SLOT_SIZE(h) * c->slot[ia], *sb = slots + (long)SLOT_SIZE(h) * c->slot[ib];
         const double *ca = c->centre_w + 3 * ia, *cb = c->centre_w + 3 * ib;
         double dc[3] = {ca[0] - cb[0], ca[1] - cb[1], ca[2] - cb[2]};
         double gap = sqrt(dot3(dc, dc)) - c->radius[ia] - c->radius[ib], reach = c->dmin[pi] + c->activation;
         if (!(gap < reach)) {
-            if (gap < lowest) lowest = gap;
+            if (gap < *lowest) *lowest = gap;
             continue;
         }
-        if (reach < lowest) lowest = reach; /* known: at least this far, or (below) nearer */
+        if (reach < *lowest) *lowest = reach; /* known: at least this far, or (below) nearer */
         if (!(box_gap(c, ia, ib, sa, sb) < reach)) continue;
         Hull ha = {sa, c->points + 3 * c->offset[ia], c->nb_start + c->offset[ia] + ia, c->nb};
         Hull hb = {sb, c->points + 3 * c->offset[ib], c->nb_start + c->offset[ib] + ib, c->nb};
@@ -308,7 +309,7 @@ int mm_collision_rows(const Collision *c, const double *slots, int h, const doub
         int far = gjk(&ha, &hb, reach, &dist, pa, pb, c->warm + WARM * pi, c->dir + 3 * pi);
         if (far < 0 || (far == 0 && !(dist > 0.0))) return -1;
         if (far || !(dist < reach)) continue;
-        if (dist < lowest) lowest = dist;
+        if (dist < *lowest) *lowest = dist;
         double nrm[3] = {(pb[0] - pa[0]) / dist, (pb[1] - pa[1]) / dist, (pb[2] - pa[2]) / dist}, aa, ab;
         point_motion(sa, h, pa, nrm, nJa, &aa);
         point_motion(sb, h, pb, nrm, nJb, &ab);
@@ -337,6 +338,5 @@ int mm_collision_rows(const Collision *c, const double *slots, int h, const doub
         g[row0 + k] = hh / norm;
         k++;
     }
-    *min_distance = lowest;
     return k;
 }

@@ -1,6 +1,6 @@
 /* The fast engine's limited step: the traced command, the qp mechanism's two strict-priority QPs
  * under the constraint stack (with its relaxation by priority), and the traced plant, in one C
- * loop over the control steps (mobman_pin/sim/engine/limited.py).
+ * loop over the control steps (mobman_pin/sim/engine/limited_loop.py).
  *
  * This is QPLimiter.limit (mobman_pin/control/limits.py) step for step, on data the traced
  * function `mobman_limited` computes (the law's torque, the metric, the task's rows, the stack's
@@ -468,12 +468,12 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
         mobman_limited(arg, res, iw, cw, 0);
         int relaxed = 0, r = -1;
         Rows R;
-        double min_distance = INFINITY;
+        double min_distance[MAX_GROUPS];
         if (s->mechanism == NO_LIMITER) /* the law's torque, allocated */
             memcpy(T, d + s->o_Tlaw, sizeof(double) * s->n), r = 0;
         else if (s->mechanism == SCALE)
             r = scale_limit(s, d, T, W->tmp);
-        else if (!step_rows(s, W, d, x + (nqh - h), &R, &min_distance))
+        else if (!step_rows(s, W, d, x + (nqh - h), &R, min_distance))
             r = limit(s, W, d, &R, T, &relaxed, flags + 3, clipped);
         if (r < 0) {
             *status = DEFER;
@@ -520,7 +520,8 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
                 if (j < s->o_obs_tau || j >= s->o_obs_tau + h) obs[j] = nxt[j];
         }
         memcpy(flags + 3 + s->nlim, d + s->o_extra, sizeof(double) * s->n_extra);
-        if (s->collision) flags[3 + s->nlim + s->n_extra] = min_distance;
+        if (s->collision)
+            for (int gi = 0; gi < s->collision->n_groups; gi++) flags[3 + s->nlim + s->n_extra + gi] = min_distance[gi];
         if (done == steps - 1 && !plant_last) {
             done++;
             break;

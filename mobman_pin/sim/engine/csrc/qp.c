@@ -1,5 +1,5 @@
 /* A dense strictly convex QP: the dual active-set method of Goldfarb and Idnani (Math. Prog. 27,
- * 1983), written for the fast engine's limited step (mobman_pin/sim/engine/limited.py).
+ * 1983), written for the fast engine's limited step (mobman_pin/sim/engine/limited_loop.py).
  *
  *     min ½ xᵀ H x − fᵀ x    s.t.  N_iᵀ x = b_i  (i < meq),   N_iᵀ x ≥ b_i  (meq ≤ i < nc)
  *

@@ -13,12 +13,12 @@ import numpy as np
 
 from ..errors import SimulationError
 from .engine import CompileError, Engine, EngineFallbackWarning, FastController, FastPlant, roll
-from .engine.limited import observer_state, observer_vector, roll_limited
-from .engine.running import floor_wrenches
+from .engine.limited_loop import observer_state, observer_vector, roll_limited
+from .engine.rolled import floor_wrenches
 from .plant import make_plant
-from .record import StepRecord
-from .recording import recording, signal_sizes, to_result, torque_failure
 from .result import SimulationResult
+from .run_recording import recording, signal_sizes, to_result, torque_failure
+from .step_record import StepRecord
 
 __all__ = ["IdealLoopPlant", "LoopPlant", "limited_run", "mujoco_loop_plant", "rolled_run"]
 
@@ -110,7 +110,7 @@ def mujoco_loop_plant(scenario, plant_model, loaded, engine: Engine):
 def limited_run(
     scenario, robot, controller, loaded, p, loop_plant: LoopPlant, q, dz, lim, progress
 ) -> SimulationResult:
-    """The run with a compiled limiter (:mod:`~mobman_pin.sim.engine.limited`) on the loop's
+    """The run with a compiled limiter (:mod:`~mobman_pin.sim.engine.limited_loop`) on the loop's
     plant (the ideal one, or MuJoCo's in C): the loop in compiled calls, a step it defers in
     Python (the numeric limiter)."""
     n = scenario.n_steps + 1

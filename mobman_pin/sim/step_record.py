@@ -7,7 +7,7 @@ them. Everything that holds a step's record is derived from these two:
 - the recorder of :func:`~mobman_pin.sim.simulate.simulate` (:class:`StepRecord`), its arrays one
   per signal;
 - the fast engine's rolled ``step`` row (:mod:`~mobman_pin.sim.engine.program`) and the compiled
-  limited loop's record (:mod:`~mobman_pin.sim.engine.limited`), whose slots carry the signals'
+  limited loop's record (:mod:`~mobman_pin.sim.engine.limited_loop`), whose slots carry the signals'
   names and are copied into the recorder by name (:meth:`StepRecord.fill`);
 - :class:`~mobman_pin.sim.result.SimulationResult`'s recorded arrays (its ``ARRAYS``).
 """

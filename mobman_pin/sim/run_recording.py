@@ -79,7 +79,7 @@ def attach_partial(err: SimulationError, scenario, robot, reference, rec, lim, s
 
 
 def signal_sizes(robot: MobileManipulator, m: int) -> dict[str, int]:
-    """The sizes of a run's signals (:data:`~mobman_pin.sim.record.STEP_SIGNALS`)."""
+    """The sizes of a run's signals (:data:`~mobman_pin.sim.step_record.STEP_SIGNALS`)."""
     return {"nq": robot.nq, "h": robot.h, "n_act": robot.n_act, "m": m}
 
 

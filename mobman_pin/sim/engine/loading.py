@@ -1,6 +1,6 @@
 """The fast engine's engines and programs: which engine runs (:class:`Engine`), and the program
 for a controller, memoized per process, kept on disk and compiled once per structure
-(:func:`load_program`). Its running parts are in :mod:`~mobman_pin.sim.engine.running`."""
+(:func:`load_program`). Its running parts are in :mod:`~mobman_pin.sim.engine.rolled`."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ from .compiler import (
     find_compiler,
     is_cached,
 )
-from .limited import SOURCES, LimitedRoll
+from .limited_loop import SOURCES, LimitedRoll
 from .program import TRACED_PARTS, NotStoredError, Program, UntraceableError, build_program
 
 __all__ = [
@@ -71,7 +71,7 @@ def default_engine() -> Engine:
 
 class Loaded(NamedTuple):
     """A program ready to run: its functions on one backend, that backend's name, and the
-    compiled limited loop (:class:`~mobman_pin.sim.engine.limited.LimitedRoll`) if the run has one."""
+    compiled limited loop (:class:`~mobman_pin.sim.engine.limited_loop.LimitedRoll`) if the run has one."""
 
     program: Program
     step: ca.Function
@@ -132,11 +132,11 @@ def load_program(
             (``False``: trace again).
         compile_limiter: Compile the controller's limiter into the loop (the run is on the
             ideal plant with nothing else between command and plant, and
-            :func:`~mobman_pin.sim.engine.limited.not_compiled_because` says it can): the
+            :func:`~mobman_pin.sim.engine.limited_loop.not_compiled_because` says it can): the
             library then also holds ``mobman_limited`` and the C loop, :attr:`Loaded.roll`.
         plant_own: With ``compile_limiter``: the plant is not the controller's model (the library
             then holds the plant with its own first stage; give the loop the plant's parameters,
-            :meth:`~mobman_pin.sim.engine.limited.LimitedRoll.set_plant`).
+            :meth:`~mobman_pin.sim.engine.limited_loop.LimitedRoll.set_plant`).
 
     Raises:
         UntraceableError: If a part cannot be traced.

@@ -16,9 +16,9 @@ from ...control.limits import LimiterInput
 from ...control.task_space import LawTerms
 from ...errors import ConfigError, SimulationError
 from ...model.robot import MobileManipulator
-from .limited import CHUNK
+from .limited_loop import CHUNK
+from .loading import Loaded
 from .program import COMMAND_INPUT
-from .runner import Loaded
 
 __all__ = ["CHUNK", "FastController", "FastPlant", "floor_wrenches", "roll"]
 

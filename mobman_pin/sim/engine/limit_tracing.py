@@ -1,4 +1,4 @@
-"""Tracing the limiter for the compiled loop (:mod:`~mobman_pin.sim.engine.limited`):
+"""Tracing the limiter for the compiled loop (:mod:`~mobman_pin.sim.engine.limited_loop`):
 ``mobman_limited(x, s)``, the data the C loop's limiter needs at a step, from the very parts the
 reference runs — the law's torque, the QPs' metric, ``J M⁻¹``, the stack's normalized rows,
 the joints' motions a loop kernel needs, ``scale``'s allocated parts, and the observer's update on
@@ -30,7 +30,7 @@ from ...control.redundancy import torque_metric
 from ...control.task_space import LawTerms
 from ...model.step_model import FrameMotion
 from ...model.symbolic import SymbolicRobot, structure_key
-from ..record import command_signals
+from ..step_record import command_signals
 from .tracing import Layout, UntraceableError, flat, no_numbers, refuse_state, state_of
 
 __all__ = [

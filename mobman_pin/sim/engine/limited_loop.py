@@ -33,7 +33,7 @@ What the Python limiter does off that path — a QP that fails, limits that cann
 fallback ``raise``, a slack it cannot compute, hulls that overlap — ends the C loop at that
 step: the runner does the step with the Python limiter (so it raises, or falls back, exactly as
 the reference) and goes on in C. ``proxsuite``, a perturbed plant or a limit that cannot be
-traced (:func:`~mobman_pin.sim.engine.trace_limits.not_compiled_because`; warned) keep the
+traced (:func:`~mobman_pin.sim.engine.limit_tracing.not_compiled_because`; warned) keep the
 Python limiter between the compiled command and plant.
 """
 
@@ -51,9 +51,9 @@ from ...control.observer import ObserverState
 from ...control.self_collision import BARRIER_TIME
 from ...errors import MobmanError, SimulationError
 from ...model.mecanum import OverActuation
-from ..record import STEP_SIGNALS
-from .c_layout import HEADER, CollisionStruct, SpecStruct
-from .trace_limits import (
+from ..step_record import STEP_SIGNALS
+from .c_layout import HEADER, MAX_COLLISION_GROUPS, CollisionStruct, SpecStruct
+from .limit_tracing import (
     Traced,
     kernel_limit_of,
     limiter_key,
@@ -116,7 +116,7 @@ class RollStatus(int, Enum):
 
 
 def observer_vector(state: ObserverState, h: int, dt: float) -> np.ndarray:
-    """The compiled loop's observer state (:func:`~mobman_pin.sim.engine.trace_limits.
+    """The compiled loop's observer state (:func:`~mobman_pin.sim.engine.limit_tracing.
     observer_layout`) of ``state`` (before the first measurement: its time ``−dt``, so that the
     unused estimate stays finite)."""
     lay = observer_layout(h)
@@ -182,7 +182,11 @@ class LimitedRoll:
         n_extra = sum(k for _, k in traced.extras)
         collision = kernel_limit_of(limiter) if qp else None
         self.has_collision = collision is not None
-        self.n_row = self.nqh + 2 * n + 3 + self.nlim + n_extra + self.has_collision
+        #: The collision limit's groups: each one's smallest distance is a column of the record.
+        self.distance_names = () if collision is None else tuple(collision.groups)
+        if len(self.distance_names) > MAX_COLLISION_GROUPS:
+            raise ValueError(f"a collision limit has at most {MAX_COLLISION_GROUPS} groups")
+        self.n_row = self.nqh + 2 * n + 3 + self.nlim + n_extra + len(self.distance_names)
         # the arrays the Spec points to, kept alive with it
         self._keep = {
             "priority": np.ascontiguousarray(traced.priority, dtype=np.int32),
@@ -275,6 +279,7 @@ class LimitedRoll:
             "pair_a": np.ascontiguousarray(pa, dtype=np.int32),
             "pair_b": np.ascontiguousarray(pb, dtype=np.int32),
             "dmin": np.ascontiguousarray(dmin, dtype=float),
+            "pair_group": np.ascontiguousarray(limit.pair_groups, dtype=np.int32),
             "warm": np.zeros(7 * len(limit.pairs), dtype=np.int32),  # csrc/collision.c's WARM
             "dir": np.zeros(3 * len(limit.pairs)),
             "centre_w": np.zeros(3 * len(bodies)),
@@ -285,8 +290,9 @@ class LimitedRoll:
             for k, v in arrays.items()
         }
         return CollisionStruct(
-            len(bodies), len(limit.pairs), **ptr, activation=limit.activation, alpha=1.0 / BARRIER_TIME
-        )
+            len(bodies), len(limit.pairs), **ptr, activation=limit.activation, alpha=1.0 / BARRIER_TIME,
+            n_groups=len(limit.groups),
+        )  # fmt: skip
 
     def run(
         self, x: np.ndarray, obs: np.ndarray, steps: int, plant_last: bool
@@ -317,7 +323,7 @@ class LimitedRoll:
 
     def columns(self) -> dict[str, slice]:
         """The record's columns by name: the recorded signals'
-        (:data:`~mobman_pin.sim.record.STEP_SIGNALS`), then the diagnostics'."""
+        (:data:`~mobman_pin.sim.step_record.STEP_SIGNALS`), then the diagnostics'."""
         n, c, nq = self.n, self.nqh, self.nqh - self.h
         out = {"q": slice(0, nq), "dz": slice(nq, c), "tau": slice(c, c + n)}
         out["tau_unlimited"] = slice(c + n, c + 2 * n)
@@ -329,8 +335,9 @@ class LimitedRoll:
         for name, size in self.extras:
             out[name] = slice(c, c + size)
             c += size
-        if self.has_collision:
-            out["min_self_distance"] = slice(c, c + 1)
+        for name in self.distance_names:  # the collision groups' smallest distances
+            out[name] = slice(c, c + 1)
+            c += 1
         return out
 
 
@@ -347,7 +354,7 @@ def roll_limited(
     bad_torque: Any = None,
 ) -> np.ndarray:
     """Run ``n`` control steps of the compiled limited loop (``loaded.roll``, a
-    :class:`~mobman_pin.sim.engine.runner.Loaded`) from ``x0 = [q, ż, 0, p]`` and the observer's
+    :class:`~mobman_pin.sim.engine.loading.Loaded`) from ``x0 = [q, ż, 0, p]`` and the observer's
     state ``obs0`` (empty without one), :data:`CHUNK` steps per
     call, filling ``record`` (``record.n`` counts the rows filled) and calling ``tick(steps)``. A
     step the loop defers is run by ``python_step(i, x, obs)`` (the Python limiter between the
@@ -372,7 +379,7 @@ def roll_limited(
         name: cols[col].start if scalar else cols[col]
         for name, col, scalar in (
             *(mechanism if qp else ()),  # the qp mechanism's
-            ("min_self_distance", "min_self_distance", True),
+            *((name, name, True) for name in r.distance_names),
             ("disturbance", "disturbance", False),
         )
         if col in cols
