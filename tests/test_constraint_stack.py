@@ -288,8 +288,13 @@ def test_the_paper_robots_qp_runs_keep_its_velocity_limits():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("weighting", mp.WEIGHTINGS)
-def test_tiago_keeps_every_limit_for_20_s(weighting):
-    r = mp.simulate(mp.tiago_scenario(weighting, limits="qp"), engine="reference")
+def test_tiago_keeps_every_limit(weighting):
+    """The inertia weighting's 20 s on the fast engine (tests/test_engine.py's 'tiago 3d qp' holds
+    it equal to the reference's); the others' first 10 s on the reference (the path's reach and
+    turns are all in them)."""
+    inertia = weighting == "inertia"
+    sc = mp.tiago_scenario(weighting, limits="qp", duration=20.0 if inertia else 10.0)
+    r = mp.simulate(sc, engine="fast" if inertia else "reference")
     m = _limits_hold(r, r.robot)
     assert m["min_self_distance"] > 0.0
     if weighting == "inertia":
@@ -302,8 +307,9 @@ def test_tiago_keeps_every_limit_for_20_s(weighting):
     "overrides", [{"ee_amplitude": 2.0}, {"ee_x0": 0.05, "ee_y0": 0.0}, {"orientation": True}],
     ids=["out of reach", "inside the torso", "6D"],
 )  # fmt: skip
-def test_tiago_targets_keep_every_limit_for_20_s(overrides):
-    r = mp.simulate(mp.tiago_scenario("inertia", limits="qp", **overrides), engine="reference")
+def test_tiago_targets_keep_every_limit(overrides):
+    """10 s: the out-of-reach and inside-the-torso targets bind from the first second on."""
+    r = mp.simulate(mp.tiago_scenario("inertia", limits="qp", duration=10.0, **overrides), engine="reference")
     m = _limits_hold(r, r.robot)
     assert m["min_self_distance"] > 0.0
     # the URDF's own meshes (not the hulls the limit uses) never touch: every 50th step directly

@@ -15,8 +15,7 @@ import quadprog
 
 import mobman_pin as mp
 from mobman_pin.errors import InfeasibleError, SimulationError
-from mobman_pin.sim.engine import find_compiler
-from mobman_pin.sim.engine import limited_loop
+from mobman_pin.sim.engine import find_compiler, limited_loop
 
 from _helpers import compiled_agrees, count_loop_calls, defer_every_300
 

@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 import mobman_pin as mp
-from mobman_pin.sim.engine import Engine, load_program, program_cache
-from mobman_pin.sim.engine import loading
+from mobman_pin.sim.engine import Engine, load_program, loading, program_cache
 
 SCRIPT = """
 import sys

@@ -221,7 +221,8 @@ def _check_task(scenario: Scenario, robot: MobileManipulator) -> None:
 def _check_heading(scenario: Scenario, robot: MobileManipulator, parts: dict) -> None:
     """ConfigError if the scenario asks a differential drive to hold a heading off its line."""
     tr = scenario.trajectory
-    if robot.geometry.any_heading or tr.platform_heading is None or "platform_controller" in parts:
+    heading = getattr(tr, "platform_heading", None)  # (waypoints head along their path)
+    if robot.geometry.any_heading or heading is None or "platform_controller" in parts:
         return
     if abs(math.remainder(tr.platform_heading - tr.path_direction, 2 * math.pi)) > 1e-12:
         raise ConfigError(

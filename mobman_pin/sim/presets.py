@@ -12,7 +12,7 @@ from ..control.redundancy import Weighting
 from ..model.registry import TIAGO_PRO_TABLE_ARM
 from ..validation import as_bool
 from .configs import PAPER_FUZZY_SCALING
-from .scenario import Scenario, check_names
+from .scenario import FLAT_FIELDS, Scenario, check_names
 
 __all__ = [
     "PAPER_FUZZY_SCALING",
@@ -28,6 +28,14 @@ __all__ = [
     "tiago_pro_scenario",
     "tiago_scenario",
 ]
+
+
+def _preset(preset: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """A preset's settings under the user's; with a ``trajectory`` of the user's, without the
+    preset's numbers of its own trajectory."""
+    if "trajectory" in overrides:
+        preset = {k: v for k, v in preset.items() if FLAT_FIELDS.get(k, (None,))[0] != "trajectory"}
+    return {**preset, **overrides}
 
 
 def paper_scenario(weighting: Weighting | str = "inertia", **overrides: Any) -> Scenario:
@@ -111,7 +119,7 @@ def tiago_scenario(
     base = dict(TIAGO_SCENARIO)
     if as_bool(orientation, "orientation"):
         base["ee_orientation"] = TIAGO_HAND_ORIENTATION
-    return Scenario().replace(weighting=weighting, **{**base, **overrides})
+    return Scenario().replace(weighting=weighting, **_preset(base, overrides))
 
 
 #: TIAGo Pro's hand at the start of :func:`tiago_pro_scenario`, in the base frame [m]: with
@@ -149,7 +157,7 @@ def tiago_pro_scenario(weighting: Weighting | str = "inertia", **overrides: Any)
         **overrides: Any flat name (:data:`FLAT_FIELDS`), as for :func:`paper_scenario`.
     """
     check_names(overrides)
-    return Scenario().replace(weighting=weighting, **{**TIAGO_PRO_SCENARIO, **overrides})
+    return Scenario().replace(weighting=weighting, **_preset(TIAGO_PRO_SCENARIO, overrides))
 
 
 #: A registered robot's own scenario (the CLI's ``--robot`` starts from it; other robots: the paper's).

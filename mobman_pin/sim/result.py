@@ -154,6 +154,23 @@ class SimulationResult:
         return np.abs(rates) / vlim
 
     @functools.cached_property
+    def world_distance(self) -> np.ndarray:
+        """The robot's smallest distance to the scenario's obstacles at each step (N,) [m]: what
+        the world-collision limit measured, or, for a run without it, the same hulls' distances
+        at every :data:`SELF_DISTANCE_STRIDE`-th step (the others NaN); ``inf`` without obstacles."""
+        if "min_world_distance" in self.diagnostics:
+            return self.diagnostics["min_world_distance"]
+        obstacles = self.scenario.world.obstacles
+        out = np.full(self.t.size, np.inf if not obstacles else np.nan)
+        if obstacles:
+            from ..control.world_collision import collision_limit
+
+            limit = collision_limit(self.resolve_robot(), 0.0, obstacles, self_collision=False)
+            for i in range(0, self.t.size, SELF_DISTANCE_STRIDE):
+                out[i] = limit.distances(self.q[i]).min()
+        return out
+
+    @functools.cached_property
     def self_distance(self) -> np.ndarray:
         """The arm's smallest distance to base, torso and head at each step (N,) [m]: what the
         self-collision limit measured, or, for a run without it, the same hulls' distances at
@@ -387,6 +404,7 @@ RUN_METRICS: dict[str, Callable[[SimulationResult, float], float]] = {
     "max_position_violation": _of_the_robot(lambda r: r.position_violation.max()),
     "peak_velocity_ratio": _of_the_robot(lambda r: np.nanmax(r.velocity_ratio)),
     "min_self_distance": _of_the_robot(lambda r: np.nanmin(r.self_distance)),
+    "min_world_distance": _of_the_robot(lambda r: np.nanmin(r.world_distance)),
     "relaxed_steps": _relaxed_steps,
     "wall_time": lambda r, tol: r.wall_time,
 }

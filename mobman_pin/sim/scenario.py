@@ -33,12 +33,14 @@ import dataclasses
 import json
 from dataclasses import dataclass, field
 from enum import Enum
+from pathlib import Path
 from typing import Any
 
 from ..control.backstepping import BacksteppingGains
 from ..control.holonomic import HolonomicGains
 from ..control.redundancy import Weighting
 from ..control.trajectory import PaperTrajectory
+from ..control.waypoints import Waypoints, load_waypoints
 from ..errors import ConfigError
 from ..settings import Positive, Setting, Settings, default_text, setting, settings_of
 from .configs import (
@@ -80,6 +82,19 @@ _GROUPS: dict[str, type] = {
 }
 
 
+#: The other types a group field takes (a trajectory of the user's waypoints).
+_ALSO: dict[str, tuple[type, ...]] = {"trajectory": (PaperTrajectory, Waypoints)}
+
+
+def _trajectory_of(value: Any) -> Any:
+    """A ``trajectory`` value: Waypoints from their dict or file, else the value itself."""
+    if isinstance(value, (str, Path)):
+        return load_waypoints(value)
+    if isinstance(value, dict):
+        return Waypoints.from_dict(value)
+    return value
+
+
 def _plain(value: Any) -> Any:
     """A flat value as JSON-friendly data: enum members by their value, objects with a
     ``to_dict`` (an obstacle) as their dict, tuples of them as lists."""
@@ -112,7 +127,7 @@ class Scenario(Settings):
     """
 
     robot: RobotConfig = field(default_factory=RobotConfig)
-    trajectory: PaperTrajectory = field(default_factory=PaperTrajectory)
+    trajectory: PaperTrajectory | Waypoints = field(default_factory=PaperTrajectory)
     platform: BacksteppingGains = field(default_factory=BacksteppingGains)
     holonomic: HolonomicGains = field(default_factory=HolonomicGains)
     fuzzy: FuzzyConfig = field(default_factory=FuzzyConfig)
@@ -126,8 +141,10 @@ class Scenario(Settings):
     def __post_init__(self) -> None:
         for name, kind in _GROUPS.items():
             value = getattr(self, name)
-            if not isinstance(value, kind):
-                raise ConfigError(f"Scenario.{name} must be a {kind.__name__}, got {type(value).__name__}")
+            kinds = _ALSO.get(name, (kind,))
+            if not isinstance(value, kinds):
+                allowed = " or ".join(k.__name__ for k in kinds)
+                raise ConfigError(f"Scenario.{name} must be a {allowed}, got {type(value).__name__}")
         super().__post_init__()
 
     def check(self) -> None:
@@ -180,11 +197,16 @@ class Scenario(Settings):
         if name not in FLAT_FIELDS:
             check_names({name: None})
         group, attr = FLAT_FIELDS[name]
-        return getattr(self if group is None else getattr(self, group), attr)
+        # (a trajectory of waypoints has none of the paper trajectory's numbers: None)
+        return getattr(self if group is None else getattr(self, group), attr, None)
 
     def to_dict(self) -> dict[str, Any]:
-        """Every parameter under its flat name, JSON-serializable (enums by their values)."""
-        return {name: _plain(self.get(name)) for name in FLAT_FIELDS}
+        """Every parameter under its flat name, JSON-serializable (enums by their values); a
+        trajectory of waypoints as ``trajectory``."""
+        out = {name: _plain(self.get(name)) for name in FLAT_FIELDS}
+        if isinstance(self.trajectory, Waypoints):
+            out["trajectory"] = self.trajectory.to_dict()
+        return out
 
     def to_json(self) -> str:
         """The flat parameters as JSON (the inverse of :meth:`from_json`)."""
@@ -215,6 +237,9 @@ class Scenario(Settings):
         groups: dict[str, Any] = {}
         flat: dict[str, dict[str, Any]] = {}
         top: dict[str, Any] = {}
+        if "trajectory" in overrides:
+            overrides = dict(overrides, trajectory=_trajectory_of(overrides["trajectory"]))
+        waypoints = isinstance(overrides.get("trajectory", self.trajectory), Waypoints)
         for name, value in overrides.items():
             kind = _GROUPS.get(name)
             if kind is not None and (isinstance(value, kind) or name not in FLAT_FIELDS):
@@ -223,6 +248,10 @@ class Scenario(Settings):
             if name not in FLAT_FIELDS:
                 check_names({name: value})
             group, attr = FLAT_FIELDS[name]
+            if group == "trajectory" and waypoints:
+                if value is None:  # (what to_dict writes for a trajectory of waypoints)
+                    continue
+                raise ConfigError(f"{name} is a number of the paper's trajectory; this one is Waypoints")
             if group is None:
                 top[attr] = value
             else:
