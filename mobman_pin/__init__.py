@@ -13,6 +13,7 @@ Layers, each importing only those below it (``docs/architecture.md``):
 """
 
 from .control import WEIGHTINGS, Controller, ControlOutput, Weighting
+from .control.waypoints import Waypoints, load_waypoints
 from .errors import ConfigError, InfeasibleError, InputError, MobmanError, ModelError, SimulationError
 from .model import (
     DiffDriveGeometry,
@@ -40,10 +41,12 @@ from .sim import (
     SimulationResult,
     build_controller,
     initial_state,
+    paper_obstacle_scenario,
     paper_scenario,
     simulate,
     tiago_pro_scenario,
     tiago_scenario,
+    tiago_table_scenario,
     torque_limits,
 )
 from .studies import sweep
@@ -75,6 +78,7 @@ __all__ = [
     "SimulationResult",
     "Sphere",
     "UnconstrainedDynamics",
+    "Waypoints",
     "Weighting",
     "build_controller",
     "initial_state",
@@ -83,6 +87,8 @@ __all__ = [
     "load_scene",
     "load_tiago",
     "load_tiago_pro",
+    "load_waypoints",
+    "paper_obstacle_scenario",
     "paper_scenario",
     "paper_urdf_path",
     "planar_chain_robot",
@@ -91,5 +97,6 @@ __all__ = [
     "sweep",
     "tiago_pro_scenario",
     "tiago_scenario",
+    "tiago_table_scenario",
     "torque_limits",
 ]

@@ -10,6 +10,7 @@ from .presets import paper_scenario, tiago_pro_scenario, tiago_scenario
 from .result import SimulationResult
 from .scenario import FLAT_FIELDS, Scenario, field_names
 from .simulate import simulate
+from .world_scenarios import paper_obstacle_scenario, tiago_table_scenario
 
 __all__ = [
     "ENGINES",
@@ -31,11 +32,13 @@ __all__ = [
     "field_names",
     "initial_state",
     "make_plant",
+    "paper_obstacle_scenario",
     "paper_scenario",
     "rk4_step",
     "scenario_robot",
     "simulate",
     "tiago_pro_scenario",
     "tiago_scenario",
+    "tiago_table_scenario",
     "torque_limits",
 ]

@@ -90,6 +90,8 @@ class MjcfModel(NamedTuple):
     self_pairs: tuple[tuple[str, str], ...] = ()
     #: The wheel (index in ``robot.wheel_joints``) each tyre geom belongs to.
     tyre_wheel: tuple[int, ...] = (0, 1)
+    #: The robot–obstacle geom pairs that collide (the world-collision limit's pairs).
+    world_pairs: tuple[tuple[str, str], ...] = ()
 
 
 def _v(a) -> str:
@@ -129,12 +131,14 @@ def _axes(model: pin.Model) -> dict[int, np.ndarray]:
 MjcfOptions = PlantConfig
 
 
-def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> MjcfModel:
-    """The MJCF of ``robot`` on a floor (module docstring).
+def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None, obstacles=()) -> MjcfModel:
+    """The MJCF of ``robot`` on a floor (module docstring), among ``obstacles``.
 
     Args:
         robot: The robot (its collision model gives the supports).
         options: How to make it (:class:`MjcfOptions`; the defaults by default).
+        obstacles: Static obstacles (:mod:`mobman_pin.model.world`), as the polytopes the
+            world-collision limit sees.
 
     Raises:
         ModelError: If a joint is neither the planar root nor revolute.
@@ -185,23 +189,25 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
                 'conaffinity="1" rgba="0.3 0.3 0.3 1"/>'
             )
 
-    # The arm against base, torso and head: the self-collision limit's hulls, as MuJoCo meshes
-    # (it takes their convex hull), colliding in exactly the limit's pairs.
+    # The arm against base, torso and head, and the robot against the world's obstacles: the
+    # collision limit's hulls as MuJoCo meshes (it takes their convex hull; an obstacle's is the
+    # polytope the limit sees, static in the world), colliding in exactly the limit's pairs.
     assets: list[str] = []
-    self_pairs: list[tuple[str, str]] = []
-    from ..control.self_collision import self_collision_limit
+    pairs_of: dict[str, list[tuple[str, str]]] = {}
+    from ..control.world_collision import collision_limit
 
-    limit = self_collision_limit(robot, 0.0, timestep)
+    limit = collision_limit(robot, 0.0, tuple(obstacles))
     if limit is not None:
-        for k, b in enumerate(limit.bodies):
-            mesh = f"hull_{k}_{b.name}"
+        names = [f"hull_{k}_{b.name}" for k, b in enumerate(limit.bodies)]
+        for mesh, b in zip(names, limit.bodies, strict=True):
             assets.append(f"<mesh name={quoteattr(mesh)} vertex={quoteattr(_v(b.points))}/>")
             geoms_of.setdefault(b.joint, []).append(
                 f'<geom name={quoteattr(mesh)} type="mesh" mesh={quoteattr(mesh)} contype="0" '
                 f'conaffinity="0" group="3" {solref} rgba="0.8 0.4 0.1 0.3"/>'
             )
-        names = [f"hull_{k}_{b.name}" for k, b in enumerate(limit.bodies)]
-        self_pairs = [(names[p.arm], names[p.body]) for p in limit.pairs]
+        for p, g in zip(limit.pairs, limit.pair_groups, strict=True):
+            pairs_of.setdefault(limit.groups[g], []).append((names[p.arm], names[p.body]))
+    self_pairs, world_pairs = pairs_of.get("min_self_distance", []), pairs_of.get("min_world_distance", [])
     lower, upper = robot.joint_ranges
     ranges = {
         m.getJointId(n): (lo, hi)
@@ -249,10 +255,12 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
     joints = tuple(robot.actuator_names)
     motors = "\n".join(f'    <motor name="{n}" joint="{n}" gear="1"/>' for n in joints)
     pairs = "\n".join(
-        f'    <pair geom1={quoteattr(a)} geom2={quoteattr(b)} condim="1" {solref}/>' for a, b in self_pairs
+        f'    <pair geom1={quoteattr(a)} geom2={quoteattr(b)} condim="1" {solref}/>'
+        for a, b in (*self_pairs, *world_pairs)
     )
     asset = ("  <asset>\n" + "\n".join(f"    {a}" for a in assets) + "\n  </asset>\n") if assets else ""
-    contact = f"  <contact>\n{pairs}\n  </contact>\n" if self_pairs else ""
+    contact = f"  <contact>\n{pairs}\n  </contact>\n" if pairs else ""
+    world = "".join(f"\n    {g}" for g in geoms_of.get(0, []))  # the obstacles
     xml = f"""<mujoco model={quoteattr(robot.name)}>
   <compiler angle="radian" inertiafromgeom="false" boundmass="0" boundinertia="0"/>
   <option timestep="{timestep:.17g}" integrator="{integrator}" gravity="0 0 -9.81" cone="{cone}">
@@ -260,7 +268,7 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
   </option>
 {asset}  <worldbody>
     <geom name="floor" type="plane" size="0 0 1" condim="1" friction="0 0 0" {solref}
-          contype="1" conaffinity="1"/>
+          contype="1" conaffinity="1"/>{world}
 {chr(10).join(lines)}
   </worldbody>
 {contact}  <actuator>
@@ -269,8 +277,9 @@ def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None) -> Mjc
 </mujoco>
 """
     return MjcfModel(
-        xml, m.names[planar], joints, tuple(tyres), tuple(supports), tuple(self_pairs), tuple(tyre_wheel)
-    )
+        xml, m.names[planar], joints, tuple(tyres), tuple(supports), tuple(self_pairs), tuple(tyre_wheel),
+        tuple(world_pairs),
+    )  # fmt: skip
 
 
 def _rollers(robot, k: int, root: int, axes, n: int, friction: float, solref: str, inner: dict) -> list[str]:

@@ -64,7 +64,7 @@ class _MjPlant(ctypes.Structure):
         *((n, _INT_P) for n in ("qadr", "vadr", "act")),
         *((n, ctypes.c_double) for n in ("dt", "max_speed", "max_tilt")),
         *((n, ctypes.c_int) for n in ("floor", "n_geoms", "n_supports", "n_self", "n_slip")),
-        *((n, _INT_P) for n in ("geom_wheel", "self_a", "self_b")),
+        *((n, _INT_P) for n in ("geom_wheel", "self_a", "self_b", "self_kind")),
         *((n, _DOUBLE_P) for n in ("base_map", "slip_map", "diagnostics", "scratch")),
         ("n_diag", ctypes.c_int),
         ("row", ctypes.c_int),
@@ -114,7 +114,8 @@ class CompiledMujocoStep:
         self._keep = {
             "qadr": _ints(at.qadr), "vadr": _ints(at.vadr), "act": _ints(at.act),
             "geom_wheel": geom_wheel, "self_a": _ints([a for a, _ in pairs] or [0]),
-            "self_b": _ints([b for _, b in pairs] or [0]), "base_map": _doubles(at.base_map),
+            "self_b": _ints([b for _, b in pairs] or [0]), "self_kind": _ints(at.pair_kind or [0]),
+            "base_map": _doubles(at.base_map),
             "slip_map": _doubles(at.slip_map), "scratch": np.zeros(3 * (nw + len(at.supports))),
         }  # fmt: skip
         kind = {np.dtype(np.int32): _INT_P, np.dtype(float): _DOUBLE_P}

@@ -81,8 +81,10 @@ class MujocoLayout:
     tyre_wheel: dict[int, int]
     supports: tuple[int, ...]
     floor: int
-    #: The arm–body geom pairs whose contacts are self-contacts.
+    #: The geom pairs whose contacts are counted: the arm–body pairs (self-contacts), then the
+    #: robot–obstacle pairs (world contacts); ``pair_kind`` is 0 or 1 for each.
     self_pairs: tuple[tuple[int, int], ...]
+    pair_kind: tuple[int, ...] = ()
 
 
 class MujocoPlant:
@@ -95,7 +97,9 @@ class MujocoPlant:
             timestep, integrator, contacts), or its fields as keywords.
     """
 
-    def __init__(self, robot: MobileManipulator, options: MjcfOptions | None = None, **fields) -> None:
+    def __init__(
+        self, robot: MobileManipulator, options: MjcfOptions | None = None, obstacles=(), **fields
+    ) -> None:
         mujoco = _mujoco()
         self.robot = robot
         if options is None:
@@ -104,7 +108,8 @@ class MujocoPlant:
             options = dataclasses.replace(options, **fields)
         self.options = options
         self.timestep = options.timestep
-        self.spec: MjcfModel = mjcf_of(robot, options)
+        self.obstacles = tuple(obstacles)
+        self.spec: MjcfModel = mjcf_of(robot, options, self.obstacles)
         self.model = mujoco.MjModel.from_xml_string(self.spec.xml)
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -122,6 +127,7 @@ class MujocoPlant:
         self._supports = [m.geom(n).id for n in self.spec.supports]
         self._floor = m.geom("floor").id
         self._self_geoms = {frozenset((m.geom(a).id, m.geom(b).id)) for a, b in self.spec.self_pairs}
+        self._world_geoms = {frozenset((m.geom(a).id, m.geom(b).id)) for a, b in self.spec.world_pairs}
         self._yaw = 0.0
         self._q = np.zeros(robot.nq)
         self._dz = np.zeros(robot.h)
@@ -134,7 +140,8 @@ class MujocoPlant:
         return MujocoLayout(
             self._root_q, self._root_v, self.model.body(self.spec.root).id, self._qadr, self._vadr,
             self._act, self._base_map, self._slip_map, dict(self._tyre_wheel), tuple(self._supports),
-            self._floor, tuple(tuple(sorted(p)) for p in self._self_geoms),
+            self._floor, tuple(tuple(sorted(p)) for g in (self._self_geoms, self._world_geoms) for p in g),
+            (0,) * len(self._self_geoms) + (1,) * len(self._world_geoms),
         )  # fmt: skip
 
     @property
@@ -284,6 +291,7 @@ class MujocoPlant:
             ("tilt", ()),
             ("lift_off", (nw,)),
             ("self_contacts", ()),
+            ("world_contacts", ()),
         )
 
     def diagnostics(self) -> dict[str, np.ndarray | float]:
@@ -295,7 +303,7 @@ class MujocoPlant:
         longitudinal slip right, left]`` [m/s] (differential drive), or each mecanum wheel's slip
         along its roller axis (n_w,) [m/s]; ``tilt`` [rad]; ``lift_off`` (n_w,) —
         1.0 for a wheel without contact; ``self_contacts`` — the arm's contacts with base,
-        torso and head.
+        torso and head; ``world_contacts`` — the robot's contacts with the obstacles.
         """
         tyres, supports = self._contact_forces()
         c, s = math.cos(self._yaw), math.sin(self._yaw)
@@ -316,7 +324,13 @@ class MujocoPlant:
             "tilt": self.tilt(),
             "lift_off": (wheels[:, 2] <= 0.0).astype(float),
             "self_contacts": float(self.self_contacts()),
+            "world_contacts": float(self.world_contacts()),
         }
+
+    def world_contacts(self) -> int:
+        """The robot's contacts with the world's obstacles now."""
+        d = self.data
+        return sum(frozenset((int(c.geom1), int(c.geom2))) in self._world_geoms for c in d.contact[: d.ncon])
 
     def self_contacts(self) -> int:
         """How many of MuJoCo's contacts are the arm touching base, torso or head."""

@@ -136,4 +136,4 @@ def make_plant(scenario: Scenario, robot: MobileManipulator) -> Plant:
         return IdealPlant(robot, pc.substeps)
     from .mujoco_plant import MujocoPlant
 
-    return MujocoPlant(robot, pc)
+    return MujocoPlant(robot, pc, scenario.world.obstacles)

@@ -40,6 +40,7 @@ from .scene import (
     PacketRecorder,
     animation_packet,
     camera_for,
+    draw_obstacles,
     draw_paths,
     frame_indices,
     ground_grid,
@@ -248,6 +249,7 @@ def export_html(
     path_height: float = 0.01,
     path_styles: dict[str, dict[str, Any]] | None = None,
     max_path_points: int = 4000,
+    obstacles: tuple = (),
     background: tuple[tuple[float, float, float], tuple[float, float, float]] | None = (
         (0.98, 0.98, 0.98),
         (0.78, 0.80, 0.83),
@@ -372,6 +374,7 @@ def export_html(
     )
     vis["/Grid"].set_property("visible", True)
     legend = draw_paths(vis, lines, styles, int(max_path_points))
+    draw_obstacles(vis, obstacles)
 
     animation: list[bytes] = []
     clock = None
@@ -428,4 +431,7 @@ def animate_result(
         mech = sc.limits.mechanism
         limits = f", limits {mech.value}" if mech else ""
         title = f"{robot.name}: weighting {sc.control.weighting.value}, law {sc.control.law.value}{limits}"
-    return export_html(robot, result.t, result.q, path, paths=paths, fps=fps, loop=loop, title=title)
+    return export_html(
+        robot, result.t, result.q, path, paths=paths, fps=fps, loop=loop, title=title,
+        obstacles=result.scenario.world.obstacles,
+    )  # fmt: skip

@@ -1,5 +1,6 @@
 """The limits beyond torque, drawn: each joint against its URDF range and velocity limit, and the
-arm's closest distance to its base, torso and head (``limits.png`` of a run)."""
+arm's closest distance to its base, torso and head and the robot's to the world's obstacles
+(``limits.png`` of a run)."""
 
 from __future__ import annotations
 
@@ -33,8 +34,16 @@ def plot_limits(result: SimulationResult, path: str | os.PathLike, title: str = 
     ranged = np.flatnonzero(np.isfinite(lower) & np.isfinite(upper))
     names = robot.actuator_names
     t = result.t
-    distance = result.self_distance
-    has_distance = bool(np.isfinite(distance).any())
+    margin = result.scenario.limits.collision_margin
+    distances = [  # (values, label), each drawn where it is known
+        (d, label)
+        for d, label in (
+            (result.self_distance, "closest arm–body distance"),
+            (result.world_distance, "closest robot–obstacle distance"),
+        )
+        if np.isfinite(d).any()
+    ]
+    has_distance = bool(distances)
     rows = 3 if has_distance else 2
     fig, axes = plt.subplots(rows, 1, figsize=(8.5, 2.4 * rows + 0.8), sharex=True)
     ax = axes[0]
@@ -46,7 +55,7 @@ def plot_limits(result: SimulationResult, path: str | os.PathLike, title: str = 
     ax.set_ylim(-0.1, 1.1)
     ax.set_ylabel("position in range\n(0 = lower, 1 = upper)")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    ax.set_title(title or "Every limit: joint ranges, velocities, self-distance")
+    ax.set_title(title or "Every limit: joint ranges, velocities, distances")
     ax = axes[1]
     ratio = result.velocity_ratio
     for k in range(ratio.shape[1]):
@@ -57,15 +66,15 @@ def plot_limits(result: SimulationResult, path: str | os.PathLike, title: str = 
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     if has_distance:
         ax = axes[2]
-        ok = np.isfinite(distance)
-        ax.plot(
-            t[ok],
-            1e3 * distance[ok],
-            color="tab:purple",
-            lw=1.2,
-            label="closest arm–body distance\n(beyond ~9 cm: a lower bound)",
-        )
+        for (distance, label), color in zip(distances, ("tab:purple", "tab:brown"), strict=False):
+            ok = np.isfinite(distance)
+            label = f"{label}\n(beyond ~9 cm: a lower bound)"
+            ax.plot(t[ok], 1e3 * distance[ok], color=color, lw=1.2, label=label)
         ax.axhline(0.0, color="tab:red", ls="--", lw=0.9, label="contact")
+        top = 1.05e3 * max(float(np.nanmax(d)) for d, _ in distances)
+        ax.set_ylim(-5.0, min(150.0, top))  # where the limits act
+        if len(distances) > 1 or result.scenario.world.obstacles:
+            ax.axhline(1e3 * margin, color="0.4", ls=":", lw=0.9, label="collision_margin")
         ax.set_ylabel("distance [mm]")
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     for a in axes:

@@ -17,6 +17,7 @@ __all__ = [
     "PacketRecorder",
     "animation_packet",
     "camera_for",
+    "draw_obstacles",
     "draw_paths",
     "frame_indices",
     "ground_grid",
@@ -250,6 +251,29 @@ def load_robot_visuals(pviz: Any, rec: PacketRecorder, robot: Any) -> None:
             UserWarning,
             stacklevel=3,
         )
+
+
+def draw_obstacles(vis: Any, obstacles: tuple) -> None:
+    """The world's obstacles (:mod:`mobman_pin.model.world`) under ``obstacles``, as
+    their own shapes, translucent."""
+    import meshcat.geometry as mg
+    import meshcat.transformations as tf
+
+    material = mg.MeshLambertMaterial(color=0x8C6E55, opacity=0.55, transparent=True)
+    for k, o in enumerate(obstacles):
+        if o.kind == "box":
+            shape = mg.Box(list(o.size))
+        elif o.kind == "cylinder":  # meshcat's cylinder stands along y; the obstacle's along z
+            shape = mg.Cylinder(o.length, o.radius)
+        else:
+            shape = mg.Sphere(o.radius)
+        pose = np.eye(4)
+        pose[:3, :3], pose[:3, 3] = o.rotation, o.pos
+        if o.kind == "cylinder":
+            pose = pose @ tf.rotation_matrix(np.pi / 2, [1.0, 0.0, 0.0])
+        node = vis[f"obstacles/{o.kind}_{k}"]
+        node.set_object(shape, material)
+        node.set_transform(pose)
 
 
 def draw_paths(

@@ -26,7 +26,8 @@ typedef struct {
     /* the diagnostics: tyres and supports, the floor, the arm-body pairs */
     int floor, n_geoms, n_supports, n_self, n_slip;
     const int *geom_wheel;         /* (n_geoms) the wheel of each geom, -1 - k for support k, or -2^30 */
-    const int *self_a, *self_b;    /* (n_self) the geom pairs of self-contacts */
+    const int *self_a, *self_b;    /* (n_self) the geom pairs whose contacts are counted */
+    const int *self_kind;          /* (n_self) 0: a self-contact, 1: a world contact */
     /* ż's base entries (n_base) and the slip (n_slip) as maps of the chassis' twist and the wheels'
      * rates [v_x, v_y, ω, θ̇_1 … θ̇_nw], row-major (the geometry's base_velocity_map, slip_map) */
     const double *base_map, *slip_map;
@@ -83,7 +84,8 @@ static void read_state(MjPlant *p, double *x)
 }
 
 /* The diagnostics row (MujocoPlant.diagnostics): ground_forces (n_wheels × 3), support_loads
- * (n_supports), slip (n_slip), tilt, lift_off (n_wheels), self_contacts. The state at x. */
+ * (n_supports), slip (n_slip), tilt, lift_off (n_wheels), self_contacts, world_contacts. The state at
+ * x. */
 void mm_mujoco_diagnostics(const MjPlant *p, const double *x, double *row)
 {
     const mjModel *m = p->m;
@@ -122,16 +124,17 @@ void mm_mujoco_diagnostics(const MjPlant *p, const double *x, double *row)
     double *rest = slip + p->n_slip;
     rest[0] = tilt_of(p);
     for (int i = 0; i < nw; i++) rest[1 + i] = out[3 * i + 2] <= 0.0 ? 1.0 : 0.0;
-    int touching = 0;
+    int touching[2] = {0, 0}; /* self-contacts, world contacts */
     for (int i = 0; i < d->ncon; i++) {
         int g1 = d->contact[i].geom[0], g2 = d->contact[i].geom[1];
         for (int k = 0; k < p->n_self; k++)
             if ((g1 == p->self_a[k] && g2 == p->self_b[k]) || (g1 == p->self_b[k] && g2 == p->self_a[k])) {
-                touching++;
+                touching[p->self_kind[k]]++;
                 break;
             }
     }
-    rest[1 + nw] = touching;
+    rest[1 + nw] = touching[0];
+    rest[2 + nw] = touching[1];
 }
 
 /* The state after reset (MujocoPlant.reset has placed and settled the robot): x's (q, ż). */
