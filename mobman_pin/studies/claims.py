@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 
+from ..control.self_collision import ACTIVATION_DISTANCE
+from ..control.waypoints import Waypoints
 from ..sim.result import SimulationResult
 from .runs import TIAGO_TARGETS
 
@@ -48,6 +50,7 @@ def run_metrics(res: SimulationResult) -> dict[str, float]:
     out["ee_max_error_last_2s"] = float(ee[tail].max())
     out["platform_travel"] = float(np.linalg.norm(res.q[-1, :2] - res.q[0, :2]))
     out["max_heading_error"] = float(np.abs(res.heading_error).max())
+    out.update(_world_metrics(res))
     d = res.diagnostics
     if "slip" in d:  # a plant that can slip
         out["max_slip"] = float(np.abs(d["slip"]).max())
@@ -59,6 +62,29 @@ def run_metrics(res: SimulationResult) -> dict[str, float]:
 
 #: The paper's simulated time [s] (Sec. 4): claim (a) is about where the errors go over it.
 PAPER_DURATION = 20.0
+
+
+def _world_metrics(res: SimulationResult) -> dict[str, float]:
+    """A run among obstacles: the hand's largest error while it holds a waypoint (equal
+    consecutive waypoints), its largest error from 2 s after the world-collision rows last acted,
+    the robot's contacts with the obstacles on MuJoCo, and the margin kept."""
+    out: dict[str, float] = {}
+    ee = np.linalg.norm(res.ee_error, axis=1)
+    w = res.scenario.trajectory
+    if isinstance(w, Waypoints):
+        holds = [k for k in range(w.t.size - 1) if np.array_equal(w.hand[k], w.hand[k + 1])]
+        errs = [ee[(res.t >= w.t[k]) & (res.t <= w.t[k + 1])].max() for k in holds]
+        out["hold_error"] = float(max(errs)) if errs else math.nan
+    if res.scenario.world.obstacles:
+        margin = res.scenario.limits.collision_margin
+        out["collision_margin"] = margin
+        near = np.flatnonzero(res.world_distance < margin + ACTIVATION_DISTANCE)
+        if near.size:
+            after = res.t >= res.t[near[-1]] + 2.0
+            out["return_error"] = float(ee[after].max()) if after.any() else math.nan
+        if "world_contacts" in res.diagnostics:
+            out["world_contacts"] = float(np.max(res.diagnostics["world_contacts"]))
+    return out
 
 
 def claims_table(
@@ -148,6 +174,7 @@ def claims_table(
     rows += _tiago_rows(metrics)
     rows += _tiago_pro_rows(metrics)
     rows += _ground_rows(metrics, fmt)
+    rows += _world_rows(metrics)
     for label, m in metrics.items():
         if label.count("/") == 2 and not label.startswith("tiago/"):
             rows.append(
@@ -231,6 +258,48 @@ def _tiago_pro_rows(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]
                 ),
                 "verdict": ("tracks" if ok else "does not track")
                 + ("; every limit holds" if held else "; a limit is broken"),
+            }
+        )
+    return rows
+
+
+def _world_rows(metrics: dict[str, dict[str, float]]) -> list[dict[str, str]]:
+    """The rows of "A world to work in" (docs/world.md): the hand at its waypoints or back on its
+    path, the obstacles kept at ``collision_margin`` (1 mm of tolerance), no contact, every
+    other limit held."""
+    rows = []
+    for label, m in metrics.items():
+        if not label.startswith("world/") or "min_world_distance" not in m:
+            continue
+        kept = m["min_world_distance"] >= m["collision_margin"] - 1e-3
+        held = (
+            m["max_position_violation"] <= 1e-3
+            and m["peak_velocity_ratio"] <= 1.0
+            and m["max_torque_ratio"] <= 1.0 + 1e-9
+            and not m["min_self_distance"] <= 0.0
+            and m.get("world_contacts", 0.0) == 0.0
+        )
+        if "hold_error" in m:
+            ok = m["hold_error"] < 1e-3
+            task = f"hand within {m['hold_error'] * 1e3:.2g} mm of each held waypoint"
+        else:
+            back = m.get("return_error", math.nan)
+            ok = back < 1e-3
+            task = f"hand within {back * 1e3:.2g} mm of its path from 2 s after the obstacle"
+        contacts = f", {m['world_contacts']:.0f} contacts with the obstacles" if "world_contacts" in m else ""
+        rows.append(
+            {
+                "claim": f"A world — {label.removeprefix('world/')} (this package)",
+                "paper": "—",
+                "measured": (
+                    f"{task}; closest robot–obstacle distance {m['min_world_distance'] * 1e3:.3g} mm "
+                    f"(margin {m['collision_margin'] * 1e3:.3g} mm){contacts}; max |τ|/τ_lim "
+                    f"{m['max_torque_ratio']:.3g}, peak velocity {m['peak_velocity_ratio']:.3g}× its limit, "
+                    f"{m['relaxed_steps']:.0f} steps relaxed"
+                ),
+                "verdict": ("meets its task" if ok else "misses its task")
+                + ("; keeps the margin" if kept else "; inside the margin")
+                + ("; every other limit holds" if held else "; a limit is broken"),
             }
         )
     return rows

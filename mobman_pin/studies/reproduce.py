@@ -133,7 +133,7 @@ def reproduce(
             from ..viz.figures import plot_result
 
             plot_result(res, folder, title=run.label)
-        if html and (not run.label.startswith("tiago") or run.label in ANIMATED_TIAGO_RUNS):
+        if html and (run.scenario.robot.name == "paper" or run.label in ANIMATED_TIAGO_RUNS):
             from ..viz.html import animate_result
 
             key = res.robot_source.to_json() if res.robot_source is not None else ""

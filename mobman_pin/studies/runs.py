@@ -10,12 +10,14 @@ from dataclasses import dataclass
 from ..control.redundancy import WEIGHTINGS
 from ..sim.presets import paper_scenario, tiago_pro_scenario, tiago_scenario
 from ..sim.scenario import Scenario
+from ..sim.world_scenarios import paper_obstacle_scenario, tiago_table_scenario
 
 __all__ = [
     "ANIMATED_TIAGO_RUNS",
     "GROUND_RUNS",
     "TIAGO_PRO_RUNS",
     "TIAGO_TARGETS",
+    "WORLD_RUNS",
     "Run",
     "default_runs",
     "mujoco_available",
@@ -39,7 +41,14 @@ TIAGO_TARGETS: dict[str, dict] = {
 }
 
 #: The TIAGo runs that get an animation (18 MB each with the meshes).
-ANIMATED_TIAGO_RUNS = ("tiago/inertia", "tiago_pro/inertia/qp")
+ANIMATED_TIAGO_RUNS = ("tiago/inertia", "tiago_pro/inertia/qp", "world/tiago_table")
+
+#: The runs in a world (docs/world.md): label → its scenario's maker and overrides.
+WORLD_RUNS: dict[str, tuple] = {
+    "world/tiago_table": (tiago_table_scenario, {}),
+    "world/tiago_table_mujoco": (tiago_table_scenario, {"plant": "mujoco"}),
+    "world/paper_pillar": (paper_obstacle_scenario, {}),
+}
 
 #: TIAGo Pro's sideways runs (docs/tiago_pro.md): label → overrides of ``tiago_pro_scenario("inertia")``.
 TIAGO_PRO_RUNS: dict[str, dict] = {
@@ -95,13 +104,15 @@ def default_runs(
     ground: bool = True,
     tiago: bool = True,
     tiago_pro: bool = True,
+    world: bool = True,
 ) -> list[Run]:
     """The runs of the reproduction: each weighting with eq. 17 and with the acceleration-resolved
     law, then the hard-limit mechanisms with the acceleration-resolved law, then (``tiago``)
     TIAGo's 3D scenario for each weighting without and with ``qp`` limits
     (:func:`~mobman_pin.sim.presets.tiago_scenario`), then (``ground``) the runs "on real ground"
     (:data:`GROUND_RUNS`; the MuJoCo ones only where MuJoCo is installed), then (``tiago_pro``)
-    TIAGo Pro driving sideways (:data:`TIAGO_PRO_RUNS`)."""
+    TIAGo Pro driving sideways (:data:`TIAGO_PRO_RUNS`), then (``world``) the runs among
+    obstacles (:data:`WORLD_RUNS`)."""
     over = {} if duration is None else {"duration": duration}
     runs = [Run(f"{w}/eq17", paper_scenario(w, control_law="eq17", **over)) for w in WEIGHTINGS]
     runs += [
@@ -132,6 +143,10 @@ def default_runs(
         for label, kw in TIAGO_PRO_RUNS.items():
             if kw.get("plant") != "mujoco" or mujoco_available():
                 runs.append(Run(label, tiago_pro_scenario("inertia", **kw, **over)))
+    if world:
+        for label, (make, kw) in WORLD_RUNS.items():
+            if kw.get("plant") != "mujoco" or mujoco_available():
+                runs.append(Run(label, make("inertia", **kw, **over)))
     return runs
 
 

@@ -149,6 +149,18 @@ def _draw_torques(ax, results: Mapping[str, object], k: int, zoom: float) -> Non
     ax.grid(alpha=0.3)
 
 
+def _draw_obstacles(ax, obstacles) -> None:
+    """The obstacles seen from above: the outline of each one's polytope (its convex hull in the
+    plane), filled."""
+    from scipy.spatial import ConvexHull
+
+    for k, o in enumerate(obstacles):
+        xy = o.vertices()[:, :2]
+        ring = xy[ConvexHull(xy).vertices]
+        ax.fill(ring[:, 0], ring[:, 1], color="#8c6e55", alpha=0.35, lw=1.0, ec="#5c4030",
+                label="obstacles" if k == 0 else None)  # fmt: skip
+
+
 def plot_paths(
     result, path, robot: MobileManipulator | None = None, snapshots: int = 5, title: str = ""
 ) -> Path:
@@ -161,6 +173,7 @@ def plot_paths(
     else:
         fig, (ax, side) = plt.subplots(2, 1, figsize=(9, 6.4), sharex=True)
     _draw_paths(ax, result, _robot(result, robot), snapshots)
+    _draw_obstacles(ax, result.scenario.world.obstacles)
     ax.set_title(title or "Tracking the prescribed trajectories (cf. Fig. 7)")
     if three_d:
         ax.set_aspect("auto")

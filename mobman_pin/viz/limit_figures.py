@@ -19,9 +19,11 @@ LIMITS_FILE = "limits.png"
 
 
 def has_limits_to_draw(result: SimulationResult) -> bool:
-    """Whether the run's robot has joint ranges (a figure would show something)."""
+    """Whether the run's robot has joint ranges, or the run has obstacles (a figure would show
+    something)."""
     lower, upper = result.resolve_robot().position_limits
-    return bool(np.isfinite(lower).any() and np.isfinite(upper).any())
+    ranged = bool(np.isfinite(lower).any() and np.isfinite(upper).any())
+    return ranged or bool(result.scenario.world.obstacles)
 
 
 def plot_limits(result: SimulationResult, path: str | os.PathLike, title: str = "") -> Path:
@@ -44,19 +46,22 @@ def plot_limits(result: SimulationResult, path: str | os.PathLike, title: str = 
         if np.isfinite(d).any()
     ]
     has_distance = bool(distances)
-    rows = 3 if has_distance else 2
-    fig, axes = plt.subplots(rows, 1, figsize=(8.5, 2.4 * rows + 0.8), sharex=True)
-    ax = axes[0]
-    z = result.q[:, 3:]
-    for j, k in enumerate(ranged):
-        ax.plot(t, (z[:, k] - lower[k]) / (upper[k] - lower[k]), lw=1.2, color=f"C{j}", label=names[k])
-    ax.axhspan(-0.5, 0.0, color="tab:red", alpha=0.12)
-    ax.axhspan(1.0, 1.5, color="tab:red", alpha=0.12, label="outside the range")
-    ax.set_ylim(-0.1, 1.1)
-    ax.set_ylabel("position in range\n(0 = lower, 1 = upper)")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    ax.set_title(title or "Every limit: joint ranges, velocities, distances")
-    ax = axes[1]
+    rows = 1 + (ranged.size > 0) + has_distance
+    fig, axes = plt.subplots(rows, 1, figsize=(8.5, 2.4 * rows + 0.8), sharex=True, squeeze=False)
+    axes = list(axes[:, 0])
+    panels = iter(axes)
+    if ranged.size:
+        ax = next(panels)
+        z = result.q[:, 3:]
+        for j, k in enumerate(ranged):
+            ax.plot(t, (z[:, k] - lower[k]) / (upper[k] - lower[k]), lw=1.2, color=f"C{j}", label=names[k])
+        ax.axhspan(-0.5, 0.0, color="tab:red", alpha=0.12)
+        ax.axhspan(1.0, 1.5, color="tab:red", alpha=0.12, label="outside the range")
+        ax.set_ylim(-0.1, 1.1)
+        ax.set_ylabel("position in range\n(0 = lower, 1 = upper)")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    axes[0].set_title(title or "Every limit: joint ranges, velocities, distances")
+    ax = next(panels)
     ratio = result.velocity_ratio
     for k in range(ratio.shape[1]):
         if np.isfinite(robot.velocity_limits[k]):
@@ -65,7 +70,7 @@ def plot_limits(result: SimulationResult, path: str | os.PathLike, title: str = 
     ax.set_ylabel(r"$|\dot\theta_k| / v_k^{\lim}$")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     if has_distance:
-        ax = axes[2]
+        ax = next(panels)
         for (distance, label), color in zip(distances, ("tab:purple", "tab:brown"), strict=False):
             ok = np.isfinite(distance)
             label = f"{label}\n(beyond ~9 cm: a lower bound)"
