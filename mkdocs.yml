@@ -49,6 +49,7 @@ nav:
   - CLI: cli.md
   - HTML animations: animation.md
   - Architecture: architecture.md
+  - A world to work in: world.md
   - Bring your own part or plant: extending.md
   - API reference:
       - Overview: api.md
@@ -60,6 +61,8 @@ nav:
       - mobman_pin.model.registry: api/model_registry.md
       - mobman_pin.model.source: api/model_source.md
       - mobman_pin.model.step_model: api/model_step_model.md
+      - mobman_pin.model.bases: api/model_bases.md
+      - mobman_pin.model.world: api/model_world.md
       - mobman_pin.model.coordinates: api/model_coordinates.md
       - mobman_pin.model.joint_roles: api/model_joint_roles.md
       - mobman_pin.model.ground: api/model_ground.md
@@ -74,15 +77,19 @@ nav:
       - mobman_pin.control.limits: api/control_limits.md
       - mobman_pin.control.constraint_stack: api/control_constraint_stack.md
       - mobman_pin.control.traction: api/control_traction.md
+      - mobman_pin.control.bases: api/control_bases.md
       - mobman_pin.control.self_collision: api/control_self_collision.md
+      - mobman_pin.control.world_collision: api/control_world_collision.md
       - mobman_pin.control.collision_geometry: api/control_collision_geometry.md
       - mobman_pin.control.trajectory: api/control_trajectory.md
+      - mobman_pin.control.waypoints: api/control_waypoints.md
       - mobman_pin.control.parts: api/control_parts.md
       - mobman_pin.control.controller: api/control_controller.md
       - mobman_pin.control.observer: api/control_observer.md
       - mobman_pin.sim.scenario: api/sim_scenario.md
       - mobman_pin.sim.configs: api/sim_configs.md
       - mobman_pin.sim.presets: api/sim_presets.md
+      - mobman_pin.sim.world_scenarios: api/sim_world_scenarios.md
       - mobman_pin.sim.assembly: api/sim_assembly.md
       - mobman_pin.sim.plant: api/sim_plant.md
       - mobman_pin.sim.perturbations: api/sim_perturbations.md
@@ -90,15 +97,15 @@ nav:
       - mobman_pin.sim.engine.program_cache: api/sim_engine_program_cache.md
       - mobman_pin.sim.engine.first_run: api/sim_engine_first_run.md
       - mobman_pin.sim.engine.compiler: api/sim_engine_compiler.md
-      - mobman_pin.sim.engine.loading: api/sim_engine_runner.md
-      - mobman_pin.sim.engine.rolled: api/sim_engine_running.md
-      - mobman_pin.sim.engine.limited_loop: api/sim_engine_limited.md
-      - mobman_pin.sim.engine.limit_tracing: api/sim_engine_trace_limits.md
+      - mobman_pin.sim.engine.loading: api/sim_engine_loading.md
+      - mobman_pin.sim.engine.rolled: api/sim_engine_rolled.md
+      - mobman_pin.sim.engine.limited_loop: api/sim_engine_limited_loop.md
+      - mobman_pin.sim.engine.limit_tracing: api/sim_engine_limit_tracing.md
       - mobman_pin.sim.engine.tracing: api/sim_engine_tracing.md
       - mobman_pin.sim.engine.c_layout: api/sim_engine_c_layout.md
-      - mobman_pin.sim.step_record: api/sim_record.md
-      - mobman_pin.sim.run_recording: api/sim_recording.md
-      - mobman_pin.sim.compiled_loops: api/sim_compiled_runs.md
+      - mobman_pin.sim.step_record: api/sim_step_record.md
+      - mobman_pin.sim.run_recording: api/sim_run_recording.md
+      - mobman_pin.sim.compiled_loops: api/sim_compiled_loops.md
       - mobman_pin.sim.simulate: api/sim_simulate.md
       - mobman_pin.sim.mujoco_plant: api/sim_mujoco_plant.md
       - mobman_pin.sim.mujoco_loop: api/sim_mujoco_loop.md

@@ -72,6 +72,21 @@ TARGETS = [
         0.3,
         "<=",
     ),
+    # world collision (issue 32): 10 obstacles within the every-limit target; 50 cost little more
+    (
+        "TIAGo qp, every limit among 10 obstacles, compiled loop / floor",
+        "test_limited_loop_steps[tiago qp 10 obstacles]",
+        "test_floor_steps",
+        0.3,
+        "<=",
+    ),
+    (
+        "TIAGo qp among 50 obstacles / among 10, compiled loop",
+        "test_limited_loop_steps[tiago qp 50 obstacles]",
+        "test_limited_loop_steps[tiago qp 10 obstacles]",
+        1.5,
+        "<=",
+    ),
     (
         "TIAGo qp, every limit, hand inside the torso, compiled loop / floor",
         "test_limited_loop_steps[tiago qp inside the torso]",

@@ -192,7 +192,14 @@ def _pages_with_examples() -> list[str]:
 
 
 #: Pages whose examples take over 10 s: in the slow group.
-SLOW_EXAMPLES = ("studies.md", "extending.md", "robustness.md", "animation.md", "getting-started.md")
+SLOW_EXAMPLES = (
+    "studies.md",
+    "extending.md",
+    "robustness.md",
+    "animation.md",
+    "getting-started.md",
+    "world.md",
+)
 
 
 def _run_script(code: str, folder: Path, name: str) -> subprocess.CompletedProcess:

@@ -234,6 +234,8 @@ def obstacle_from_dict(d: Any, where: str = "an obstacle") -> Obstacle:
         raise ConfigError(f"{where} ({kind.kind}) has unknown fields {unknown}; expected {sorted(known)}")
     try:
         return kind(**args)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
     except TypeError:
         msg = f"{where} ({kind.kind}) needs the fields {sorted(known)}, got {sorted(args)}"
         raise ConfigError(msg) from None

@@ -200,7 +200,6 @@ def constraint_stack(scenario: Scenario, robot: MobileManipulator | None = None)
             "(known for TIAGo: PAL's pairs and padding); set self_collision=False"
         )
     if limit is not None:
-        start_clearance(limit, initial_state(scenario, robot)[0], obstacles)
         out.append(limit)
     return tuple(out)
 
@@ -216,6 +215,14 @@ def _check_task(scenario: Scenario, robot: MobileManipulator) -> None:
             f"the task has {m} dimensions but {robot.name!r} can move its end effector in {rank} of them "
             "at the start (the task Jacobian's rank); a planar arm cannot follow ee_z0 or ee_orientation"
         )
+
+
+def _check_start_clear(scenario: Scenario, robot: MobileManipulator) -> None:
+    """ConfigError if the robot starts inside one of the scenario's obstacles."""
+    obstacles = scenario.world.obstacles
+    if obstacles:
+        limit = collision_limit(robot, 0.0, obstacles, self_collision=False)
+        start_clearance(limit, initial_state(scenario, robot)[0], obstacles)
 
 
 def _check_heading(scenario: Scenario, robot: MobileManipulator, parts: dict) -> None:
@@ -258,6 +265,7 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
     lim = torque_limits(scenario, robot)
     _check_task(scenario, robot)
     _check_heading(scenario, robot, parts)
+    _check_start_clear(scenario, robot)
     c, lc = scenario.control, scenario.limits
     defaults = {
         "reference": lambda: scenario.trajectory,

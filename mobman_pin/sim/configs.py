@@ -403,5 +403,5 @@ class WorldConfig(Settings):
     """
 
     obstacles: tuple[Obstacle, ...] = setting(
-        (), "obstacles", ObstacleList(), "static obstacles (world frame)", flag="--scene"
+        (), "obstacles", ObstacleList(), "static obstacles: a scene file (.json, .yaml)", flag="--scene"
     )

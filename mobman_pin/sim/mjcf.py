@@ -308,8 +308,7 @@ def _rollers(robot, k: int, root: int, axes, n: int, friction: float, solref: st
                 f'<body name="{name}_roller_{i}" pos="{_v((wheel.r - rho) * (turn @ down))}">',
                 f'  <joint name="{name}_roller_{i}" type="hinge" axis="{_v(turn @ a)}" damping="0" '
                 f'armature="{ROLLER_ARMATURE:.17g}"/>',
-                f'  <inertial pos="0 0 0" mass="{max(mass, 1e-9):.17g}" '
-                f'diaginertia="{_v([inertia] * 3)}"/>',
+                f'  <inertial pos="0 0 0" mass="{max(mass, 1e-9):.17g}" diaginertia="{_v([inertia] * 3)}"/>',
                 f'  <geom name="{geom}" type="sphere" size="{rho:.17g}" condim="3" '
                 f'friction="{friction:.17g} 0 0" {solref} contype="2" conaffinity="1" '
                 'rgba="0.1 0.1 0.1 1"/>',

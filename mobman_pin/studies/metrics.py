@@ -12,6 +12,7 @@ from ..sim.result import RUN_METRICS, SimulationResult
 
 __all__ = ["METRIC_COLUMNS", "STUDY_METRICS", "constraint_drift", "result_metrics"]
 
+
 def constraint_drift(result: SimulationResult, robot: MobileManipulator | None = None) -> dict[str, float]:
     """How far the recorded motion is from the nonholonomic constraints ``A(q) q̇ = 0`` (eq. 2).
 
