@@ -295,8 +295,15 @@ int mm_collision_rows(const Collision *c, const double *slots, int h, const doub
         double *lowest = min_distance + c->pair_group[pi];
         const double *sa = slots + (long)SLOT_SIZE(h) * c->slot[ia], *sb = slots + (long)SLOT_SIZE(h) * c->slot[ib];
         const double *ca = c->centre_w + 3 * ia, *cb = c->centre_w + 3 * ib;
-        double dc[3] = {ca[0] - cb[0], ca[1] - cb[1], ca[2] - cb[2]};
-        double gap = sqrt(dot3(dc, dc)) - c->radius[ia] - c->radius[ib], reach = c->dmin[pi] + c->activation;
+        double dc[3] = {ca[0] - cb[0], ca[1] - cb[1], ca[2] - cb[2]}, d2 = dot3(dc, dc);
+        double rr = c->radius[ia] + c->radius[ib], reach = c->dmin[pi] + c->activation;
+        /* a pair surely beyond its reach whose gap surely is not its group's lowest: skipped
+         * without its square root (the margin 1e-12 keeps every other pair's arithmetic as is) */
+        double far_at = reach + rr, low_at = *lowest + rr;
+        if (far_at > 0.0 && d2 > far_at * far_at * (1.0 + 1e-12) && low_at > 0.0 &&
+            d2 > low_at * low_at * (1.0 + 1e-12))
+            continue;
+        double gap = sqrt(d2) - c->radius[ia] - c->radius[ib];
         if (!(gap < reach)) {
             if (gap < *lowest) *lowest = gap;
             continue;
