@@ -41,7 +41,7 @@ RTOL_20S = 1e-6
 
 def _check(duration: float, rtol_metrics: float = RTOL) -> None:
     expected = GOLDEN[f"{duration:g}"]
-    runs = default_runs(duration, ground=False, tiago=False, tiago_pro=False)
+    runs = default_runs(duration, ground=False, tiago=False, tiago_pro=False, world=False)
     assert {r.label for r in runs} == set(expected)
     for run in runs:
         want = expected[run.label]
@@ -91,7 +91,7 @@ def test_twenty_second_runs_are_unchanged():
 @pytest.mark.quick
 def test_a_run_is_bit_for_bit_repeatable():
     """On one machine the same run gives the same bits (no hidden state, no threading race)."""
-    runs = default_runs(0.3, ground=False, tiago=False, tiago_pro=False)
+    runs = default_runs(0.3, ground=False, tiago=False, tiago_pro=False, world=False)
     scenario = next(r.scenario for r in runs if r.label.startswith("torque"))
     a, b = (simulate(scenario, engine="reference") for _ in range(2))
     for name in ("q", "dz", "tau", "ee_error"):

@@ -107,6 +107,8 @@ class Waypoints:
             if len(a) != t.size:
                 raise ConfigError(f"Waypoints {name} has {len(a)} rows for {t.size} times: one per time")
         self.t, self.hand = t, hand
+        #: A differential drive's segment headings when given (symbols, in a traced copy), else derived.
+        self.segment_headings = None
         self.base = rows.get("base")
         self.orientation = rows.get("orientation")
         for a in (self.t, self.hand, self.base, self.orientation):
@@ -218,8 +220,8 @@ class Waypoints:
         previous one's for a segment that does not move; ``None`` with φ given."""
         if self.base is None or self.base.shape[1] == 3:
             return None
-        if getattr(self, "_heading_values", None) is not None:
-            return self._heading_values
+        if self.segment_headings is not None:
+            return self.segment_headings
         d = np.diff(np.asarray(self.base, dtype=float), axis=0)
         moving = np.hypot(d[:, 0], d[:, 1]) > 1e-9
         angle = np.arctan2(d[:, 1], d[:, 0])
@@ -275,7 +277,7 @@ class Waypoints:
                 v = values[name]
                 setattr(new, name, _Rows([[v[k * m + c] for c in range(m)] for k in range(n)], (n, m)))
         if "heading" in values:
-            new._heading_values = tuple(values["heading"][k] for k in range(n - 1))
+            new.segment_headings = tuple(values["heading"][k] for k in range(n - 1))
         return new
 
 

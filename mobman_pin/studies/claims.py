@@ -72,7 +72,11 @@ def _world_metrics(res: SimulationResult) -> dict[str, float]:
     ee = np.linalg.norm(res.ee_error, axis=1)
     w = res.scenario.trajectory
     if isinstance(w, Waypoints):
-        holds = [k for k in range(w.t.size - 1) if np.array_equal(w.hand[k], w.hand[k + 1])]
+        holds = [
+            k
+            for k in range(w.t.size - 1)
+            if np.array_equal(w.hand[k], w.hand[k + 1]) and w.t[k + 1] <= res.t[-1]
+        ]  # (the holds the run reached)
         errs = [ee[(res.t >= w.t[k]) & (res.t <= w.t[k + 1])].max() for k in holds]
         out["hold_error"] = float(max(errs)) if errs else math.nan
     if res.scenario.world.obstacles:
