@@ -15,6 +15,7 @@ from mobman_pin.sim.engine import Engine, find_compiler, load_program, parameter
 from mobman_pin.sim.engine.compiler import pending_compiles
 from mobman_pin.sim.engine.limited_loop import observer_vector
 from mobman_pin.sim.step_record import StepRecord
+from mobman_pin.sim.world_scenarios import cluttered_scene
 from mobman_pin.studies import local_executor, sweep
 from mobman_pin.studies.builtin import study_named
 
@@ -57,24 +58,6 @@ def test_floor_steps(benchmark, paper_robot):
     benchmark.pedantic(many, rounds=5, iterations=1, warmup_rounds=1)
 
 
-def _scene(n: int) -> tuple:
-    """The table scenario's table and shelf, then boxes, cylinders and spheres scattered 1.5–4 m
-    from the robot's path (the broad phase's cost; the near ones are the table and the shelf)."""
-    rng = np.random.default_rng(n)
-    out = list(mp.sim.world_scenarios.TIAGO_TABLE)
-    while len(out) < n:
-        x, y = rng.uniform(-2.0, 4.0), rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 4.0)
-        kind = len(out) % 3
-        out.append(
-            mp.Box((0.3, 0.3, 1.0), (x, y, 0.5))
-            if kind == 0
-            else mp.Cylinder(0.15, 1.2, (x, y, 0.6))
-            if kind == 1
-            else mp.Sphere(0.2, (x, y, 0.8))
-        )
-    return tuple(out[:n])
-
-
 #: Limited scenarios, by name.
 LIMITED = {
     "paper qp traction": lambda d: mp.paper_scenario("inertia", limits="qp", traction_limit=0.5, duration=d),
@@ -86,10 +69,10 @@ LIMITED = {
     "tiago qp every limit": lambda d: mp.tiago_scenario("inertia", limits="qp", duration=d),
     # every limit among obstacles: the table, the shelf and a scattered scene (10, then 50)
     "tiago qp 10 obstacles": lambda d: mp.tiago_scenario(
-        "inertia", limits="qp", obstacles=_scene(10), duration=d
+        "inertia", limits="qp", obstacles=cluttered_scene(10), duration=d
     ),
     "tiago qp 50 obstacles": lambda d: mp.tiago_scenario(
-        "inertia", limits="qp", obstacles=_scene(50), duration=d
+        "inertia", limits="qp", obstacles=cluttered_scene(50), duration=d
     ),
     # the same, the hand asked inside the torso: self-collision's rows bind
     "tiago qp inside the torso": lambda d: mp.tiago_scenario(

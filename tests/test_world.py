@@ -133,6 +133,18 @@ def test_world_collision_in_the_compiled_loop_is_the_reference():
     )
 
 
+@pytest.mark.slow
+def test_tiago_among_ten_obstacles_in_the_compiled_loop_is_the_reference():
+    """Every limit of TIAGo's stack among 10 obstacles (the benchmark's scene), 5 s."""
+    from mobman_pin.sim.world_scenarios import cluttered_scene
+
+    sc = mp.tiago_scenario("inertia", limits="qp", obstacles=cluttered_scene(10), duration=5.0)
+    ref, fast = mp.simulate(sc, engine="reference"), mp.simulate(sc, engine="compiled")
+    assert fast.engine == "compiled"
+    np.testing.assert_allclose(fast.q, ref.q, atol=1e-8)
+    np.testing.assert_allclose(fast.world_distance, ref.world_distance, atol=1e-8)
+
+
 def test_mujoco_counts_contacts_with_an_obstacle_it_was_driven_into():
     """MuJoCo's own contacts: with no limit the arm sweeps through the pillar (contacts), under
     qp it keeps clear (none)."""

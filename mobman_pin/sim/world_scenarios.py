@@ -15,8 +15,10 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from ..control.waypoints import Waypoints
-from ..model.world import Box, Cylinder
+from ..model.world import Box, Cylinder, Sphere
 from .presets import TIAGO_HAND_START, paper_scenario, tiago_scenario
 from .scenario import Scenario
 
@@ -24,6 +26,7 @@ __all__ = [
     "PAPER_PILLAR",
     "TIAGO_TABLE",
     "TIAGO_TABLE_WAYPOINTS",
+    "cluttered_scene",
     "paper_obstacle_scenario",
     "tiago_table_scenario",
 ]
@@ -55,6 +58,24 @@ TIAGO_TABLE_WAYPOINTS = _table_waypoints()
 
 #: The pillar on the paper robot's path [m].
 PAPER_PILLAR = Cylinder(0.04, 1.0, (2.7, 0.78, 0.5))
+
+
+def cluttered_scene(n: int, seed: int | None = None) -> tuple:
+    """``n`` obstacles: :data:`TIAGO_TABLE`'s table and shelf, then boxes, cylinders and spheres
+    scattered 1.5–4 m to either side of the x axis (the paths of the package's scenarios) — for
+    measuring what many obstacles cost (the benchmarks) with the near ones the table's."""
+    rng = np.random.default_rng(n if seed is None else seed)
+    out: list = list(TIAGO_TABLE)
+    while len(out) < n:
+        x, y = rng.uniform(-2.0, 4.0), rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 4.0)
+        kind = len(out) % 3
+        if kind == 0:
+            out.append(Box((0.3, 0.3, 1.0), (x, y, 0.5)))
+        elif kind == 1:
+            out.append(Cylinder(0.15, 1.2, (x, y, 0.6)))
+        else:
+            out.append(Sphere(0.2, (x, y, 0.8)))
+    return tuple(out[:n])
 
 
 def tiago_table_scenario(weighting: str = "inertia", **overrides: Any) -> Scenario:
