@@ -115,6 +115,7 @@ def reproduce(
     visuals: dict[str, object] = {}  # robots with their visuals, loaded once for all the animations
     results: dict[str, SimulationResult] = {}
     metrics: dict[str, dict[str, float]] = {}
+    slow: list[str] = []  # the runs that did not run compiled, and why
     for run in runs:
         try:
             res = simulate(run.scenario, progress=progress, engine=engine)
@@ -124,6 +125,8 @@ def reproduce(
                 log(f"{run.scenario.label}: {exc}")
             continue
         results[run.label] = res
+        if res.engine != "compiled":
+            slow.append(f"{run.label} ({res.engine}{': ' + res.engine_note if res.engine_note else ''})")
         folder = out / run_folder(run.label)
         folder.mkdir(exist_ok=True)
         m = run_metrics(res)
@@ -146,6 +149,12 @@ def reproduce(
                 f"final ee error {m['ee_final_error']:.2e} m, "
                 f"{res.wall_time:.1f} s"
             )
+    if log:
+        log(
+            f"every run compiled ({len(results)} of {len(runs)} finished)"
+            if not slow
+            else f"{len(slow)} of {len(results)} runs did not run compiled: {'; '.join(slow)}"
+        )
     if plots:
         from ..viz.figures import plot_overview, plot_torque_comparison
 
