@@ -122,7 +122,7 @@ class CollisionLimit:
         pairs: list[CollisionPair],
         activation: float = ACTIVATION_DISTANCE,
         groups: tuple[str, ...] = ("min_self_distance",),
-        pair_groups=None,
+        pair_groups: list[int] | np.ndarray | None = None,
         name: str = "self-collision",
     ) -> None:
         if not (np.isfinite(activation) and activation >= 0.0):

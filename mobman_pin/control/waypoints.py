@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
 from ..ops import ops_of
@@ -86,7 +87,13 @@ class Waypoints:
         ConfigError: For unsorted or repeated times, a single point, a NaN, mismatched counts.
     """
 
-    def __init__(self, t, hand, base=None, orientation=None) -> None:
+    def __init__(
+        self,
+        t: ArrayLike,
+        hand: ArrayLike,
+        base: ArrayLike | None = None,
+        orientation: ArrayLike | None = None,
+    ) -> None:
         t = _array(t, "t", None)
         hand = _array(hand, "hand", (2, 3))
         if t.size < 2:

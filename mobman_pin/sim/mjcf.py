@@ -131,7 +131,7 @@ def _axes(model: pin.Model) -> dict[int, np.ndarray]:
 MjcfOptions = PlantConfig
 
 
-def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None, obstacles=()) -> MjcfModel:
+def mjcf_of(robot: MobileManipulator, options: MjcfOptions | None = None, obstacles: tuple = ()) -> MjcfModel:
     """The MJCF of ``robot`` on a floor (module docstring), among ``obstacles``.
 
     Args:

@@ -98,7 +98,7 @@ class MujocoPlant:
     """
 
     def __init__(
-        self, robot: MobileManipulator, options: MjcfOptions | None = None, obstacles=(), **fields
+        self, robot: MobileManipulator, options: MjcfOptions | None = None, obstacles: tuple = (), **fields
     ) -> None:
         mujoco = _mujoco()
         self.robot = robot
