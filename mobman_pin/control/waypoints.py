@@ -35,6 +35,7 @@ import copy
 import csv
 import json
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -46,6 +47,10 @@ from ..validation import qualified_name
 from .trajectory import PlatformReference, TaskReference
 
 __all__ = ["Waypoints", "load_waypoints"]
+
+
+#: The profile's operations on NumPy arrays of times (:meth:`Waypoints.task`).
+_ARRAYS = SimpleNamespace(fmin=np.minimum, fmax=np.maximum)
 
 
 def _sigma(s):
@@ -197,11 +202,15 @@ class Waypoints:
         return o.vector(x), o.vector(dx), o.vector(ddx)
 
     def task(self, t: float | np.ndarray) -> TaskReference:
-        """:meth:`task_at` over times ``t`` (last axis: m)."""
+        """:meth:`task_at` over times ``t`` (last axis: m), element by element the same arithmetic."""
         t = np.asarray(t, dtype=float)
-        rows = [self.task_at(float(ti)) for ti in t.ravel()]
-        shape = (*t.shape, self.task_dim)
-        return TaskReference(*(np.array([r[i] for r in rows]).reshape(shape) for i in range(3)))
+        times = [self.t[k] for k in range(len(self.t))]
+        x, dx, ddx = self._profile(_ARRAYS, t, times, self._rows("hand"))
+        if self.orientation is not None:
+            r, dr, ddr = self._profile(_ARRAYS, t, times, self._rows("orientation"))
+            x, dx, ddx = x + r, dx + dr, ddx + ddr
+        stack = [np.stack(np.broadcast_arrays(*v, t)[:-1], axis=-1) for v in (x, dx, ddx)]
+        return TaskReference(*stack)
 
     def platform(self, t: float) -> PlatformReference:
         """The desired platform pose and velocities at ``t`` [s] (module docstring)."""
@@ -243,11 +252,9 @@ class Waypoints:
         t = np.asarray(t, dtype=float)
         if self.base is None:
             return np.zeros((t.size, 2))
-        out = np.empty((t.size, 2))
-        for i, ti in enumerate(t):
-            r = self.platform(float(ti))
-            out[i] = r.x, r.y
-        return out
+        times = [self.t[k] for k in range(len(self.t))]
+        (x, y, *_), _, _ = self._profile(_ARRAYS, t, times, self._rows("base"))
+        return np.column_stack(np.broadcast_arrays(x, y, t)[:2])
 
     # ------------------------------------------------------------------ the compiled step's protocol
     def parameters(self) -> dict[str, tuple[float, ...]]:
