@@ -290,8 +290,8 @@ def test_the_paper_robots_qp_runs_keep_its_velocity_limits():
 @pytest.mark.parametrize("weighting", mp.WEIGHTINGS)
 def test_tiago_keeps_every_limit(weighting):
     """The inertia weighting's 20 s on the fast engine (tests/test_engine.py's 'tiago 3d qp' holds
-    it equal to the reference's); the others' first 10 s on the reference (the path's reach and
-    turns are all in them)."""
+    the two engines equal over 10 s); the others' first 10 s on the reference (the path's reach and
+    turns are all in them: its period is 8 s)."""
     inertia = weighting == "inertia"
     sc = mp.tiago_scenario(weighting, limits="qp", duration=20.0 if inertia else 10.0)
     r = mp.simulate(sc, engine="fast" if inertia else "reference")

@@ -334,8 +334,11 @@ def test_fast_equals_reference_20s(case):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(OTHER_CASES))
-def test_fast_equals_reference_20s_other(case):
-    assert_engines_agree(OTHER_CASES[case](20.0), "fast", case.startswith("chain"))
+def test_fast_equals_reference_over_a_long_run_other(case):
+    """20 s; TIAGo's runs 10 s (more than the 8 s period of its path; its 20 s under every limit
+    is tests/test_constraint_stack.py's, on this engine)."""
+    duration = 10.0 if case.startswith("tiago") else 20.0
+    assert_engines_agree(OTHER_CASES[case](duration), "fast", case.startswith("chain"))
 
 
 # -------------------------------------------------------------------- behaviour of the engine
