@@ -187,6 +187,10 @@ class Waypoints:
                 ddx[c] = ddx[c] + d * ddf / (T * T)
         return x, dx, ddx
 
+    def _times(self) -> list:
+        """The waypoints' times as a list (numbers, or a traced copy's symbols)."""
+        return [self.t[k] for k in range(len(self.t))]
+
     def _rows(self, name: str):
         a = getattr(self, name)
         return None if a is None else [[a[k, c] for c in range(a.shape[1])] for k in range(a.shape[0])]
@@ -194,7 +198,7 @@ class Waypoints:
     def task_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The desired hand task ``(x, ẋ, ẍ)`` at ``t`` [s] (scalar arithmetic; symbolic too)."""
         o = ops_of(t, self.t[0])
-        times = [self.t[k] for k in range(len(self.t))]
+        times = self._times()
         x, dx, ddx = self._profile(o, t, times, self._rows("hand"))
         if self.orientation is not None:
             r, dr, ddr = self._profile(o, t, times, self._rows("orientation"))
@@ -204,7 +208,7 @@ class Waypoints:
     def task(self, t: float | np.ndarray) -> TaskReference:
         """:meth:`task_at` over times ``t`` (last axis: m), element by element the same arithmetic."""
         t = np.asarray(t, dtype=float)
-        times = [self.t[k] for k in range(len(self.t))]
+        times = self._times()
         x, dx, ddx = self._profile(_ARRAYS, t, times, self._rows("hand"))
         if self.orientation is not None:
             r, dr, ddr = self._profile(_ARRAYS, t, times, self._rows("orientation"))
@@ -217,7 +221,7 @@ class Waypoints:
         o = ops_of(t, self.t[0])
         if self.base is None:
             return PlatformReference(0.0 * t, 0.0 * t, 0.0, 0.0, 0.0)
-        times = [self.t[k] for k in range(len(self.t))]
+        times = self._times()
         (x, y, *phi), (dx, dy, *dphi), _ = self._profile(o, t, times, self._rows("base"))
         heading = self._headings()
         if heading is None:  # a holonomic base: φ from the waypoints
@@ -252,7 +256,7 @@ class Waypoints:
         t = np.asarray(t, dtype=float)
         if self.base is None:
             return np.zeros((t.size, 2))
-        times = [self.t[k] for k in range(len(self.t))]
+        times = self._times()
         (x, y, *_), _, _ = self._profile(_ARRAYS, t, times, self._rows("base"))
         return np.column_stack(np.broadcast_arrays(x, y, t)[:2])
 
