@@ -119,8 +119,9 @@ class Waypoints:
             if len(a) != t.size:
                 raise ConfigError(f"Waypoints {name} has {len(a)} rows for {t.size} times: one per time")
         self.t, self.hand = t, hand
-        #: A differential drive's segment headings when given (symbols, in a traced copy), else derived.
-        self.segment_headings = None
+        #: A differential drive's heading on each base segment [rad] (symbols, in a traced copy),
+        #: derived once; ``None`` with φ given or without a base.
+        self.segment_headings = _segment_headings(rows.get("base"))
         self.base = rows.get("base")
         self.orientation = rows.get("orientation")
         for a in (self.t, self.hand, self.base, self.orientation):
@@ -236,20 +237,9 @@ class Waypoints:
         return PlatformReference(x, y, p, c * dx + s * dy, 0.0 * t)
 
     def _headings(self):
-        """Each base segment's direction [rad] for a differential drive (``base`` without φ), the
-        previous one's for a segment that does not move; ``None`` with φ given."""
-        if self.base is None or self.base.shape[1] == 3:
-            return None
-        if self.segment_headings is not None:
-            return self.segment_headings
-        d = np.diff(np.asarray(self.base, dtype=float), axis=0)
-        moving = np.hypot(d[:, 0], d[:, 1]) > 1e-9
-        angle = np.arctan2(d[:, 1], d[:, 0])
-        out, last = [], float(angle[moving][0]) if moving.any() else 0.0
-        for k in range(len(d)):  # a segment that does not move keeps the heading before it
-            last = float(angle[k]) if moving[k] else last
-            out.append(last)
-        return out
+        """Each base segment's direction [rad] for a differential drive (``base`` without φ);
+        ``None`` with φ given or without a base."""
+        return self.segment_headings
 
     def platform_path(self, t: np.ndarray) -> np.ndarray:
         """Desired platform positions at times ``t`` (N,) → (N, 2) [m]."""
@@ -297,6 +287,21 @@ class Waypoints:
         if "heading" in values:
             new.segment_headings = tuple(values["heading"][k] for k in range(n - 1))
         return new
+
+
+def _segment_headings(base: np.ndarray | None) -> tuple[float, ...] | None:
+    """Each base segment's direction [rad] (``base`` without φ), the previous one's for a segment
+    that does not move; ``None`` with φ given or without a base."""
+    if base is None or base.shape[1] == 3:
+        return None
+    d = np.diff(base, axis=0)
+    moving = np.hypot(d[:, 0], d[:, 1]) > 1e-9
+    angle = np.arctan2(d[:, 1], d[:, 0])
+    out, last = [], float(angle[moving][0]) if moving.any() else 0.0
+    for k in range(len(d)):  # a segment that does not move keeps the heading before it
+        last = float(angle[k]) if moving[k] else last
+        out.append(last)
+    return tuple(out)
 
 
 class _Rows:

@@ -154,6 +154,16 @@ class SimulationResult:
         return np.abs(rates) / vlim
 
     @functools.cached_property
+    def ee_error_norm(self) -> np.ndarray:
+        """``‖x_d − x_ee‖`` at each step (N,) [m] (the metrics read it once)."""
+        return np.linalg.norm(self.ee_error, axis=1)
+
+    @functools.cached_property
+    def platform_error_norm(self) -> np.ndarray:
+        """``‖(x_P^d − x_P, y_P^d − y_P)‖`` at each step (N,) [m]."""
+        return np.linalg.norm(self.platform_error, axis=1)
+
+    @functools.cached_property
     def world_distance(self) -> np.ndarray:
         """The robot's smallest distance to the scenario's obstacles at each step (N,) [m]: what
         the world-collision limit measured, or, for a run without it, the same hulls' distances
@@ -358,7 +368,7 @@ class SimulationResult:
 
 def _settling_time(r: SimulationResult, tol: float) -> float:
     """The first time after which the end effector stays within ``tol`` [s] (inf: never)."""
-    outside = np.flatnonzero(np.linalg.norm(r.ee_error, axis=1) > tol)
+    outside = np.flatnonzero(r.ee_error_norm > tol)
     if outside.size == 0:
         return 0.0
     return float(r.t[outside[-1] + 1]) if outside[-1] + 1 < r.t.size else math.inf
@@ -376,10 +386,6 @@ def _of_the_robot(value: Callable[[SimulationResult], float]) -> Callable[[Simul
     return metric
 
 
-def _norms(a: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(a, axis=1)
-
-
 def _relaxed_steps(r: SimulationResult, tol: float) -> float:
     relaxed = r.diagnostics.get("limit_relaxed")
     return float(np.count_nonzero(relaxed > 0)) if relaxed is not None else 0.0
@@ -390,14 +396,14 @@ def _relaxed_steps(r: SimulationResult, tol: float) -> float:
 RUN_METRICS: dict[str, Callable[[SimulationResult, float], float]] = {
     "max_torque_ratio": lambda r, tol: r.torque_ratio.max(),
     "max_abs_tau": lambda r, tol: np.abs(r.tau).max(),
-    "ee_rms_error": lambda r, tol: np.sqrt(np.mean(_norms(r.ee_error) ** 2)),
-    "ee_final_error": lambda r, tol: _norms(r.ee_error)[-1],
+    "ee_rms_error": lambda r, tol: np.sqrt(np.mean(r.ee_error_norm**2)),
+    "ee_final_error": lambda r, tol: r.ee_error_norm[-1],
     "ee_peak_error_after_1s": lambda r, tol: (
-        _norms(r.ee_error)[r.t >= 1.0].max() if np.any(r.t >= 1.0) else math.nan
+        r.ee_error_norm[r.t >= 1.0].max() if np.any(r.t >= 1.0) else math.nan
     ),
-    "ee_max_error_last_1s": lambda r, tol: _norms(r.ee_error)[r.t >= r.t[-1] - 1.0].max(),
-    "platform_rms_error": lambda r, tol: np.sqrt(np.mean(_norms(r.platform_error) ** 2)),
-    "platform_final_error": lambda r, tol: _norms(r.platform_error)[-1],
+    "ee_max_error_last_1s": lambda r, tol: r.ee_error_norm[r.t >= r.t[-1] - 1.0].max(),
+    "platform_rms_error": lambda r, tol: np.sqrt(np.mean(r.platform_error_norm**2)),
+    "platform_final_error": lambda r, tol: r.platform_error_norm[-1],
     "settling_time": _settling_time,
     "limit_active_fraction": lambda r, tol: np.mean(r.limit_active),
     "peak_friction_required": lambda r, tol: r.friction_required.max(),
