@@ -111,6 +111,8 @@ nav:
       - mobman_pin.sim.mujoco_loop: api/sim_mujoco_loop.md
       - mobman_pin.sim.mjcf: api/sim_mjcf.md
       - mobman_pin.sim.result: api/sim_result.md
+      - mobman_pin.sim.result_codec: api/sim_result_codec.md
+      - mobman_pin.sim.prepare: api/sim_prepare.md
       - mobman_pin.studies.sweeps: api/studies_sweeps.md
       - mobman_pin.studies.builtin: api/studies_builtin.md
       - mobman_pin.studies.robustness: api/studies_robustness.md
@@ -130,6 +132,7 @@ nav:
       - mobman_pin.version: api/version.md
       - mobman_pin.validation: api/validation.md
       - mobman_pin.files: api/files.md
+      - mobman_pin.forked: api/forked.md
       - mobman_pin.progress: api/progress.md
       - mobman_pin.ops: api/ops.md
       - mobman_pin.errors: api/errors.md

@@ -420,18 +420,17 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _finish_compiles(args) -> None:
     """Wait for the compiled steps the run started in the background (for the next run), saying so."""
-    from .sim.engine.compiler import failed_compiles, pending_compiles
+    from .sim.engine.compiler import failed_compiles, finish_compiles, pending_compiles
     from .sim.engine.loading import vm_fallback_warning
 
-    jobs = pending_compiles()
+    jobs = pending_compiles(optional=False)  # an optimized library behind a quick one: not waited for
     if jobs and not getattr(args, "quiet", False):
         print(
             f"mobman-pin {args.command}: done; compiling {len(jobs)} step(s) for the next run",
             file=sys.stderr,
             flush=True,
         )
-    for job in jobs:
-        job.join()
+    finish_compiles()
     for job in failed_compiles():
         vm_fallback_warning(job.error, stacklevel=3)
 

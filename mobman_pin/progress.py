@@ -45,6 +45,9 @@ class Progress:
         if enabled and _isatty(self._stream):
             from tqdm import tqdm
 
+            tqdm.monitor_interval = (
+                0  # no monitor thread: a process with a thread cannot fork (mobman_pin.forked)
+            )
             self._bar = tqdm(
                 total=self.total, desc=desc, unit=unit, leave=False, mininterval=0.5, file=self._stream
             )

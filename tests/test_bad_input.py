@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 import mobman_pin as mp
 from mobman_pin import ConfigError, InputError, MobmanError, ModelError, SimulationResult
 from mobman_pin.cli import main
+from mobman_pin.sim.result_codec import unpack
 from mobman_pin.sim.scenario import FLAT_FIELDS, Scenario
 
 from _helpers import run_main
@@ -184,7 +185,7 @@ def saved(tmp_path_factory) -> Path:
 def _rewrite(src: Path, dst: Path, change) -> Path:
     """Copy an .npz with its arrays changed by ``change(dict) -> dict``."""
     with np.load(src) as z:
-        arrays = {k: z[k] for k in z.files}
+        arrays = unpack({k: z[k] for k in z.files})  # written back as plain arrays (format 2's layout)
     np.savez(dst, **change(arrays))
     return dst
 

@@ -209,11 +209,11 @@ def test_a_failing_compiler_is_one_warning_line_and_quiet_hides_it(tmp_path):
         [*args, "--out", str(tmp_path / "a")], capture_output=True, text=True, env=env, timeout=300
     )
     assert p.returncode == 0, p.stderr
-    warned = [ln for ln in p.stderr.splitlines() if "warning" in ln]
+    warned = [ln for ln in p.stderr.splitlines() if "warning" in ln and "new to this machine" not in ln]
     assert warned == [
         "mobman-pin simulate: warning: the C compiler failed on the generated step (/bin/false): it exited "
         "with status 1 and said nothing; running the fast engine on CasADi's VM"
-    ], p.stderr
+    ], p.stderr  # (besides the first run's word on why it is not compiled)
     quiet = [*args, "--quiet", "--out", str(tmp_path / "b")]
     p = subprocess.run(quiet, capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 0 and p.stderr == ""

@@ -73,10 +73,10 @@ def test_a_new_structure_runs_on_the_reference_while_a_child_compiles_it(tmp_pat
     children = [job for job in pending_compiles() if isinstance(job, BackgroundTrace)]
     assert len(children) == 1
     np.testing.assert_array_equal(first.q, mp.simulate(sc, engine="reference").q)
-    children[0].join()
-    assert _child_ended(children[0].pid) and set(children[0].estimates) == {"vm", "compiled"}
+    children[0].join()  # its quick library, then (nobody stops it here) the optimized one
+    assert _child_ended(children[0].pid) and set(children[0].estimates) == {"compiled"}  # never the VM
     folder = tmp_path / "engine"
-    assert len(list(folder.glob("step-*.so"))) == 1 and len(list(folder.glob("program-*.pkl"))) == 1
+    assert len(list(folder.glob("step-*.so"))) == 2 and len(list(folder.glob("program-*.pkl"))) == 1
     assert not list(folder.glob(".*tmp"))
     second = mp.simulate(sc, engine="fast")
     assert second.engine == "compiled"
@@ -146,7 +146,14 @@ def test_the_cli_leaves_the_next_runs_library_and_no_process(tmp_path):
         "--engine", "fast",
     )  # fmt: skip
     assert code == 0, err
-    assert err in ("", "mobman-pin simulate: done; compiling 1 step(s) for the next run\n"), err
+    said = {
+        "mobman-pin simulate: done; compiling 1 step(s) for the next run",
+        "mobman-pin simulate: warning: paper/inertia/eq17: a structure new to this machine runs on the "
+        "reference while a child process compiles it (seconds to a minute); the run starts over "
+        "compiled once that is cheaper, and the next runs are compiled",
+    }
+    assert set(err.splitlines()) <= said, err  # the run says once why it is not compiled
     assert not pending_compiles()
     folder = tmp_path / "engine"
-    assert len(list(folder.glob("step-*.so"))) == 1 and len(list(folder.glob("program-*.pkl"))) == 1
+    # the quick library; the optimized one too if it was done before the process ended (else stopped)
+    assert len(list(folder.glob("step-*.so"))) in (1, 2) and len(list(folder.glob("program-*.pkl"))) == 1

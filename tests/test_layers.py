@@ -24,7 +24,7 @@ FORBIDDEN = {
     "viz": ("studies", "cli"),
     "studies": ("cli",),
 }
-SHARED = ("errors", "validation", "settings", "files", "progress", "ops", "version")
+SHARED = ("errors", "validation", "settings", "files", "forked", "progress", "ops", "version")
 
 
 def _imports(path: Path) -> list[tuple[int, str]]:

@@ -117,8 +117,13 @@ def test_save_load_round_trip(tmp_path, short_runs):
     for k in ("t", "q", "dz", "tau", "ee_error", "platform_error", "tau_limits"):
         np.testing.assert_array_equal(getattr(back, k), getattr(r, k))
     assert back.scenario == r.scenario
-    with np.load(p) as z:  # the file holds the arrays under the documented names
+    with np.load(p) as z:  # packed: each series under packed/<name>
+        assert {"packed/q", "packed/tau", "packed/ee_error", "tau_limits", "packing"} <= set(z.files)
+    plain = r.save(tmp_path / "plain.npz", packed=False)
+    with np.load(plain) as z:  # the arrays under the documented names, for np.load
         assert {"t", "q", "dz", "tau", "ee_error", "platform_error", "tau_limits"} <= set(z.files)
+        np.testing.assert_array_equal(z["q"], r.q)
+    np.testing.assert_array_equal(SimulationResult.load(plain).tau, r.tau)
     assert not [f for f in tmp_path.iterdir() if f.name.endswith(".tmp")]
 
 

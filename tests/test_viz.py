@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import gzip
 import json
 import math
 import os
@@ -49,15 +50,34 @@ def synthetic_trajectory(robot, duration: float = 10.0, rate: float = 1000.0, tu
     return t, q
 
 
+def _embedded(text: str, element: str, kind: str) -> str:
+    m = re.search(rf'<script id="{element}" type="{re.escape(kind)}">(.*?)</script>', text, re.S)
+    assert m, f"the page has no {element}"
+    return m.group(1)
+
+
+def _unpacked(text: str, element: str) -> bytes:
+    return gzip.decompress(base64.b64decode(_embedded(text, element, "application/gzip;base64")))
+
+
 def read_page(path: Path) -> tuple[str, dict]:
+    """The page's text and its scene: the packets and the keyframes as bytes (unpacked here with
+    gzip and base64), the viewer's script, the camera and the clock."""
     text = Path(path).read_text(encoding="utf-8")
-    m = re.search(r'<script id="mobman-scene" type="application/json">(.*?)</script>', text, re.S)
-    assert m, "the page has no embedded scene"
-    return text, json.loads(m.group(1))
+    scene = json.loads(_embedded(text, "mobman-scene", "application/json"))
+    blob, offset = _unpacked(text, "mobman-packets"), 0
+    for part in ("packets", "animation"):
+        lengths, scene[part] = scene[part], []
+        for n in lengths:
+            scene[part].append(blob[offset : offset + n])
+            offset += n
+    assert offset == len(blob), "the packets' lengths do not add up to what the page holds"
+    scene["viewer"] = _unpacked(text, "mobman-viewer").decode("utf-8")
+    return text, scene
 
 
-def decode(packets: list[str]) -> list[dict]:
-    return [umsgpack.unpackb(base64.b64decode(p)) for p in packets]
+def decode(packets: list[bytes]) -> list[dict]:
+    return [umsgpack.unpackb(p) for p in packets]
 
 
 def f32(ext) -> np.ndarray:
@@ -139,8 +159,8 @@ def test_one_self_contained_html(paper_page):
     text, scene = read_page(path)
     assert text.startswith("<!DOCTYPE html>")
     js = (resources.files("meshcat") / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8")
-    assert js in text, "meshcat's viewer JavaScript is not inlined verbatim"
-    rest = text.replace(js, "")
+    assert scene["viewer"] == re.sub(r"//[#@] sourceMappingURL=\S*", "", js), "the viewer is not meshcat's"
+    rest = text
     # Nothing is fetched: no external script, stylesheet, image, frame or URL at all.
     assert "http://" not in rest and "https://" not in rest
     assert not re.search(r"<script[^>]*\bsrc\s*=", text, re.I)
@@ -150,10 +170,10 @@ def test_one_self_contained_html(paper_page):
     # Only the XHTML namespace string appears in the viewer code (not a resource).
     assert set(re.findall(r"https?://[^\s\"')]+", js)) <= {"http://www.w3.org/1999/xhtml"}
     # The decoded commands reference no file or URL either.
-    blob = b"".join(base64.b64decode(p) for p in scene["packets"] + scene["animation"])
+    blob = b"".join(scene["packets"] + scene["animation"])
     assert b"http://" not in blob and b"https://" not in blob and b"file://" not in blob
     size = path.stat().st_size
-    assert 0.9e6 < size < 2.0e6, f"10 s paper animation is {size / 1e6:.2f} MB"
+    assert 0.2e6 < size < 1.0e6, f"10 s paper animation is {size / 1e6:.2f} MB"  # packed: 1.3 MB as it is
 
 
 def test_scene_contains_every_visual_and_the_paths(paper_robot, paper_page):
@@ -360,11 +380,9 @@ def test_tiago_meshes_are_embedded(tiago, tmp_path):
     out = viz.export_html(tiago, t, q, tmp_path / "tiago.html", paths={"platform actual": q[:, :2]})
     size = out.stat().st_size
     print(f"TIAGo, 20 s at 1 kHz: {size / 1e6:.2f} MB")
-    assert 4e6 < size < 20e6
+    assert 2e6 < size < 8e6  # packed (gzip): 10 MB as it is
     text, scene = read_page(out)
-    assert "http://" not in text.replace(
-        (resources.files("meshcat") / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8"), ""
-    )
+    assert "http://" not in text
     objects = {c["path"]: c["object"] for c in decode(scene["packets"]) if c["type"] == "set_object"}
     meshes = 0
     for g in tiago.visual_model.geometryObjects:

@@ -6,6 +6,7 @@ from .assembly import PARTS, build_controller, initial_state, scenario_robot, to
 from .configs import ControlConfig, FuzzyConfig, LimitsConfig, PlantConfig, PlantKind, RobotConfig
 from .engine import ENGINES, Engine, EngineFallbackWarning
 from .plant import IdealPlant, Plant, make_plant, rk4_step
+from .prepare import Preparation, prepare
 from .presets import paper_scenario, tiago_pro_scenario, tiago_scenario
 from .result import SimulationResult
 from .scenario import FLAT_FIELDS, Scenario, field_names
@@ -25,6 +26,7 @@ __all__ = [
     "Plant",
     "PlantConfig",
     "PlantKind",
+    "Preparation",
     "RobotConfig",
     "Scenario",
     "SimulationResult",
@@ -34,6 +36,7 @@ __all__ = [
     "make_plant",
     "paper_obstacle_scenario",
     "paper_scenario",
+    "prepare",
     "rk4_step",
     "scenario_robot",
     "simulate",

@@ -22,6 +22,7 @@ from ..model.registry import robot_from_source
 from ..model.robot import MobileManipulator
 from ..model.source import RobotSource
 from ..version import __version__
+from .result_codec import pack, unpack
 from .scenario import Scenario
 from .step_record import STEP_SIGNALS
 
@@ -32,8 +33,10 @@ SELF_DISTANCE_STRIDE = 20
 
 #: Version of the ``.npz`` result format :meth:`SimulationResult.save` writes (``format_version``
 #: in the file). 1: the files before the field existed; 2: ``format_version``,
-#: ``package_version`` and ``engine`` added. :meth:`SimulationResult.load` reads every version up to this one.
-FORMAT_VERSION = 2
+#: ``package_version`` and ``engine`` added; 3: the time series packed losslessly
+#: (:mod:`~mobman_pin.sim.result_codec`, about half the size). :meth:`SimulationResult.load`
+#: reads every version up to this one.
+FORMAT_VERSION = 3
 
 #: The recorded arrays, in the order of the .npz file: the time, each step's signals
 #: (:data:`~mobman_pin.sim.step_record.STEP_SIGNALS`), and what is derived from them and the scenario.
@@ -223,8 +226,11 @@ class SimulationResult:
         return robot_from_source(self.robot_source, load_geometry=visuals)
 
     # ------------------------------------------------------------------ files
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write the result as ``.npz`` (arrays under their names, the scenario and robot as JSON).
+    def save(self, path: str | os.PathLike, packed: bool = True) -> Path:
+        """Write the result as ``.npz``: the scenario and robot as JSON, the time series packed
+        losslessly (:mod:`~mobman_pin.sim.result_codec`: about half the size; :meth:`load` gives
+        back every bit), or with ``packed=False`` each array under its own name, as ``np.load``
+        reads it directly (format 2's layout).
 
         Written to a temporary file in the same folder, then renamed: a failed write leaves
         no partial file.
@@ -240,11 +246,12 @@ class SimulationResult:
         if self.robot_source is not None:
             arrays["robot_source"] = np.array(self.robot_source.to_json())
         for k, v in self.diagnostics.items():
-            arrays[_DIAG + k] = v
+            arrays[_DIAG + k] = np.asarray(v)
+        entries = pack(arrays, self.scenario.dt) if packed else arrays
 
         def write(tmp: str) -> None:
             with open(tmp, "wb") as f:
-                np.savez_compressed(f, **arrays)
+                np.savez_compressed(f, **entries)
 
         return atomic_write(path, write)
 
@@ -262,7 +269,8 @@ class SimulationResult:
         if not path.is_file():
             raise InputError(f"no result file at {where}")
         try:
-            with np.load(path, allow_pickle=False) as z:
+            with np.load(path, allow_pickle=False) as npz:
+                z = _Entries(npz)
                 version = int(z["format_version"]) if "format_version" in z.files else 1
                 if version > FORMAT_VERSION:
                     by = str(z["package_version"]) if "package_version" in z.files else "a newer version"
@@ -418,6 +426,22 @@ RUN_METRICS: dict[str, Callable[[SimulationResult, float], float]] = {
 
 def _package_version() -> str:
     return __version__
+
+
+class _Entries:
+    """A result file's arrays by name, the packed ones unpacked (:mod:`~mobman_pin.sim.result_codec`)."""
+
+    def __init__(self, npz) -> None:
+        packed = "packing" in npz.files
+        try:
+            self._arrays = unpack({k: npz[k] for k in npz.files}) if packed else None
+        except (ValueError, KeyError, TypeError, IndexError) as exc:
+            raise InputError(f"{npz.fid.name!r} holds a packed array that does not unpack: {exc}") from None
+        self._npz = npz
+        self.files = list(self._arrays) if packed else npz.files
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self._arrays[key] if self._arrays is not None else self._npz[key]
 
 
 def _check_arrays(a: dict[str, np.ndarray], scenario: Scenario, where: str) -> None:

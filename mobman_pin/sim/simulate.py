@@ -30,10 +30,10 @@ from .engine import (
     load_program,
     parameter_vector,
 )
-from .engine.compiler import failed_compiles, pending_compiles
-from .engine.first_run import POLL_EVERY, RestartRun, aside
+from .engine.compiler import failed_compiles, find_compiler, pending_compiles
+from .engine.first_run import POLL_EVERY, RestartRun, aside, wait_prepared
 from .engine.limited_loop import not_compiled_because
-from .engine.loading import fallback_warning, load_seconds, new_structure
+from .engine.loading import fallback_warning, load_seconds, new_structure, structure_of
 from .engine.rolled import floor_wrenches
 from .perturbations import PerturbedPlant
 from .plant import Plant, make_plant
@@ -155,9 +155,17 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
     loaded = p_plant = None
     watcher = None  # a new structure's child (first_run): this run on the reference meanwhile
     if engine is Engine.FAST and plant is None:
+        wait_prepared(run_structure(scenario, controller, plan, exact))  # compiled ahead (sim.prepare)
         key = new_structure(controller, scenario.plant.substeps)
         if key is not None:
             watcher = aside(key, lambda: _trace_job(scenario, *given, key))
+            if watcher is not None:
+                _notice(
+                    key,
+                    f"{scenario.label}: a structure new to this machine runs on the reference "
+                    "while a child process compiles it (seconds to a minute); the run starts over "
+                    "compiled once that is cheaper, and the next runs are compiled",
+                )
     if engine is not Engine.REFERENCE and watcher is None:
         in_loop = plan.path is RunPath.LOOP
         try:
@@ -174,6 +182,13 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
                 raise
             fallback_warning(exc)
             plan = plan.in_python(str(exc))
+    if loaded is not None and loaded.backend is Engine.VM and engine is Engine.FAST and find_compiler():
+        _notice(
+            structure_of(controller, scenario.plant.substeps),
+            f"{scenario.label}: runs on CasADi's VM "
+            "while its library compiles in the background (no child could be forked here: a thread "
+            "is running); the next runs are compiled",
+        )
     if loaded is not None and plan.refused:  # a limit (or observer) that cannot be compiled
         warnings.warn(
             f"{plan.why}; the limiter runs in Python between the compiled command and the plant "
@@ -206,6 +221,35 @@ def _simulate(scenario, robot, plant, controller, progress: bool, engine: Engine
         plant = PerturbedPlant(plant, scenario.plant, robot.joint_rate_map)
     run = _PythonRun(scenario, robot, controller, _check_plant(plant), loaded, p_plant, lim, progress)
     return _python_loop(run, q, dz, watcher, exact, plan.why)
+
+
+def run_structure(scenario: Scenario, controller: Controller, plan: RunPlan, exact: bool) -> tuple | None:
+    """What the library of a run depends on: its controller's structure
+    (:func:`~mobman_pin.sim.engine.loading.structure_of`) and how the run is carried out (its
+    path, MuJoCo's step, whether the plant is the model); ``None``: not compiled."""
+    key = structure_of(controller, scenario.plant.substeps)
+    return None if key is None else (key, plan.path, plan.on_mujoco, exact)
+
+
+def planned_structure(scenario: Scenario) -> tuple[tuple | None, Controller]:
+    """:func:`run_structure` of a run of ``scenario`` on ``engine="fast"`` as :func:`simulate` would
+    plan it, and its controller."""
+    plant_model = plant_robot(scenario, None)
+    robot = scenario_robot(scenario, None)
+    controller = build_controller(scenario, robot)
+    exact = plant_model is robot
+    plan = plan_run(scenario, None, controller, Engine.FAST, exact)
+    return run_structure(scenario, controller, plan, exact), controller
+
+
+_NOTICED: set = set()
+
+
+def _notice(key: tuple | None, text: str) -> None:
+    """Say once per structure and process that a run of ``fast`` is not compiled, and why."""
+    if key not in _NOTICED:
+        _NOTICED.add(key)
+        warnings.warn(text, EngineFallbackWarning, stacklevel=4)
 
 
 class RunPath(str, Enum):
@@ -391,23 +435,29 @@ def _trace_job(scenario: Scenario, robot, controller, key: tuple):
     def job(send) -> None:
         with warnings.catch_warnings(record=True) as said:
             warnings.simplefilter("always")
-            backend, _ = trial()  # traced here, kept on disk, its compile started
+            backend, vm_cost = trial()  # traced here, kept on disk, its compile started (quick, then full)
         if backend == Engine.REFERENCE.value:  # a part it cannot trace, or a run that failed
             fell = [w for w in said if issubclass(w.category, EngineFallbackWarning)]
             if fell:
                 send(kind="untraceable", text=str(fell[0].message))
-        else:
-            load = load_seconds(key)
-            backend, cost = trial()
-            send(kind="ready", backend=backend, cost=load + cost)
-        for running in pending_compiles():
-            running.join()
+            return
+        load = load_seconds(key)
+        compiles = pending_compiles()
+        for running in compiles:  # the quick library (the VM is no choice while it compiles)
+            if hasattr(running, "first_ready"):
+                running.first_ready.wait()
+            else:
+                running.join()
         for failed in failed_compiles():
             send(kind="failed", text=str(failed.error))
+            send(kind="ready", backend=backend, cost=load + vm_cost)
             return
-        if backend != Engine.REFERENCE.value:
+        if compiles or find_compiler() is not None:
             backend, cost = trial()
-            send(kind="ready", backend=backend, cost=load + cost)
+        else:  # no compiler: the VM is the fast engine
+            cost = vm_cost
+        send(kind="ready", backend=backend, cost=load + cost)
+        send(kind="optional")  # what is left (the optimized library) is no one's wait
 
     return job
 

@@ -23,9 +23,11 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from .. import forked
 from ..errors import InputError, SimulationError
 from ..files import atomic_write
 from ..sim.engine import Engine, default_engine
+from ..sim.prepare import prepare
 from ..sim.result import SimulationResult
 from ..sim.simulate import simulate
 from ..validation import parse_enum
@@ -77,6 +79,42 @@ def _csv(rows: list[dict], columns: Sequence[str]) -> str:
     return buf.getvalue()
 
 
+class _RunWriter:
+    """Writes a finished run's files (``result.npz``, its figures, its animation) in a child of
+    the pool (:mod:`mobman_pin.forked`), while the next run goes on; what the children need
+    (matplotlib, meshcat, each robot with its visuals) is loaded here once, before they fork."""
+
+    def __init__(self, plots: bool, html: bool) -> None:
+        self.plots, self.html = plots, html
+        self._visuals: dict[str, object] = {}  # robots with their visuals, by their source
+        if plots:
+            from ..viz import figures  # noqa: F401 - imported once, before the children fork
+        if html:
+            from ..viz import html as _html  # noqa: F401
+
+    def job(self, res: SimulationResult, folder: Path, label: str) -> Callable[[Callable[..., None]], None]:
+        robot = None
+        if self.html and (res.scenario.robot.name == "paper" or label in ANIMATED_TIAGO_RUNS):
+            key = res.robot_source.to_json() if res.robot_source is not None else ""
+            if key not in self._visuals:
+                self._visuals[key] = res.resolve_robot(visuals=True)
+            robot = self._visuals[key]
+
+        def write(send: Callable[..., None]) -> None:
+            folder.mkdir(exist_ok=True)
+            res.save(folder / "result.npz")
+            if self.plots:
+                from ..viz.figures import plot_result
+
+                plot_result(res, folder, title=label)
+            if robot is not None:
+                from ..viz.html import animate_result
+
+                animate_result(res, folder / "animation.html", robot=robot)
+
+        return write
+
+
 def reproduce(
     out_dir: str | os.PathLike,
     *,
@@ -112,7 +150,10 @@ def reproduce(
     if not os.access(out, os.W_OK):
         raise InputError(f"cannot write into {str(out)!r}")
     runs = list(runs) if runs is not None else default_runs()
-    visuals: dict[str, object] = {}  # robots with their visuals, loaded once for all the animations
+    prepare([run.scenario for run in runs], engine=engine, log=log)  # every core compiles, ahead
+    pool = forked.pool()
+    writer = _RunWriter(plots, html)
+    writes: list[forked.Task] = []
     results: dict[str, SimulationResult] = {}
     metrics: dict[str, dict[str, float]] = {}
     slow: list[str] = []  # the runs that did not run compiled, and why
@@ -127,22 +168,10 @@ def reproduce(
         results[run.label] = res
         if res.engine != "compiled":
             slow.append(f"{run.label} ({res.engine}{': ' + res.engine_note if res.engine_note else ''})")
-        folder = out / run_folder(run.label)
-        folder.mkdir(exist_ok=True)
-        m = run_metrics(res)
-        metrics[run.label] = m
-        res.save(folder / "result.npz")
-        if plots:
-            from ..viz.figures import plot_result
-
-            plot_result(res, folder, title=run.label)
-        if html and (run.scenario.robot.name == "paper" or run.label in ANIMATED_TIAGO_RUNS):
-            from ..viz.html import animate_result
-
-            key = res.robot_source.to_json() if res.robot_source is not None else ""
-            if key not in visuals:
-                visuals[key] = res.resolve_robot(visuals=True)
-            animate_result(res, folder / "animation.html", robot=visuals[key])
+        m = metrics[run.label] = run_metrics(res)
+        writes.append(
+            pool.submit(writer.job(res, out / run_folder(run.label), run.label), f"write {run.label}", 1)
+        )
         if log:
             log(
                 f"{run.scenario.label}: max |τ| {m['max_abs_tau']:.3g} N·m, "
@@ -155,6 +184,9 @@ def reproduce(
             if not slow
             else f"{len(slow)} of {len(results)} runs did not run compiled: {'; '.join(slow)}"
         )
+    failed = [f"{t.label}: {t.error}" for t in writes if pool.wait(t).error]
+    if failed:
+        raise SimulationError(f"writing a run's files failed: {'; '.join(failed)}")
     if plots:
         from ..viz.figures import plot_overview, plot_torque_comparison
 

@@ -47,7 +47,8 @@ from ..files import atomic_write
 from ..model.robot import MobileManipulator
 from ..progress import Progress
 from ..sim.assembly import scenario_robot, torque_limits
-from ..sim.engine import Engine, default_engine
+from ..sim.engine import Engine, EngineFallbackWarning, default_engine
+from ..sim.prepare import prepare
 from ..sim.result import SimulationResult
 from ..sim.scenario import FLAT_FIELDS, Scenario
 from ..sim.simulate import simulate
@@ -120,6 +121,8 @@ class RunOutcome:
             remembered for resume; other failures (lost worker, bug) are retried next time.
         result: The recorded result when asked for (to save it), else ``None``.
         resumed: Whether the outcome was read from ``out_dir`` instead of being run.
+        engine: What ran it (:attr:`~mobman_pin.SimulationResult.engine`, with its note when it
+            was not the compiled loop; ``""``: not run here).
     """
 
     run_id: str
@@ -130,6 +133,7 @@ class RunOutcome:
     remember: bool = False
     result: SimulationResult | None = None
     resumed: bool = False
+    engine: str = ""
 
 
 def _failure(rid: str, exc: BaseException, metrics: dict[str, float], remember: bool) -> RunOutcome:
@@ -166,7 +170,8 @@ def run_scenario(
         # problem, is reported but not remembered.
         partial = {**_limit_range(scenario, robot), "wall_time": time.perf_counter() - start}
         return _failure(rid, exc, partial, remember=isinstance(exc, MobmanError))
-    return RunOutcome(rid, "ok", metrics, result=result if keep_result else None)
+    how = result.engine + (f": {result.engine_note}" if result.engine_note else "")
+    return RunOutcome(rid, "ok", metrics, result=result if keep_result else None, engine=how)
 
 
 # ----------------------------------------------------------------------------- files
@@ -326,6 +331,8 @@ def sweep(
                 bar.update(1)
     todo = {rid: s for rid, s in unique.items() if rid not in outcomes}
     own = executor is None and bool(todo)
+    if own and engine is Engine.FAST:  # the new structures compiled on every core, before the workers start
+        prepare(todo.values(), engine=engine, wait=True)
     if own:  # no more processes than runs
         check_main_guard()
         executor = local_executor(workers if workers is not None else min(cores(), len(todo)))
@@ -365,6 +372,7 @@ def sweep(
             for fut in pending:
                 fut.cancel()
 
+    _say_not_compiled(outcomes, engine)
     # Metrics that SimulationResult.metrics() may gain later follow the known ones (in input order).
     seen = dict.fromkeys(k for rid in unique for k in outcomes[rid].metrics)
     extra = [k for k in seen if k not in METRIC_COLUMNS]
@@ -394,3 +402,17 @@ def sweep(
                 f"cannot write the sweep table into {str(out_dir)!r}: {exc.strerror or exc}"
             ) from exc
     return table
+
+
+def _say_not_compiled(outcomes: dict[str, RunOutcome], engine: Engine) -> None:
+    """One warning naming the runs of this sweep that ``engine="fast"`` did not run compiled."""
+    if engine is not Engine.FAST:
+        return
+    slow = [f"{rid} ({o.engine})" for rid, o in outcomes.items() if o.engine and o.engine != "compiled"]
+    if slow:
+        ran = sum(bool(o.engine) for o in outcomes.values())
+        warnings.warn(
+            f"{len(slow)} of {ran} runs did not run compiled: {'; '.join(slow)}",
+            EngineFallbackWarning,
+            stacklevel=3,
+        )

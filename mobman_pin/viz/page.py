@@ -1,9 +1,15 @@
 """The page of the HTML export: one self-contained document with meshcat's viewer inlined, the
-recorded packets embedded and replayed in order, an overlay with the title, clock and legend."""
+recorded packets embedded and replayed in order, an overlay with the title, clock and legend.
+
+The viewer's script and the packets (meshes, keyframes) are embedded gzip-compressed (and in
+base64), and the page unpacks them with the browser's own ``DecompressionStream`` (Chromium 80,
+Firefox 113, Safari 16.4 and later): the paper robot's 20 s page is about a third of its size
+inlined as it is, and a browser without it says so in the overlay."""
 
 from __future__ import annotations
 
 import base64
+import gzip
 import html
 import json
 import re
@@ -13,7 +19,7 @@ from typing import Any
 
 from ..errors import MobmanError
 
-__all__ = ["html_page"]
+__all__ = ["html_page", "packed"]
 
 
 def _viewer_js() -> str:
@@ -23,31 +29,52 @@ def _viewer_js() -> str:
         raise MobmanError(
             f"meshcat's viewer JavaScript (meshcat/viewer/dist/main.min.js) is missing: {exc}"
         ) from exc
-    # Inlined in <script>: a closing tag inside would end the element early; a source map
-    # comment would make developer tools fetch a file that is not there.
-    src = re.sub(r"</(script)", r"<\\/\1", src, flags=re.IGNORECASE)
+    # Packed, then evaluated by the page: a source map comment would make developer tools
+    # fetch a file that is not there.
     src = re.sub(r"//[#@] sourceMappingURL=\S*", "", src)
     return src
 
 
 _PAGE_JS = r"""
-(function () {
+(async function () {
   "use strict";
-  var scene = JSON.parse(document.getElementById("mobman-scene").textContent);
-  var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-  window.viewer = viewer;
-  function bytes(b64) {
-    var bin = atob(b64), n = bin.length, out = new Uint8Array(n);
+  var overlay = document.getElementById("mobman-clock");
+  function bytesOf(id) {
+    var bin = atob(document.getElementById(id).textContent.trim()), n = bin.length;
+    var out = new Uint8Array(n);
     for (var i = 0; i < n; i++) out[i] = bin.charCodeAt(i);
     return out;
   }
+  async function inflate(id) {  // gzip, decompressed by the browser itself
+    var stream = new Blob([bytesOf(id)]).stream().pipeThrough(new DecompressionStream("gzip"));
+    return new Uint8Array(await new Response(stream).arrayBuffer());
+  }
+  try {
+    (0, eval)(new TextDecoder().decode(await inflate("mobman-viewer")));  // defines MeshCat
+    var blob = await inflate("mobman-packets");
+  } catch (err) {
+    if (overlay) overlay.textContent = "this browser cannot unpack the page (DecompressionStream): " + err;
+    throw err;
+  }
+  var scene = JSON.parse(document.getElementById("mobman-scene").textContent), offset = 0;
+  function take(lengths) {
+    var out = [];
+    for (var i = 0; i < lengths.length; i++) {
+      out.push(blob.slice(offset, offset + lengths[i]));
+      offset += lengths[i];
+    }
+    return out;
+  }
+  var packets = take(scene.packets), animation = take(scene.animation);
+  var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+  window.viewer = viewer;
   function replay(list) {
     for (var i = 0; i < list.length; i++) {
-      try { viewer.handle_command_bytearray(bytes(list[i])); }
+      try { viewer.handle_command_bytearray(list[i]); }
       catch (err) { console.error("mobman_pin: command " + i + " failed", err); }
     }
   }
-  replay(scene.packets);
+  replay(packets);
   // Default view. meshcat rotates its scene by -90° about x (three.js is y-up) and puts the
   // camera under a node rotated back, so camera coordinates are (x, z, -y) of the world's.
   try {
@@ -61,8 +88,8 @@ _PAGE_JS = r"""
     viewer.controls.update();
     viewer.set_dirty();
   } catch (err) { console.error("mobman_pin: camera setup failed", err); }
-  replay(scene.animation);
-  var clock = document.getElementById("mobman-clock"), info = scene.clock;
+  replay(animation);
+  var clock = overlay, info = scene.clock;
   if (clock && info) {
     var tick = function () {
       var a = viewer.animator, tc = (a && info.duration > 0) ? a.time : 0;
@@ -98,9 +125,10 @@ def html_page(
 ) -> Iterable[bytes]:
     """The HTML document, as chunks of UTF-8 bytes."""
     scene = {
-        "format": "mobman_pin meshcat packets v1 (base64 msgpack, replayed with handle_command_bytearray)",
-        "packets": [base64.b64encode(p).decode("ascii") for p in packets],
-        "animation": [base64.b64encode(p).decode("ascii") for p in animation],
+        "format": "mobman_pin meshcat packets v2: their lengths here; the packets themselves "
+        "concatenated in #mobman-packets (gzip, base64), replayed with handle_command_bytearray",
+        "packets": [len(p) for p in packets],
+        "animation": [len(p) for p in animation],
         "camera": camera,
         "clock": clock,
     }
@@ -117,13 +145,21 @@ def html_page(
         '<div id="meshcat-pane"></div>\n'
         f'<div id="mobman-overlay"><div class="title">{esc}</div><div id="mobman-clock"></div>'
         f"{'<ul>' + items + '</ul>' if items else ''}</div>\n"
-        "<script>\n"
     )
     yield head.encode("utf-8")
-    yield _viewer_js().encode("utf-8")
-    yield b'\n</script>\n<script id="mobman-scene" type="application/json">'
+    yield b'<script id="mobman-viewer" type="application/gzip;base64">'
+    yield packed(_viewer_js().encode("utf-8"))
+    yield b'</script>\n<script id="mobman-scene" type="application/json">'
     # JSON of ASCII strings and numbers: no '<', so it cannot close the script element.
     yield json.dumps(scene, separators=(",", ":"), allow_nan=False).encode("ascii")
+    yield b'</script>\n<script id="mobman-packets" type="application/gzip;base64">'
+    yield packed(b"".join([*packets, *animation]))
     yield b"</script>\n<script>"
     yield _PAGE_JS.encode("utf-8")
     yield b"</script>\n</body>\n</html>\n"
+
+
+def packed(data: bytes) -> bytes:
+    """``data`` gzip-compressed (no timestamp: the same page for the same motion) and in
+    base64, as the page embeds it (the viewer's 0.85 MB script is 0.3 MB so)."""
+    return base64.b64encode(gzip.compress(data, compresslevel=9, mtime=0))

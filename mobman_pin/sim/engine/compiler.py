@@ -21,8 +21,12 @@ by that account or root; every user points ``MOBMAN_PIN_CACHE`` at it.
 **No slow first run.** ``engine="fast"`` does not wait for a library that is not in the cache:
 :func:`compile_in_background` compiles it in a thread (from serialized copies of the functions,
 so nothing is shared with the run) while the run goes on CasADi's VM; the next run of that
-structure, in this process or another, loads the library. The thread is not a daemon: a process
-that ends first waits for it, so no compiler is left running and no library half written.
+structure, in this process or another, loads the library. It is built twice: first
+:attr:`Optimization.QUICK` (``-O0``: half the compile, a step about twice as slow), then
+:attr:`Optimization.FULL` (``-O1``) behind it; a run loads the best one there is. A process that
+ends waits for the quick library (:func:`finish_compiles`, at exit) and stops the optimized one
+if it is still compiling (the next run builds it): no compiler is left running and no library
+half written.
 
 **Programs too.** The traced programs whose functions these libraries hold are kept in the same
 folder and trusted the same way (:mod:`~mobman_pin.sim.engine.program_cache`): a new process
@@ -44,7 +48,9 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 import weakref
+from enum import Enum
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -54,24 +60,48 @@ from ...errors import MobmanError
 
 __all__ = [
     "CFLAGS",
+    "LEVELS",
     "CompileError",
     "GeneratedHeader",
+    "Optimization",
     "UntrustedCacheError",
+    "abandon_optional",
+    "best_cached",
     "cache_dir",
     "compile_in_background",
     "compiled_functions",
     "compiled_source",
+    "ensure_library",
     "failed_compiles",
     "find_compiler",
+    "finish_compiles",
     "is_cached",
     "library_key",
+    "library_path",
     "pending_compiles",
     "register_background",
 ]
 
-#: Flags of the compilation (``-O1``: on these straight-line graphs ``-O2``/``-O3`` take several
-#: times longer to compile for a few per cent of speed; docs/performance.md).
-CFLAGS: tuple[str, ...] = ("-O1", "-fPIC", "-shared", "-fno-math-errno")
+#: Flags of the compilation, besides its :class:`Optimization`.
+CFLAGS: tuple[str, ...] = ("-fPIC", "-shared", "-fno-math-errno")
+
+
+class Optimization(str, Enum):
+    """How hard the C compiler works on a library: its flag.
+
+    A new structure's first library is built :attr:`QUICK` (TIAGo's every-limit step: 6 s of
+    ``gcc`` instead of 14, a step about twice as slow: 0.94 s for a 20 s run instead of 0.48),
+    and the :attr:`FULL` one behind it when the machine has a core to spare; a run loads the best
+    one in the cache (:func:`best_cached`)."""
+
+    QUICK = "-O0"  #: the first build of ``engine="fast"``
+    #: ``-O1``: on these straight-line graphs ``-O2``/``-O3`` take several times longer to compile
+    #: for a few per cent of speed (docs/performance.md); ``engine="compiled"``'s build
+    FULL = "-O1"
+
+
+#: The levels, best first.
+LEVELS: tuple[Optimization, ...] = (Optimization.FULL, Optimization.QUICK)
 #: Flags of the hand-written C compiled with the generated code (the compiled loop's QP, GJK):
 #: loops, where ``-O2`` pays, in a fraction of a second.
 SOURCE_CFLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-fno-math-errno")
@@ -193,14 +223,18 @@ def _digest(f: ca.Function) -> bytes:
     return serialized(f)[0]
 
 
-def library_key(functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()) -> str:
+def library_key(
+    functions: list[ca.Function],
+    compiler: list[str],
+    sources: tuple[Path, ...] = (),
+    level: Optimization = Optimization.FULL,
+) -> str:
     """The SHA-256 naming the library of ``functions`` (and the C ``sources`` compiled with them)
-    built by ``compiler``."""
+    built by ``compiler`` at ``level``."""
     h = hashlib.sha256()
     h.update(ca.__version__.encode())
-    h.update(
-        " ".join([os.path.basename(compiler[0]), *compiler[1:], *CFLAGS, *SOURCE_CFLAGS, CODEGEN]).encode()
-    )
+    flags = [os.path.basename(compiler[0]), *compiler[1:], level.value, *CFLAGS, *SOURCE_CFLAGS, CODEGEN]
+    h.update(" ".join(flags).encode())
     for f in functions:
         h.update(_digest(f))
     for src in sources:
@@ -216,16 +250,40 @@ def _optimized(f: ca.Function) -> ca.Function:
     return ca.Function(f.name(), f.sx_in(), f.call(f.sx_in()), {"cse": True})
 
 
-def _run(cmd: list[str], compiler: list[str]) -> None:
-    """Run a compiler command; CompileError with its first lines if it fails."""
-    run = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if run.returncode != 0:
-        said = (run.stderr.strip() or run.stdout.strip()).splitlines()[:5]
-        first = "; ".join(said) if said else f"it exited with status {run.returncode} and said nothing"
+class Abandoned(Exception):  # noqa: N818 - a control-flow signal, not an error
+    """A compile given up (the process ends, and the library was only an optimization)."""
+
+
+def _run(cmd: list[str], compiler: list[str], abandon: threading.Event | None = None) -> None:
+    """Run a compiler command; CompileError with its first lines if it fails; :class:`Abandoned`
+    (the compiler stopped) if ``abandon`` is set meanwhile."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        while True:
+            try:
+                out, err = proc.communicate(timeout=0.1)
+                break
+            except subprocess.TimeoutExpired:
+                if abandon is not None and abandon.is_set():
+                    raise Abandoned() from None
+    except BaseException:  # abandoned, interrupted, or the process ends: no compiler left running
+        proc.terminate()
+        proc.communicate()
+        raise
+    if proc.returncode != 0:
+        said = (err.strip() or out.strip()).splitlines()[:5]
+        first = "; ".join(said) if said else f"it exited with status {proc.returncode} and said nothing"
         raise CompileError(f"the C compiler failed on the generated step ({compiler[0]}): {first}")
 
 
-def _compile(functions: list[ca.Function], compiler: list[str], target: Path, sources: tuple = ()) -> None:
+def _compile(
+    functions: list[ca.Function],
+    compiler: list[str],
+    target: Path,
+    sources: tuple = (),
+    level: Optimization = Optimization.FULL,
+    abandon: threading.Event | None = None,
+) -> None:
     with tempfile.TemporaryDirectory(prefix="mobman-cg-") as tmp:
         cg = ca.CodeGenerator("mobman_step.c", {"with_header": False})
         for f in functions:
@@ -238,10 +296,12 @@ def _compile(functions: list[ca.Function], compiler: list[str], target: Path, so
         files = [s for s in sources if not isinstance(s, GeneratedHeader)]
         for k, source in enumerate(files):  # the hand-written C: small, compiled optimized
             obj = Path(tmp) / f"source{k}.o"
-            _run([*compiler, *SOURCE_CFLAGS, f"-I{tmp}", "-c", str(source), "-o", str(obj)], compiler)
+            _run(
+                [*compiler, *SOURCE_CFLAGS, f"-I{tmp}", "-c", str(source), "-o", str(obj)], compiler, abandon
+            )
             objects.append(str(obj))
-        cmd = [*compiler, *CFLAGS, str(src), *objects]
-        install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler), target)
+        cmd = [*compiler, level.value, *CFLAGS, str(src), *objects]
+        install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler, abandon), target)
 
 
 def install(build, target: Path) -> None:
@@ -300,11 +360,52 @@ def compiled_source(name: str, sources: tuple[Path, ...], flags: tuple[str, ...]
     return lib
 
 
+def library_path(
+    functions: list[ca.Function],
+    compiler: list[str],
+    sources: tuple = (),
+    level: Optimization = Optimization.FULL,
+) -> Path:
+    """Where the library of ``functions`` (and ``sources``) built at ``level`` is kept."""
+    return cache_dir() / f"step-{library_key(functions, compiler, sources, level)}.so"
+
+
+def best_cached(
+    functions: list[ca.Function], compiler: list[str], sources: tuple = ()
+) -> Optimization | None:
+    """The best level (:data:`LEVELS`) at which the library of ``functions`` is in the cache,
+    whole and trusted; ``None``: at none.
+
+    Raises:
+        UntrustedCacheError: If the cache or a library is not private.
+    """
+    for level in LEVELS:
+        if trusted(library_path(functions, compiler, sources, level)):
+            return level
+    return None
+
+
+def ensure_library(
+    functions: list[ca.Function],
+    compiler: list[str],
+    sources: tuple = (),
+    level: Optimization = Optimization.FULL,
+    abandon: threading.Event | None = None,
+) -> tuple[Path, bool]:
+    """The library of ``functions`` at ``level``, from the cache or compiled now; its path and
+    whether this call compiled it."""
+    lib = library_path(functions, compiler, sources, level)
+    return lib, _cached(lib, lambda target: _compile(functions, compiler, target, sources, level, abandon))
+
+
 def compiled_functions(
-    functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()
+    functions: list[ca.Function],
+    compiler: list[str],
+    sources: tuple[Path, ...] = (),
+    level: Optimization = Optimization.FULL,
 ) -> tuple[list[ca.Function], Path, bool]:
-    """The ``functions`` as compiled C (with the C ``sources`` beside them in the library), from
-    the cache or compiled now.
+    """The ``functions`` as compiled C (with the C ``sources`` beside them in the library): the
+    best library in the cache that is at least ``level``, or one compiled now at ``level``.
 
     Returns:
         The loaded functions (same names and signatures), the library's path, and whether it was
@@ -314,60 +415,105 @@ def compiled_functions(
         UntrustedCacheError: If the cache or the library is not private (module docstring).
         CompileError: If the compiler fails.
     """
-    key = library_key(functions, compiler, sources)
-    lib = cache_dir() / f"step-{key}.so"
-    built = _cached(lib, lambda target: _compile(functions, compiler, target, sources))
+    best = best_cached(functions, compiler, sources)
+    if best is not None and LEVELS.index(best) <= LEVELS.index(level):
+        lib, built = library_path(functions, compiler, sources, best), False
+    else:
+        lib, built = ensure_library(functions, compiler, sources, level)
     return [ca.external(f.name(), str(lib)) for f in functions], lib, built
 
 
 def is_cached(functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()) -> bool:
-    """Whether the library of ``functions`` is in the cache, whole and trusted (nothing to compile).
+    """Whether a library of ``functions`` is in the cache at some level, whole and trusted.
 
     Raises:
         UntrustedCacheError: If the cache or the library is not private.
     """
-    return trusted(cache_dir() / f"step-{library_key(functions, compiler, sources)}.so")
+    return best_cached(functions, compiler, sources) is not None
 
 
 class BackgroundCompile(threading.Thread):
-    """A library being compiled into the cache (:func:`compile_in_background`).
+    """A library being compiled into the cache at each of ``levels`` in turn
+    (:func:`compile_in_background`).
 
     Attributes:
         error: The :class:`CompileError` (or other exception) it ended with, or ``None``.
+        first_ready: Set once the first level's library is in the cache (or the compile failed).
     """
 
-    def __init__(self, blobs: list[str], compiler: list[str], key: str, sources: tuple = ()) -> None:
-        super().__init__(name=f"mobman-compile-{key[:12]}", daemon=False)
-        self._blobs, self._compiler, self._sources = blobs, compiler, sources
+    def __init__(
+        self,
+        blobs: list[str],
+        compiler: list[str],
+        key: str,
+        sources: tuple = (),
+        levels: tuple = LEVELS[::-1],
+        behind: bool = False,
+    ) -> None:
+        # a daemon, waited for at exit by finish_compiles (which first stops what is optional)
+        super().__init__(name=f"mobman-compile-{key[:12]}", daemon=True)
+        self._blobs, self._compiler, self._sources, self._levels = blobs, compiler, sources, levels
+        self._behind = behind
         self.error: BaseException | None = None
+        self.first_ready = threading.Event()
+        self._abandon = threading.Event()
         #: Whether its error has been told (:func:`failed_compiles`).
         self.reported = False
 
+    @property
+    def optional(self) -> bool:
+        """Whether what is left is only an optimization (its first level is in the cache, or it
+        builds the optimized library of a structure that has a quick one)."""
+        return (self._behind or self.first_ready.is_set()) and self.error is None
+
+    def abandon(self) -> None:
+        """Give up what is left of an optional compile (the compiler is stopped; nothing half written)."""
+        if self.optional:
+            self._abandon.set()
+
     def run(self) -> None:
         try:
-            compiled_functions(
-                [ca.Function.deserialize(b) for b in self._blobs], self._compiler, self._sources
-            )
+            functions = [ca.Function.deserialize(b) for b in self._blobs]
+            for k, level in enumerate(self._levels):
+                optional = self._behind or k > 0
+                if optional and (self._abandon.is_set() or _NO_MORE_OPTIMIZING.is_set()):
+                    break
+                abandon = self._abandon if optional else None
+                ensure_library(functions, self._compiler, self._sources, level, abandon)
+                self.first_ready.set()
+        except Abandoned:
+            pass
         except BaseException as exc:  # kept for the next run to report
             self.error = exc
+        finally:
+            self.first_ready.set()
 
 
 _BACKGROUND: dict[str, BackgroundCompile] = {}
 _BACKGROUND_LOCK = threading.Lock()
+#: Set when the process ends: a compile that is only an optimization is not started any more.
+_NO_MORE_OPTIMIZING = threading.Event()
 
 
 def compile_in_background(
-    functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()
+    functions: list[ca.Function],
+    compiler: list[str],
+    sources: tuple[Path, ...] = (),
+    levels: tuple[Optimization, ...] = LEVELS[::-1],
+    behind: bool = False,
 ) -> BackgroundCompile:
-    """Start compiling ``functions`` (and ``sources``) into the cache in a thread, once per library
-    and process; the thread already started for it if there is one (running, or ended: see its
-    ``error``)."""
-    key = library_key(functions, compiler, sources)
+    """Start compiling ``functions`` (and ``sources``) into the cache in a thread, at each of
+    ``levels`` in turn (default: quick, then full), once per library and process; the thread
+    already started for it if there is one (running, or ended: see its ``error``). ``behind``:
+    the whole of it is an optimization (given up at exit)."""
+    key = library_key(functions, compiler, sources, levels[-1])
     with _BACKGROUND_LOCK:
         job = _BACKGROUND.get(key)
         if job is None or (not job.is_alive() and job.error is None):  # none yet, or its library gone
             blobs = [serialized(f)[1] for f in functions]
-            job = _BACKGROUND[key] = BackgroundCompile(blobs, compiler, key, tuple(sources))
+            job = _BACKGROUND[key] = BackgroundCompile(
+                blobs, compiler, key, tuple(sources), tuple(levels), behind
+            )
             job.start()
     return job
 
@@ -380,11 +526,41 @@ def register_background(key: str, job: Any) -> None:
         _BACKGROUND[key] = job
 
 
-def pending_compiles() -> list[BackgroundCompile]:
+def pending_compiles(optional: bool = True) -> list[BackgroundCompile]:
     """The background compilations still running in this process (and the children compiling
-    for it)."""
+    for it); without ``optional``, only those whose first library is not yet in the cache."""
     with _BACKGROUND_LOCK:
-        return [job for job in _BACKGROUND.values() if job.is_alive()]
+        return [
+            job
+            for job in _BACKGROUND.values()
+            if job.is_alive() and (optional or not getattr(job, "optional", False))
+        ]
+
+
+def abandon_optional() -> None:
+    """Stop the compiles that are only optimizations (the process ends: the next one compiles
+    them, or runs on the quick library meanwhile)."""
+    _NO_MORE_OPTIMIZING.set()
+    with _BACKGROUND_LOCK:
+        jobs = list(_BACKGROUND.values())
+    for job in jobs:
+        stop = getattr(job, "abandon", None)
+        if stop is not None and job.is_alive():
+            stop()
+
+
+def finish_compiles() -> None:
+    """Wait for the compiles whose first library is not yet in the cache, then stop the ones
+    that are only optimizations (what a process does before it ends: the next run finds a
+    library, and no compiler is left running)."""
+    while pending_compiles(optional=False):
+        time.sleep(0.02)
+    abandon_optional()
+    with _BACKGROUND_LOCK:
+        jobs = list(_BACKGROUND.values())
+    for job in jobs:  # what is left ends now (stopped); and the last reports of a child
+        job.join()
+    _NO_MORE_OPTIMIZING.clear()  # (a process that goes on, as a test's or a notebook's, optimizes again)
 
 
 def failed_compiles() -> list[BackgroundCompile]:
@@ -403,3 +579,6 @@ def failed_compiles() -> list[BackgroundCompile]:
 def _report_failures_at_exit() -> None:  # a script's last run: say what the next one will meet
     for job in failed_compiles():
         print(f"mobman_pin: {job.error}; the fast engine runs on CasADi's VM", file=sys.stderr)
+
+
+atexit.register(finish_compiles)  # no compiler left running, no library half written

@@ -9,39 +9,46 @@ the rest:
 
 1. it traces the structure through the fast engine on a short run of the same scenario, which
    keeps the program on disk (:mod:`~mobman_pin.sim.engine.program_cache`) and starts its
-   compile, and says what the whole run would cost on the VM: loading the kept program, the
-   setup, and the measured steps scaled to the run's;
-2. it waits for the compile and says what the whole run would cost compiled, measured the same way.
+   compile: the quick library first (:class:`~mobman_pin.sim.engine.compiler.Optimization`);
+2. it waits for that library and says what the whole run would cost compiled: loading the kept
+   program, the setup, and the measured steps scaled to the run's (the VM is not offered while
+   a compiler works: TIAGo's step there is no faster than the reference's, and a run moved to
+   it could not move again; it is where the compile failed);
+3. it then builds the optimized library, which the process stops if it ends first.
 
 The run polls these reports between steps (:meth:`BackgroundTrace.check`). When one says the
-whole run, from its start, on the faster engine would end before the reference's remaining
-steps by a margin (:data:`RESTART_MARGIN`), it starts over there (:class:`RestartRun`). So a
-first run takes at most about the reference's time, and a long one is not held to it. The
-second run loads the program and the library.
+whole run, from its start, compiled would end before the reference's remaining steps by a
+margin (:data:`RESTART_MARGIN`), it starts over there (:class:`RestartRun`). So a first run
+takes at most about the reference's time, and a long one is not held to it (TIAGo's every-limit
+20 s run: 8.6 s, against 38 s on the reference). A run of a structure whose child is still at
+work watches the same child; once its quick library exists every run loads it.
 
-The child is forked only from a single-threaded process (a thread holding a lock at the fork
-would hang the child; a sweep worker, a Dask client or a background compile make the run trace
-in the foreground instead, as before). It dies with its parent (``PR_SET_PDEATHSIG``), writes
-files whole or not at all (:func:`~mobman_pin.sim.engine.compiler.install`), and is waited for at
-exit as a background compile is (:func:`~mobman_pin.sim.engine.compiler.pending_compiles`).
+A batch that knows its runs compiles their structures ahead instead
+(:func:`mobman_pin.sim.prepare.prepare`: the reproduction, a sweep), and a run waits for its
+structure there (:func:`wait_prepared`).
+
+The child (:class:`mobman_pin.forked.Child`) is forked only from a single-threaded process (a
+thread holding a lock at the fork would hang the child; a Dask client or a background compile
+make the run trace in the foreground instead, as before). It dies with its parent
+(``PR_SET_PDEATHSIG``), writes files whole or not at all
+(:func:`~mobman_pin.sim.engine.compiler.install`), and at exit is waited for until its quick
+library is in the cache, then stopped (:func:`~mobman_pin.sim.engine.compiler.finish_compiles`).
 """
 
 from __future__ import annotations
 
 import atexit
-import ctypes
-import json
-import os
-import signal
-import sys
-import threading
 import time
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
+import casadi as ca
+
+from ... import forked
 from ...errors import EngineFallbackWarning
-from .compiler import register_background
+from .compiler import Optimization, compile_in_background, ensure_library, library_key, register_background
 
 __all__ = [
     "POLL_EVERY",
@@ -50,7 +57,10 @@ __all__ = [
     "RestartRun",
     "aside",
     "can_fork",
+    "optimize_behind",
+    "register_prepared",
     "tracing",
+    "wait_prepared",
 ]
 
 #: A run starts over on a faster engine when that engine's whole run is estimated to take less
@@ -61,8 +71,6 @@ RESTART_MARGIN = 0.75
 POLL_EVERY = 100
 
 _TRACES: dict[tuple, BackgroundTrace] = {}
-_CHILD = False
-_PR_SET_PDEATHSIG = 1
 
 
 class RestartRun(Exception):  # noqa: N818 - a control-flow signal, not an error
@@ -74,27 +82,64 @@ class RestartRun(Exception):  # noqa: N818 - a control-flow signal, not an error
 
 
 def can_fork() -> bool:
-    """Whether a child can be forked here: POSIX, not a child already, and no other thread."""
-    return hasattr(os, "fork") and not _CHILD and threading.active_count() == 1
+    """Whether a child can be forked here (:func:`mobman_pin.forked.can_fork`)."""
+    return forked.can_fork()
 
 
 def tracing(key: tuple) -> BackgroundTrace | None:
     """The child tracing the structure ``key``, if one is still running."""
-    job = None if _CHILD else _TRACES.get(key)
-    return job if job is not None and job.is_alive() else None
+    job = None if forked.in_child() else _TRACES.get(key)
+    return job if job is not None and job.is_alive() and not job.optional else None
 
 
 def aside(key: tuple, job: Callable[[], Callable[[Callable[..., None]], None]]) -> BackgroundTrace | None:
     """The child for the new structure ``key``, to watch while this run is on the reference:
     the one running for it, or the one that found a part it cannot trace, or a new one forked
     to run ``job()``; ``None`` where none can be (the run traces in the foreground)."""
-    known = None if _CHILD else _TRACES.get(key)
+    known = None if forked.in_child() else _TRACES.get(key)
     if known is not None and (known.is_alive() or known.untraceable is not None):
         known.begin_run()
         return known
     if known is None and can_fork():
         return BackgroundTrace(key, job())
     return None
+
+
+def optimize_behind(
+    functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()
+) -> None:
+    """Build the optimized library of ``functions`` (their quick one is loaded) behind the run:
+    an optional task of this process's :func:`~mobman_pin.forked.pool` (one at a time, when no
+    other task waits; stopped at exit), or where no child can be forked, a thread (given up at
+    exit). Once per library and process."""
+    key = library_key(functions, compiler, sources, Optimization.FULL)
+    if key in _BEHIND:
+        return
+    if can_fork():
+
+        def job(send: Callable[..., None]) -> None:
+            ensure_library(functions, compiler, sources, Optimization.FULL)
+
+        _BEHIND[key] = forked.pool().submit(job, f"optimized library {key[:12]}", priority=9, optional=True)
+    elif not forked.in_child():
+        _BEHIND[key] = compile_in_background(functions, compiler, sources, (Optimization.FULL,), behind=True)
+
+
+_BEHIND: dict[str, Any] = {}
+_PREPARED: dict[tuple, forked.Task] = {}
+
+
+def register_prepared(key: tuple, task: forked.Task) -> None:
+    """Record that a child of the pool compiles the structure ``key`` ahead of its run
+    (:func:`mobman_pin.sim.prepare.prepare`)."""
+    _PREPARED[key] = task
+
+
+def wait_prepared(key: tuple | None) -> None:
+    """Wait for the child compiling the structure ``key`` ahead of its run, if there is one."""
+    task = None if key is None or forked.in_child() else _PREPARED.pop(key, None)
+    if task is not None:
+        forked.pool().wait(task)
 
 
 class BackgroundTrace:
@@ -109,51 +154,33 @@ class BackgroundTrace:
     """
 
     def __init__(self, key: tuple, job: Callable[[Callable[..., None]], None]) -> None:
-        read, write = os.pipe()
-        for stream in (sys.stdout, sys.stderr):
-            stream.flush()
-        pid = os.fork()
-        if pid == 0:  # pragma: no cover - the child (its work is checked through its reports)
-            os.close(read)
-            _run_child(job, write)
-        os.close(write)
-        os.set_blocking(read, False)
-        self.key, self.pid, self._fd, self._buffer = key, pid, read, b""
+        self.key = key
+        self._child = forked.Child(job)
+        self.pid = self._child.pid
         self.estimates: dict[str, float] = {}
         self.untraceable: str | None = None
         self.error: BaseException | None = None
         self.reported = False  # the error told (compiler.failed_compiles)
+        self._optional = False
         self._warned = False
-        self._status: int | None = None
         _TRACES[key] = self
-        register_background(f"trace-{pid}", self)
+        register_background(f"trace-{self.pid}", self)
 
     # ---- the reports -------------------------------------------------------------------------
     def poll(self) -> None:
         """Read the reports the child has written so far (never blocks)."""
-        if self._fd < 0:
-            return
-        while True:
-            try:
-                chunk = os.read(self._fd, 65536)
-            except BlockingIOError:
-                return
-            if not chunk:  # the child closed its end: it has ended
-                os.close(self._fd)
-                self._fd = -1
-                return
-            self._buffer += chunk
-            *lines, self._buffer = self._buffer.split(b"\n")
-            for line in lines:
-                self._take(json.loads(line))
+        for report in self._child.poll():
+            self._take(report)
 
     def _take(self, report: dict) -> None:
         kind = report.pop("kind")
         if kind == "ready":
             self.estimates[report["backend"]] = float(report["cost"])
+        elif kind == "optional":
+            self._optional = True
         elif kind == "untraceable":
             self.untraceable = report["text"]
-        else:  # "failed": the compile (the VM estimate stands)
+        elif kind == "failed":  # the compile (the VM estimate follows)
             from .compiler import CompileError
 
             self.error = CompileError(report["text"])
@@ -196,84 +223,34 @@ class BackgroundTrace:
     # ---- the process ---------------------------------------------------------------------------
     def is_alive(self) -> bool:
         """Whether the child is still running."""
-        if self._status is None:
-            try:
-                pid, status = os.waitpid(self.pid, os.WNOHANG)
-            except ChildProcessError:  # not ours (a child's copy of its parent's table)
-                pid, status = self.pid, -1
-            if pid == 0:
-                return True
-            self._status = status
-        return False
+        return self._child.is_alive()
+
+    @property
+    def optional(self) -> bool:
+        """Whether the child's quick library is in the cache: what it does now is only an optimization."""
+        self.poll()
+        return self._optional
+
+    def abandon(self) -> None:
+        """Stop the child if all it does is an optimization (the process ends)."""
+        if self.optional:
+            self._child.terminate()
 
     def join(self, timeout: float | None = None) -> None:
         """Wait for the child to end (at most ``timeout`` seconds if given, as a thread's
         ``join``), and read its reports."""
-        if timeout is not None:
-            end = time.monotonic() + timeout
-            while self.is_alive() and time.monotonic() < end:
-                time.sleep(0.02)
-            self.poll()
-            return
-        if self._status is None:
-            try:
-                _, self._status = os.waitpid(self.pid, 0)
-            except ChildProcessError:
-                self._status = -1
-        if self._fd >= 0:
-            os.set_blocking(self._fd, True)
-            self.poll()
+        for report in self._child.join(timeout):
+            self._take(report)
 
     def __repr__(self) -> str:
         return f"BackgroundTrace(pid={self.pid}, estimates={self.estimates})"
 
 
-def _run_child(job: Callable[[Callable[..., None]], None], fd: int) -> None:  # pragma: no cover
-    """The child's whole life: quiet, niced, ended with its parent; ``os._exit`` (never the
-    parent's exit handlers)."""
-    global _CHILD
-    _CHILD = True
-    _TRACES.clear()
-    code = 0
-    try:
-        _die_with_parent()
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            signal.signal(sig, _exit_on_signal)
-        os.nice(10)
-        null = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(null, 1)
-        os.dup2(null, 2)
-        warnings.simplefilter("ignore")
-
-        def send(**report: Any) -> None:
-            os.write(fd, json.dumps(report, allow_nan=True).encode() + b"\n")
-
-        job(send)
-        for thread in threading.enumerate():  # a compile the job left running: whole, or not at all
-            if thread is not threading.current_thread() and not thread.daemon:
-                thread.join()
-    except BaseException:
-        code = 1
-    finally:
-        os._exit(code)
-
-
-def _exit_on_signal(signum: int, frame: Any) -> None:  # pragma: no cover - the child
-    raise SystemExit(128 + signum)  # unwinds: a file being written is removed (compiler.install)
-
-
-def _die_with_parent() -> None:  # pragma: no cover - the child
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    except (OSError, AttributeError):
-        pass
-    if os.getppid() == 1:  # the parent died before the call
-        raise SystemExit(1)
-
-
 @atexit.register
 def _wait_for_children() -> None:  # no process left behind (before the compiler reports failures)
     for job in list(_TRACES.values()):
-        if not _CHILD:
+        if not forked.in_child():
+            while job.is_alive() and not job.optional:
+                time.sleep(0.02)
+            job.abandon()
             job.join()

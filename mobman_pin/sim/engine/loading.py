@@ -16,16 +16,18 @@ import casadi as ca
 from ...control.controller import Controller
 from ...errors import ConfigError, EngineFallbackWarning
 from ...model.symbolic import structure_key
-from ...validation import parse_enum
+from ...validation import parse_enum, qualified_name
 from . import first_run, program_cache
 from .compiler import (
     CompileError,
+    Optimization,
     UntrustedCacheError,
+    best_cached,
     compile_in_background,
     compiled_functions,
     find_compiler,
-    is_cached,
 )
+from .limit_tracing import limiter_key
 from .limited_loop import SOURCES, LimitedRoll
 from .program import TRACED_PARTS, NotStoredError, Program, UntraceableError, build_program
 
@@ -40,6 +42,7 @@ __all__ = [
     "load_seconds",
     "new_structure",
     "program_key",
+    "structure_of",
     "vm_fallback_warning",
 ]
 
@@ -85,7 +88,7 @@ class Loaded(NamedTuple):
 _PROGRAMS: dict[Any, Program] = {}
 #: What each program held when it was last kept on disk (by its id; programs live in _PROGRAMS).
 _STORED: dict[int, tuple] = {}
-_LOADED: dict[tuple, tuple[Program, tuple[ca.Function, ...]]] = {}
+_LOADED: dict[tuple, tuple[Program, tuple[ca.Function, ...], Any, Optimization]] = {}
 
 
 def program_key(controller: Controller, substeps: int) -> tuple | None:
@@ -104,10 +107,24 @@ def program_key(controller: Controller, substeps: int) -> tuple | None:
 
 
 def _memo_key(controller: Controller, substeps: int, outline: bool) -> tuple | None:
-    """The key of ``controller``'s program in this process and on disk: its :func:`program_key`
-    and whether the acceleration is outlined (a C compiler is found); ``None`` if not memoized."""
+    """The key of ``controller``'s program in this process and on disk: its :func:`program_key`,
+    whether the acceleration is outlined (a C compiler is found), and the limiter and observer
+    the program's limited step is traced for (so that a program kept on disk is one structure's
+    whole, and a structure with another limiter is a new one: first_run); ``None`` if not memoized."""
     key = program_key(controller, substeps)
-    return None if key is None else (*key, outline)
+    if key is None:
+        return None
+    return (*key, outline, _limited_part(controller))
+
+
+def _limited_part(controller: Controller) -> tuple:
+    """What the limited step of ``controller`` is traced from: its limiter's key and its
+    observer's bandwidth (a limiter the loop does not compile: its type)."""
+    observer = None if controller.observer is None else controller.observer.bandwidth
+    try:
+        return (limiter_key(controller.limiter), observer)
+    except Exception:  # not a limiter the loop compiles: a Python call
+        return (qualified_name(controller.limiter), observer)
 
 
 def load_program(
@@ -184,23 +201,32 @@ def load_program(
             wanted.append(fns["plant_own"])
     lkey = (id(program), names, None if traced is None else id(traced), plant_own)
     hit = _LOADED.get(lkey)
-    if hit is None or hit[0] is not program:
-        try:
-            if engine is Engine.FAST and not is_cached(wanted, compiler, sources):
-                if first_run.tracing(key) is not None:  # the child tracing it compiles it
-                    return vm
-                job = compile_in_background(wanted, compiler, sources)  # for the next run: this one on the VM
-                if job.error is None:
-                    return vm
-                job.reported = True
-                raise job.error if isinstance(job.error, CompileError) else CompileError(str(job.error))
-            loaded, path, _ = compiled_functions(wanted, compiler, sources)
-            hit = _LOADED[lkey] = (program, tuple(loaded[: len(names)]), path)
-        except CompileError as exc:
-            if engine is not Engine.FAST:
-                raise
-            vm_fallback_warning(exc, stacklevel=4)
-            return vm
+    try:
+        level = hit[3] if hit is not None and hit[0] is program else None
+        if level is not Optimization.FULL:
+            level = best_cached(wanted, compiler, sources)
+        if engine is Engine.FAST and level is None:
+            if first_run.tracing(key) is not None:  # the child tracing it compiles it
+                return vm
+            job = compile_in_background(wanted, compiler, sources)  # for the next run: this one on the VM
+            if job.error is None:
+                return vm
+            job.reported = True
+            raise job.error if isinstance(job.error, CompileError) else CompileError(str(job.error))
+        if (
+            engine is Engine.COMPILED or level is None
+        ):  # compiled: the optimized library, built now if need be
+            level = Optimization.FULL
+        elif level is Optimization.QUICK:  # fast: the quick library now, the optimized one behind it
+            first_run.optimize_behind(wanted, compiler, sources)
+        if hit is None or hit[0] is not program or hit[3] is not level:
+            loaded, path, _ = compiled_functions(wanted, compiler, sources, level)
+            hit = _LOADED[lkey] = (program, tuple(loaded[: len(names)]), path, level)
+    except CompileError as exc:
+        if engine is not Engine.FAST:
+            raise
+        vm_fallback_warning(exc, stacklevel=4)
+        return vm
     fns.update(zip(names, hit[1], strict=True))
     roll = None
     if traced is not None:
@@ -209,12 +235,20 @@ def load_program(
     return Loaded(program, fns["step"], fns["command"], fns["plant"], fns["ground"], Engine.COMPILED, roll)
 
 
+def structure_of(controller: Controller, substeps: int) -> tuple | None:
+    """The key of ``controller``'s structure on ``engine="fast"`` here (``None``: a part that
+    declares no structure)."""
+    return _memo_key(controller, substeps, find_compiler() is not None)
+
+
 def new_structure(controller: Controller, substeps: int) -> tuple | None:
     """The memo key of ``controller``'s program on ``engine="fast"`` if its structure was never
     traced: not in this process, not kept on disk (:mod:`~mobman_pin.sim.engine.first_run`);
     ``None`` otherwise, for a part that declares no structure, or for a cache that is not
     private (the run then traces in the foreground, and says why where it compiles)."""
-    key = _memo_key(controller, substeps, find_compiler() is not None)
+    key = structure_of(controller, substeps)
+    if key is not None and first_run.tracing(key) is not None:  # its child still compiles it
+        return key
     if key is None or key in _PROGRAMS:
         return None
     try:
