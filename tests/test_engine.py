@@ -480,7 +480,9 @@ def test_the_cli_finishes_the_next_runs_library_before_it_exits(tmp_path, monkey
     )  # fmt: skip
     assert code == 0
     assert not pending_compiles()  # the command waited for it (saying so if it was still running)
-    assert len(list((tmp_path / "cache" / "engine").glob("step-*.so"))) == 1
+    # its quick library, and the optimized one if it was done before the command ended (else stopped)
+    assert len(list((tmp_path / "cache" / "engine").glob("step-*.so"))) in (1, 2)
+    assert not list((tmp_path / "cache" / "engine").glob(".*tmp"))  # nothing half written
 
 
 _RACE = """

@@ -290,18 +290,36 @@ def _compile(
             cg.add(_optimized(f))
         cg.generate(tmp + os.sep)
         src = Path(tmp) / "mobman_step.c"
-        objects = []
-        for header in (s for s in sources if isinstance(s, GeneratedHeader)):
-            (Path(tmp) / header.name).write_text(header.text, encoding="utf-8")
-        files = [s for s in sources if not isinstance(s, GeneratedHeader)]
-        for k, source in enumerate(files):  # the hand-written C: small, compiled optimized
-            obj = Path(tmp) / f"source{k}.o"
-            _run(
-                [*compiler, *SOURCE_CFLAGS, f"-I{tmp}", "-c", str(source), "-o", str(obj)], compiler, abandon
-            )
-            objects.append(str(obj))
+        objects = [str(o) for o in _source_objects(sources, compiler, abandon)]
         cmd = [*compiler, level.value, *CFLAGS, str(src), *objects]
         install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler, abandon), target)
+
+
+def _source_objects(sources: tuple, compiler: list[str], abandon: threading.Event | None) -> list[Path]:
+    """The objects of the hand-written C among ``sources`` (small, compiled optimized), from the
+    cache or compiled now: the same for every library that links them (1.2 s of ``-O2`` each,
+    once per machine instead of once per library)."""
+    files = [s for s in sources if not isinstance(s, GeneratedHeader)]
+    if not files:
+        return []
+    h = hashlib.sha256(" ".join([os.path.basename(compiler[0]), *compiler[1:], *SOURCE_CFLAGS]).encode())
+    for src in sources:
+        h.update(b"\0source\0" + _source_bytes(src))
+    key = h.hexdigest()[:32]
+    objects = []
+    for k, source in enumerate(files):
+        obj = cache_dir() / f"source-{key}-{k}.o"
+
+        def build(target: Path, source=source) -> None:
+            with tempfile.TemporaryDirectory(prefix="mobman-src-") as tmp:
+                for header in (s for s in sources if isinstance(s, GeneratedHeader)):
+                    (Path(tmp) / header.name).write_text(header.text, encoding="utf-8")
+                cmd = [*compiler, *SOURCE_CFLAGS, f"-I{tmp}", "-c", str(source)]
+                install(lambda out: _run([*cmd, "-o", out], compiler, abandon), target)
+
+        _cached(obj, build)
+        objects.append(obj)
+    return objects
 
 
 def install(build, target: Path) -> None:

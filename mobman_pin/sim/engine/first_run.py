@@ -109,13 +109,15 @@ def optimize_behind(
     functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()
 ) -> None:
     """Build the optimized library of ``functions`` (their quick one is loaded) behind the run:
-    an optional task of this process's :func:`~mobman_pin.forked.pool` (one at a time, when no
-    other task waits; stopped at exit), or where no child can be forked, a thread (given up at
-    exit). Once per library and process."""
+    an optional task of this process's :func:`~mobman_pin.forked.pool` (one at a time, and only
+    while the pool has nothing else to do; stopped at exit), or where no child can be forked, a
+    thread (given up at exit). Once per library and process."""
     key = library_key(functions, compiler, sources, Optimization.FULL)
     if key in _BEHIND:
         return
     if can_fork():
+        if forked.pool().busy():  # no core to spare now: a later run of it asks again
+            return
 
         def job(send: Callable[..., None]) -> None:
             ensure_library(functions, compiler, sources, Optimization.FULL)
