@@ -137,6 +137,8 @@ class Task:
         self.child: Child | None = None
         self.reports: list[dict] = []
         self.error: str | None = None
+        #: This process may run it itself while it waits (:meth:`Pool.submit`).
+        self.here = False
         self.ended = False  # ended without a child (run here, or dropped)
 
     def run_here(self) -> None:
@@ -168,9 +170,14 @@ class Pool:
         self._running: list[Task] = []
         self._order = itertools.count()
 
-    def submit(self, job: Job, label: str = "", priority: int = 0, optional: bool = False) -> Task:
-        """Queue ``job(send)`` (lower ``priority`` first) and start what can start."""
+    def submit(
+        self, job: Job, label: str = "", priority: int = 0, optional: bool = False, here: bool = False
+    ) -> Task:
+        """Queue ``job(send)`` (lower ``priority`` first) and start what can start. ``here``: this
+        process may run it itself while it waits for another task (:meth:`wait`): a writer of
+        files may, a compile that a run waits for may not."""
         task = Task(job, label, optional)
+        task.here = here
         if not can_fork():  # a thread is running (or this is a child): the job runs here, now
             task.run_here()
             return task
@@ -200,15 +207,31 @@ class Pool:
             heapq.heappush(self._queue, entry)
 
     def wait(self, task: Task, poll: float = 0.01) -> Task:
-        """Wait for ``task`` to end, starting others meanwhile."""
+        """Wait for ``task`` to end, starting others meanwhile, and running here those queued that
+        may be (``submit(here=True)``: the waited one first), rather than sit idle."""
         while True:
             self.pump()
             if task.done and task not in self._running:
                 return task
+            mine = self._take_here(task)
+            if mine is not None:
+                mine.run_here()
+                continue
             if task.child is None and not self._queue and not self._running:  # pragma: no cover
                 task.ended = True
                 return task
             time.sleep(poll)
+
+    def _take_here(self, waited: Task) -> Task | None:
+        """The queued task this process runs while it waits for ``waited`` (``waited`` itself if
+        it may), taken off the queue; ``None``: none may."""
+        mine = [e for e in self._queue if e[2].here]
+        if not mine:
+            return None
+        entry = next((e for e in mine if e[2] is waited), min(mine))
+        self._queue.remove(entry)
+        heapq.heapify(self._queue)
+        return entry[2]
 
     def busy(self) -> bool:
         """Whether a task that is not optional is queued or running."""

@@ -21,7 +21,7 @@ from ..errors import SimulationError
 from ..validation import parse_enum
 from .engine import Engine, default_engine
 from .engine.compiler import abandon_optional, failed_compiles, find_compiler, pending_compiles
-from .engine.first_run import register_prepared
+from .engine.first_run import register_prepared, unregister_prepared
 from .engine.loading import new_structure
 from .scenario import Scenario
 from .simulate import planned_structure, simulate
@@ -48,6 +48,17 @@ class Preparation:
         for task in self.tasks.values():
             pool.wait(task)
         return {label: t.error for label, t in self.tasks.items() if t.error}
+
+    def close(self) -> None:
+        """The batch has ended: its runs no longer wait for these children (they have ended, or
+        go on for nobody), and a core may again build an optimized library behind a quick one."""
+        unregister_prepared(list(self.tasks.values()))
+
+    def __enter__(self) -> Preparation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def __len__(self) -> int:
         return len(self.tasks)
@@ -76,7 +87,8 @@ def prepare(
         log: Called with one line saying how many structures are being compiled.
 
     Returns:
-        The :class:`Preparation` (empty if nothing was to be done).
+        The :class:`Preparation` (empty if nothing was to be done); use it as a context manager
+        (or call its ``close``) around the batch's runs.
     """
     tasks: dict[str, forked.Task] = {}
     engine = default_engine() if engine is None else parse_enum(Engine, engine, "engine")

@@ -150,7 +150,7 @@ def reproduce(
     if not os.access(out, os.W_OK):
         raise InputError(f"cannot write into {str(out)!r}")
     runs = list(runs) if runs is not None else default_runs()
-    prepare([run.scenario for run in runs], engine=engine, log=log)  # every core compiles, ahead
+    ahead = prepare([run.scenario for run in runs], engine=engine, log=log)  # every core compiles, ahead
     pool = forked.pool()
     writer = _RunWriter(plots, html)
     writes: list[forked.Task] = []
@@ -170,7 +170,9 @@ def reproduce(
             slow.append(f"{run.label} ({res.engine}{': ' + res.engine_note if res.engine_note else ''})")
         m = metrics[run.label] = run_metrics(res)
         writes.append(
-            pool.submit(writer.job(res, out / run_folder(run.label), run.label), f"write {run.label}", 1)
+            pool.submit(
+                writer.job(res, out / run_folder(run.label), run.label), f"write {run.label}", 1, here=True
+            )
         )
         if log:
             log(
@@ -185,6 +187,7 @@ def reproduce(
             else f"{len(slow)} of {len(results)} runs did not run compiled: {'; '.join(slow)}"
         )
     failed = [f"{t.label}: {t.error}" for t in writes if pool.wait(t).error]
+    ahead.close()
     if failed:
         raise SimulationError(f"writing a run's files failed: {'; '.join(failed)}")
     if plots:

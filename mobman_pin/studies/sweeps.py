@@ -332,7 +332,7 @@ def sweep(
     todo = {rid: s for rid, s in unique.items() if rid not in outcomes}
     own = executor is None and bool(todo)
     if own and engine is Engine.FAST:  # the new structures compiled on every core, before the workers start
-        prepare(todo.values(), engine=engine, wait=True)
+        prepare(todo.values(), engine=engine, wait=True).close()
     if own:  # no more processes than runs
         check_main_guard()
         executor = local_executor(workers if workers is not None else min(cores(), len(todo)))

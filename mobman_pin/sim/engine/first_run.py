@@ -60,6 +60,7 @@ __all__ = [
     "optimize_behind",
     "register_prepared",
     "tracing",
+    "unregister_prepared",
     "wait_prepared",
 ]
 
@@ -109,11 +110,12 @@ def optimize_behind(
     functions: list[ca.Function], compiler: list[str], sources: tuple[Path, ...] = ()
 ) -> None:
     """Build the optimized library of ``functions`` (their quick one is loaded) behind the run:
-    an optional task of this process's :func:`~mobman_pin.forked.pool` (one at a time, and only
-    while the pool has nothing else to do; stopped at exit), or where no child can be forked, a
-    thread (given up at exit). Once per library and process."""
+    an optional task of this process's :func:`~mobman_pin.forked.pool` (one at a time, only
+    while the pool has nothing else to do, and not during a batch compiled ahead; stopped at
+    exit), or where no child can be forked, a thread (given up at exit). Once per library and
+    process."""
     key = library_key(functions, compiler, sources, Optimization.FULL)
-    if key in _BEHIND:
+    if key in _BEHIND or _PREPARED:  # a batch compiled ahead: its cores are for its runs and files
         return
     if can_fork():
         if forked.pool().busy():  # no core to spare now: a later run of it asks again
@@ -137,9 +139,15 @@ def register_prepared(key: tuple, task: forked.Task) -> None:
     _PREPARED[key] = task
 
 
+def unregister_prepared(tasks: list[forked.Task]) -> None:
+    """Forget the ``tasks`` of a batch compiled ahead (it has ended)."""
+    for key in [k for k, t in _PREPARED.items() if t in tasks]:
+        del _PREPARED[key]
+
+
 def wait_prepared(key: tuple | None) -> None:
     """Wait for the child compiling the structure ``key`` ahead of its run, if there is one."""
-    task = None if key is None or forked.in_child() else _PREPARED.pop(key, None)
+    task = None if key is None or forked.in_child() else _PREPARED.get(key)
     if task is not None:
         forked.pool().wait(task)
 
