@@ -20,7 +20,7 @@ from .. import forked
 from ..errors import SimulationError
 from ..validation import parse_enum
 from .engine import Engine, default_engine
-from .engine.compiler import abandon_optional, failed_compiles, find_compiler, pending_compiles
+from .engine.compiler import abandon_optional, failed_compiles, find_compiler, pending_compiles, quick_only
 from .engine.first_run import register_prepared, unregister_prepared
 from .engine.loading import new_structure
 from .scenario import Scenario
@@ -121,6 +121,7 @@ def _job(scenario: Scenario):
     is not this child's."""
 
     def job(send: Callable[..., None]) -> None:
+        quick_only()
         steps = min(scenario.n_steps, PREPARE_STEPS)
         try:
             simulate(scenario.replace(duration=steps * scenario.dt), engine=Engine.FAST)

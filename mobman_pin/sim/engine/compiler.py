@@ -44,6 +44,7 @@ import hashlib
 import os
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -79,6 +80,7 @@ __all__ = [
     "library_key",
     "library_path",
     "pending_compiles",
+    "quick_only",
     "register_background",
 ]
 
@@ -257,7 +259,10 @@ class Abandoned(Exception):  # noqa: N818 - a control-flow signal, not an error
 def _run(cmd: list[str], compiler: list[str], abandon: threading.Event | None = None) -> None:
     """Run a compiler command; CompileError with its first lines if it fails; :class:`Abandoned`
     (the compiler stopped) if ``abandon`` is set meanwhile."""
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # a session of its own: stopping it stops its cc1 and as too (they hold its pipes open)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
     try:
         while True:
             try:
@@ -267,7 +272,10 @@ def _run(cmd: list[str], compiler: list[str], abandon: threading.Event | None = 
                 if abandon is not None and abandon.is_set():
                     raise Abandoned() from None
     except BaseException:  # abandoned, interrupted, or the process ends: no compiler left running
-        proc.terminate()
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
         proc.communicate()
         raise
     if proc.returncode != 0:
@@ -513,17 +521,29 @@ _BACKGROUND_LOCK = threading.Lock()
 _NO_MORE_OPTIMIZING = threading.Event()
 
 
+#: The levels a background compile builds in turn (:func:`quick_only`: the quick one alone).
+_BACKGROUND_LEVELS: tuple[Optimization, ...] = LEVELS[::-1]
+
+
+def quick_only() -> None:
+    """Background compiles of this process build the quick library alone (a child that
+    compiles ahead: the optimized one is not its work)."""
+    global _BACKGROUND_LEVELS
+    _BACKGROUND_LEVELS = (Optimization.QUICK,)
+
+
 def compile_in_background(
     functions: list[ca.Function],
     compiler: list[str],
     sources: tuple[Path, ...] = (),
-    levels: tuple[Optimization, ...] = LEVELS[::-1],
+    levels: tuple[Optimization, ...] | None = None,
     behind: bool = False,
 ) -> BackgroundCompile:
     """Start compiling ``functions`` (and ``sources``) into the cache in a thread, at each of
     ``levels`` in turn (default: quick, then full), once per library and process; the thread
     already started for it if there is one (running, or ended: see its ``error``). ``behind``:
     the whole of it is an optimization (given up at exit)."""
+    levels = _BACKGROUND_LEVELS if levels is None else levels
     key = library_key(functions, compiler, sources, levels[-1])
     with _BACKGROUND_LOCK:
         job = _BACKGROUND.get(key)
