@@ -132,13 +132,13 @@ class Task:
         error: What it failed with (a report of kind ``"error"``, or its exit code), or ``None``.
     """
 
-    def __init__(self, job: Job, label: str, optional: bool) -> None:
+    def __init__(self, job: Job, label: str, optional: bool = False, here: bool = False) -> None:
         self.job, self.label, self.optional = job, label, optional
+        #: This process may run it itself while it waits (:meth:`Pool.submit`).
+        self.here = here
         self.child: Child | None = None
         self.reports: list[dict] = []
         self.error: str | None = None
-        #: This process may run it itself while it waits (:meth:`Pool.submit`).
-        self.here = False
         self.ended = False  # ended without a child (run here, or dropped)
 
     def run_here(self) -> None:
@@ -155,6 +155,7 @@ class Task:
         return self.ended or (self.child is not None and not self.child.is_alive())
 
     def record(self, reports: list[dict]) -> None:
+        """Keep what the child reported (a report of kind ``"error"`` is its error)."""
         self.reports += reports
         for r in reports:
             if r.get("kind") == "error":
@@ -176,8 +177,7 @@ class Pool:
         """Queue ``job(send)`` (lower ``priority`` first) and start what can start. ``here``: this
         process may run it itself while it waits for another task (:meth:`wait`): a writer of
         files may, a compile that a run waits for may not."""
-        task = Task(job, label, optional)
-        task.here = here
+        task = Task(job, label, optional, here)
         if not can_fork():  # a thread is running (or this is a child): the job runs here, now
             task.run_here()
             return task

@@ -11,10 +11,10 @@ offline, from ``file://``:
   meshcat's ZMQ server: every command is lowered (``command.lower()``) and msgpack-encoded
   exactly as ``meshcat.Visualizer`` would send it, and kept as a packet. No server process
   and no socket is ever created;
-- the page inlines meshcat's viewer (``meshcat/viewer/dist/main.min.js``), embeds the
-  packets as base64 in a JSON block and replays them in order with
-  ``viewer.handle_command_bytearray`` (the mechanism of meshcat's own ``static_html``, but
-  synchronous, so the command order is kept);
+- the page embeds meshcat's viewer (``meshcat/viewer/dist/main.min.js``) and the packets,
+  gzip-compressed and in base64, and replays them in order with
+  ``viewer.handle_command_bytearray`` once the browser has unpacked them
+  (:mod:`~mobman_pin.viz.page`; the mechanism of meshcat's own ``static_html``, but in order);
 - the motion is one ``set_animation`` command: a keyframe track of position and quaternion
   per visual, sampled from the trajectory at ``fps`` frames per second of clip time (real
   time by default), played automatically and looped.
