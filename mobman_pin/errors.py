@@ -9,6 +9,7 @@ from __future__ import annotations
 __all__ = [
     "ConfigError",
     "EngineFallbackWarning",
+    "EngineNotice",
     "InfeasibleError",
     "InputError",
     "MobmanError",
@@ -79,3 +80,9 @@ class MobmanWarning(UserWarning):
 class EngineFallbackWarning(MobmanWarning):
     """``engine="fast"`` fell back: to the reference engine (a part it cannot trace), or to the VM
     (the C compiler failed)."""
+
+
+class EngineNotice(MobmanWarning):
+    """``engine="fast"`` ran a run that was not compiled for a reason that passes: a structure
+    new to this machine, on the reference (or the VM) while its library compiles; said once per
+    structure, and for a sweep, once naming its runs that were not compiled."""

@@ -13,7 +13,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..control.controller import Controller
-from ..errors import ConfigError, SimulationError
+from ..errors import ConfigError, EngineNotice, SimulationError
 from ..model.robot import MobileManipulator
 from ..progress import Progress
 from ..validation import parse_enum, require_methods
@@ -249,7 +249,7 @@ def _notice(key: tuple | None, text: str) -> None:
     """Say once per structure and process that a run of ``fast`` is not compiled, and why."""
     if key not in _NOTICED:
         _NOTICED.add(key)
-        warnings.warn(text, EngineFallbackWarning, stacklevel=4)
+        warnings.warn(text, EngineNotice, stacklevel=4)
 
 
 class RunPath(str, Enum):

@@ -42,12 +42,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..errors import ConfigError, MobmanError
+from ..errors import ConfigError, EngineNotice, MobmanError
 from ..files import atomic_write
 from ..model.robot import MobileManipulator
 from ..progress import Progress
 from ..sim.assembly import scenario_robot, torque_limits
-from ..sim.engine import Engine, EngineFallbackWarning, default_engine
+from ..sim.engine import Engine, default_engine
 from ..sim.prepare import prepare
 from ..sim.result import SimulationResult
 from ..sim.scenario import FLAT_FIELDS, Scenario
@@ -413,6 +413,6 @@ def _say_not_compiled(outcomes: dict[str, RunOutcome], engine: Engine) -> None:
         ran = sum(bool(o.engine) for o in outcomes.values())
         warnings.warn(
             f"{len(slow)} of {ran} runs did not run compiled: {'; '.join(slow)}",
-            EngineFallbackWarning,
+            EngineNotice,
             stacklevel=3,
         )

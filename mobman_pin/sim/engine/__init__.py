@@ -1,6 +1,7 @@
 """The fast engine: the closed-loop step traced from the controller's parts into CasADi, run on
 its VM or as compiled C (docs/performance.md)."""
 
+from ...errors import EngineNotice
 from .compiler import CompileError, cache_dir, find_compiler
 from .loading import ENGINES, Engine, EngineFallbackWarning, default_engine, load_program
 from .program import TRACED_PARTS, Program, UntraceableError, build_program, parameter_vector
@@ -12,6 +13,7 @@ __all__ = [
     "CompileError",
     "Engine",
     "EngineFallbackWarning",
+    "EngineNotice",
     "FastController",
     "FastPlant",
     "Program",
