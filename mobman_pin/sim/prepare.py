@@ -20,7 +20,13 @@ from .. import forked
 from ..errors import SimulationError
 from ..validation import parse_enum
 from .engine import Engine, default_engine
-from .engine.compiler import abandon_optional, failed_compiles, find_compiler, pending_compiles, quick_only
+from .engine.compiler import (
+    abandon_optional,
+    failed_compiles,
+    find_compiler,
+    quick_only,
+    wait_first_libraries,
+)
 from .engine.first_run import register_prepared, unregister_prepared
 from .engine.loading import new_structure
 from .scenario import Scenario
@@ -127,12 +133,7 @@ def _job(scenario: Scenario):
             simulate(scenario.replace(duration=steps * scenario.dt), engine=Engine.FAST)
         except SimulationError:
             pass  # a few steps that fail still traced the structure
-        for running in pending_compiles():
-            ready = getattr(running, "first_ready", None)
-            if ready is not None:
-                ready.wait()
-            else:
-                running.join()
+        wait_first_libraries()
         abandon_optional()
         for failed in failed_compiles():
             send(kind="error", text=str(failed.error))

@@ -30,7 +30,7 @@ from .engine import (
     load_program,
     parameter_vector,
 )
-from .engine.compiler import failed_compiles, find_compiler, pending_compiles
+from .engine.compiler import failed_compiles, find_compiler, wait_first_libraries
 from .engine.first_run import POLL_EVERY, RestartRun, aside, wait_prepared
 from .engine.limited_loop import not_compiled_because
 from .engine.loading import fallback_warning, load_seconds, new_structure, structure_of
@@ -442,12 +442,7 @@ def _trace_job(scenario: Scenario, robot, controller, key: tuple):
                 send(kind="untraceable", text=str(fell[0].message))
             return
         load = load_seconds(key)
-        compiles = pending_compiles()
-        for running in compiles:  # the quick library (the VM is no choice while it compiles)
-            if hasattr(running, "first_ready"):
-                running.first_ready.wait()
-            else:
-                running.join()
+        compiles = wait_first_libraries()  # the quick library (the VM is no choice while it compiles)
         for failed in failed_compiles():
             send(kind="failed", text=str(failed.error))
             send(kind="ready", backend=backend, cost=load + vm_cost)

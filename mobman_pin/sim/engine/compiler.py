@@ -82,6 +82,7 @@ __all__ = [
     "pending_compiles",
     "quick_only",
     "register_background",
+    "wait_first_libraries",
 ]
 
 #: Flags of the compilation, besides its :class:`Optimization`.
@@ -573,6 +574,19 @@ def pending_compiles(optional: bool = True) -> list[BackgroundCompile]:
             for job in _BACKGROUND.values()
             if job.is_alive() and (optional or not getattr(job, "optional", False))
         ]
+
+
+def wait_first_libraries() -> list:
+    """Wait until each background compile of this process has its first library in the cache (a
+    child tracing a structure: until it ends); the compiles waited for."""
+    jobs = pending_compiles()
+    for job in jobs:
+        ready = getattr(job, "first_ready", None)
+        if ready is not None:
+            ready.wait()
+        else:
+            job.join()
+    return jobs
 
 
 def abandon_optional() -> None:
