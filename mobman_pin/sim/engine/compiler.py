@@ -304,6 +304,16 @@ def _compile(
         install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler, abandon), target)
 
 
+def _sources_key(compiler: list[str], sources: tuple, flags: tuple[str, ...] = ()) -> str:
+    """The SHA-256 naming what the hand-written C ``sources`` compile to with ``compiler``,
+    :data:`SOURCE_CFLAGS` and ``flags``."""
+    command = [os.path.basename(compiler[0]), *compiler[1:], *SOURCE_CFLAGS, *flags]
+    h = hashlib.sha256(" ".join(command).encode())
+    for src in sources:
+        h.update(b"\0source\0" + _source_bytes(src))
+    return h.hexdigest()[:32]
+
+
 def _source_objects(sources: tuple, compiler: list[str], abandon: threading.Event | None) -> list[Path]:
     """The objects of the hand-written C among ``sources`` (small, compiled optimized), from the
     cache or compiled now: the same for every library that links them (1.2 s of ``-O2`` each,
@@ -311,10 +321,7 @@ def _source_objects(sources: tuple, compiler: list[str], abandon: threading.Even
     files = [s for s in sources if not isinstance(s, GeneratedHeader)]
     if not files:
         return []
-    h = hashlib.sha256(" ".join([os.path.basename(compiler[0]), *compiler[1:], *SOURCE_CFLAGS]).encode())
-    for src in sources:
-        h.update(b"\0source\0" + _source_bytes(src))
-    key = h.hexdigest()[:32]
+    key = _sources_key(compiler, sources)
     objects = []
     for k, source in enumerate(files):
         obj = cache_dir() / f"source-{key}-{k}.o"
@@ -377,11 +384,7 @@ def compiled_source(name: str, sources: tuple[Path, ...], flags: tuple[str, ...]
     compiler = find_compiler()
     if compiler is None:
         raise CompileError(f"{name} needs a C compiler and none was found (set CC, or install gcc)")
-    command = [os.path.basename(compiler[0]), *compiler[1:], *SOURCE_CFLAGS, *flags]
-    h = hashlib.sha256(" ".join(command).encode())
-    for src in sources:
-        h.update(b"\0source\0" + _source_bytes(src))
-    lib = cache_dir() / f"{name}-{h.hexdigest()[:32]}.so"
+    lib = cache_dir() / f"{name}-{_sources_key(compiler, sources, flags)}.so"
     cmd = [*compiler, *SOURCE_CFLAGS, "-shared", *map(str, sources), *flags]
     _cached(lib, lambda target: install(lambda out: _run([*cmd, "-o", out, "-lm"], compiler), target))
     return lib
