@@ -202,6 +202,12 @@ def _build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--plots", action=argparse.BooleanOptionalAction, default=True, help="write the PNG figures"
     )
+    r.add_argument(
+        "--lossless",
+        action="store_true",
+        help="keep every bit of each result.npz (default: each float column rounded within "
+        "studies.reproduce.RESULT_PRECISION of its peak, a quarter of the size)",
+    )
     _add_common_run_options(r)
 
     i = sub.add_parser(
@@ -323,7 +329,7 @@ def _simulate(args) -> int:
 
 
 def _reproduce(args) -> int:
-    from .studies.reproduce import default_runs, reproduce
+    from .studies.reproduce import RESULT_PRECISION, default_runs, reproduce
 
     runs = default_runs(args.duration)
     folder = _OutDir(args.out)
@@ -337,6 +343,7 @@ def _reproduce(args) -> int:
             progress=not args.quiet,
             log=log,
             engine=args.engine,
+            precision=None if args.lossless else RESULT_PRECISION,
         )
         folder.finish([p for p in out.rglob("*") if p.is_file() and p.name not in (MANIFEST, LOCK_NAME)])
     if not args.quiet:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -184,13 +185,20 @@ def test_reproduce_short(tmp_path, capsys):
     r = SimulationResult.load(out / "paper_eq17" / "result.npz")
     r2 = SimulationResult.load(out / "inertia_eq17" / "result.npz")
     np.testing.assert_allclose(r.tau, r2.tau, atol=1e-8)  # eq. 13 with uniform limits = eq. 8
+    assert _codecs(out / "paper_eq17" / "result.npz") >= {"fixed+delta2"}  # rounded within the bound
+
+
+def _codecs(path) -> set[str]:
+    with np.load(path) as z:
+        return {record["codec"] for record in json.loads(str(z["packing"])).values()}
 
 
 def test_claims_markdown_escapes_pipes(tmp_path):
     """Cells like '|τ| ≤ 10 N·m' must not split the Markdown table's columns."""
     out = tmp_path / "repro"
     args = ["reproduce", "--out", str(out), "--duration", "0.05", "--no-html", "--no-plots", "--quiet"]
-    assert main(args) == 0
+    assert main([*args, "--lossless"]) == 0
+    assert _codecs(out / "paper_eq17" / "result.npz") == {"delta2", "xor+delta2"}  # every bit
     text = (out / "claims.md").read_text()
     head, table = text.split("\n\n| claim |", 1)
     assert head.startswith("# The paper's claims") and "Runs of 0.05 s (the paper: 20 s)" in head

@@ -1,6 +1,6 @@
 """Fast from the first run (issue 35): quick libraries first and optimized ones behind them,
 structures compiled ahead on every core (mobman_pin.sim.prepare), the forked pool that runs
-that work, and result files packed losslessly (mobman_pin.sim.result_codec)."""
+that work, and result files packed losslessly or within a bound (mobman_pin.sim.result_codec)."""
 
 from __future__ import annotations
 
@@ -85,13 +85,65 @@ def test_a_result_file_is_half_the_size_and_loads_bit_for_bit(tmp_path):
     arrays["format_version"] = np.array(2)
     np.savez_compressed(plain, **arrays)
     ratio = plain.stat().st_size / path.stat().st_size
-    assert ratio > 1.8, f"packed only {ratio:.2f}× smaller"
-    for f in (path, plain):  # format 3, and a file of format 2 as it was written
+    assert ratio > 1.9, f"packed only {ratio:.2f}× smaller"
+    for f in (path, plain):  # format 4, and a file of format 2 as it was written
         back = SimulationResult.load(f)
         for name in ("t", "q", "dz", "tau", "tau_unlimited", "ee", "ee_error", "ee_desired", "u_T"):
             assert getattr(back, name).tobytes() == getattr(r, name).tobytes(), (f.name, name)
         for k, v in r.diagnostics.items():
             np.testing.assert_array_equal(back.diagnostics[k], v)
+
+
+@pytest.mark.parametrize("precision", [1e-9, 1e-4])
+def test_rounding_stays_within_the_bound_of_each_columns_peak(precision):
+    """Every sample back within p × its column's largest magnitude (columns of very different
+    scales, predicted arrays, an exactly-zero column); a column with a NaN keeps every bit."""
+    rng = np.random.default_rng(5)
+    t = 1e-3 * np.arange(4000)
+    tau = np.column_stack([40 * np.sin(t), 1e-3 * np.cos(7 * t), rng.standard_normal(t.size), 0 * t])
+    tau_unlimited = tau.copy()
+    tau_unlimited[1000:1500, 0] *= 3.0
+    ee = np.column_stack([5 + np.sin(t), np.cos(t)])
+    odd = rng.standard_normal((t.size, 2))
+    odd[7, 1] = np.nan
+    arrays = {"t": t, "tau": tau, "tau_unlimited": tau_unlimited, "ee": ee, "ee_desired": ee + 1e-3,
+              "ee_error": np.full_like(ee, 1e-3), "odd": odd}  # fmt: skip
+    entries = pack(arrays, dt=1e-3, precision=precision)
+    back = unpack(entries)
+    for name, a in arrays.items():
+        if name == "odd":
+            assert a.tobytes() == back[name].tobytes()
+            continue
+        err = np.abs(back[name] - a).reshape(t.size, -1).max(axis=0)
+        peak = np.abs(a).reshape(t.size, -1).max(axis=0)
+        assert (err <= precision * peak).all(), (name, err / np.where(peak > 0, peak, 1))
+        assert (err > 0).any() or name == "t", name  # it did round: the test can see a rounding
+    np.testing.assert_array_equal(back["tau"][:, 3], 0.0)
+    lossless = sum(v.nbytes for v in pack(arrays, dt=1e-3).values())
+    assert sum(v.nbytes for v in entries.values()) < 0.8 * lossless
+
+
+def test_a_reproduction_file_is_a_fifth_of_lossless_within_its_bound(tmp_path):
+    from mobman_pin.studies.reproduce import RESULT_PRECISION
+
+    r = mp.simulate(mp.tiago_scenario("inertia", duration=1.0, limits="qp"), engine="reference")
+    exact = r.save(tmp_path / "exact.npz")
+    rounded = r.save(tmp_path / "rounded.npz", precision=RESULT_PRECISION)
+    ratio = exact.stat().st_size / rounded.stat().st_size
+    assert ratio > 2.5, f"rounded only {ratio:.2f}× smaller"
+    back = SimulationResult.load(rounded)
+    for name in ("q", "dz", "tau", "tau_unlimited", "ee", "ee_error", "u_T"):
+        a, b = getattr(r, name), getattr(back, name)
+        bound = RESULT_PRECISION * np.abs(a).reshape(a.shape[0], -1).max(axis=0)
+        assert (np.abs(a - b).reshape(a.shape[0], -1).max(axis=0) <= bound).all(), name
+
+
+@pytest.mark.parametrize("bad", [0.0, 1.0, -1e-3, 1e-20, "1e-9", float("nan")])
+def test_a_bad_precision_is_refused(bad, tmp_path):
+    r = mp.simulate(mp.paper_scenario(duration=0.05), engine="reference")
+    with pytest.raises(mp.InputError, match=r"precision must be a relative bound in \[2\*\*-52, 1\)"):
+        r.save(tmp_path / "r.npz", precision=bad)
+    assert not (tmp_path / "r.npz").exists()
 
 
 # ----------------------------------------------------------------------------- two levels

@@ -375,30 +375,83 @@ def test_twenty_seconds_at_1khz_is_small(paper_robot, tmp_path):
     assert times.size == 601
 
 
+def _stl_geometries(tiago, scene) -> list[tuple[str, bytes]]:
+    """Each STL visual's mesh file and what the page embeds of it (every visual is in the scene)."""
+    objects = {c["path"]: c["object"] for c in decode(scene["packets"]) if c["type"] == "set_object"}
+    found = []
+    for g in tiago.visual_model.geometryObjects:
+        obj = objects[f"{VISUALS}/{g.name}"]
+        if g.meshPath.lower().endswith(".stl"):
+            (geom,) = obj["geometries"]
+            assert geom["type"] == "_meshfile" and geom["format"] == "stl"
+            found.append((g.meshPath, geom["data"].data))
+    return found
+
+
 def test_tiago_meshes_are_embedded(tiago, tmp_path):
+    """Each mesh within the page's triangle budget, and still the same shape: every vertex
+    of the simplified mesh near the original's vertices, the same bounding box."""
+    from scipy.spatial import cKDTree
+
+    from mobman_pin.viz.meshes import MESH_TRIANGLES, read_stl
+
     t, q = synthetic_trajectory(tiago, duration=20.0)
     out = viz.export_html(tiago, t, q, tmp_path / "tiago.html", paths={"platform actual": q[:, :2]})
     size = out.stat().st_size
     print(f"TIAGo, 20 s at 1 kHz: {size / 1e6:.2f} MB")
-    assert 2e6 < size < 8e6  # packed (gzip): 10 MB as it is
+    assert 1e6 < size < 3.5e6  # packed (gzip), meshes simplified: 10 MB as it is, 4.1 MB packed
     text, scene = read_page(out)
     assert "http://" not in text
-    objects = {c["path"]: c["object"] for c in decode(scene["packets"]) if c["type"] == "set_object"}
-    meshes = 0
-    for g in tiago.visual_model.geometryObjects:
-        obj = objects[f"{VISUALS}/{g.name}"]  # every visual is in the scene
-        if g.meshPath.lower().endswith(".stl"):
-            (geom,) = obj["geometries"]
-            assert geom["type"] == "_meshfile" and geom["format"] == "stl"
-            assert geom["data"].data == Path(g.meshPath).read_bytes()  # the file itself, embedded
-            meshes += 1
-    assert meshes >= 30
+    meshes = _stl_geometries(tiago, scene)
+    assert len(meshes) >= 30
+    simplified = 0
+    for path, data in meshes:
+        original, shown = read_stl(Path(path).read_bytes()), read_stl(data)
+        if original.shape[0] <= MESH_TRIANGLES:
+            assert data == Path(path).read_bytes(), path  # the file itself, embedded
+            continue
+        simplified += 1
+        assert 0.5 * MESH_TRIANGLES <= shown.shape[0] <= MESH_TRIANGLES, (path, shown.shape)
+        pts, ref = shown.reshape(-1, 3), original.reshape(-1, 3)
+        diagonal = np.linalg.norm(ref.max(0) - ref.min(0))
+        np.testing.assert_allclose(pts.min(0), ref.min(0), atol=0.02 * diagonal, err_msg=path)
+        np.testing.assert_allclose(pts.max(0), ref.max(0), atol=0.02 * diagonal, err_msg=path)
+        assert cKDTree(ref).query(pts)[0].max() < 0.05 * diagonal, path
+    assert simplified >= 5
     _, clips = clips_by_path(scene)
     times, pos = track(clips[f"{VISUALS}/base_link_0"], ".position")
     pos = pos.reshape(-1, 3)
     np.testing.assert_allclose(pos[0], fk_placement(tiago, q[0], "base_link_0").translation, atol=2e-6)
     np.testing.assert_allclose(pos[-1], fk_placement(tiago, q[-1], "base_link_0").translation, atol=2e-6)
     assert times.size == 601
+
+
+def test_tiago_meshes_at_full_resolution_are_the_files(tiago, tmp_path):
+    t, q = synthetic_trajectory(tiago, duration=0.5)
+    out = viz.export_html(tiago, t, q, tmp_path / "full.html", mesh_triangles=None)
+    for path, data in _stl_geometries(tiago, read_page(out)[1]):
+        assert data == Path(path).read_bytes(), path
+
+
+def test_an_stl_reads_as_its_triangles_binary_and_ascii():
+    """A unit cube's 12 triangles: written binary, read back; written as ASCII text, the same."""
+    from mobman_pin.viz.meshes import read_stl, simplified_stl, stl_bytes
+
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
+    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1)]
+    faces += [(2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+    tris = corners[np.array(faces)]
+    binary = stl_bytes(tris)
+    assert len(binary) == 84 + 50 * 12
+    np.testing.assert_array_equal(read_stl(binary), tris)
+    text = "solid cube\n" + "".join(
+        "facet normal 0 0 0\nouter loop\n" + "".join(f"vertex {a} {b} {c}\n" for a, b, c in tri)
+        + "endloop\nendfacet\n" for tri in tris
+    ) + "endsolid cube\n"  # fmt: skip
+    np.testing.assert_array_equal(read_stl(text.encode()), tris)
+    assert simplified_stl(binary, 100) == binary  # under the budget: as it is
+    normals = np.frombuffer(binary[84:], np.dtype([("n", "<f4", 3), ("v", "<f4", 9), ("a", "<u2")]))["n"]
+    np.testing.assert_allclose(np.abs(normals).sum(axis=1), 1.0)  # unit, along an axis
 
 
 # ----------------------------------------------------------------------------- no server

@@ -34,9 +34,10 @@ SELF_DISTANCE_STRIDE = 20
 #: Version of the ``.npz`` result format :meth:`SimulationResult.save` writes (``format_version``
 #: in the file). 1: the files before the field existed; 2: ``format_version``,
 #: ``package_version`` and ``engine`` added; 3: the time series packed losslessly
-#: (:mod:`~mobman_pin.sim.result_codec`, about half the size). :meth:`SimulationResult.load`
-#: reads every version up to this one.
-FORMAT_VERSION = 3
+#: (:mod:`~mobman_pin.sim.result_codec`, about half the size); 4: packed arrays xz-compressed, and
+#: optionally rounded within a relative bound. :meth:`SimulationResult.load` reads every version
+#: up to this one.
+FORMAT_VERSION = 4
 
 #: The recorded arrays, in the order of the .npz file: the time, each step's signals
 #: (:data:`~mobman_pin.sim.step_record.STEP_SIGNALS`), and what is derived from them and the scenario.
@@ -226,11 +227,17 @@ class SimulationResult:
         return robot_from_source(self.robot_source, load_geometry=visuals)
 
     # ------------------------------------------------------------------ files
-    def save(self, path: str | os.PathLike, packed: bool = True) -> Path:
+    def save(self, path: str | os.PathLike, packed: bool = True, precision: float | None = None) -> Path:
         """Write the result as ``.npz``: the scenario and robot as JSON, the time series packed
-        losslessly (:mod:`~mobman_pin.sim.result_codec`: about half the size; :meth:`load` gives
-        back every bit), or with ``packed=False`` each array under its own name, as ``np.load``
-        reads it directly (format 2's layout).
+        (:mod:`~mobman_pin.sim.result_codec`), or with ``packed=False`` each array under its own
+        name, as ``np.load`` reads it directly (format 2's layout).
+
+        Args:
+            packed: Pack the time series: losslessly by default (about half the size;
+                :meth:`load` gives back every bit).
+            precision: A relative bound p: each float column comes back within ``p`` times its
+                largest magnitude (p = 1e-9: about a fifth of the size of lossless). None:
+                every bit.
 
         Written to a temporary file in the same folder, then renamed: a failed write leaves
         no partial file.
@@ -247,7 +254,7 @@ class SimulationResult:
             arrays["robot_source"] = np.array(self.robot_source.to_json())
         for k, v in self.diagnostics.items():
             arrays[_DIAG + k] = np.asarray(v)
-        entries = pack(arrays, self.scenario.dt) if packed else arrays
+        entries = pack(arrays, self.scenario.dt, precision) if packed else arrays
 
         def write(tmp: str) -> None:
             with open(tmp, "wb") as f:

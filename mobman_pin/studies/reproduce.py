@@ -28,6 +28,7 @@ from ..errors import InputError, SimulationError
 from ..files import atomic_write
 from ..sim.engine import Engine, default_engine
 from ..sim.prepare import prepare
+from ..sim.result_codec import significant_bits
 from ..sim.result import SimulationResult
 from ..sim.simulate import simulate
 from ..validation import parse_enum
@@ -47,6 +48,7 @@ __all__ = [
     "GROUND_RUNS",
     "PAPER_DURATION",
     "PAPER_INITIAL_TORQUES",
+    "RESULT_PRECISION",
     "TIAGO_PRO_RUNS",
     "TIAGO_TARGETS",
     "Run",
@@ -56,6 +58,11 @@ __all__ = [
     "run_folder",
     "run_metrics",
 ]
+
+#: The bound within which the reproduction's ``result.npz`` keep each float column, relative to
+#: its peak (:meth:`~mobman_pin.SimulationResult.save`): a nanometre of a metre-scale motion, a
+#: nanonewton-metre of a newton-metre torque; the files are a quarter of lossless ones.
+RESULT_PRECISION = 1e-9
 
 
 def _write_atomic_text(path: Path, text: str) -> None:
@@ -84,8 +91,8 @@ class _RunWriter:
     the pool (:mod:`mobman_pin.forked`), while the next run goes on; what the children need
     (matplotlib, meshcat, each robot with its visuals) is loaded here once, before they fork."""
 
-    def __init__(self, plots: bool, html: bool) -> None:
-        self.plots, self.html = plots, html
+    def __init__(self, plots: bool, html: bool, precision: float | None) -> None:
+        self.plots, self.html, self.precision = plots, html, precision
         self._visuals: dict[str, object] = {}  # robots with their visuals, by their source
         if plots:
             from ..viz import figures  # noqa: F401 - imported once, before the children fork
@@ -102,7 +109,7 @@ class _RunWriter:
 
         def write(send: Callable[..., None]) -> None:
             folder.mkdir(exist_ok=True)
-            res.save(folder / "result.npz")
+            res.save(folder / "result.npz", precision=self.precision)
             if self.plots:
                 from ..viz.figures import plot_result
 
@@ -124,6 +131,7 @@ def reproduce(
     progress: bool = False,
     log: Callable[[str], None] | None = None,
     engine: Engine | str | None = None,
+    precision: float | None = RESULT_PRECISION,
 ) -> dict[str, dict[str, float]]:
     """Run the reproduction and write its files into ``out_dir``.
 
@@ -141,6 +149,9 @@ def reproduce(
         progress: Show progress bars.
         log: Called with one line per finished run.
         engine: The simulation engine (:func:`mobman_pin.simulate`).
+        precision: Each ``result.npz``'s float columns rounded within this bound relative to
+            their peak (:meth:`~mobman_pin.SimulationResult.save`); None keeps every bit. The
+            metrics and claims are measured before rounding.
 
     Returns:
         The metrics of each run, keyed by label (a run that diverged has ``status`` = error).
@@ -149,10 +160,12 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     if not os.access(out, os.W_OK):
         raise InputError(f"cannot write into {str(out)!r}")
+    if precision is not None:
+        significant_bits(precision)  # a bad bound fails here, not in a writer
     runs = list(runs) if runs is not None else default_runs()
     ahead = prepare([run.scenario for run in runs], engine=engine, log=log)  # every core compiles, ahead
     pool = forked.pool()
-    writer = _RunWriter(plots, html)
+    writer = _RunWriter(plots, html, precision)
     writes: list[forked.Task] = []
     results: dict[str, SimulationResult] = {}
     metrics: dict[str, dict[str, float]] = {}

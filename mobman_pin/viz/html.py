@@ -35,6 +35,7 @@ import numpy as np
 from ..errors import ConfigError, InputError, ModelError
 from ..files import atomic_write
 from ..validation import positive
+from .meshes import MESH_TRIANGLES
 from .page import html_page
 from .scene import (
     PacketRecorder,
@@ -254,6 +255,7 @@ def export_html(
         (0.98, 0.98, 0.98),
         (0.78, 0.80, 0.83),
     ),
+    mesh_triangles: int | None = MESH_TRIANGLES,
 ) -> Path:
     """Write a trajectory as ONE self-contained HTML animation (meshcat viewer, offline).
 
@@ -286,6 +288,8 @@ def export_html(
         max_path_points: Longer paths are subsampled to this many points.
         background: Top and bottom colours (r, g, b in [0, 1]) of the background gradient,
             or None for meshcat's default sky.
+        mesh_triangles: Each STL mesh simplified to at most this many triangles
+            (:mod:`~mobman_pin.viz.meshes`); None: every mesh as its file holds it.
 
     Returns:
         The absolute path of the written file.
@@ -315,6 +319,12 @@ def export_html(
         or max_path_points < 2
     ):
         raise ConfigError(f"max_path_points must be an integer >= 2, got {max_path_points!r}")
+    if mesh_triangles is not None and (
+        isinstance(mesh_triangles, bool)
+        or not isinstance(mesh_triangles, (int, np.integer))
+        or mesh_triangles < 4
+    ):
+        raise ConfigError(f"mesh_triangles must be an integer >= 4 or None, got {mesh_triangles!r}")
     if not isinstance(loop, (bool, np.bool_)):
         raise ConfigError(f"loop must be True or False, got {loop!r}")
     if not isinstance(autoplay, (bool, np.bool_)):
@@ -337,7 +347,7 @@ def export_html(
         import meshcat.geometry as mg
         from pinocchio.visualize import MeshcatVisualizer  # imports meshcat too
 
-    rec = PacketRecorder()
+    rec = PacketRecorder(mesh_triangles=None if mesh_triangles is None else int(mesh_triangles))
     vis = meshcat.Visualizer(window=rec)  # a real meshcat.Visualizer, but no server behind it
     pviz = MeshcatVisualizer(robot.model, None, robot.visual_model)
     pviz.initViewer(viewer=vis)
@@ -403,6 +413,7 @@ def animate_result(
     fps: float = 30.0,
     loop: bool = True,
     title: str | None = None,
+    mesh_triangles: int | None = MESH_TRIANGLES,
 ) -> Path:
     """One static HTML animation of a :class:`~mobman_pin.SimulationResult`.
 
@@ -416,6 +427,7 @@ def animate_result(
         fps: Frames per second of the animation (frames are decimated from the run).
         loop: Loop the animation.
         title: Overlay title (default: robot, weighting, law and limits of the scenario).
+        mesh_triangles: The triangle budget of each mesh (:func:`export_html`).
     """
     sc = result.scenario
     if robot is None:
@@ -433,5 +445,5 @@ def animate_result(
         title = f"{robot.name}: weighting {sc.control.weighting.value}, law {sc.control.law.value}{limits}"
     return export_html(
         robot, result.t, result.q, path, paths=paths, fps=fps, loop=loop, title=title,
-        obstacles=result.scenario.world.obstacles,
+        obstacles=result.scenario.world.obstacles, mesh_triangles=mesh_triangles,
     )  # fmt: skip

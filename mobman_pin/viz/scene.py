@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import MobmanError
+from .meshes import shrink_mesh_geometries
 
 __all__ = [
     "PacketRecorder",
@@ -51,13 +52,15 @@ class PacketRecorder:
 
     While :attr:`capture` is a dict, ``set_transform`` commands are not recorded but stored
     in it (path → 4×4 matrix): this is how the animation frames are sampled from
-    ``MeshcatVisualizer.display``.
+    ``MeshcatVisualizer.display``. With ``mesh_triangles``, each STL mesh an object carries is
+    simplified to that many triangles (:mod:`~mobman_pin.viz.meshes`).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, mesh_triangles: int | None = None) -> None:
         import umsgpack
 
         self._packb = umsgpack.packb
+        self._mesh_triangles = mesh_triangles
         #: Recorded commands: (type, path, msgpack bytes), in order.
         self.packets: list[tuple[str, str, bytes]] = []
         #: When not None, set_transform commands go here instead of :attr:`packets`.
@@ -71,6 +74,8 @@ class PacketRecorder:
         if self.capture is not None and ctype == "set_transform":
             self.capture[path] = np.asarray(data["matrix"], dtype=float).reshape(4, 4).T  # column-major
             return
+        if ctype == "set_object" and self._mesh_triangles is not None:
+            data = shrink_mesh_geometries(data, self._mesh_triangles)
         self.packets.append((ctype, path, self._packb(data)))
 
     def _renumber(self, value: Any) -> Any:
