@@ -28,8 +28,8 @@ from ..errors import InputError, SimulationError
 from ..files import atomic_write
 from ..sim.engine import Engine, default_engine
 from ..sim.prepare import prepare
-from ..sim.result_codec import significant_bits
 from ..sim.result import SimulationResult
+from ..sim.result_codec import significant_bits
 from ..sim.simulate import simulate
 from ..validation import parse_enum
 from ..version import __version__
