@@ -125,6 +125,7 @@ nav:
       - mobman_pin.viz.html: api/viz_html.md
       - mobman_pin.viz.scene: api/viz_scene.md
       - mobman_pin.viz.page: api/viz_page.md
+      - mobman_pin.viz.meshes: api/viz_meshes.md
       - mobman_pin.viz.figure_files: api/viz_figure_files.md
       - mobman_pin.viz.limit_figures: api/viz_limit_figures.md
       - mobman_pin.viz.robustness_figure: api/viz_robustness_figure.md
