@@ -14,6 +14,7 @@ __all__ = [
     "MANIFEST",
     "FolderLock",
     "atomic_write",
+    "cache_root",
     "file_mode",
     "finish_run_folder",
     "remove_temporaries",
@@ -21,6 +22,16 @@ __all__ = [
 
 #: Suffix of the temporary files :func:`atomic_write` writes beside their target.
 _TMP_SUFFIX = ".tmp"
+
+
+def cache_root() -> Path:
+    """The package's cache folder (not created here): ``$MOBMAN_PIN_CACHE``, else
+    ``$XDG_CACHE_HOME/mobman_pin``, else ``~/.cache/mobman_pin``."""
+    root = os.environ.get("MOBMAN_PIN_CACHE")
+    if root:
+        return Path(root)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "mobman_pin"
 
 
 def file_mode() -> int:

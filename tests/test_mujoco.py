@@ -37,11 +37,22 @@ def _velocity_map(plant: MujocoPlant, robot, q, dz):
     return T, Td
 
 
-@pytest.mark.parametrize("name, armature", [("paper", 0.0), ("paper", 0.01), ("tiago", 0.0)])
+def _robot(name: str, armature: float):
+    """A registry robot, or an arm mounted on a base (mp.mount, issue 33)."""
+    if name.endswith("mounted"):
+        base = mp.DiffDriveBase(mass=40.0, size=(0.6, 0.45, 0.25), wheel_radius=0.1, half_track=0.25)
+        return mp.mount(name.split()[0], base, (0.12, 0.0, base.top), load_geometry=False)
+    return mp.load_robot(name, wheel_armature=armature)
+
+
+@pytest.mark.parametrize(
+    "name, armature",
+    [("paper", 0.0), ("paper", 0.01), ("tiago", 0.0), ("panda mounted", 0.0), ("ur5 mounted", 0.0)],
+)
 def test_mujocos_reduced_dynamics_equal_the_models(name, armature):
     """``Tᵀ M_mj T`` and ``Tᵀ (M_mj Ṫ ż + bias_mj)`` against ``robot.dynamics`` (contacts off);
     with a wheel armature, MuJoCo's own (the hinge's ``armature``) against Pinocchio's."""
-    robot = mp.load_robot(name, wheel_armature=armature)
+    robot = _robot(name, armature)
     plant = MujocoPlant(robot)
     m, d = plant.model, plant.data
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT

@@ -8,6 +8,7 @@ Nothing here imports the control, simulation, studies, visualization or CLI laye
 """
 
 from .constraints import DiffDriveGeometry
+from .mount import ARMS, DiffDriveBase, MecanumBase, MountedURDF, mount, mounted_urdf
 from .registry import RobotEntry, default_arm, load_robot, register_robot, robot_entry, robot_names
 from .robot import MobileManipulator
 from .robots import load_paper_robot, load_tiago, load_tiago_pro, paper_urdf_path, planar_chain_robot
@@ -15,11 +16,15 @@ from .source import RobotSource, SourceKind
 from .terms import ControlTerms, Dynamics, DynamicsRates, UnconstrainedDynamics
 
 __all__ = [
+    "ARMS",
     "ControlTerms",
+    "DiffDriveBase",
     "DiffDriveGeometry",
     "Dynamics",
     "DynamicsRates",
+    "MecanumBase",
     "MobileManipulator",
+    "MountedURDF",
     "RobotEntry",
     "RobotSource",
     "SourceKind",
@@ -29,6 +34,8 @@ __all__ = [
     "load_robot",
     "load_tiago",
     "load_tiago_pro",
+    "mount",
+    "mounted_urdf",
     "paper_urdf_path",
     "planar_chain_robot",
     "register_robot",

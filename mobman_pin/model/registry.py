@@ -12,10 +12,16 @@ from __future__ import annotations
 import functools
 import json
 import math
+import re
 from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
 from typing import Any, NamedTuple
 
-from ..errors import ConfigError
+import numpy as np
+
+from ..errors import ConfigError, InputError
+from ..files import atomic_write, cache_root
 from ..validation import non_negative
 from .robot import MobileManipulator
 from .robots import load_paper_robot, load_tiago, load_tiago_pro, planar_chain_robot
@@ -23,9 +29,11 @@ from .source import RobotSource, SourceKind
 
 __all__ = [
     "RobotEntry",
+    "add_source_kind",
     "default_arm",
     "load_robot",
     "register_robot",
+    "remember_robot",
     "robot_entry",
     "robot_from_source",
     "robot_names",
@@ -58,6 +66,11 @@ class RobotEntry(NamedTuple):
 
 
 _REGISTRY: dict[str, RobotEntry] = {}
+#: How a robot of a description kind other than the registry's and a URDF's is built (a module
+#: that defines the kind adds itself: :mod:`~mobman_pin.model.mount`).
+_BUILDERS: dict[SourceKind, Callable[[RobotSource, bool], MobileManipulator]] = {}
+#: The robots registered from a description (:func:`remember_robot`), by name.
+_REMEMBERED: dict[str, RobotSource] = {}
 
 
 def register_robot(
@@ -90,19 +103,78 @@ def register_robot(
     return entry
 
 
+def add_source_kind(kind: SourceKind, build: Callable[[RobotSource, bool], MobileManipulator]) -> None:
+    """Let :func:`robot_from_source` build the robots of ``kind`` with ``build(source, load_geometry)``."""
+    _BUILDERS[kind] = build
+
+
+def _remembered(name: str) -> Path:
+    return cache_root() / "robots" / f"{name}.json"
+
+
+def _built_from(source: RobotSource) -> Callable[..., MobileManipulator]:
+    def loader(load_geometry: bool = False, **options: Any) -> MobileManipulator:
+        return robot_from_source(source, load_geometry=load_geometry)
+
+    return loader
+
+
+def _mid_range(robot: MobileManipulator) -> tuple[float, ...]:
+    """Each arm joint at 0, or the middle of its range where 0 is outside it."""
+    lo, hi = (b[robot.n_act - robot.n_arm :] for b in robot.joint_ranges)
+    mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
+    return tuple(float(v) for v in np.where((lo <= 0) & (0 <= hi), 0.0, mid))
+
+
+def remember_robot(name: str, source: RobotSource, description: str = "") -> RobotEntry:
+    """Register a robot built from a description (a :class:`RobotSource` of data, no code: an arm
+    on a base, a URDF) under ``name``, and keep it in the cache (``<cache>/robots/<name>.json``):
+    every later process on this machine knows the name too. The same name again replaces it.
+
+    Raises:
+        ConfigError: If the name is not made of letters, digits, ``_`` and ``-``.
+    """
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_-]+", name):
+        raise ConfigError(f"a remembered robot's name must be letters, digits, '_' or '-', got {name!r}")
+    if name in _REMEMBERED and _REMEMBERED[name] == source and name in _REGISTRY:
+        return _REGISTRY[name]  # as it is (registering again would empty the loaded robots' cache)
+    entry = register_robot(
+        name, _built_from(source), default_arm=_mid_range, description=description, replace=True
+    )
+    _REMEMBERED[name] = source
+    path = _remembered(name)
+    text = json.dumps({"source": source.to_json(), "description": description}, sort_keys=True)
+    if not path.is_file() or path.read_text(encoding="utf-8") != text:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+    return entry
+
+
 def robot_names() -> tuple[str, ...]:
     """Names of the registered robots."""
     return tuple(_REGISTRY)
 
 
 def robot_entry(name: str) -> RobotEntry:
-    """The registry entry of ``name``; :class:`ConfigError` listing the registered names otherwise."""
+    """The registry entry of ``name`` (registered in this process, or remembered on this machine by
+    :func:`remember_robot`); :class:`ConfigError` listing the registered names otherwise."""
     try:
         return _REGISTRY[name]
     except (KeyError, TypeError):
-        raise ConfigError(
-            f"unknown robot {name!r}; valid choices: {', '.join(map(repr, _REGISTRY))}"
-        ) from None
+        pass
+    if isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9_-]+", name) and _remembered(name).is_file():
+        try:
+            record = json.loads(_remembered(name).read_text(encoding="utf-8"))
+            source = RobotSource.from_json(record["source"])
+        except (OSError, ValueError, KeyError, TypeError, InputError) as exc:
+            raise ConfigError(
+                f"the remembered robot {name!r} ({_remembered(name)}) does not read: {exc}"
+            ) from None
+        _REMEMBERED[name] = source
+        return register_robot(
+            name, _built_from(source), default_arm=_mid_range, description=record.get("description", "")
+        )
+    raise ConfigError(f"unknown robot {name!r}; valid choices: {', '.join(map(repr, _REGISTRY))}")
 
 
 def _load(
@@ -115,9 +187,13 @@ def _load(
         raise ConfigError(
             f"the loader of robot {name!r} returned {type(robot).__name__}, not a MobileManipulator"
         )
+    kept = robot.source if robot.source is not None and robot.source.kind is SourceKind.MOUNT else None
     robot = robot.with_payload(payload) if payload else robot
     robot = robot.with_wheel_armature(armature) if armature else robot
-    robot.source = RobotSource.registry(name, options, payload).with_wheel_armature(armature)
+    if kept is not None:  # described by data: its results rebuild it on any machine
+        robot.source = replace(kept, payload=float(payload), wheel_armature=float(armature))
+    else:
+        robot.source = RobotSource.registry(name, options, payload).with_wheel_armature(armature)
     return robot
 
 
@@ -200,7 +276,10 @@ def robot_from_source(source: RobotSource, *, load_geometry: bool = False) -> Mo
             load_geometry=load_geometry,
             **source.kwargs,
         )
-    robot = MobileManipulator.from_urdf(source.name, load_geometry=load_geometry, **source.kwargs)
+    if source.kind in _BUILDERS:
+        robot = _BUILDERS[source.kind](source, load_geometry)
+    else:
+        robot = MobileManipulator.from_urdf(source.name, load_geometry=load_geometry, **source.kwargs)
     if source.payload:
         robot = robot.with_payload(source.payload)
     if source.wheel_armature:

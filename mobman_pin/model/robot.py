@@ -705,11 +705,15 @@ class MobileManipulator:
         M, CG = self._mass_bias(self._q_pin(q), self._S_pin @ dz)
         return np.linalg.solve(M, self.generalized_force(tau) - CG)
 
-    def end_effector_position(self, q) -> np.ndarray:
-        """End-effector (x, y) in the world plane, (2,) [m]."""
+    def end_effector_position(self, q, task_dim: int = 2) -> np.ndarray:
+        """End-effector position in the world, in the task's dimension: ``(x, y)`` (2,) for a
+        planar task (the paper's), ``(x, y, z)`` (3,) for a 3D or 6D one [m]."""
+        if task_dim not in TASK_DIMS:
+            raise ModelError(f"task_dim must be one of {TASK_DIMS}, got {task_dim!r}")
         qp = self._q_pin(self._check_q(q))
         pin.forwardKinematics(self.model, self._data, qp)
-        return pin.updateFramePlacement(self.model, self._data, self._ee_id).translation[:2].copy()
+        p = pin.updateFramePlacement(self.model, self._data, self._ee_id).translation
+        return p[: 2 if task_dim == 2 else 3].copy()
 
     def step_model(self, q: np.ndarray, dz: np.ndarray) -> NumericStepModel:
         """The robot at ``(q, ż)`` as a limit may ask it — any frame's pose, Jacobian and drift, the

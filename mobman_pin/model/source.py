@@ -25,6 +25,7 @@ class SourceKind(str, Enum):
 
     REGISTRY = "registry"  #: a loader of the robot registry (:mod:`mobman_pin.model.registry`)
     URDF = "urdf"  #: :meth:`MobileManipulator.from_urdf`
+    MOUNT = "mount"  #: :func:`~mobman_pin.model.mount.mount`: an arm on a base, by their description
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,9 @@ class RobotSource:
 
     def describe(self) -> str:
         """One line for reports: ``paper``, ``urdf:/path/robot.urdf``, with the payload if any."""
-        what = self.name if self.kind is SourceKind.REGISTRY else f"urdf:{self.name}"
+        what = {SourceKind.REGISTRY: self.name, SourceKind.URDF: f"urdf:{self.name}"}.get(
+            self.kind, f"mount:{self.name}"
+        )
         what += f" + {self.payload:g} kg" if self.payload else ""
         return what + (f" + wheel armature {self.wheel_armature:g} kg·m²" if self.wheel_armature else "")
 

@@ -9,6 +9,7 @@ from .plant import IdealPlant, Plant, make_plant, rk4_step
 from .prepare import Preparation, prepare
 from .presets import paper_scenario, tiago_pro_scenario, tiago_scenario
 from .result import SimulationResult
+from .robot_scenario import robot_scenario
 from .scenario import FLAT_FIELDS, Scenario, field_names
 from .simulate import simulate
 from .world_scenarios import paper_obstacle_scenario, tiago_table_scenario
@@ -38,6 +39,7 @@ __all__ = [
     "paper_scenario",
     "prepare",
     "rk4_step",
+    "robot_scenario",
     "scenario_robot",
     "simulate",
     "tiago_pro_scenario",

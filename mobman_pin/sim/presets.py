@@ -30,7 +30,7 @@ __all__ = [
 ]
 
 
-def _preset(preset: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+def with_overrides(preset: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     """A preset's settings under the user's; with a ``trajectory`` of the user's, without the
     preset's numbers of its own trajectory."""
     if "trajectory" in overrides:
@@ -119,7 +119,7 @@ def tiago_scenario(
     base = dict(TIAGO_SCENARIO)
     if as_bool(orientation, "orientation"):
         base["ee_orientation"] = TIAGO_HAND_ORIENTATION
-    return Scenario().replace(weighting=weighting, **_preset(base, overrides))
+    return Scenario().replace(weighting=weighting, **with_overrides(base, overrides))
 
 
 #: TIAGo Pro's hand at the start of :func:`tiago_pro_scenario`, in the base frame [m]: with
@@ -157,7 +157,7 @@ def tiago_pro_scenario(weighting: Weighting | str = "inertia", **overrides: Any)
         **overrides: Any flat name (:data:`FLAT_FIELDS`), as for :func:`paper_scenario`.
     """
     check_names(overrides)
-    return Scenario().replace(weighting=weighting, **_preset(TIAGO_PRO_SCENARIO, overrides))
+    return Scenario().replace(weighting=weighting, **with_overrides(TIAGO_PRO_SCENARIO, overrides))
 
 
 #: A registered robot's own scenario (the CLI's ``--robot`` starts from it; other robots: the paper's).

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import json
 import math
 import os
 import zipfile
@@ -18,9 +19,9 @@ import numpy as np
 from ..errors import ConfigError, InputError, MobmanError
 from ..files import atomic_write
 from ..model.bases import ground_model
-from ..model.registry import robot_from_source
+from ..model.registry import remember_robot, robot_from_source
 from ..model.robot import MobileManipulator
-from ..model.source import RobotSource
+from ..model.source import RobotSource, SourceKind
 from ..version import __version__
 from .result_codec import pack, unpack
 from .scenario import Scenario
@@ -304,9 +305,14 @@ class SimulationResult:
         except (OSError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
             raise InputError(f"{where} is not a readable mobman_pin result (.npz): {exc}") from None
         try:
-            scenario = Scenario.from_json(scenario_text)
             source = None if source_text is None else RobotSource.from_json(source_text)
-        except MobmanError as exc:
+            if source is not None and source.kind is SourceKind.MOUNT:  # known here too from now on
+                remember_robot(
+                    str(json.loads(scenario_text).get("robot")),
+                    source.with_payload(0.0).with_wheel_armature(0.0),
+                )
+            scenario = Scenario.from_json(scenario_text)
+        except (MobmanError, ValueError) as exc:
             raise InputError(f"{where} holds an invalid scenario or robot record: {exc}") from None
         _check_arrays(arrays, scenario, where)
         return cls(

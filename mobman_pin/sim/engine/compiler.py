@@ -58,6 +58,7 @@ from typing import Any, NamedTuple
 import casadi as ca
 
 from ...errors import MobmanError
+from ...files import cache_root
 
 __all__ = [
     "CFLAGS",
@@ -155,12 +156,7 @@ def cache_dir() -> Path:
     Raises:
         UntrustedCacheError: If it is not the user's (or root's), or others may write to it.
     """
-    root = os.environ.get("MOBMAN_PIN_CACHE")
-    if root:
-        base = Path(root)
-    else:
-        xdg = os.environ.get("XDG_CACHE_HOME")
-        base = (Path(xdg) if xdg else Path.home() / ".cache") / "mobman_pin"
+    base = cache_root()
     path = base / "engine"
     if not path.is_dir():
         base.mkdir(parents=True, exist_ok=True, mode=0o700)
