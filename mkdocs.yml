@@ -51,6 +51,7 @@ nav:
   - Architecture: architecture.md
   - A world to work in: world.md
   - Bring your own part or plant: extending.md
+  - Your robot, a task for it: your-robot.md
   - API reference:
       - Overview: api.md
       - mobman_pin.model.robot: api/model_robot.md
@@ -58,6 +59,7 @@ nav:
       - mobman_pin.model.mecanum: api/model_mecanum.md
       - mobman_pin.model.urdf: api/model_urdf.md
       - mobman_pin.model.robots: api/model_robots.md
+      - mobman_pin.model.mount: api/model_mount.md
       - mobman_pin.model.registry: api/model_registry.md
       - mobman_pin.model.source: api/model_source.md
       - mobman_pin.model.step_model: api/model_step_model.md
@@ -89,6 +91,7 @@ nav:
       - mobman_pin.sim.scenario: api/sim_scenario.md
       - mobman_pin.sim.configs: api/sim_configs.md
       - mobman_pin.sim.presets: api/sim_presets.md
+      - mobman_pin.sim.robot_scenario: api/sim_robot_scenario.md
       - mobman_pin.sim.world_scenarios: api/sim_world_scenarios.md
       - mobman_pin.sim.assembly: api/sim_assembly.md
       - mobman_pin.sim.plant: api/sim_plant.md
