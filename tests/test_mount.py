@@ -272,6 +272,9 @@ def test_a_mounted_arm_tracks_its_task_under_every_limit(name):
     fast = mp.simulate(sc, engine="fast")
     e = np.linalg.norm(ref.ee_error, axis=1)
     assert e[-2000:].max() < 1e-3, f"{name}: {e[-2000:].max() * 1e3:.3f} mm"
+    margin = sc.limits.collision_margin
+    assert np.isfinite(ref.diagnostics["min_self_distance"]).all()  # self-collision on, by default
+    assert ref.diagnostics["min_self_distance"].min() >= margin - 1e-4
     assert np.abs(ref.tau).max(axis=0).tolist() <= torque_bounds(sc)
     np.testing.assert_allclose(fast.q, ref.q, rtol=0, atol=1e-8)
 
@@ -316,3 +319,36 @@ def test_robot_scenario_refuses_what_it_cannot_do(tmp_path):
     assert "32 inverse-kinematics starts" in str(err.value) and "\n" not in str(err.value)
     with pytest.raises(ConfigError):
         mp.robot_scenario(robot, not_a_field=1)
+
+
+# ----------------------------------------------------------------------------- self-collision
+def test_self_collision_pairs_are_found_as_moveit_finds_them():
+    """No pair of adjacent links; at 300 other random configurations, every pair kept is apart at
+    one, every pair dropped is in contact at all or beyond the barrier's reach at all; the
+    package's own robots keep their own rules."""
+    from mobman_pin.control.collision_pairs import _samples, candidate_pairs, derived_self_collision
+    from mobman_pin.control.self_collision import ACTIVATION_DISTANCE, CollisionLimit, CollisionPair
+    from mobman_pin.control.world_collision import robot_bodies
+
+    robot = mp.mount("ur5", DIFF, (0.1, -0.05, DIFF.top), load_geometry=False)
+    bodies, pairs = derived_self_collision(robot, 0.01, robot_bodies)
+    names = {(bodies[p.arm].name, bodies[p.body].name) for p in pairs}
+    assert ("shoulder_pan_link", "shoulder_lift_link") not in names  # adjacent
+    assert not any(b == "arm_base_link_0" for a, b in names if a == "shoulder_pan_link")  # mounted on it
+    assert ("wrist_3_link", "base_link_0") in names  # the hand can reach the chassis
+    kept = {(p.arm, p.body) for p in pairs}
+    candidates = candidate_pairs(robot, bodies)
+    probe = CollisionLimit(robot, bodies, [CollisionPair(a, b, 0.0) for a, b in candidates], 0.0)
+    rng = np.random.default_rng(11)
+    qs = _samples(robot, 300)
+    qs[:, 3 + robot.n_wheels :] = rng.permutation(qs[:, 3 + robot.n_wheels :])  # other configurations
+    d = np.array([probe.distances(q) for q in qs])
+    assert len(kept) < len(candidates)
+    for k, p in enumerate(candidates):
+        if p in kept:
+            assert d[:, k].max() > 0.0, (bodies[p[0]].name, bodies[p[1]].name)  # not always in contact
+        else:  # dropped: always in contact, or out of the barrier's reach here too
+            assert (d[:, k] <= 0).all() or d[:, k].min() > ACTIVATION_DISTANCE + 0.01, bodies[p[0]].name
+    assert mp.robot_scenario(robot, limits="qp").limits.self_collision is None  # on by default
+    for own in ("paper", "tiago_pro"):
+        assert derived_self_collision(mp.load_robot(own), 0.01, robot_bodies) is None

@@ -28,6 +28,7 @@ from ..model.registry import robot_from_source
 from ..model.robot import MobileManipulator
 from ..model.world import Obstacle
 from .collision_geometry import Body, joint_frame_vertices, link_of
+from .collision_pairs import derived_self_collision
 from .self_collision import (
     ACTIVATION_DISTANCE,
     CollisionLimit,
@@ -94,7 +95,9 @@ def collision_limit(
 ) -> CollisionLimit | None:
     """The collision limit of a scenario: self-collision where the robot's pairs are known (and
     ``self_collision``), and every robot body against every obstacle; ``None`` if neither."""
-    own = self_collision_parts(robot, margin) if self_collision else None
+    own = None
+    if self_collision:
+        own = self_collision_parts(robot, margin) or derived_self_collision(robot, margin, robot_bodies)
     bodies, pairs = (list(own[0]), list(own[1])) if own is not None else ([], [])
     groups = (SELF,) if own is not None else ()
     group = [0] * len(pairs)

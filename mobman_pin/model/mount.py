@@ -143,6 +143,7 @@ class _Base:
             self.mass * (sx**2 + sy**2) / 12,
         )
         z = self.bottom + sz / 2 - r  # the box's centre in base_link (at the axle's height)
+        box = f'<geometry><box size="{sx!r} {sy!r} {sz!r}"/></geometry>'
         return f"""
   <link name="world"/>
   <joint name="platform_joint" type="planar">
@@ -159,8 +160,9 @@ class _Base:
       <origin xyz="0 0 {z!r}" rpy="0 0 0"/><mass value="{self.mass!r}"/>
       <inertia ixx="{ixx!r}" ixy="0" ixz="0" iyy="{iyy!r}" iyz="0" izz="{izz!r}"/>
     </inertial>
-    <visual><origin xyz="0 0 {z!r}" rpy="0 0 0"/><geometry><box size="{sx!r} {sy!r} {sz!r}"/></geometry>
+    <visual><origin xyz="0 0 {z!r}" rpy="0 0 0"/>{box}
       <material name="mount_chassis"><color rgba="0.55 0.57 0.60 1"/></material></visual>
+    <collision name="chassis"><origin xyz="0 0 {z!r}" rpy="0 0 0"/>{box}</collision>
     {self._supports(r)}
   </link>"""
 

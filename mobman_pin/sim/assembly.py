@@ -197,7 +197,8 @@ def constraint_stack(scenario: Scenario, robot: MobileManipulator | None = None)
     if lc.self_collision and (limit is None or "min_self_distance" not in limit.groups):
         raise ConfigError(
             f"self_collision=True needs collision geometry and pairs for {robot.name!r} "
-            "(known for TIAGo: PAL's pairs and padding); set self_collision=False"
+            "(TIAGo: PAL's pairs and padding; a robot of the user's: derived from its collision "
+            "geometry; the paper's and TIAGo Pro's: none yet); set self_collision=False"
         )
     if limit is not None:
         out.append(limit)
