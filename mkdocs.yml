@@ -60,6 +60,7 @@ nav:
       - mobman_pin.model.urdf: api/model_urdf.md
       - mobman_pin.model.robots: api/model_robots.md
       - mobman_pin.model.mount: api/model_mount.md
+      - mobman_pin.model.base_urdf: api/model_base_urdf.md
       - mobman_pin.model.registry: api/model_registry.md
       - mobman_pin.model.source: api/model_source.md
       - mobman_pin.model.step_model: api/model_step_model.md
@@ -82,6 +83,7 @@ nav:
       - mobman_pin.control.bases: api/control_bases.md
       - mobman_pin.control.self_collision: api/control_self_collision.md
       - mobman_pin.control.world_collision: api/control_world_collision.md
+      - mobman_pin.control.collision_pairs: api/control_collision_pairs.md
       - mobman_pin.control.collision_geometry: api/control_collision_geometry.md
       - mobman_pin.control.trajectory: api/control_trajectory.md
       - mobman_pin.control.waypoints: api/control_waypoints.md

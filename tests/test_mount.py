@@ -352,3 +352,23 @@ def test_self_collision_pairs_are_found_as_moveit_finds_them():
     assert mp.robot_scenario(robot, limits="qp").limits.self_collision is None  # on by default
     for own in ("paper", "tiago_pro"):
         assert derived_self_collision(mp.load_robot(own), 0.01, robot_bodies) is None
+
+
+# ----------------------------------------------------------------------------- t = 0
+def test_a_limit_broken_at_the_start_is_refused_in_one_line():
+    """A self-collision distance or a joint range already broken at t = 0 (no torque can hold
+    it): one line naming it, before any step (issue 33: relaxed, it drove the joints to 34× their
+    velocity limits)."""
+    robot = mp.mount("ur5", DIFF, (0.1, -0.05, DIFF.top), load_geometry=False)
+    sc = mp.robot_scenario(robot, limits="qp", duration=0.1)
+    with pytest.raises(ConfigError) as err:
+        mp.build_controller(sc.replace(collision_margin=0.3))
+    msg = str(err.value)
+    assert msg.startswith("self-collision is broken at the start: ") and "\n" not in msg
+    assert "the distance kept is 300 mm (padding + collision_margin)" in msg
+    arm = list(sc.robot.initial_arm)
+    hi = robot.joint_ranges[1][robot.n_wheels :]
+    arm[1] = hi[1] + 0.1
+    with pytest.raises(ConfigError, match=r"^shoulder_lift_joint starts at .*, outside its range \["):
+        mp.build_controller(sc.replace(initial_arm=tuple(arm)))
+    mp.build_controller(sc.replace(initial_arm=tuple(arm), limits=None))  # no limit, nothing to hold

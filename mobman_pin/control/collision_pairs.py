@@ -54,9 +54,7 @@ def candidate_pairs(robot: MobileManipulator, bodies: list[Body]) -> list[tuple[
     m = robot.model
     arm_joints = [m.getJointId(n) for n in robot.arm_joints]
     arm = [k for k, b in enumerate(bodies) if b.joint in arm_joints]
-    parent_of = {
-        b.joint: _parent_link(robot, m.names[b.joint]) for b in bodies if b.joint in arm_joints
-    }
+    parent_of = {b.joint: _parent_link(robot, m.names[b.joint]) for b in bodies if b.joint in arm_joints}
     out = []
     for ia in arm:
         for ib in range(len(bodies)):

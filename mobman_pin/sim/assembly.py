@@ -202,7 +202,42 @@ def constraint_stack(scenario: Scenario, robot: MobileManipulator | None = None)
         )
     if limit is not None:
         out.append(limit)
+    _check_limits_hold_at_start(scenario, robot, limit)
     return tuple(out)
+
+
+def _check_limits_hold_at_start(scenario: Scenario, robot: MobileManipulator, limit) -> None:
+    """ConfigError if a limit of the ``qp`` mechanism is already broken at t = 0 (a joint outside
+    its range, two bodies closer than the distance kept): no torque could hold it, and its
+    relaxation would break the limits below it (issue 33: a self-collision margin broken at the
+    start drove the joints to 34× their velocity limits)."""
+    lc = scenario.limits
+    q, _ = initial_state(scenario, robot)
+    if lc.position_limits:
+        lower, upper = robot.position_limits
+        pos = q[robot.q_index]
+        bad = np.flatnonzero((pos < lower - 1e-12) | (pos > upper + 1e-12))
+        if bad.size:
+            k = int(bad[0])
+            raise ConfigError(
+                f"{robot.velocity_names[k]} starts at {pos[k]:.6g}, outside its range "
+                f"[{lower[k]:.6g}, {upper[k]:.6g}]: move the start pose (initial_arm) or set "
+                "position_limits=False"
+            )
+    if limit is None:
+        return
+    d = limit.distances(q)
+    _, _, dmin = limit.pair_table
+    for k in np.flatnonzero(d < dmin - 1e-9):
+        pair = limit.pairs[int(k)]
+        if limit.groups[limit.pair_groups[k]] != "min_self_distance":
+            continue  # inside an obstacle: start_clearance says so
+        a, b = limit.bodies[pair.arm].name, limit.bodies[pair.body].name
+        raise ConfigError(
+            f"self-collision is broken at the start: {a} is {d[k] * 1e3:.3g} mm from {b}, the distance "
+            f"kept is {dmin[k] * 1e3:.3g} mm (padding + collision_margin); lower collision_margin, "
+            "move the start pose or set self_collision=False"
+        )
 
 
 def _check_task(scenario: Scenario, robot: MobileManipulator) -> None:
