@@ -93,6 +93,7 @@ nav:
       - mobman_pin.sim.scenario: api/sim_scenario.md
       - mobman_pin.sim.configs: api/sim_configs.md
       - mobman_pin.sim.presets: api/sim_presets.md
+      - mobman_pin.sim.mjcf_import: api/sim_mjcf_import.md
       - mobman_pin.sim.robot_scenario: api/sim_robot_scenario.md
       - mobman_pin.sim.world_scenarios: api/sim_world_scenarios.md
       - mobman_pin.sim.assembly: api/sim_assembly.md

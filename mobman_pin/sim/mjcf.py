@@ -92,6 +92,10 @@ class MjcfModel(NamedTuple):
     tyre_wheel: tuple[int, ...] = (0, 1)
     #: The robot–obstacle geom pairs that collide (the world-collision limit's pairs).
     world_pairs: tuple[tuple[str, str], ...] = ()
+    #: The motor of each of ``joints`` (empty: named as the joints, as the generated model's).
+    actuators: tuple[str, ...] = ()
+    #: The floor's geom.
+    floor: str = "floor"
 
 
 def _v(a) -> str:

@@ -21,11 +21,13 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+import os
+from collections.abc import Mapping
 from enum import Enum
 
 import numpy as np
 
-from ..errors import ConfigError, SimulationError
+from ..errors import ConfigError, InputError, SimulationError
 from ..model.robot import MobileManipulator
 from .mjcf import MjcfModel, MjcfOptions, mjcf_of
 
@@ -98,7 +100,13 @@ class MujocoPlant:
     """
 
     def __init__(
-        self, robot: MobileManipulator, options: MjcfOptions | None = None, obstacles: tuple = (), **fields
+        self,
+        robot: MobileManipulator,
+        options: MjcfOptions | None = None,
+        obstacles: tuple = (),
+        *,
+        spec: MjcfModel | None = None,
+        **fields,
     ) -> None:
         mujoco = _mujoco()
         self.robot = robot
@@ -106,18 +114,23 @@ class MujocoPlant:
             options = MjcfOptions(**fields)
         elif fields:
             options = dataclasses.replace(options, **fields)
+        self.obstacles = tuple(obstacles)
+        self.spec: MjcfModel = spec if spec is not None else mjcf_of(robot, options, self.obstacles)
+        try:
+            self.model = mujoco.MjModel.from_xml_string(self.spec.xml)
+        except ValueError as exc:
+            raise InputError(f"MuJoCo cannot load the model: {str(exc).splitlines()[0]}") from None
+        if spec is not None:  # someone else's model: its own timestep
+            options = dataclasses.replace(options, timestep=float(self.model.opt.timestep))
         self.options = options
         self.timestep = options.timestep
-        self.obstacles = tuple(obstacles)
-        self.spec: MjcfModel = mjcf_of(robot, options, self.obstacles)
-        self.model = mujoco.MjModel.from_xml_string(self.spec.xml)
         self.data = mujoco.MjData(self.model)
         m = self.model
         root = m.joint(self.spec.root)
         self._root_q, self._root_v = int(root.qposadr[0]), int(root.dofadr[0])
         self._qadr = np.array([int(m.joint(n).qposadr[0]) for n in self.spec.joints])
         self._vadr = np.array([int(m.joint(n).dofadr[0]) for n in self.spec.joints])
-        self._act = np.array([m.actuator(n).id for n in self.spec.joints])
+        self._act = np.array([m.actuator(n).id for n in (self.spec.actuators or self.spec.joints)])
         self._tyres = [m.geom(n).id for n in self.spec.tyres]
         self._tyre_wheel = dict(zip(self._tyres, self.spec.tyre_wheel, strict=True))
         g = robot.geometry
@@ -125,7 +138,7 @@ class MujocoPlant:
         self._wheel_v = self._vadr[: robot.n_wheels]
         self._arm_v = self._vadr[robot.n_wheels :]
         self._supports = [m.geom(n).id for n in self.spec.supports]
-        self._floor = m.geom("floor").id
+        self._floor = m.geom(self.spec.floor).id
         self._self_geoms = {frozenset((m.geom(a).id, m.geom(b).id)) for a, b in self.spec.self_pairs}
         self._world_geoms = {frozenset((m.geom(a).id, m.geom(b).id)) for a, b in self.spec.world_pairs}
         self._yaw = 0.0
@@ -133,6 +146,34 @@ class MujocoPlant:
         self._dz = np.zeros(robot.h)
         self._force = np.zeros(6)
         self.time = 0.0
+
+    @classmethod
+    def from_mjcf(
+        cls,
+        path: str | os.PathLike,
+        robot: MobileManipulator,
+        joints: Mapping[str, str] | None = None,
+        options: MjcfOptions | None = None,
+        **fields,
+    ) -> MujocoPlant:
+        """Someone else's MJCF of ``robot`` as the plant (:mod:`~mobman_pin.sim.mjcf_import`):
+        its base's free joint, the robot's joints matched by name (``joints``: the robot's name →
+        the MJCF's where they differ), a motor on each, the state read in the package's
+        coordinates; its timestep, contacts and everything else its own.
+
+        Args:
+            path: The MJCF file (or its text).
+            robot: The package's robot the controller uses.
+            joints: Names that differ, the robot's → the MJCF's.
+            options: The plant's settings (:class:`MjcfOptions`; the timestep is the model's).
+
+        Raises:
+            InputError: See :func:`~mobman_pin.sim.mjcf_import.imported_spec`; or MuJoCo cannot
+                load the model.
+        """
+        from .mjcf_import import imported_spec
+
+        return cls(robot, options, spec=imported_spec(path, robot, joints), **fields)
 
     @property
     def layout(self) -> MujocoLayout:
