@@ -372,3 +372,27 @@ def test_a_limit_broken_at_the_start_is_refused_in_one_line():
     with pytest.raises(ConfigError, match=r"^shoulder_lift_joint starts at .*, outside its range \["):
         mp.build_controller(sc.replace(initial_arm=tuple(arm)))
     mp.build_controller(sc.replace(initial_arm=tuple(arm), limits=None))  # no limit, nothing to hold
+
+
+# ----------------------------------------------------------------------------- once per machine
+@pytest.mark.slow  # two fresh processes, each building four controllers (~40 s)
+def test_a_structure_has_the_same_key_in_every_process():
+    """The key a structure's program and library are kept under, for every mechanism (TIAGo's
+    every limit, scale, none; a mounted arm under qp), is the same in two fresh processes: the
+    second process of a new structure finds it compiled (the key of a limit's code once held the
+    memory address of a comprehension in its rows, new in every process)."""
+    code = (
+        "import hashlib, mobman_pin as mp; from mobman_pin.sim.engine.loading import structure_of\n"
+        "base = mp.DiffDriveBase(mass=40.0, size=(0.6, 0.45, 0.25), wheel_radius=0.1, half_track=0.25)\n"
+        "ur5 = mp.mount('ur5', base, (0.1, -0.05, base.top), load_geometry=False)\n"
+        "for sc in (mp.tiago_scenario(limits='qp'), mp.tiago_scenario(limits='scale'), mp.tiago_scenario(),\n"
+        "           mp.robot_scenario(ur5, limits='qp')):\n"
+        "    print(hashlib.sha256(repr(structure_of(mp.build_controller(sc), 1)).encode()).hexdigest())\n"
+    )
+    keys = [
+        subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True
+        ).stdout
+        for _ in range(2)
+    ]
+    assert len(keys[0].split()) == 4 and keys[0] == keys[1]

@@ -17,6 +17,7 @@ types of limits."""
 from __future__ import annotations
 
 import hashlib
+import types
 from enum import Enum
 from typing import Any, NamedTuple
 
@@ -242,13 +243,22 @@ def traced_rows(limit: Any, li: LimiterInput, actuation: Any = None) -> Rows:
     return Rows(G, h)
 
 
+def _code_bytes(code: types.CodeType) -> bytes:
+    """A code object's bytecode and constants, its nested code objects (comprehensions, lambdas)
+    by their own: never their ``repr``, which holds a memory address that differs in every process."""
+    parts = [code.co_code]
+    for c in code.co_consts:
+        parts.append(_code_bytes(c) if isinstance(c, types.CodeType) else repr(c).encode())
+    return b"\0".join(parts)
+
+
 def _code_key(obj: Any) -> tuple:
     """What a limit's class computes its rows with (so that a changed ``rows`` is a new graph)."""
     rows = getattr(type(obj), "rows", None)
     code = getattr(rows, "__code__", None)
     if code is None:
         return ()
-    return (hashlib.sha256(code.co_code + repr(code.co_consts).encode()).hexdigest()[:16],)
+    return (hashlib.sha256(_code_bytes(code)).hexdigest()[:16],)
 
 
 def limit_key(obj: Any) -> tuple:
