@@ -159,11 +159,13 @@ def test_traction_limits_let_the_paper_controller_live_on_real_ground():
 
 @pytest.mark.slow
 def test_tiago_stands_and_drives_on_mujoco():
-    """The paper's planar path on TIAGo: without limits the arm drives into its hard stops (MuJoCo's
-    hinges hold the URDF's ranges) and the chassis tilts 3.6°; with qp it stays in its ranges and
-    the chassis level."""
-    sc = mp.paper_scenario("inertia", robot="tiago", plant="mujoco", duration=5.0)
-    r = mp.simulate(sc.replace(limits="qp"))
+    """The paper's planar path on TIAGo from an arm folded near its torso: without limits the arm
+    drives into its hard stops (MuJoCo's hinges hold the URDF's ranges) and the chassis tilts
+    3.6°; with qp it stays in its ranges and the chassis level. (That pose has the fourth link
+    5.7 mm from the torso, inside PAL's padding: self-collision would refuse it at the start.)"""
+    folded = (0.2, -1.3, -0.2, 1.9, -1.57, 1.2, 0.0)
+    sc = mp.paper_scenario("inertia", robot="tiago", plant="mujoco", duration=5.0, initial_arm=folded)
+    r = mp.simulate(sc.replace(limits="qp", self_collision=False))
     assert r.diagnostics["tilt"].max() < 0.01 and np.isfinite(r.q).all()
     assert r.metrics()["max_position_violation"] < 1e-3
     free = mp.simulate(sc)

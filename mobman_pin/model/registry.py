@@ -41,8 +41,12 @@ __all__ = [
 
 #: The paper's initial arm angles (θ_1, θ_2) [rad] (Sec. 4).
 PAPER_INITIAL_ARM = (math.pi / 4, -math.pi / 2)
-#: TIAGo's default arm configuration [rad]: the hand in front of the base at table height.
-TIAGO_INITIAL_ARM = (0.2, -1.3, -0.2, 1.9, -1.57, 1.2, 0.0)
+#: TIAGo's default arm configuration [rad]: the hand 0.55 m ahead of the base, 0.15 m to its
+#: right, at table height (0.72 m), the torso down (tests/test_tiago.py checks it), every arm link
+#: clear of PAL's self-collision padding (the default before, (0.2, −1.3, −0.2, 1.9, −1.57, 1.2,
+#: 0), had the fourth link 5.7 mm from the torso, inside PAL's 25 mm: a ``qp`` run from it is
+#: refused at the start).
+TIAGO_INITIAL_ARM = (0.595, -0.766, -2.145, 1.919, -1.124, 0.948, 0.0)
 #: TIAGo Pro's default right-arm configuration [rad]: the hand 0.6 m ahead of the base, 0.3 m to
 #: its right, at table height (0.75 m), the tool pointing forward (tests/test_mecanum.py checks it).
 TIAGO_PRO_TABLE_ARM = (-1.866, -1.275, 0.377, -2.215, -0.273, 0.717, -1.245)

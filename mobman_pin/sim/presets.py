@@ -9,7 +9,7 @@ from typing import Any
 
 from ..control.fuzzy import FuzzyScaling
 from ..control.redundancy import Weighting
-from ..model.registry import TIAGO_PRO_TABLE_ARM
+from ..model.registry import TIAGO_INITIAL_ARM, TIAGO_PRO_TABLE_ARM
 from ..validation import as_bool
 from .configs import PAPER_FUZZY_SCALING
 from .scenario import FLAT_FIELDS, Scenario, check_names
@@ -57,9 +57,9 @@ def paper_scenario(weighting: Weighting | str = "inertia", **overrides: Any) -> 
     return Scenario().replace(weighting=weighting, **overrides)
 
 
-#: TIAGo's arm at the start of :func:`tiago_scenario` [rad]: the hand 0.55 m ahead of the base,
-#: 0.15 m to its right, at table height (0.72 m), the torso down (tests/test_tiago.py checks it).
-TIAGO_TABLE_ARM = (0.595, -0.766, -2.145, 1.919, -1.124, 0.948, 0.0)
+#: TIAGo's arm at the start of :func:`tiago_scenario` [rad]: its registry default
+#: (:data:`~mobman_pin.model.registry.TIAGO_INITIAL_ARM`, the hand at table height ahead of the base).
+TIAGO_TABLE_ARM = TIAGO_INITIAL_ARM
 #: The hand's start position in the base frame [m] with :data:`TIAGO_TABLE_ARM`.
 TIAGO_HAND_START = (0.55, -0.15, 0.72)
 #: The orientation of TIAGo's hand with :data:`TIAGO_TABLE_ARM`, heading 0 (a rotation vector [rad]).
