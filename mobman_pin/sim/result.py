@@ -312,7 +312,7 @@ class SimulationResult:
                     source.with_payload(0.0).with_wheel_armature(0.0),
                 )
             scenario = Scenario.from_json(scenario_text)
-        except (MobmanError, ValueError) as exc:
+        except (MobmanError, ValueError, AttributeError) as exc:  # AttributeError: not a JSON object
             raise InputError(f"{where} holds an invalid scenario or robot record: {exc}") from None
         _check_arrays(arrays, scenario, where)
         return cls(
