@@ -45,18 +45,39 @@ IK_STARTS = 32
 _IK_TOLERANCE = 1e-9
 
 
-def _placements(robot: MobileManipulator, arm: np.ndarray) -> tuple[Any, Any, list[int], int]:
-    m = robot.model
-    d = m.createData()
-    q = np.concatenate([np.zeros(3 + robot.n_wheels), arm])
-    pin.framesForwardKinematics(m, d, robot.to_pinocchio(q))
-    return m, d, [m.getJointId(n) for n in robot.arm_joints], m.getFrameId(robot.ee_frame)
+class _ArmKinematics:
+    """The hand's position and Jacobian as functions of the arm's angles, the base at the origin
+    (one Pinocchio ``Data`` for every evaluation)."""
+
+    def __init__(self, robot: MobileManipulator) -> None:
+        self.robot, self.model = robot, robot.model
+        self.data = self.model.createData()
+        self.joints = [self.model.getJointId(n) for n in robot.arm_joints]
+        self.ee = self.model.getFrameId(robot.ee_frame)
+        self._idx_v = [self.model.joints[j].idx_v for j in self.joints]
+        self._base = np.zeros(3 + robot.n_wheels)
+
+    def _q(self, arm: np.ndarray) -> np.ndarray:
+        return self.robot.to_pinocchio(np.concatenate([self._base, arm]))
+
+    def place(self, arm: np.ndarray) -> Any:
+        """Every joint's and frame's placement at ``arm`` (the ``Data``)."""
+        pin.framesForwardKinematics(self.model, self.data, self._q(arm))
+        return self.data
+
+    def jacobian(self, arm: np.ndarray) -> np.ndarray:
+        """The hand's position Jacobian (3, n_arm) in world axes."""
+        J = pin.computeFrameJacobian(
+            self.model, self.data, self._q(arm), self.ee, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        return J[:3, self._idx_v]
 
 
 def arm_reach(robot: MobileManipulator) -> tuple[float, np.ndarray]:
     """The arm's reach [m] (module docstring) and its first joint's position (3,) in the base frame."""
-    _, d, joints, ee = _placements(robot, np.zeros(robot.n_arm))
-    pts = [d.oMi[j].translation.copy() for j in joints] + [d.oMf[ee].translation.copy()]
+    kin = _ArmKinematics(robot)
+    d = kin.place(np.zeros(robot.n_arm))
+    pts = [d.oMi[j].translation.copy() for j in kin.joints] + [d.oMf[kin.ee].translation.copy()]
     return float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(pts))), pts[0]
 
 
@@ -81,15 +102,12 @@ def start_pose(robot: MobileManipulator, target: np.ndarray) -> tuple[float, ...
     lo, hi = np.where(np.isfinite(lo), lo, -math.pi), np.where(np.isfinite(hi), hi, math.pi)
     inner_lo, inner_hi = lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo)  # off the stops
 
-    def position(theta):
-        _, d, _, ee = _placements(robot, theta)
-        return d.oMf[ee].translation - target
+    kin = _ArmKinematics(robot)
 
-    def jacobian(theta):
-        m, d, joints, ee = _placements(robot, theta)
-        q = robot.to_pinocchio(np.concatenate([np.zeros(3 + robot.n_wheels), theta]))
-        J = pin.computeFrameJacobian(m, d, q, ee, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
-        return J[:, [m.joints[j].idx_v for j in joints]]
+    def position(theta):
+        return kin.place(theta).oMf[kin.ee].translation - target
+
+    jacobian = kin.jacobian
 
     rng = np.random.default_rng(0)
     best, best_sigma, closest = None, -1.0, math.inf
