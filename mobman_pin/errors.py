@@ -56,6 +56,16 @@ class SimulationError(MobmanError, RuntimeError):
         return err
 
     @classmethod
+    def plant_failed(cls, t: float, exc: BaseException) -> SimulationError:
+        """The plant could not step from ``t`` [s] (its mass matrix singular: ``exc``)."""
+        err = cls(
+            f"the plant failed at t = {t:.4f} s: {exc} (its mass matrix: the state diverged, or a "
+            "mass out of scale, e.g. plant_payload or plant_mass_scale)"
+        )
+        err.__cause__ = exc
+        return err
+
+    @classmethod
     def non_finite_torque(cls, t: float) -> SimulationError:
         """The controller's torque at ``t`` [s] is not finite."""
         return cls(f"the controller's torque became non-finite at t = {t:.4f} s")

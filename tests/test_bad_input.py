@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import mobman_pin as mp
-from mobman_pin import ConfigError, InputError, MobmanError, ModelError, SimulationResult
+from mobman_pin import ConfigError, InputError, MobmanError, ModelError, SimulationError, SimulationResult
 from mobman_pin.cli import main
 from mobman_pin.sim.result_codec import unpack
 from mobman_pin.sim.scenario import FLAT_FIELDS, Scenario
@@ -533,3 +533,13 @@ def test_a_result_of_a_newer_format_names_the_versions(tmp_path):
     msg = str(err.value)
     assert f"is a result of format {FORMAT_VERSION + 1}, written by mobman_pin 9.0.0" in msg
     assert f"reads formats 1 to {FORMAT_VERSION}: upgrade it" in msg and "valid names" not in msg
+
+
+def test_a_plant_that_cannot_step_is_one_line():
+    """A plant mass out of scale (found by the field fuzzing above: plant_payload = 1e300 kg makes
+    the plant's mass matrix singular in floating point): a SimulationError naming the plant,
+    not numpy's LinAlgError."""
+    with pytest.raises(SimulationError) as err:
+        mp.simulate(mp.paper_scenario(duration=0.003, plant_payload=1e300), engine="reference")
+    msg = str(err.value)
+    assert msg.startswith("the plant failed at t = 0.0000 s: ") and "plant_payload" in msg and "\n" not in msg

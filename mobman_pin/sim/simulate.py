@@ -380,10 +380,13 @@ def _python_loop(run: _PythonRun, q, dz, watcher, exact: bool, why: str) -> Simu
                 rec.record_step(i, *(true_state() if true_state is not None else (q, dz)), out, controller)
                 if i == n - 1:
                     break
-                if predicted is not None:
-                    predicted(tau, dt, out.ddz)
-                else:
-                    plant.step(tau, dt)
+                try:
+                    if predicted is not None:
+                        predicted(tau, dt, out.ddz)
+                    else:
+                        plant.step(tau, dt)
+                except np.linalg.LinAlgError as exc:
+                    raise SimulationError.plant_failed(t, exc) from exc
                 q, dz = _plant_state(plant, robot)
                 if diagnose is not None:
                     rec.record_diagnostics(diagnose())
