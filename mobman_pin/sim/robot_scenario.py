@@ -9,9 +9,10 @@ The rule (every number TIAGo's, :data:`~mobman_pin.sim.presets.TIAGO_SCENARIO`, 
   Panda 1.09 m, UR5 1.24 m);
 - **start**: the hand :data:`AHEAD` × reach ahead of the arm's first joint, at its height and on
   its side line, the base at the origin heading along x; the arm's angles by inverse kinematics
-  (:func:`start_pose`) from :data:`IK_STARTS` seeded starts within the joint ranges, keeping the
-  solution with the largest smallest singular value of the hand's position Jacobian (the best
-  conditioned), within 1e-9 m of the target;
+  (:func:`start_pose`) from :data:`IK_STARTS` seeded starts within the joint ranges, keeping,
+  among the solutions within 1e-9 m of the target that keep the self-collision distances, the
+  one with the largest smallest singular value of the hand's position Jacobian (the best
+  conditioned);
 - **path**: the base drives along x at TIAGo's 0.1 m/s, the hand moves along with it and sweeps
   sideways and up and down with TIAGo's periods (8 s, 5 s) and amplitudes × ρ;
 - **gains**: the fuzzy task controller's scalings ``e_max``, ``de_max``, ``u_max`` × ρ (lengths,
@@ -23,12 +24,14 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from ..control.redundancy import Weighting
+from ..control.world_collision import collision_limit
 from ..errors import ConfigError, InfeasibleError
 from ..model.robot import MobileManipulator
 from ..model.source import SourceKind
@@ -88,12 +91,15 @@ def _tiago_reach() -> float:
     return arm_reach(load_robot("tiago"))[0]
 
 
-def start_pose(robot: MobileManipulator, target: np.ndarray) -> tuple[float, ...]:
+def start_pose(
+    robot: MobileManipulator, target: np.ndarray, clear: Callable[[np.ndarray], bool] | None = None
+) -> tuple[float, ...]:
     """Arm angles putting the hand at ``target`` (3,) [m] with the base at the origin heading
-    along x: the best conditioned of the inverse kinematics' solutions (module docstring).
+    along x: the best conditioned of the inverse kinematics' solutions (module docstring) for
+    which ``clear(arm)`` holds (the self-collision distances kept).
 
     Raises:
-        InfeasibleError: If no start reaches the target within the joint ranges.
+        InfeasibleError: If no start reaches the target within the joint ranges, clear.
     """
     from scipy.optimize import least_squares
 
@@ -110,7 +116,7 @@ def start_pose(robot: MobileManipulator, target: np.ndarray) -> tuple[float, ...
     jacobian = kin.jacobian
 
     rng = np.random.default_rng(0)
-    best, best_sigma, closest = None, -1.0, math.inf
+    best, best_sigma, closest, blocked = None, -1.0, math.inf, 0
     for _ in range(IK_STARTS):
         x0 = rng.uniform(inner_lo, inner_hi)
         sol = least_squares(
@@ -118,7 +124,9 @@ def start_pose(robot: MobileManipulator, target: np.ndarray) -> tuple[float, ...
         )
         err = float(np.linalg.norm(sol.fun))
         closest = min(closest, err)
-        if err <= _IK_TOLERANCE:
+        if err <= _IK_TOLERANCE and clear is not None and not clear(sol.x):
+            blocked += 1
+        elif err <= _IK_TOLERANCE:
             sigma = float(np.linalg.svd(jacobian(sol.x), compute_uv=False)[-1])
             if sigma > best_sigma:
                 best, best_sigma = sol.x, sigma
@@ -126,9 +134,24 @@ def start_pose(robot: MobileManipulator, target: np.ndarray) -> tuple[float, ...
         raise InfeasibleError(
             f"no start pose of {robot.name!r} puts the hand at {np.round(target, 3).tolist()} m: "
             f"{IK_STARTS} inverse-kinematics starts within 5 % of the joint ranges' ends, the closest "
-            f"{closest:.3g} m away; give ee_x0/ee_y0/ee_z0 and initial_arm"
+            f"{closest:.3g} m away, {blocked} reaching it but not clear of self-collision; give "
+            "ee_x0/ee_y0/ee_z0 and initial_arm"
         )
     return tuple(float(v) for v in best)
+
+
+def _clear_of_itself(robot: MobileManipulator, overrides: dict) -> Callable[[np.ndarray], bool] | None:
+    """Whether an arm pose keeps the self-collision distances a ``qp`` run would hold (``None``:
+    no self-collision for the robot, or ``self_collision=False``)."""
+    if overrides.get("self_collision") is False:
+        return None
+    margin = overrides.get("collision_margin", Scenario().limits.collision_margin)
+    limit = collision_limit(robot, float(margin))
+    if limit is None:
+        return None
+    d_min = limit.pair_table[2]
+    base = np.zeros(3 + robot.n_wheels)
+    return lambda arm: bool((limit.distances(np.concatenate([base, arm])) >= d_min).all())
 
 
 def _registry_name(robot: MobileManipulator) -> str:
@@ -173,7 +196,7 @@ def robot_scenario(
         overrides.get("ee_y0", root[1]),
         overrides.get("ee_z0", root[2]),
     ], dtype=float)  # fmt: skip
-    arm = overrides.get("initial_arm") or start_pose(robot, start)
+    arm = overrides.get("initial_arm") or start_pose(robot, start, _clear_of_itself(robot, overrides))
     preset = {
         **TIAGO_SCENARIO,
         "robot": name,
