@@ -70,8 +70,7 @@ def candidate_pairs(robot: MobileManipulator, bodies: list[Body]) -> list[tuple[
 
 def _samples(robot: MobileManipulator, n: int) -> np.ndarray:
     rng = np.random.default_rng(0)
-    lo, hi = (b[robot.n_act - robot.n_arm :] for b in robot.joint_ranges)
-    lo, hi = np.where(np.isfinite(lo), lo, -math.pi), np.where(np.isfinite(hi), hi, math.pi)
+    lo, hi = robot.arm_ranges(unbounded=math.pi)
     arm = rng.uniform(lo, hi, size=(n, robot.n_arm))
     return np.hstack([np.zeros((n, 3 + robot.n_wheels)), arm])
 

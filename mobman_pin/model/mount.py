@@ -24,6 +24,7 @@ models.
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import os
 import tempfile
@@ -36,7 +37,7 @@ import numpy as np
 
 from ..errors import InputError, ModelError
 from .base_urdf import BASE_LINK, DiffDriveBase, MecanumBase, base_from_dict, checked_triple
-from .registry import add_source_kind, remember_robot
+from .registry import add_source_kind, registry_word, remember_robot
 from .robot import MobileManipulator
 from .source import RobotSource, SourceKind
 
@@ -281,15 +282,12 @@ def mount(
 def registry_name(robot: MobileManipulator) -> str:
     """The name a mounted robot is remembered by (:func:`~mobman_pin.model.registry.remember_robot`):
     its ``name`` made a word, or ``<arm>_on_<base>_<hash>`` of its description."""
-    import hashlib
-    import re
-
     given = robot.source.kwargs.get("name")
     if given:
-        return re.sub(r"[^A-Za-z0-9_-]+", "_", given).strip("_") or "mounted"
+        return registry_word(given) or "mounted"
     base = {"DiffDriveBase": "diffdrive", "MecanumBase": "mecanum"}[robot.source.kwargs["base"]["kind"]]
     digest = hashlib.sha256(robot.source.options.encode()).hexdigest()[:8]
-    return f"{re.sub(r'[^A-Za-z0-9_-]+', '_', robot.source.name)}_on_{base}_{digest}"
+    return f"{registry_word(robot.source.name)}_on_{base}_{digest}"
 
 
 def mount_from_source(source: RobotSource, load_geometry: bool) -> MobileManipulator:

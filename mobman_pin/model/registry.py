@@ -33,6 +33,7 @@ __all__ = [
     "default_arm",
     "load_robot",
     "register_robot",
+    "registry_word",
     "remember_robot",
     "robot_entry",
     "robot_from_source",
@@ -75,6 +76,13 @@ _REGISTRY: dict[str, RobotEntry] = {}
 _BUILDERS: dict[SourceKind, Callable[[RobotSource, bool], MobileManipulator]] = {}
 #: The robots registered from a description (:func:`remember_robot`), by name.
 _REMEMBERED: dict[str, RobotSource] = {}
+#: What a remembered robot's name is made of (it names a file in the cache).
+_NAME = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def registry_word(text: str) -> str:
+    """``text`` made a name :func:`remember_robot` takes: each run of other characters one ``_``."""
+    return re.sub(r"[^A-Za-z0-9_-]+", "_", text).strip("_")
 
 
 def register_robot(
@@ -125,7 +133,7 @@ def _built_from(source: RobotSource) -> Callable[..., MobileManipulator]:
 
 def _mid_range(robot: MobileManipulator) -> tuple[float, ...]:
     """Each arm joint at 0, or the middle of its range where 0 is outside it."""
-    lo, hi = (b[robot.n_act - robot.n_arm :] for b in robot.joint_ranges)
+    lo, hi = robot.arm_ranges()
     mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
     return tuple(float(v) for v in np.where((lo <= 0) & (0 <= hi), 0.0, mid))
 
@@ -138,7 +146,7 @@ def remember_robot(name: str, source: RobotSource, description: str = "") -> Rob
     Raises:
         ConfigError: If the name is not made of letters, digits, ``_`` and ``-``.
     """
-    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_-]+", name):
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
         raise ConfigError(f"a remembered robot's name must be letters, digits, '_' or '-', got {name!r}")
     if name in _REMEMBERED and _REMEMBERED[name] == source and name in _REGISTRY:
         return _REGISTRY[name]  # as it is (registering again would empty the loaded robots' cache)
@@ -166,7 +174,7 @@ def robot_entry(name: str) -> RobotEntry:
         return _REGISTRY[name]
     except (KeyError, TypeError):
         pass
-    if isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9_-]+", name) and _remembered(name).is_file():
+    if isinstance(name, str) and _NAME.fullmatch(name) and _remembered(name).is_file():
         try:
             record = json.loads(_remembered(name).read_text(encoding="utf-8"))
             source = RobotSource.from_json(record["source"])

@@ -423,6 +423,12 @@ class MobileManipulator:
                 hi[k] = b if b < 1e300 else np.inf
         return lo, hi
 
+    def arm_ranges(self, unbounded: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """The arm joints' part of :attr:`joint_ranges` (n_arm,) ``(lower, upper)`` [rad or m],
+        ``∓unbounded`` where the URDF gives none (a continuous joint: ``unbounded = π`` is one turn)."""
+        lo, hi = (b[self.n_act - self.n_arm :] for b in self.joint_ranges)
+        return np.where(np.isfinite(lo), lo, -unbounded), np.where(np.isfinite(hi), hi, unbounded)
+
     @property
     def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """The URDF's joint ranges of the entries of ``ż``, ``(lower, upper)``, each (h,) [rad or

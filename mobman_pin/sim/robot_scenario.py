@@ -103,9 +103,7 @@ def start_pose(
     """
     from scipy.optimize import least_squares
 
-    n = robot.n_arm
-    lo, hi = (b[robot.n_act - n :] for b in robot.joint_ranges)
-    lo, hi = np.where(np.isfinite(lo), lo, -math.pi), np.where(np.isfinite(hi), hi, math.pi)
+    lo, hi = robot.arm_ranges(unbounded=math.pi)
     inner_lo, inner_hi = lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo)  # off the stops
 
     kin = _ArmKinematics(robot)
