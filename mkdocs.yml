@@ -61,6 +61,7 @@ nav:
       - mobman_pin.model.robots: api/model_robots.md
       - mobman_pin.model.mount: api/model_mount.md
       - mobman_pin.model.base_urdf: api/model_base_urdf.md
+      - mobman_pin.model.robot_base: api/model_robot_base.md
       - mobman_pin.model.registry: api/model_registry.md
       - mobman_pin.model.source: api/model_source.md
       - mobman_pin.model.step_model: api/model_step_model.md

@@ -13,7 +13,7 @@ import pytest
 import mobman_pin as mp
 from mobman_pin.sim.engine import Engine, find_compiler, load_program, parameter_vector, roll
 from mobman_pin.sim.engine.compiler import pending_compiles
-from mobman_pin.sim.engine.limited_loop import observer_vector
+from mobman_pin.sim.engine.limited_loop import carried_vector
 from mobman_pin.sim.step_record import StepRecord
 from mobman_pin.sim.world_scenarios import cluttered_scene
 from mobman_pin.studies import local_executor, sweep
@@ -93,8 +93,7 @@ def test_limited_loop_steps(benchmark, config):
     loaded = load_program(ctrl, 1, Engine.COMPILED, True, compile_limiter=True)
     q, dz = mp.initial_state(sc)
     x0 = np.concatenate([q, dz, [0.0], parameter_vector(loaded.program, ctrl, sc.dt)])
-    h = ctrl.robot.h
-    obs0 = np.zeros(0) if ctrl.observer is None else observer_vector(ctrl.observer.initial_state(h), h, sc.dt)
+    obs0 = carried_vector(ctrl, q, dz, sc.dt)
 
     def run():
         return loaded.roll.run(x0.copy(), obs0.copy(), STEPS, True)
@@ -147,8 +146,7 @@ def test_user_limit_steps(benchmark, config):
     loaded = load_program(ctrl, 1, Engine.COMPILED, True, compile_limiter=True)
     q, dz = mp.initial_state(sc)
     x0 = np.concatenate([q, dz, [0.0], parameter_vector(loaded.program, ctrl, sc.dt)])
-    h = robot.h
-    obs0 = np.zeros(0) if ctrl.observer is None else observer_vector(ctrl.observer.initial_state(h), h, sc.dt)
+    obs0 = carried_vector(ctrl, q, dz, sc.dt)
 
     def run():
         return loaded.roll.run(x0.copy(), obs0.copy(), STEPS, True)

@@ -15,6 +15,7 @@ so that a table and a command-line option can say it.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from enum import Enum
@@ -201,11 +202,22 @@ class Angles(Check):
 
 @dataclass(frozen=True)
 class Limits(Check):
-    """One positive number for every joint, or a non-empty tuple of them (one per joint)."""
+    """One positive number for every joint, or a non-empty tuple of them (one per joint);
+    ``unbounded``: ``inf`` is accepted too (no limit on that joint)."""
 
     unit: str = ""
+    unbounded: bool = False
     what = "number > 0, or one per joint"
     cli_type = float
+
+    def _one(self, value, name):
+        if self.unbounded and not isinstance(value, (bool, str, bytes)):
+            try:
+                if float(value) == math.inf:
+                    return math.inf
+            except (TypeError, ValueError):
+                pass
+        return positive(value, name, self.unit)
 
     def __call__(self, value, name):
         if (
@@ -213,8 +225,8 @@ class Limits(Check):
             or not hasattr(value, "__iter__")
             or getattr(value, "ndim", 1) == 0
         ):
-            return positive(value, name, self.unit)
-        lim = tuple(positive(v, name, self.unit) for v in value)
+            return self._one(value, name)
+        lim = tuple(self._one(v, name) for v in value)
         if not lim:
             raise ConfigError(f"{name} must be one positive number or one per joint [{self.unit}], got ()")
         return lim

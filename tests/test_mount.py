@@ -171,7 +171,7 @@ def test_a_name_the_base_uses_is_renamed_in_the_arm():
         ),
         (
             lambda: mp.mount("panda", "husky"),
-            "unknown base 'husky': expected mp.DiffDriveBase(...) or mp.MecanumBase(...)",
+            "unknown base 'husky': expected one of ['paper', 'tiago', 'tiago_pro'], mp.DiffDriveBase(...)",
         ),
         (
             lambda: mp.mount("panda", DIFF, (0.0, 0.0, 0.2)),

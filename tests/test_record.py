@@ -29,11 +29,12 @@ def test_every_signal_is_a_result_array_and_nothing_else_is_recorded_per_step():
 
 def test_the_command_carries_the_limiters_input_by_name():
     """The compiled command's layout holds every field of LimiterInput the loop does not give
-    (and the law's terms by LawTerms' names): a field added to LimiterInput is carried."""
+    (and the law's terms by LawTerms' names; the last torque is the controller's to carry): a
+    field added to LimiterInput is carried."""
     sc = mp.paper_scenario("inertia", limits="qp", duration=0.01)
     loaded = load_program(mp.build_controller(sc), 1, Engine.VM, True)
     slots = loaded.program.outputs.slots
-    assert set(COMMAND_INPUT) == set(LimiterInput._fields) - {"t", "q", "dz", "terms", "model"}
+    assert set(COMMAND_INPUT) == set(LimiterInput._fields) - {"t", "q", "dz", "terms", "model", "tau_prev"}
     assert set(COMMAND_INPUT) | set(LawTerms._fields) <= set(slots)
 
 

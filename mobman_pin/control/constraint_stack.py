@@ -19,6 +19,9 @@ The limits here:
   ``(τ^lim − |C + G|) / (10 M_kk)`` (at least :data:`MIN_STOP_ACCELERATION`), at each step.
 - :class:`JointVelocityLimit` — ``|ż_k + dt z̈_k| ≤ v^lim_k`` (a :data:`VELOCITY_MARGIN` below
   the URDF's limit, for the RK4 step's own curvature).
+- :class:`TorqueRateLimit` — ``|T_k − T_k^prev| ≤ dt · Ṫ^lim_k``: how fast a drive can change its
+  torque (Franka's 1000 N·m/s), from the torque applied over the last period
+  (:attr:`~mobman_pin.control.limits.LimiterInput.tau_prev`, which the controller carries).
 - traction (:class:`~mobman_pin.control.limits.TractionConstraint`) and self-collision
   (:class:`~mobman_pin.control.self_collision.SelfCollisionLimit`) keep the same protocol.
 """
@@ -44,6 +47,7 @@ __all__ = [
     "LoopKernel",
     "Priority",
     "Rows",
+    "TorqueRateLimit",
     "relax",
     "stack",
     "viable_acceleration_bounds",
@@ -70,6 +74,11 @@ class Priority(IntEnum):
     SAFETY = 1  #: joint ranges and self-collision
     VELOCITY = 2  #: joint velocities
     TRACTION = 3  #: the floor's friction and loads
+    #: how fast the drives change their torques: the first to give way, when a joint could only be
+    #: kept in its range, off itself or under its speed by a faster change (held first, a rate of
+    #: 300 N·m/s on TIAGo let its ranges and velocities give way and the wrists run to 290× their
+    #: velocity limits)
+    TORQUE_RATE = 4
 
 
 class LoopKernel(str, Enum):
@@ -249,6 +258,53 @@ class JointVelocityLimit:
         vmax = o.const(self.vmax)
         lo, hi = (-vmax - v) / self.dt, (vmax - v) / self.dt
         return _joint_rows(step, self.idx, lo, hi, self.rate_map)
+
+
+class TorqueRateLimit:
+    """``|T_k − T_k^prev| ≤ dt · Ṫ^lim_k`` for the actuators with a finite rate limit (rows in the
+    actuators' torques ``T``, :attr:`in_actuators`).
+
+    ``T^prev`` is the step's :attr:`~mobman_pin.control.limits.LimiterInput.tau_prev`, clipped to
+    the torque box (before the first step the controller gives the torque that holds the robot
+    against its bias forces, which may lie outside it): the band around it then always meets the
+    box. Its priority is the lowest (:attr:`Priority.TORQUE_RATE`): a step whose ranges,
+    self-collision or velocities need a faster change takes it.
+
+    Args:
+        rates: ``Ṫ^lim`` (n_act,) [N·m/s] (``inf``: none).
+        tau_limits: The actuators' box ``T^lim`` (n_act,) [N·m].
+        dt: The control period [s].
+        names: Names of the actuated joints (for reports).
+    """
+
+    name = "torque rates"
+    priority = Priority.TORQUE_RATE
+    #: The rows are in the actuators' torques (an over-actuated base's wheels, not its twist).
+    in_actuators = True
+
+    def __init__(
+        self, rates: np.ndarray, tau_limits: np.ndarray, dt: float, names: tuple[str, ...] = ()
+    ) -> None:
+        rates = np.asarray(rates, dtype=float)
+        if rates.ndim != 1 or np.any(~(rates > 0.0)):
+            raise ConfigError(
+                f"torque rate limits must be positive (inf: none) [N·m/s], got {rates.tolist()}"
+            )
+        self.idx = np.flatnonzero(np.isfinite(rates))
+        self.n = rates.size
+        self.step_bound = float(dt) * rates[self.idx]
+        self.tau_limits = np.asarray(tau_limits, dtype=float)[self.idx]
+        self.names = tuple(names[k] for k in self.idx) if names else ()
+
+    def rows(self, step) -> Rows:
+        E = np.eye(self.n)[self.idx]
+        if self.idx.size == 0:
+            return Rows(E, np.zeros(0))
+        o = ops_of(step.tau_prev)
+        lim = o.const(self.tau_limits)
+        prev = o.maximum(o.minimum(o.take(step.tau_prev, self.idx), lim), -lim)
+        band = o.const(self.step_bound)
+        return Rows(np.vstack([E, -E]), o.concat([prev + band, band - prev]))
 
 
 class Stacked(NamedTuple):

@@ -130,6 +130,8 @@ class Controller:
         self.platform_controller = platform_controller
         self.law = law
         self.limiter = limiter
+        #: The actuators' torques applied over the last period (``None`` before the first step).
+        self.applied: np.ndarray | None = None
         self.arm_damping = non_negative(arm_damping, "arm_damping", "1/s")
         if task_dim not in TASK_DIMS:
             raise ConfigError(f"task_dim must be one of {TASK_DIMS}, got {task_dim!r}")
@@ -155,6 +157,19 @@ class Controller:
                 reset()
         if self.observer is not None:
             self.observer_state = self.observer.initial_state(self.robot.h)
+        self.applied = None
+
+    def previous_torque(self, q: np.ndarray, dz: np.ndarray) -> np.ndarray:
+        """The actuators' torques applied over the last period; before the first step, those
+        that hold the robot against its bias forces at ``(q, ż)`` (a drive switched on holds its
+        pose: the chosen start of a torque-rate limit)."""
+        if self.applied is not None:
+            return self.applied
+        return self.robot.allocate(self.robot.mass_and_bias(q, dz)[1])
+
+    def with_previous_torque(self, step: LimiterInput) -> LimiterInput:
+        """``step`` with :meth:`previous_torque` as its ``tau_prev``."""
+        return step._replace(tau_prev=self.previous_torque(step.q, step.dz))
 
     def observe(self, step: LimiterInput) -> LimiterInput:
         """The step with the observer's estimate, updated by this step's measurement, among the
@@ -165,7 +180,8 @@ class Controller:
         return self.observer.compensate(step, self.observer_state.d)
 
     def remember(self, out: ControlOutput) -> None:
-        """Give the observer the torque applied from this step on."""
+        """Keep the torque applied from this step on (:attr:`applied`), and give it to the observer."""
+        self.applied = np.array(out.tau, dtype=float)
         if self.observer is not None:
             tau = self.robot.generalized_force(out.tau)
             self.observer_state = self.observer.remember(self.observer_state, tau)
@@ -232,6 +248,7 @@ class Controller:
     def step(self, t: float, q: np.ndarray, dz: np.ndarray) -> ControlOutput:
         """Torques at time ``t`` [s] for the state ``q`` (5 + n,), ``ż`` (h,) [rad/s]."""
         c = self.command(t, q, dz)
+        c = c._replace(limiter_input=self.with_previous_torque(c.limiter_input))
         tau, active = apply_limiter(self.limiter, c.limiter_input, self.robot)
         out = self.output(c, tau, active)
         self.remember(out)

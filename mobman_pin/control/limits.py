@@ -150,6 +150,9 @@ class LimiterInput(NamedTuple):
         model: The robot at this step, for what the fields above do not hold: any frame's pose,
             Jacobian and drift, the floor's wrench (:class:`~mobman_pin.model.step_model.StepModel`;
             numeric on the reference path, symbolic when the compiled loop traces a limit).
+        tau_prev: The actuators' torques applied over the last period (n_act,) [N·m] (the
+            controller carries them, :meth:`~mobman_pin.control.controller.Controller.
+            previous_torque`; ``None`` for a step taken out of a run).
     """
 
     t: float
@@ -166,6 +169,7 @@ class LimiterInput(NamedTuple):
     J: np.ndarray
     Jdot_dz: np.ndarray
     model: StepModel | None = None
+    tau_prev: np.ndarray | None = None
 
 
 class LimitResult(NamedTuple):

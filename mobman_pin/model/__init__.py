@@ -8,7 +8,7 @@ Nothing here imports the control, simulation, studies, visualization or CLI laye
 """
 
 from .constraints import DiffDriveGeometry
-from .mount import ARMS, DiffDriveBase, MecanumBase, MountedURDF, mount, mounted_urdf
+from .mount import ARMS, DiffDriveBase, MecanumBase, MountedURDF, RobotBase, mount, mounted_urdf
 from .registry import RobotEntry, default_arm, load_robot, register_robot, robot_entry, robot_names
 from .robot import MobileManipulator
 from .robots import load_paper_robot, load_tiago, load_tiago_pro, paper_urdf_path, planar_chain_robot
@@ -25,6 +25,7 @@ __all__ = [
     "MecanumBase",
     "MobileManipulator",
     "MountedURDF",
+    "RobotBase",
     "RobotEntry",
     "RobotSource",
     "SourceKind",

@@ -15,6 +15,8 @@ import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+import numpy as np
+
 from ..errors import InputError
 
 __all__ = [
@@ -24,10 +26,20 @@ __all__ = [
     "base_from_dict",
     "checked_positive",
     "checked_triple",
+    "placement",
 ]
 
 #: The link that carries the chassis, at the axle's height (the arm is mounted on it).
 BASE_LINK = "base_link"
+
+
+def placement(xyz, rpy) -> np.ndarray:
+    """The 4 × 4 placement of a translation ``xyz`` [m] and roll-pitch-yaw ``rpy`` [rad]."""
+    import pinocchio as pin
+
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = pin.rpy.rpyToMatrix(*map(float, rpy)), np.asarray(xyz, float)
+    return T
 
 
 def checked_positive(value: Any, what: str) -> float:
@@ -89,6 +101,18 @@ class _Base:
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": type(self).__name__, **asdict(self)}
+
+    def mount_placement(self, at: tuple[float, float, float], rpy: tuple[float, float, float]):
+        """``(link, T)``: the arm's root at ``at``/``rpy`` in the base frame, as a placement ``T``
+        (4 × 4) in :data:`BASE_LINK` (at the axle's height); InputError inside the chassis."""
+        sx, sy, _ = self.size
+        if abs(at[0]) < sx / 2 and abs(at[1]) < sy / 2 and self.bottom - 1e-9 < at[2] < self.top - 1e-9:
+            raise InputError(
+                f"the mount point at={at} is inside the chassis (x within ±{sx / 2:g}, y within "
+                f"±{sy / 2:g}, z from {self.bottom:g} to {self.top:g} m): mount the arm on its top "
+                f"(z = {self.top:g}) or outside"
+            )
+        return BASE_LINK, placement((at[0], at[1], at[2] - self.wheel_radius), rpy)
 
     def _chassis(self, r: float) -> str:
         sx, sy, sz = self.size
@@ -180,6 +204,11 @@ class DiffDriveBase(_Base):
     def loader_options(self) -> dict[str, Any]:
         return {"right_wheel": "wheel_right_joint", "left_wheel": "wheel_left_joint"}
 
+    @property
+    def n_wheels(self) -> int:
+        """The driven wheels."""
+        return 2
+
 
 @dataclass(frozen=True)
 class MecanumBase(_Base):
@@ -201,6 +230,11 @@ class MecanumBase(_Base):
         return self._chassis(r) + "".join(
             self._wheel(f"wheel_{name}", sx * a, sy * b, r) for name, (sx, sy) in _MECANUM_CORNERS.items()
         )
+
+    @property
+    def n_wheels(self) -> int:
+        """The driven wheels."""
+        return len(_MECANUM_SIGNS)
 
     def loader_options(self) -> dict[str, Any]:
         g = self.roller_angle

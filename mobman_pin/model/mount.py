@@ -26,34 +26,48 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import math
 import os
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..errors import InputError, ModelError
-from .base_urdf import BASE_LINK, DiffDriveBase, MecanumBase, base_from_dict, checked_triple
+from .base_urdf import DiffDriveBase, MecanumBase, base_from_dict, checked_triple, placement
 from .registry import add_source_kind, registry_word, remember_robot
 from .robot import MobileManipulator
+from .robot_base import ROBOT_BASES, RobotBase
 from .source import RobotSource, SourceKind
 
-__all__ = ["ARMS", "ArmSpec", "DiffDriveBase", "MecanumBase", "MountedURDF", "mount", "mounted_urdf"]
+__all__ = [
+    "ARMS",
+    "ArmSpec",
+    "DiffDriveBase",
+    "MecanumBase",
+    "MountedURDF",
+    "RobotBase",
+    "mount",
+    "mounted_urdf",
+]
 
 
 class ArmSpec(NamedTuple):
-    """An arm of example-robot-data: its URDF (under ``robots/``) and its end-effector frame."""
+    """An arm of example-robot-data: its URDF (under ``robots/``), its end-effector frame, and
+    how fast its drives can change their torques where its maker says (URDFs do not) [N·m/s]."""
 
     urdf: str
     ee_frame: str
+    torque_rate: float | None = None
 
 
 #: The arms :func:`mount` knows by name (example-robot-data's 6- and 7-joint arms with inertias).
 ARMS: dict[str, ArmSpec] = {
-    "panda": ArmSpec("panda_description/urdf/panda.urdf", "panda_hand_tcp"),
+    # libfranka's rate_limiting.h: kMaxTorqueRate = 1000 N·m/s on every joint
+    "panda": ArmSpec("panda_description/urdf/panda.urdf", "panda_hand_tcp", 1000.0),
     "ur3": ArmSpec("ur_description/urdf/ur3_robot.urdf", "tool0"),
     "ur5": ArmSpec("ur_description/urdf/ur5_robot.urdf", "tool0"),
     "ur10": ArmSpec("ur_description/urdf/ur10_robot.urdf", "tool0"),
@@ -87,19 +101,11 @@ def _arm_file(arm: str | os.PathLike) -> tuple[Path, str | None]:
     return path.absolute(), None
 
 
-def _placement(xyz: Sequence[float], rpy: Sequence[float]) -> np.ndarray:
-    import pinocchio as pin
-
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = pin.rpy.rpyToMatrix(*map(float, rpy)), np.asarray(xyz, float)
-    return T
-
-
 def _origin_of(joint: ET.Element) -> np.ndarray:
     o = joint.find("origin")
     xyz = [float(v) for v in (o.get("xyz", "0 0 0") if o is not None else "0 0 0").split()]
     rpy = [float(v) for v in (o.get("rpy", "0 0 0") if o is not None else "0 0 0").split()]
-    return _placement(xyz, rpy)
+    return placement(xyz, rpy)
 
 
 def _origin_element(T: np.ndarray) -> ET.Element:
@@ -173,9 +179,29 @@ def _arm_joints(elements: list[ET.Element], top: str, ee: str) -> list[str]:
     return chain[::-1]
 
 
+def _base(base: Any) -> DiffDriveBase | MecanumBase | RobotBase:
+    """``base`` itself, or the known robot's base it names (``"paper"``, ``"tiago"``, ``"tiago_pro"``)."""
+    if isinstance(base, str):
+        return RobotBase(base)
+    if not isinstance(base, (DiffDriveBase, MecanumBase, RobotBase)):
+        raise InputError(
+            f"unknown base {base!r}: expected one of {sorted(ROBOT_BASES)}, mp.DiffDriveBase(...) or "
+            "mp.MecanumBase(...)"
+        )
+    return base
+
+
+def _label(base: DiffDriveBase | MecanumBase | RobotBase) -> str:
+    return f"{base.name}'s base" if isinstance(base, RobotBase) else type(base).__name__
+
+
+def _base_from_dict(d: dict[str, Any]) -> DiffDriveBase | MecanumBase | RobotBase:
+    return RobotBase(d["name"]) if d.get("kind") == "RobotBase" else base_from_dict(d)
+
+
 def mounted_urdf(
     arm: str | os.PathLike,
-    base: DiffDriveBase | MecanumBase,
+    base: str | DiffDriveBase | MecanumBase | RobotBase,
     at: Sequence[float] = (0.0, 0.0, 0.0),
     rpy: Sequence[float] = (0.0, 0.0, 0.0),
     ee_frame: str | None = None,
@@ -186,16 +212,9 @@ def mounted_urdf(
         InputError: An unknown arm, an arm URDF that does not parse or has no inertias, a mount
             pose inside the chassis, an end effector the arm does not have.
     """
-    if not isinstance(base, (DiffDriveBase, MecanumBase)):
-        raise InputError(f"unknown base {base!r}: expected mp.DiffDriveBase(...) or mp.MecanumBase(...)")
+    base = _base(base)
     at, rpy = checked_triple(at, "at (x, y, z) [m]"), checked_triple(rpy, "rpy (roll, pitch, yaw) [rad]")
-    sx, sy, _ = base.size
-    if abs(at[0]) < sx / 2 and abs(at[1]) < sy / 2 and base.bottom - 1e-9 < at[2] < base.top - 1e-9:
-        raise InputError(
-            f"the mount point at={at} is inside the chassis (x within ±{sx / 2:g}, y within "
-            f"±{sy / 2:g}, z from {base.bottom:g} to {base.top:g} m): mount the arm on its top "
-            f"(z = {base.top:g}) or outside"
-        )
+    parent, T_mount = base.mount_placement(at, rpy)
     path, default_ee = _arm_file(arm)
     ee = ee_frame or default_ee
     if ee is None:
@@ -209,17 +228,16 @@ def mounted_urdf(
     if not arm_joints:
         raise InputError(f"the arm {str(path)!r} has no movable joint between its root and {ee!r}")
     mount_joint = ET.SubElement(robot, "joint", name="mount_joint", type="fixed")
-    ET.SubElement(mount_joint, "parent", link=BASE_LINK)
+    ET.SubElement(mount_joint, "parent", link=parent)
     ET.SubElement(mount_joint, "child", link=top)
-    T = _placement((at[0], at[1], at[2] - base.wheel_radius), rpy) @ offset  # base_link is at the axle
-    mount_joint.append(_origin_element(T))
+    mount_joint.append(_origin_element(T_mount @ offset))
     robot.extend(elements)
     return MountedURDF(ET.tostring(robot, encoding="unicode"), ee, arm_joints)
 
 
 def mount(
     arm: str | os.PathLike,
-    base: DiffDriveBase | MecanumBase,
+    base: str | DiffDriveBase | MecanumBase | RobotBase,
     at: Sequence[float] = (0.0, 0.0, 0.0),
     rpy: Sequence[float] = (0.0, 0.0, 0.0),
     *,
@@ -231,7 +249,9 @@ def mount(
 
     Args:
         arm: A name of :data:`ARMS` (``"panda"``, ``"ur5"``, …) or the path of an arm's URDF.
-        base: A :class:`DiffDriveBase` or a :class:`MecanumBase`.
+        base: A known robot's base by name (``"paper"``, ``"tiago"``, ``"tiago_pro"``:
+            :class:`~mobman_pin.model.robot_base.RobotBase`), a :class:`DiffDriveBase` or a
+            :class:`MecanumBase`.
         at: Where the arm's root sits, in the base frame: on the floor under the middle of the
             axle, x forward, z up [m].
         rpy: The arm root's orientation in the base frame [rad].
@@ -246,6 +266,7 @@ def mount(
     Raises:
         InputError: See :func:`mounted_urdf`.
     """
+    base = _base(base)
     composed = mounted_urdf(arm, base, at, rpy, ee_frame)
     arm_name = arm if isinstance(arm, str) and arm in ARMS else Path(arm).stem
     from .robots import example_robot_data_share
@@ -261,11 +282,12 @@ def mount(
                 lock_other_joints=True,
                 package_dirs=[example_robot_data_share()],
                 load_geometry=load_geometry,
-                name=name or f"{arm_name} on {type(base).__name__}",
+                name=name or f"{arm_name} on {_label(base)}",
+                torque_rate_limits=_torque_rates(arm, base, len(composed.arm_joints)),
                 **base.loader_options(),
             )
     except ModelError as exc:
-        raise ModelError(f"{arm_name} mounted on {type(base).__name__}: {exc}") from None
+        raise ModelError(f"{arm_name} mounted on {_label(base)}: {exc}") from None
     options = {
         "arm": str(arm) if not (isinstance(arm, str) and arm in ARMS) else arm,
         "base": base.to_dict(),
@@ -279,13 +301,23 @@ def mount(
     return robot
 
 
+def _torque_rates(arm: str | os.PathLike, base, n_arm: int) -> list[float] | None:
+    """The drives' torque rate limits of a mounted arm (:attr:`ArmSpec.torque_rate`; the wheels:
+    none), or ``None`` where the arm's maker gives none."""
+    spec = ARMS.get(arm) if isinstance(arm, str) else None
+    if spec is None or spec.torque_rate is None:
+        return None
+    return [math.inf] * base.n_wheels + [spec.torque_rate] * n_arm
+
+
 def registry_name(robot: MobileManipulator) -> str:
     """The name a mounted robot is remembered by (:func:`~mobman_pin.model.registry.remember_robot`):
     its ``name`` made a word, or ``<arm>_on_<base>_<hash>`` of its description."""
     given = robot.source.kwargs.get("name")
     if given:
         return registry_word(given) or "mounted"
-    base = {"DiffDriveBase": "diffdrive", "MecanumBase": "mecanum"}[robot.source.kwargs["base"]["kind"]]
+    record = robot.source.kwargs["base"]
+    base = {"DiffDriveBase": "diffdrive", "MecanumBase": "mecanum"}.get(record["kind"]) or record["name"]
     digest = hashlib.sha256(robot.source.options.encode()).hexdigest()[:8]
     return f"{registry_word(robot.source.name)}_on_{base}_{digest}"
 
@@ -294,7 +326,7 @@ def mount_from_source(source: RobotSource, load_geometry: bool) -> MobileManipul
     """The robot a mount's :class:`RobotSource` describes (:func:`mount` again)."""
     o = source.kwargs
     return mount(
-        o["arm"], base_from_dict(o["base"]), o["at"], o["rpy"], ee_frame=o.get("ee_frame"),
+        o["arm"], _base_from_dict(o["base"]), o["at"], o["rpy"], ee_frame=o.get("ee_frame"),
         name=o.get("name"), load_geometry=load_geometry,
     )  # fmt: skip
 

@@ -55,6 +55,21 @@ def _symmetrize_upper(H: np.ndarray) -> np.ndarray:
     return np.triu(H) + np.triu(H, 1).T
 
 
+def _rates(value: Any, n: int) -> np.ndarray:
+    """Torque rate limits (n,) [N·m/s] of ``None`` (none), one number or n; ModelError otherwise."""
+    if value is None:
+        return np.full(n, np.inf)
+    try:
+        r = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+    except (TypeError, ValueError):
+        raise ModelError(
+            f"torque_rate_limits must be one number or {n} (one per actuated joint) [N·m/s], got {value!r}"
+        ) from None
+    if np.any(~(r > 0.0)):
+        raise ModelError(f"torque_rate_limits must be > 0 (inf: none) [N·m/s], got {r.tolist()}")
+    return r
+
+
 def _checked(value: Any, what: str, unit: str = "", *, positive: bool = False) -> float:
     """``value`` as a float if it is a finite real ≥ 0 (> 0 with ``positive``), else ModelError."""
     real = isinstance(value, numbers.Real) and not isinstance(value, bool)
@@ -104,6 +119,10 @@ class MobileManipulator:
         collision_model: Optional ``pin.GeometryModel`` of the collision shapes.
         name: A name for reports.
         source: How to build the robot again (:class:`~mobman_pin.model.source.RobotSource`).
+        torque_rate_limits: How fast each actuator's drive can change its torque, one number for
+            all or one per actuated joint (n_act,) [N·m/s] (``inf``: no limit; URDFs do not say:
+            the maker's data, e.g. Franka's 1000 N·m/s, which :func:`~mobman_pin.model.mount.
+            mount` gives for the Panda). Default: none.
 
     Raises:
         ModelError: If the model is not a planar-root differential drive with an arm of
@@ -125,6 +144,7 @@ class MobileManipulator:
         collision_model: pin.GeometryModel | None = None,
         name: str | None = None,
         source: RobotSource | None = None,
+        torque_rate_limits: float | Sequence[float] | None = None,
     ) -> None:
         self.model = pin.Model(model)
         #: How to build this robot again (registry name or URDF, and payload); ``None`` for a
@@ -166,6 +186,8 @@ class MobileManipulator:
         self.nq = 3 + nw + self.n_arm
         #: The number of actuated joints (wheels and arm), the entries of a torque ``T``.
         self.n_act = nw + self.n_arm
+        #: How fast each drive can change its torque (n_act,) [N·m/s] (``inf``: no limit).
+        self.torque_rate_limits = _rates(torque_rate_limits, self.n_act)
 
         # Index maps between the paper's coordinates and Pinocchio's, by joint name.
         act_ids = [*wheel_ids, *arm_ids]  # the joints of q[3:], in order
@@ -222,6 +244,7 @@ class MobileManipulator:
         wheel_radius: float | None = None,
         half_track: float | None = None,
         name: str | None = None,
+        torque_rate_limits: float | Sequence[float] | None = None,
     ) -> MobileManipulator:
         """Load a mobile manipulator from a URDF file.
 
@@ -244,6 +267,8 @@ class MobileManipulator:
             wheel_radius: Wheel radius [m] (default: from the URDF).
             half_track: Half the axle track [m] (default: from the URDF).
             name: A name for reports (default: the URDF's robot name).
+            torque_rate_limits: How fast the drives can change their torques [N·m/s] (see the
+                class; URDFs do not say).
 
         Raises:
             ModelError: If the file does not exist, cannot be parsed, or does not describe a
@@ -277,6 +302,9 @@ class MobileManipulator:
             "wheel_radius": wheel_radius,
             "half_track": half_track,
             "name": name,
+            "torque_rate_limits": (
+                None if torque_rate_limits is None else np.asarray(torque_rate_limits, dtype=float).tolist()
+            ),
         }
         return cls(
             model,
@@ -291,6 +319,7 @@ class MobileManipulator:
             collision_model=collision,
             name=name,
             source=RobotSource.urdf(urdf_path, options),
+            torque_rate_limits=torque_rate_limits,
         )
 
     def __repr__(self) -> str:
@@ -361,6 +390,7 @@ class MobileManipulator:
             collision_model=self.collision_model,
             name=name,
             source=source,
+            torque_rate_limits=self.torque_rate_limits,
         )
 
     # ------------------------------------------------------------------ coordinates

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..control.bases import platform_controller
 from ..control.bases import traction_constraint as _traction
-from ..control.constraint_stack import JointPositionLimit, JointVelocityLimit
+from ..control.constraint_stack import JointPositionLimit, JointVelocityLimit, TorqueRateLimit
 from ..control.controller import Controller
 from ..control.fuzzy import FuzzyTaskController
 from ..control.limits import LimitMechanism, make_limiter
@@ -34,9 +34,11 @@ __all__ = [
     "build_controller",
     "constraint_stack",
     "initial_state",
+    "per_actuator",
     "plant_robot",
     "scenario_robot",
     "torque_limits",
+    "torque_rate_limits",
     "traction_constraint",
 ]
 
@@ -125,14 +127,34 @@ def torque_limits(scenario: Scenario, robot: MobileManipulator | None = None) ->
                 "set tau_limits"
             )
         return lim
+    return per_actuator(given, robot, "tau_limits")
+
+
+def per_actuator(given: float | tuple[float, ...], robot: MobileManipulator, name: str) -> np.ndarray:
+    """A scenario's setting of one number or one per actuated joint, as (n_act,); ConfigError for
+    another count (the message names the setting ``name`` and the joints)."""
     if isinstance(given, float):
         return np.full(robot.n_act, given)
     if len(given) != robot.n_act:
         raise ConfigError(
-            f"tau_limits must be one number or {robot.n_act} numbers (one per joint "
+            f"{name} must be one number or {robot.n_act} numbers (one per joint "
             f"{list(robot.actuator_names)}), got {len(given)}"
         )
     return np.array(given, dtype=float)
+
+
+def torque_rate_limits(scenario: Scenario, robot: MobileManipulator | None = None) -> np.ndarray:
+    """How fast each drive may change its torque in a run (n_act,) [N·m/s] (``inf``: no limit):
+    the scenario's ``torque_rate_limit`` (one number or one per actuated joint), or the robot's own.
+
+    Raises:
+        ConfigError: If the scenario gives a number of limits other than one or n_act.
+    """
+    robot = scenario_robot(_check_scenario(scenario, "torque_rate_limits"), robot)
+    given = scenario.limits.torque_rate_limit
+    if given is None:
+        return robot.torque_rate_limits.copy()
+    return per_actuator(given, robot, "torque_rate_limit")
 
 
 def initial_state(
@@ -174,14 +196,17 @@ def traction_constraint(
 
 def constraint_stack(scenario: Scenario, robot: MobileManipulator | None = None) -> tuple:
     """The limits of the ``qp`` mechanism beyond the torque box and traction, as the scenario
-    asks for them: the URDF's joint ranges (``position_limits``), its velocity limits
-    (``velocity_limits``) and self-collision (``self_collision``, ``collision_margin``); ``()``
-    under another mechanism."""
+    asks for them: the drives' torque rates (``torque_rate_limit``), the URDF's joint ranges
+    (``position_limits``), its velocity limits (``velocity_limits``) and self-collision
+    (``self_collision``, ``collision_margin``); ``()`` under another mechanism."""
     lc = scenario.limits
     if lc.mechanism is not LimitMechanism.QP:
         return ()
     robot = scenario_robot(scenario, robot)
     out: list = []
+    rates = torque_rate_limits(scenario, robot)
+    if np.isfinite(rates).any():
+        out.append(TorqueRateLimit(rates, torque_limits(scenario, robot), scenario.dt, robot.actuator_names))
     if lc.position_limits:
         lower, upper = robot.position_limits
         if np.isfinite(lower).any() or np.isfinite(upper).any():

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import SimulationError
 from .engine import CompileError, Engine, EngineFallbackWarning, FastController, FastPlant, roll
-from .engine.limited_loop import observer_state, observer_vector, roll_limited
+from .engine.limited_loop import carried_vector, restore_carried, roll_limited
 from .engine.rolled import floor_wrenches
 from .plant import make_plant
 from .result import SimulationResult
@@ -120,20 +120,17 @@ def limited_run(
     rec.engine = loaded.backend.value
     fast = FastController(controller, loaded, p)
     nq, h = robot.nq, robot.h
-    observer = controller.observer
-    obs0 = np.zeros(0) if observer is None else observer_vector(controller.observer_state, h, dt)
+    obs0 = carried_vector(controller, q, dz, dt)
     bad_torque = torque_failure(controller)
 
     def python_step(i: int, x: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         qi, dzi = x[:nq], x[nq : nq + h]
-        if observer is not None:
-            controller.observer_state = observer_state(obs, h)
+        restore_carried(controller, obs)
         out = fast.step(float(t_arr[i]), qi, dzi)
         if not math.isfinite(float(out.tau.sum())):
             raise bad_torque(float(t_arr[i]), qi, dzi)
         rec.record_step(i, qi, dzi, out, controller)
-        if observer is not None:
-            obs = observer_vector(controller.observer_state, h, dt)
+        obs = carried_vector(controller, qi, dzi, dt)
         if i == n - 1:
             return x, obs
         qn, dzn = loop_plant.advance(qi, dzi, out, dt)
@@ -142,8 +139,7 @@ def limited_run(
         return np.concatenate([qn, dzn, [i + 1.0], x[nq + h + 1 :]]), obs
 
     def loop_bad_torque(t: float, qi: np.ndarray, dzi: np.ndarray, obs: np.ndarray) -> SimulationError:
-        if observer is not None:  # the loop's observer state at that step
-            controller.observer_state = observer_state(obs, h)
+        restore_carried(controller, obs)  # the loop's observer state at that step
         return bad_torque(t, qi, dzi)
 
     with recording(scenario, robot, controller.reference, rec, lim, progress) as run:
@@ -156,8 +152,7 @@ def limited_run(
                 )  # fmt: skip
         finally:  # (a failed run's partial result has them too)
             rec.diagnostics.update(loop_plant.diagnostics)
-    if observer is not None:
-        controller.observer_state = observer_state(obs, h)
+    restore_carried(controller, obs)
     if loaded.ground is not None and "ground_forces" not in rec.diagnostics:
         rec.floor_wrench = loop_plant.floor_wrench(rec)
     return to_result(scenario, robot, controller.reference, rec, t_arr, lim, run.wall)

@@ -218,6 +218,11 @@ class LimitsConfig(Settings):
             forces (:class:`~mobman_pin.control.limits.TractionConstraint`).
         traction_min_load: Lift-off margin of the traction limits: every support keeps a normal
             force of at least this fraction of the robot's weight shared by its supports.
+        torque_rate_limit: How fast each drive may change its torque [N·m/s], one number for
+            every actuated joint or one per joint (``inf``: none); ``None``: the robot's own
+            (:attr:`~mobman_pin.model.robot.MobileManipulator.torque_rate_limits`: Franka's
+            1000 N·m/s on a mounted Panda, none on the others). Held by the ``qp`` mechanism
+            (:class:`~mobman_pin.control.constraint_stack.TorqueRateLimit`).
     """
 
     mechanism: LimitMechanism | None = setting(
@@ -256,6 +261,12 @@ class LimitsConfig(Settings):
         "lift-off margin: each support keeps this fraction of its share of the weight",
     )
 
+    torque_rate_limit: float | tuple[float, ...] | None = setting(
+        None,
+        "torque_rate_limit",
+        Optional(Limits("N·m/s", unbounded=True)),
+        "how fast each drive may change its torque (qp; inf: no limit; none: the robot's own)",
+    )
     position_limits: bool = setting(True, "position_limits", Boolean(), "hold the URDF's joint ranges (qp)")
     velocity_limits: bool = setting(
         True, "velocity_limits", Boolean(), "hold the URDF's velocity limits (qp)"
@@ -275,6 +286,9 @@ class LimitsConfig(Settings):
             require_qp("traction_limit", self.mechanism)
         if self.fallback is Fallback.RELAX:
             require_qp("limits_fallback='relax'", self.mechanism)
+        rate = self.torque_rate_limit
+        if rate is not None and any(math.isfinite(r) for r in (rate if isinstance(rate, tuple) else (rate,))):
+            require_qp("torque_rate_limit", self.mechanism)
 
 
 _MUJOCO = ("plant", PlantKind.MUJOCO)

@@ -417,6 +417,9 @@ def _relaxed_steps(r: SimulationResult, tol: float) -> float:
 RUN_METRICS: dict[str, Callable[[SimulationResult, float], float]] = {
     "max_torque_ratio": lambda r, tol: r.torque_ratio.max(),
     "max_abs_tau": lambda r, tol: np.abs(r.tau).max(),
+    "max_torque_rate": lambda r, tol: (
+        np.abs(np.diff(r.tau, axis=0)).max() / r.scenario.dt if r.t.size > 1 else 0.0
+    ),
     "ee_rms_error": lambda r, tol: np.sqrt(np.mean(r.ee_error_norm**2)),
     "ee_final_error": lambda r, tol: r.ee_error_norm[-1],
     "ee_peak_error_after_1s": lambda r, tol: (

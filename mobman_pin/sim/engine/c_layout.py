@@ -62,7 +62,8 @@ SPEC_FIELDS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     (
         "int",
         ("n_obs", "o_obs"),
-        "the observer's state [d, ż, M, C + G, τ, has τ, t] (0: none), its next value",
+        "the observer's state [d, ż, M, C + G, τ, has τ, t] (0: none; the carried T_prev follows "
+        "it), its next value",
     ),
     ("int", ("o_CGp",), "the plant's C + G (the model's, without the observer's estimate)"),
     ("int", ("mechanism", "o_CGa", "o_ff", "o_fb", "o_N"), "QP, SCALE (its allocated parts) or NO_LIMITER"),

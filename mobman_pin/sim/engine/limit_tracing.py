@@ -36,6 +36,7 @@ from .tracing import Layout, UntraceableError, flat, no_numbers, refuse_state, s
 
 __all__ = [
     "Traced",
+    "carried_layout",
     "check_limit",
     "kernel_limit_of",
     "limiter_key",
@@ -104,7 +105,7 @@ def _fresh_symbols(robot: Any, m: int) -> dict[str, Any]:
     shapes = {
         "t": (1, 1), "q": (robot.nq, 1), "dz": (h, 1), "tau": (h, 1), "A_T": (h, m), "A_N": (h, h),
         "b": (h, 1), "ddx_d": (m, 1), "feedback": (m, 1), "u_N": (h, 1), "M": (h, h), "Minv": (h, h),
-        "CG": (h, 1), "J": (m, h), "Jdot_dz": (m, 1),
+        "CG": (h, 1), "J": (m, h), "Jdot_dz": (m, 1), "tau_prev": (robot.n_act, 1),
     }  # fmt: skip
     return {k: sym(k, *shape) for k, shape in shapes.items()}
 
@@ -337,6 +338,14 @@ def observer_layout(h: int) -> dict[str, slice]:
     return out
 
 
+def carried_layout(h: int, n: int, observer: bool) -> dict[str, slice]:
+    """What the compiled loop carries from step to step, ``s = [observer's state | T_prev]``: the
+    observer's (:func:`observer_layout`, empty without one), then the actuators' torques applied
+    over the last period (n,), which the loop's C writes after each step."""
+    n_obs = observer_layout(h)["t"].stop if observer else 0
+    return {"observer": slice(0, n_obs), "T_prev": slice(n_obs, n_obs + n)}
+
+
 def _observe(observer: DisturbanceObserver, li: Any, s: Any) -> tuple[Any, Any, Any]:
     """The observer's update on the traced step (its state ``s`` an input of the loop's function):
     the compensated limiter input, the estimate and the next state (its torque the loop's)."""
@@ -405,12 +414,14 @@ def trace_limited(
     """``mobman_limited(x, s)`` from the traced step's limiter input ``li`` (before any
     compensation) and command; ``s`` is the observer's state (empty without one). Without a
     limiter: the law's torque and the loop's record only."""
-    h = li.M.shape[0]
-    n_obs = 0 if observer is None else observer_layout(h)["t"].stop
-    s = ca.SX.sym("observer", n_obs)
+    h, n = li.M.shape[0], sym_robot.n_act
+    lay = carried_layout(h, n, observer is not None)
+    s = ca.SX.sym("carried", lay["T_prev"].stop)
+    n_obs = lay["observer"].stop
     CG_plant = li.CG
+    li = li._replace(tau_prev=s[lay["T_prev"]])
     if observer is not None:
-        li, d_new, s_next = _observe(observer, li, s)
+        li, d_new, s_next = _observe(observer, li, s[lay["observer"]])
     T_law = sym_robot.allocate(li.tau)
     if isinstance(limiter, QPLimiter):
         own, rows, joints = _qp_items(limiter, li, command, sym_robot)

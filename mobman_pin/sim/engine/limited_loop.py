@@ -15,7 +15,8 @@ steps (``csrc/limited.c``; ``scale``'s closed form in place of 2 and 3 below):
    constraint_stack.stack`, whose limits' ``rows`` work on CasADi expressions), and for
    self-collision each of its joints' pose, motion and Jacobian
    (:meth:`~mobman_pin.model.symbolic.SymbolicRobot.joint_motions`). With an observer, its state
-   ``s`` is an input and a part of the output: the loop carries it (:func:`observer_vector`);
+   ``s`` is an input and a part of the output; the loop carries it, and the torque applied over
+   the last period, for a torque-rate limit (:func:`carried_vector`);
 2. self-collision's rows (``csrc/collision.c``): the limit's bounds (spheres, then oriented
    boxes), GJK between the same convex hulls coal holds (to 1e-12, as
    :data:`~mobman_pin.control.self_collision.GJK_TOLERANCE` asks of coal), and
@@ -55,6 +56,7 @@ from ..step_record import STEP_SIGNALS
 from .c_layout import HEADER, MAX_COLLISION_GROUPS, CollisionStruct, SpecStruct
 from .limit_tracing import (
     Traced,
+    carried_layout,
     kernel_limit_of,
     limiter_key,
     not_compiled_because,
@@ -68,10 +70,12 @@ __all__ = [
     "LimitedRoll",
     "Mechanism",
     "RollStatus",
+    "carried_vector",
     "limiter_key",
     "not_compiled_because",
     "observer_state",
     "observer_vector",
+    "restore_carried",
     "roll_limited",
     "trace_limited",
 ]
@@ -134,6 +138,24 @@ def observer_state(s: np.ndarray, h: int) -> ObserverState:
     f = {name: s[sl].copy() for name, sl in observer_layout(h).items()}
     M = f["M"].reshape(h, h, order="F")
     return ObserverState(f["d"], float(f["t"][0]), f["dz"], M, f["CG"], f["tau"] if f["has_tau"][0] else None)
+
+
+def carried_vector(controller: Any, q: np.ndarray, dz: np.ndarray, dt: float) -> np.ndarray:
+    """What the compiled loop carries (:func:`~mobman_pin.sim.engine.limit_tracing.carried_layout`)
+    for ``controller`` at ``(q, ż)``: its observer's state and the torque applied over the last
+    period (:meth:`~mobman_pin.control.controller.Controller.previous_torque`)."""
+    h = controller.robot.h
+    obs = np.zeros(0) if controller.observer is None else observer_vector(controller.observer_state, h, dt)
+    return np.concatenate([obs, controller.previous_torque(q, dz)])
+
+
+def restore_carried(controller: Any, s: np.ndarray) -> None:
+    """``controller``'s observer state and applied torque from the loop's carried vector ``s``."""
+    robot = controller.robot
+    lay = carried_layout(robot.h, robot.n_act, controller.observer is not None)
+    if controller.observer is not None:
+        controller.observer_state = observer_state(s[lay["observer"]], robot.h)
+    controller.applied = s[lay["T_prev"]].copy()
 
 
 def _pointer(a: np.ndarray | None, kind: Any) -> Any:
@@ -297,8 +319,8 @@ class LimitedRoll:
     def run(
         self, x: np.ndarray, obs: np.ndarray, steps: int, plant_last: bool
     ) -> tuple[np.ndarray, RollStatus, int]:
-        """Up to ``steps`` steps from ``x`` and the observer's state ``obs`` (both updated in place
-        to the state reached).
+        """Up to ``steps`` steps from ``x`` and the carried state ``obs`` (:func:`carried_vector`;
+        both updated in place to the state reached).
 
         Returns:
             The record (recorded steps × row), why it stopped, and the steps whose stack the
@@ -307,6 +329,11 @@ class LimitedRoll:
         for a in (x, obs):
             if not (a.flags.c_contiguous and a.dtype == float):
                 raise MobmanError("the state of the compiled loop must be a contiguous float array")
+        if obs.size != self.spec.n_obs + self.n:
+            raise MobmanError(
+                f"the compiled loop carries {self.spec.n_obs + self.n} numbers (the observer's state and "
+                f"the last torque), got {obs.size}"
+            )
         record = np.empty((steps, self.n_row))
         self._clipped.value = 0
         done = self._fn(
@@ -354,12 +381,12 @@ def roll_limited(
     bad_torque: Any = None,
 ) -> np.ndarray:
     """Run ``n`` control steps of the compiled limited loop (``loaded.roll``, a
-    :class:`~mobman_pin.sim.engine.loading.Loaded`) from ``x0 = [q, ż, 0, p]`` and the observer's
-    state ``obs0`` (empty without one), :data:`CHUNK` steps per
+    :class:`~mobman_pin.sim.engine.loading.Loaded`) from ``x0 = [q, ż, 0, p]`` and the carried
+    state ``obs0`` (:func:`carried_vector`), :data:`CHUNK` steps per
     call, filling ``record`` (``record.n`` counts the rows filled) and calling ``tick(steps)``. A
     step the loop defers is run by ``python_step(i, x, obs)`` (the Python limiter between the
-    compiled command and plant), which records it and returns the state and observer state
-    after it. Returns the observer's last state.
+    compiled command and plant), which records it and returns the state and carried state
+    after it. Returns the last carried state.
 
     Raises:
         SimulationError: If the torque or the state becomes non-finite (with its time), or

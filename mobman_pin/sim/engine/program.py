@@ -44,9 +44,10 @@ __all__ = [
 ]
 
 #: The limiter's input the command computes, by :class:`~mobman_pin.control.limits.LimiterInput`'s
-#: field names (the time and the state are the loop's; the law's terms are its ``A_T, A_N, b``).
+#: field names (the time and the state are the loop's; the law's terms are its ``A_T, A_N, b``;
+#: the last torque is what the controller carries).
 COMMAND_INPUT: tuple[str, ...] = tuple(
-    f for f in LimiterInput._fields if f not in ("t", "q", "dz", "terms", "model")
+    f for f in LimiterInput._fields if f not in ("t", "q", "dz", "terms", "model", "tau_prev")
 )
 
 #: The parts traced into the symbolic step (the limiter is traced apart, when it can be:

@@ -185,7 +185,7 @@ class FastController:
             model=self._controller.robot.step_model(q, dz),
             **{name: o[name] for name in COMMAND_INPUT},
         )
-        li = self._controller.observe(li)
+        li = self._controller.with_previous_torque(self._controller.observe(li))
         c = Command(
             li,
             o["u_T"],

@@ -429,7 +429,8 @@ static void work_free(Work *W)
 }
 
 /* Run up to `steps` control steps from x (nx: [q, ż, k, p]; updated to the state reached), each
- * recorded as one row of `record` (steps × n_row, row-major); `plant_last`: step the plant after
+ * recorded as one row of `record` (steps × n_row, row-major), carrying `obs` ([the observer's
+ * state (n_obs) | the torque applied over the last period (n)]); `plant_last`: step the plant after
  * the last one. Returns the steps recorded; *status says why it stopped (DONE, DEFER: the next
  * step is Python's, BAD_TORQUE: the next step's torque (or the law's) is not finite, BAD_STATE: the state after
  * the last recorded step is not finite, PLANT_FAILED: the plant_step after the last recorded
@@ -487,6 +488,7 @@ int mobman_limited_roll(const Spec *s, double *x, double *obs, int steps, int pl
         }
         memcpy(row, x, sizeof(double) * nqh);
         memcpy(Tlaw, d + s->o_Tlaw, sizeof(double) * n);
+        memcpy(obs + s->n_obs, T, sizeof(double) * n); /* carried: the torque applied over this period */
         /* z̈ = M⁻¹ (A T − C − G), and the task error it leaves, ‖J z̈ + J̇ż − u_T‖ (C + G compensated
          * by the observer's estimate: the controller's prediction); the plant's first stage has
          * the model's own C + G */
