@@ -208,7 +208,7 @@ def test_mujoco_loop_steps(benchmark):
         return (loop, loop.start(q, dz, p)), {}
 
     def run(loop, x):
-        return loaded.roll.run(x, np.zeros(0), STEPS, True)
+        return loaded.roll.run(x, carried_vector(ctrl, q, dz, sc.dt), STEPS, True)
 
     rows, status, _ = benchmark.pedantic(run, setup=setup, rounds=7, iterations=1, warmup_rounds=1)
     assert status.name == "DONE" and len(rows) == STEPS

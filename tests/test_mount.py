@@ -325,7 +325,7 @@ def test_robot_scenario_refuses_what_it_cannot_do(tmp_path):
 def test_self_collision_pairs_are_found_as_moveit_finds_them():
     """No pair of adjacent links; at 300 other random configurations, every pair kept is apart at
     one, every pair dropped is in contact at all or beyond the barrier's reach at all; the
-    package's own robots keep their own rules."""
+    paper robot keeps its own rule (none)."""
     from mobman_pin.control.collision_pairs import _samples, candidate_pairs, derived_self_collision
     from mobman_pin.control.self_collision import ACTIVATION_DISTANCE, CollisionLimit, CollisionPair
     from mobman_pin.control.world_collision import robot_bodies
@@ -350,8 +350,7 @@ def test_self_collision_pairs_are_found_as_moveit_finds_them():
         else:  # dropped: always in contact, or out of the barrier's reach here too
             assert (d[:, k] <= 0).all() or d[:, k].min() > ACTIVATION_DISTANCE + 0.01, bodies[p[0]].name
     assert mp.robot_scenario(robot, limits="qp").limits.self_collision is None  # on by default
-    for own in ("paper", "tiago_pro"):
-        assert derived_self_collision(mp.load_robot(own), 0.01, robot_bodies) is None
+    assert derived_self_collision(mp.load_robot("paper"), 0.01, robot_bodies) is None  # (its own rule)
 
 
 # ----------------------------------------------------------------------------- t = 0

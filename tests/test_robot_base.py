@@ -81,6 +81,7 @@ def test_a_robot_on_a_known_base_is_rebuilt_from_its_source(mounted):
     np.testing.assert_array_equal(again.dynamics(q, dz).M, robot.dynamics(q, dz).M)
 
 
+@pytest.mark.slow  # a 3 s run under every limit of a new structure (~11 s)
 def test_an_arm_on_tiagos_base_tracks_its_task():
     """A UR5 on TIAGo's base, robot_scenario under qp, 3 s: within 0.1 mm at the end, off itself."""
     robot = mp.mount("ur5", "tiago", AT["tiago"], load_geometry=False)

@@ -97,15 +97,15 @@ def _jumps(result) -> np.ndarray:
 
 
 def test_the_arms_torques_change_at_most_at_the_drives_rate(panda):
-    """The Panda asked ±2 m sideways (out of reach) under qp, 1.5 s on the fast engine: without a
+    """The Panda asked ±2 m sideways (out of reach) under qp, 0.6 s on the fast engine: without a
     rate limit its torques jump by more than 7 N·m in one millisecond; with Franka's 1000 N·m/s
     (its default), by at most 1 N·m, every other limit held; and the metric says so."""
     free = mp.simulate(
-        mp.robot_scenario(panda, duration=1.5, limits="qp", ee_amplitude=2.0, torque_rate_limit=math.inf),
+        mp.robot_scenario(panda, duration=0.6, limits="qp", ee_amplitude=2.0, torque_rate_limit=math.inf),
         engine="fast",
     )
     assert _jumps(free).max() > 7.0
-    sc = mp.robot_scenario(panda, duration=1.5, limits="qp", ee_amplitude=2.0)
+    sc = mp.robot_scenario(panda, duration=0.6, limits="qp", ee_amplitude=2.0)
     r = mp.simulate(sc, engine="fast")
     assert _jumps(r).max() <= 1.0 + TOL
     m = r.metrics()

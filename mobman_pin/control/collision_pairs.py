@@ -1,7 +1,8 @@
 """Self-collision pairs for a robot that ships none, found as MoveIt's setup assistant finds them.
 
 TIAGo's pairs and padding are PAL's (:mod:`~mobman_pin.control.self_collision`). For any other
-robot with collision geometry (a mounted arm, a URDF of the user's), :func:`derived_self_collision`
+robot with collision geometry (TIAGo Pro, a mounted arm, a URDF of the user's),
+:func:`derived_self_collision`
 takes the bodies the world sees (:func:`~mobman_pin.control.world_collision.robot_bodies`: one
 hull per arm joint, one per geometry of the rest) and pairs each arm body with every other body,
 then disables, as the MoveIt Setup Assistant does:
@@ -33,8 +34,10 @@ from .self_collision import ACTIVATION_DISTANCE, CollisionLimit, CollisionPair
 __all__ = ["NEVER_NEAR", "OWN_RULES", "SAMPLES", "candidate_pairs", "derived_self_collision", "derives_pairs"]
 
 #: The package's own robots, whose self-collision is their own: TIAGo's PAL's pairs, none for the
-#: paper's planar arm (the paper has none), TIAGo Pro's not yet (its PAL file is not read yet).
-OWN_RULES = ("paper", "tiago", "tiago_pro", "planar_chain")
+#: paper's planar arm (the paper has none). TIAGo Pro's pairs are derived: the
+#: ``collision_parameters.yaml`` shipped with its description is TIAGo's (it names TIAGo's links,
+#: ``arm_4_link``, …, none of which TIAGo Pro's URDF has; tests/test_self_collision_pro.py).
+OWN_RULES = ("paper", "tiago", "planar_chain")
 
 #: Random arm configurations the pairs are sorted by.
 SAMPLES = 1000

@@ -223,7 +223,7 @@ def constraint_stack(scenario: Scenario, robot: MobileManipulator | None = None)
         raise ConfigError(
             f"self_collision=True needs collision geometry and pairs for {robot.name!r} "
             "(TIAGo: PAL's pairs and padding; a robot of the user's: derived from its collision "
-            "geometry; the paper's and TIAGo Pro's: none yet); set self_collision=False"
+            "geometry; the paper's: none, its arm is planar); set self_collision=False"
         )
     if limit is not None:
         out.append(limit)
