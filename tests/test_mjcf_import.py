@@ -26,8 +26,10 @@ def robot():
     return mp.load_robot("tiago")
 
 
-def elsewhere(robot, mast: bool = False, servo_on: str | None = None) -> str:
-    """TIAGo's MJCF as another source writes it (module docstring)."""
+def elsewhere(robot, mast: bool = False, servo_on: str | None = None, casters: bool = False) -> str:
+    """TIAGo's MJCF as another source writes it (module docstring); ``casters``: each of the
+    package's frictionless support spheres a real caster instead — on a suspension (a sprung
+    slide), a swivel with a trail, and a wheel with friction, all passive."""
     root = ET.fromstring(mjcf_of(robot).xml)
     base = None
     for e in root.iter():
@@ -40,6 +42,25 @@ def elsewhere(robot, mast: bool = False, servo_on: str | None = None) -> str:
             del e.attrib["name"]
         elif e.tag == "geom" and e.get("name") == "floor":
             e.set("name", "ground")
+    if casters:
+        for g in [g for g in base.findall("geom") if (g.get("name") or "").startswith("support_")]:
+            base.remove(g)
+            x, y, z = (float(v) for v in g.get("pos").split())
+            r = float(g.get("size"))
+            spring = ET.SubElement(base, "body", name=f"{g.get('name')}_fork", pos=f"{x + 0.015} {y} {z}")
+            ET.SubElement(spring, "inertial", pos="0 0 0", mass="0.1", diaginertia="1e-4 1e-4 1e-4")
+            ET.SubElement(spring, "joint", name=f"{g.get('name')}_suspension", type="slide", axis="0 0 1",
+                          stiffness="20000", damping="300", range="-0.01 0.01", limited="true")  # fmt: skip
+            ET.SubElement(
+                spring, "joint", name=f"{g.get('name')}_swivel", type="hinge", axis="0 0 1", damping="0.01"
+            )
+            wheel = ET.SubElement(spring, "body", name=f"{g.get('name')}_wheel", pos="-0.015 0 0")
+            ET.SubElement(wheel, "inertial", pos="0 0 0", mass="0.1", diaginertia="2e-5 2e-5 2e-5")
+            ET.SubElement(
+                wheel, "joint", name=f"{g.get('name')}_roll", type="hinge", axis="0 1 0", damping="1e-4"
+            )
+            ET.SubElement(wheel, "geom", type="sphere", size=repr(r), condim="3", friction="1 0.005 0.0001",
+                          contype=g.get("contype"), conaffinity=g.get("conaffinity"))  # fmt: skip
     root.remove(root.find("actuator"))
     actuators = ET.SubElement(root, "actuator")
     if mast:  # a sensor mast on the chassis, on a hinge held by its own position servo
@@ -82,6 +103,19 @@ def test_the_controller_tracks_on_a_model_with_a_joint_of_its_own(robot):
     assert e[-1000:].max() < 1e-3, f"{e[-1000:].max() * 1e3:.3f} mm"
     q0 = plant.state()[0]
     assert q0.shape == (robot.nq,)
+
+
+@pytest.mark.slow  # 4 s of MuJoCo with twelve passive joints (~20 s)
+def test_the_controller_tracks_on_passive_casters_and_a_suspension(robot):
+    """Someone else's TIAGo on real casters (sprung, swivelling, rolling with friction: three
+    passive joints each, which the controller does not know of and no actuator drives): the state
+    read back in the package's coordinates, and the hand within 2 mm over the last second of 4."""
+    plant = MujocoPlant.from_mjcf(elsewhere(robot, casters=True), robot, joints=_map(robot))
+    sc = mp.tiago_scenario("inertia", limits="qp", duration=4.0, plant="mujoco")
+    r = mp.simulate(sc, plant=plant)
+    e = np.linalg.norm(r.ee_error, axis=1)
+    assert e[-1000:].max() < 2e-3, f"{e[-1000:].max() * 1e3:.3f} mm"  # (measured 0.73 mm; own casters 0.022)
+    assert np.abs(r.platform_error).max() < 0.05
 
 
 def test_models_it_cannot_use_are_one_line(robot, tmp_path):

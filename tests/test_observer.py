@@ -193,11 +193,12 @@ def test_noise_is_repeatable_and_the_recorded_motion_is_the_true_one():
     np.testing.assert_allclose(a.ee[-1], x_ee, rtol=0, atol=1e-15)
 
 
-def test_the_robustness_study_puts_every_perturbation_under_both_controllers_on_both_robots():
+def test_the_robustness_study_puts_every_perturbation_under_every_controller_on_both_robots():
     from collections import Counter
 
     from mobman_pin.studies.robustness import (
         ROBUSTNESS_CASES,
+        ROBUSTNESS_CONTROLLERS,
         robustness_case,
         robustness_controller,
         robustness_study,
@@ -206,7 +207,10 @@ def test_the_robustness_study_puts_every_perturbation_under_both_controllers_on_
     runs = robustness_study(2.0)
     flat = [s.to_dict() for s in runs]
     cases = Counter((f["robot"], robustness_case(f), robustness_controller(f)) for f in flat)
-    assert set(cases.values()) == {1} and len(cases) == 2 * len(ROBUSTNESS_CASES) * 2
+    assert set(cases.values()) == {1} and len(cases) == 2 * len(ROBUSTNESS_CASES) * len(
+        ROBUSTNESS_CONTROLLERS
+    )
+    assert {c for _, _, c in cases} == set(ROBUSTNESS_CONTROLLERS)
     assert {c for _, c, _ in cases} == set(ROBUSTNESS_CASES)
     assert all(s.limits.mechanism is not None and s.duration == 2.0 for s in runs)
 

@@ -100,7 +100,7 @@ def test_run_id_is_a_stable_hash_and_scenarios_pickle():
         assert (
             len({run_id(x) for x in scenarios})
             == len(scenarios)
-            == (36 if study.scenarios.__name__ in ("friction_study", "robustness_study") else 30)
+            == {"friction_study": 36, "robustness_study": 60}.get(study.scenarios.__name__, 30)
         )
         back = pickle.loads(pickle.dumps(scenarios))
         assert back == scenarios and [run_id(x) for x in back] == [run_id(x) for x in scenarios]

@@ -18,7 +18,7 @@ from ..control.constraint_stack import JointPositionLimit, JointVelocityLimit, T
 from ..control.controller import Controller
 from ..control.fuzzy import FuzzyTaskController
 from ..control.limits import LimitMechanism, make_limiter
-from ..control.observer import DisturbanceObserver
+from ..control.observer import DisturbanceObserver, FrictionObserver
 from ..control.task_space import PrioritizedLaw
 from ..control.traction import MecanumTractionConstraint, TractionConstraint
 from ..control.world_collision import collision_limit, start_clearance
@@ -141,6 +141,22 @@ def per_actuator(given: float | tuple[float, ...], robot: MobileManipulator, nam
             f"{list(robot.actuator_names)}), got {len(given)}"
         )
     return np.array(given, dtype=float)
+
+
+#: The largest Coulomb friction the friction observer may find, as a share of each joint's
+#: torque limit (TIAGo's wrists: 1 N·m of 2.5-3 N·m in issue 33's model).
+MAX_FRICTION_SHARE = 0.5
+
+
+def _observer(c, robot: MobileManipulator, lim: np.ndarray) -> DisturbanceObserver | None:
+    """The scenario's disturbance observer: none, the plain one, or with its friction learnt."""
+    if c.disturbance_observer is None:
+        return None
+    if c.friction_observer is None:
+        return DisturbanceObserver(c.disturbance_observer)
+    joints = robot.q_index >= 0  # (a holonomic base's twist is no joint's rate)
+    c_max = MAX_FRICTION_SHARE * robot.generalized_limits(lim)
+    return FrictionObserver(c.disturbance_observer, c.friction_observer, c.friction_velocity, joints, c_max)
 
 
 def torque_rate_limits(scenario: Scenario, robot: MobileManipulator | None = None) -> np.ndarray:
@@ -352,9 +368,7 @@ def build_controller(scenario: Scenario, robot: MobileManipulator | None = None,
             limits=constraint_stack(scenario, robot),
             actuation=robot.over_actuation,
         ),
-        "observer": lambda: (
-            None if c.disturbance_observer is None else DisturbanceObserver(c.disturbance_observer)
-        ),
+        "observer": lambda: _observer(c, robot, lim),
     }
     built = {name: parts[name] if name in parts else make() for name, make in defaults.items()}
     for name, part in built.items():

@@ -12,6 +12,7 @@ from ..control.fuzzy import DEFAULT_RESOLUTION, FuzzyScaling
 from ..control.limits import Fallback, LimitMechanism, QPSolver, require_qp
 from ..control.redundancy import DEFAULT_DAMPING_THRESHOLD, Weighting
 from ..control.task_space import ControlLaw
+from ..errors import ConfigError
 from ..model.registry import robot_entry, robot_names
 from ..model.world import Obstacle, obstacles_of
 from ..settings import (
@@ -162,6 +163,9 @@ class ControlConfig(Settings):
         damping_threshold: Relative singular-value threshold of the damped pseudo-inverse.
         disturbance_observer: Bandwidth ``K_O`` [1/s] of the disturbance observer
             (:class:`~mobman_pin.control.observer.DisturbanceObserver`); ``None``: off (the paper).
+        friction_observer: ``K_C`` [1/s]: the observer also learns each joint's Coulomb
+            friction online (:class:`~mobman_pin.control.observer.FrictionObserver`); ``None``: off.
+        friction_velocity: ``v_ε`` [rad/s] of that observer's smooth sign.
     """
 
     weighting: Weighting = setting(
@@ -193,6 +197,21 @@ class ControlConfig(Settings):
         Optional(Positive("1/s")),
         "bandwidth of the disturbance observer that compensates unknown loads (none: off)",
     )
+    friction_observer: float | None = setting(
+        None,
+        "friction_observer",
+        Optional(Positive("1/s")),
+        "rate at which the disturbance observer learns each joint's Coulomb friction (none: off)",
+    )
+    friction_velocity: float = setting(
+        1e-3, "friction_velocity", Positive("rad/s"), "the friction observer's sign: ż / max(|ż|, this)"
+    )
+
+    def check(self) -> None:
+        if self.friction_observer is not None and self.disturbance_observer is None:
+            raise ConfigError(
+                "friction_observer needs the disturbance observer (set disturbance_observer, e.g. 50 [1/s])"
+            )
 
 
 @dataclass(frozen=True)

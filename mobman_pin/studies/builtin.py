@@ -5,9 +5,10 @@ The first three compare the ``inertia`` and ``torque`` weightings with the limit
 ``None``, ``"scale"`` and ``"qp"`` over five values of one parameter (30 runs) on the ideal
 plant; ``friction`` runs the MuJoCo plant over six ground frictions, without limits, with ``qp``
 and with ``qp`` plus traction limits (36 runs); ``robustness`` puts a plant that differs from the
-model under the paper's controller and under one with a disturbance observer, on TIAGo and the
-paper robot (36 runs, :mod:`mobman_pin.studies.robustness`). :func:`run_study` runs one into a
-folder, with its table and figure (docs/studies.md, docs/robustness.md).
+model under the paper's controller, one with a disturbance observer and one that also finds the
+joints' friction, on TIAGo and the paper robot (60 runs, :mod:`mobman_pin.studies.robustness`).
+:func:`run_study` runs one into a folder, with its table and figure (docs/studies.md,
+docs/robustness.md).
 """
 
 from __future__ import annotations

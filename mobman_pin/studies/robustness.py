@@ -42,9 +42,23 @@ ROBUSTNESS_CASES: dict[str, dict[str, float]] = {
     "encoder noise": {"encoder_noise_q": 1e-4, "encoder_noise_dz": 1e-2},
     "delay of one period": {"measurement_delay": 1},
     "joint friction": {"plant_viscous_friction": 0.5, "plant_coulomb_friction": 0.5},
+    # issue 33's "someone else's TIAGo": twice that friction, every inertia a quarter off
+    "friction 1 N·m, inertias +25 %": {
+        "plant_viscous_friction": 1.0,
+        "plant_coulomb_friction": 1.0,
+        "plant_mass_scale": 1.25,
+    },
 }
-#: The controllers the robustness study compares: label → ``disturbance_observer``.
-ROBUSTNESS_CONTROLLERS: dict[str, float | None] = {"paper's": None, "with observer": TIAGO_OBSERVER_BANDWIDTH}
+#: The controllers the robustness study compares: label → their settings (the paper's: none of
+#: them; the others ``disturbance_observer`` and ``friction_observer``, docs/robustness.md).
+ROBUSTNESS_CONTROLLERS: dict[str, dict[str, float | None]] = {
+    "paper's": {"disturbance_observer": None, "friction_observer": None},
+    "with observer": {"disturbance_observer": TIAGO_OBSERVER_BANDWIDTH, "friction_observer": None},
+    "with friction observer": {
+        "disturbance_observer": TIAGO_OBSERVER_BANDWIDTH,
+        "friction_observer": TIAGO_OBSERVER_BANDWIDTH,
+    },
+}
 #: The robustness study's runs per robot: the scenario and its default duration [s].
 ROBUSTNESS_ROBOTS: dict[str, tuple[Callable[..., Scenario], float]] = {
     "tiago": (tiago_scenario, 10.0),
@@ -54,17 +68,17 @@ ROBUSTNESS_ROBOTS: dict[str, tuple[Callable[..., Scenario], float]] = {
 
 def robustness_study(duration: float | None = None) -> list[Scenario]:
     """Every perturbation of :data:`ROBUSTNESS_CASES` × {the paper's controller, with the
-    disturbance observer} × {TIAGo (10 s), the paper robot (20 s)}, inertia weighting under
-    ``limits="qp"``: 36 runs. What does each controller tolerate?
+    disturbance observer, with the friction observer} × {TIAGo (10 s), the paper robot (20 s)},
+    inertia weighting under ``limits="qp"``: 60 runs. What does each controller tolerate?
 
     Args:
         duration: Simulated time of each run [s] (default: 10 s on TIAGo, 20 s on the paper robot).
     """
     return [
-        make("inertia", limits="qp", duration=duration or default, disturbance_observer=k, **case)
+        make("inertia", limits="qp", duration=duration or default, **controller, **case)
         for make, default in ROBUSTNESS_ROBOTS.values()
         for case in ROBUSTNESS_CASES.values()
-        for k in ROBUSTNESS_CONTROLLERS.values()
+        for controller in ROBUSTNESS_CONTROLLERS.values()
     ]
 
 
@@ -81,8 +95,8 @@ def robustness_case(row: Any) -> str:
 
 def robustness_controller(row: Any) -> str:
     """The :data:`ROBUSTNESS_CONTROLLERS` label of a study table's row."""
-    for label, gain in ROBUSTNESS_CONTROLLERS.items():
-        if _same(row["disturbance_observer"], gain):
+    for label, settings in ROBUSTNESS_CONTROLLERS.items():
+        if all(_same(row.get(k), v) for k, v in settings.items()):
             return label
     return "other"
 

@@ -412,8 +412,9 @@ def trace_limited(
     observer: Any = None,
 ) -> Traced:
     """``mobman_limited(x, s)`` from the traced step's limiter input ``li`` (before any
-    compensation) and command; ``s`` is the observer's state (empty without one). Without a
-    limiter: the law's torque and the loop's record only."""
+    compensation) and command; ``s`` is what the loop carries (:func:`carried_layout`: the
+    observer's state, then the last torque, the step's ``tau_prev``). Without a limiter: the law's
+    torque and the loop's record only."""
     h, n = li.M.shape[0], sym_robot.n_act
     lay = carried_layout(h, n, observer is not None)
     s = ca.SX.sym("carried", lay["T_prev"].stop)
