@@ -134,6 +134,7 @@ def start_pose(
             f"{IK_STARTS} inverse-kinematics starts within 5 % of the joint ranges' ends, the closest "
             f"{closest:.3g} m away, {blocked} reaching it but not clear of self-collision; give "
             "ee_x0/ee_y0/ee_z0 and initial_arm"
+            + (" or a smaller collision_margin (z1 tracks at 0.002 m)" if blocked else "")
         )
     return tuple(float(v) for v in best)
 
