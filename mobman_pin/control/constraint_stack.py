@@ -295,16 +295,18 @@ class TorqueRateLimit:
         self.step_bound = float(dt) * rates[self.idx]
         self.tau_limits = np.asarray(tau_limits, dtype=float)[self.idx]
         self.names = tuple(names[k] for k in self.idx) if names else ()
+        E = np.eye(self.n)[self.idx]
+        #: The rows' ``G``, ``[E; −E]`` with ``E`` the limited actuators' selection (the same at every step).
+        self.G = np.vstack([E, -E])
 
     def rows(self, step) -> Rows:
-        E = np.eye(self.n)[self.idx]
         if self.idx.size == 0:
-            return Rows(E, np.zeros(0))
+            return Rows(self.G, np.zeros(0))
         o = ops_of(step.tau_prev)
         lim = o.const(self.tau_limits)
         prev = o.maximum(o.minimum(o.take(step.tau_prev, self.idx), lim), -lim)
         band = o.const(self.step_bound)
-        return Rows(np.vstack([E, -E]), o.concat([prev + band, band - prev]))
+        return Rows(self.G, o.concat([prev + band, band - prev]))
 
 
 class Stacked(NamedTuple):

@@ -32,7 +32,7 @@ class BaseSpec(NamedTuple):
 
     urdf: Any  #: () -> Path
     cut: tuple[str, ...]
-    wheels: dict[str, Any]
+    wheels: Any  #: () -> the loader's wheel options
     planar_root: bool  #: whether the URDF has its own planar root joint
 
 
@@ -60,18 +60,21 @@ def _tiago_pro_wheels() -> dict[str, Any]:
 #: The bases :class:`RobotBase` knows, by robot name.
 ROBOT_BASES: dict[str, BaseSpec] = {
     "paper": BaseSpec(
-        _paper, ("arm_joint_1",), {"right_wheel": "right_wheel_joint", "left_wheel": "left_wheel_joint"}, True
+        _paper,
+        ("arm_joint_1",),
+        lambda: {"right_wheel": "right_wheel_joint", "left_wheel": "left_wheel_joint"},
+        True,
     ),
     "tiago": BaseSpec(
         _erd("tiago_description/robots/tiago.urdf"),
         ("torso_fixed_joint", "torso_fixed_column_joint"),
-        {"right_wheel": "wheel_right_joint", "left_wheel": "wheel_left_joint"},
+        lambda: {"right_wheel": "wheel_right_joint", "left_wheel": "wheel_left_joint"},
         False,
     ),
     "tiago_pro": BaseSpec(
         _erd("tiago_pro_description/robots/tiago_pro.urdf"),
         ("torso_fixed_joint", "torso_fixed_column_joint"),
-        {},
+        _tiago_pro_wheels,
         False,
     ),
 }
@@ -106,8 +109,7 @@ class RobotBase:
         return _base_text(self.name)
 
     def loader_options(self) -> dict[str, Any]:
-        wheels = _tiago_pro_wheels() if self.name == "tiago_pro" else dict(self.spec.wheels)
-        return {**wheels, **({} if self.spec.planar_root else {"add_planar_root": True})}
+        return {**self.spec.wheels(), **({} if self.spec.planar_root else {"add_planar_root": True})}
 
     @property
     def n_wheels(self) -> int:
